@@ -1,0 +1,163 @@
+"""N vehicles as one batch: the Python face of the vehicle records and the compiled tick.
+
+`Fleet` owns the (N × WIDTH) record array and hands out named views of it; the SITL server, the
+offline scenarios and the Monte-Carlo batches all step vehicles through this one class and the one
+kernel behind it. N = 1 is one vehicle.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from quadsitl.core import kernel
+from quadsitl.core import record as rec
+from quadsitl.core.params import Config, ConfigError
+
+
+def write_params(row: np.ndarray, config: Config, dt: float) -> None:
+    """Copy a Config into the parameter columns of one record row (SI units, radians)."""
+    p, g, o, s = config.plant, config.gains, config.outer, config.setpoints
+    delay_steps = round(p.motor_delay_s / dt)
+    if delay_steps > rec.RING_LEN:
+        raise ConfigError(
+            f"SIM_MOT_DELAY: {p.motor_delay_s} s is {delay_steps} steps of {dt} s; "
+            f"at most {rec.RING_LEN} steps are modelled"
+        )
+    row[rec.K_MASS] = p.mass_kg
+    row[rec.K_ARM] = p.arm_length_m
+    row[rec.K_IXX] = p.ixx_kgm2
+    row[rec.K_IYY] = p.iyy_kgm2
+    row[rec.K_IZZ] = p.izz_kgm2
+    row[rec.K_KT] = p.kt
+    row[rec.K_KQ] = p.kq
+    row[rec.K_OMEGA_MAX] = p.omega_max_rad_s
+    row[rec.K_OMEGA_LIM] = p.omega_limit
+    row[rec.K_MOT_TAU] = p.motor_tau_s
+    row[rec.K_DELAY_STEPS] = delay_steps
+    row[rec.K_G] = p.gravity_m_s2
+    row[rec.K_TILT_GUARD] = math.radians(p.tilt_guard_deg)
+    row[rec.G_ROLL_P : rec.G_ZVEL_D + 1] = (
+        g.roll_p, g.roll_i, g.roll_d, g.pitch_p, g.pitch_i, g.pitch_d,
+        g.yaw_p, g.yaw_i, g.yaw_d, g.zvel_p, g.zvel_i, g.zvel_d,
+    )
+    row[rec.G_M_MAX] = g.moment_max_nm
+    row[rec.G_MZ_MAX] = g.yaw_moment_max_nm
+    row[rec.G_AWU] = g.anti_windup
+    row[rec.O_XY_P] = o.xy_p
+    row[rec.O_XY_VEL_P] = o.xy_vel_p
+    row[rec.O_XY_VEL_MAX] = o.xy_vel_max
+    row[rec.O_Z_P] = o.z_p
+    row[rec.O_TILT_MAX] = math.radians(o.tilt_max_deg)
+    row[rec.O_ZVEL_UP] = s.zvel_max_up
+    row[rec.O_ZVEL_DN] = s.zvel_max_dn
+
+
+class Fleet:
+    """A batch of vehicles stepped together at a fixed dt with one integrator."""
+
+    def __init__(
+        self,
+        config: Config | Sequence[Config] = Config(),
+        n: int | None = None,
+        dt: float = 0.01,
+        integrator: str = "euler",
+    ) -> None:
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+            raise ConfigError(f"dt: must be a positive number of seconds, got {dt!r}")
+        if integrator not in kernel.INTEGRATORS:
+            raise ConfigError(
+                f"integrator: unknown {integrator!r} (one of: {', '.join(kernel.INTEGRATORS)})"
+            )
+        configs = [config] if isinstance(config, Config) else list(config)
+        if n is None:
+            n = len(configs)
+        if len(configs) == 1:
+            configs = configs * n
+        if len(configs) != n:
+            raise ValueError(f"{len(configs)} configs for {n} vehicles")
+        self.dt = float(dt)
+        self.integrator = integrator
+        self._integrator_id = kernel.INTEGRATORS[integrator]
+        self.ws = np.zeros((n, rec.WIDTH))
+        self.configs: list[Config] = []
+        for i, c in enumerate(configs):
+            write_params(self.ws[i], c, self.dt)
+            self.configs.append(c)
+
+    def __len__(self) -> int:
+        return self.ws.shape[0]
+
+    # --- views (writable, no copies) -------------------------------------------------------
+    @property
+    def state(self) -> np.ndarray:
+        """(N, 12): x, y, z, vx, vy, vz, phi, theta, psi, p, q, r."""
+        return self.ws[:, rec.STATE]
+
+    @property
+    def time_status(self) -> np.ndarray:
+        return self.ws[:, rec.S_STATUS]
+
+    def status(self, i: int = 0) -> int:
+        return int(self.ws[i, rec.S_STATUS])
+
+    def landed(self, i: int = 0) -> bool:
+        return bool(self.ws[i, rec.S_LANDED])
+
+    def armed(self, i: int = 0) -> bool:
+        return bool(self.ws[i, rec.S_ARMED])
+
+    def rotor_speeds(self, i: int = 0) -> np.ndarray:
+        return self.ws[i, rec.W_1 : rec.W_1 + 4]
+
+    # --- set-up ----------------------------------------------------------------------------
+    def set_config(self, i: int, config: Config) -> None:
+        """Replace vehicle i's parameters; they take effect at the next tick."""
+        write_params(self.ws[i], config, self.dt)
+        self.configs[i] = config
+
+    def set_param(self, i: int, name: str, value: float) -> Config:
+        """Change one MAVLink-named parameter of vehicle i (validated; ConfigError if refused)."""
+        config = self.configs[i].replace_param(name, value)
+        self.set_config(i, config)
+        return config
+
+    def reset(self, i: int, state: Sequence[float] | None = None, armed: bool | None = None) -> None:
+        """Put vehicle i back to a state (default: resting at the origin) with fresh controller
+        and motor memory and status ok, keeping its parameters."""
+        w = self.ws[i]
+        keep_armed = w[rec.S_ARMED] if armed is None else float(armed)
+        w[rec.STATE] = 0.0 if state is None else np.asarray(state, dtype=float)
+        w[rec.MEMORY] = 0.0
+        w[rec.COMMANDS] = 0.0
+        w[rec.OUTPUTS] = 0.0
+        w[rec.MOTOR] = 0.0
+        w[rec.S_STATUS] = rec.STATUS_OK
+        w[rec.S_ARMED] = keep_armed
+        w[rec.S_LANDED] = 1.0 if (w[rec.Z] >= 0.0 and w[rec.VZ] >= 0.0) else 0.0
+        # Hold where it is: references equal to the state, thrust for hover on the ż loop.
+        w[rec.C_PHI] = w[rec.PHI]
+        w[rec.C_THETA] = w[rec.THETA]
+        w[rec.C_PSI] = w[rec.PSI]
+        if keep_armed and not w[rec.S_LANDED]:
+            hover = math.sqrt(self.configs[i].plant.mass_kg * self.configs[i].plant.gravity_m_s2
+                              / (4 * self.configs[i].plant.kt))
+            w[rec.MOT_W : rec.MOT_W + 4] = hover
+            w[rec.RING : rec.RING_IDX] = hover
+
+    def arm(self, i: int, armed: bool = True) -> None:
+        self.ws[i, rec.S_ARMED] = 1.0 if armed else 0.0
+
+    # --- stepping --------------------------------------------------------------------------
+    def step(self, n_steps: int = 1) -> None:
+        kernel.step(self.ws, self.dt, self._integrator_id, n_steps)
+
+    def record(self, n_steps: int, cols: Sequence[int]) -> np.ndarray:
+        """Step n_steps, returning (n_steps + 1, N, len(cols)): the columns before the first tick,
+        then after each tick."""
+        cols_arr = np.asarray(cols, dtype=np.int64)
+        out = np.empty((n_steps + 1, len(self), len(cols_arr)))
+        kernel.record(self.ws, self.dt, self._integrator_id, n_steps, cols_arr, out)
+        return out

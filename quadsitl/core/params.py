@@ -1,0 +1,317 @@
+"""Plant, controller and setpoint parameters: frozen dataclasses with units, ranges and MAVLink names.
+
+Every tunable value is declared once, here, as a dataclass field whose metadata carries its MAVLink
+parameter name, unit, valid range and description. The parameter protocol, the TOML loader and the
+docs all read this one declaration, so a name, unit or limit cannot drift between them.
+
+Defaults are the paper's: Table 2 (plant) and Table 3 (gains). Values the paper does not give
+(rotor coefficients, rotor-speed limit, motor lag) are ours and documented in docs/conventions.md.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator
+
+
+class ConfigError(ValueError):
+    """A configuration value is unknown, of the wrong type, or impossible. The message names the key."""
+
+
+def _p(
+    name: str,
+    default: float,
+    unit: str,
+    doc: str,
+    lo: float = -math.inf,
+    hi: float = math.inf,
+    *,
+    lo_open: bool = False,
+    kind: type = float,
+    uncertainty: tuple[str, float] | None = None,
+) -> Any:
+    """Declare one parameter: MAVLink name, default, unit, doc and the closed/open valid range."""
+    return field(
+        default=default,
+        metadata={
+            "param": name,
+            "unit": unit,
+            "doc": doc,
+            "lo": lo,
+            "hi": hi,
+            "lo_open": lo_open,
+            "kind": kind,
+            "uncertainty": uncertainty,
+        },
+    )
+
+
+@dataclass(frozen=True)
+class Plant:
+    """Rigid body and actuators (paper Table 2 and section 2.3). SI units."""
+
+    mass_kg: float = _p("SIM_MASS", 1.25, "kg", "vehicle mass m", 0.0, lo_open=True,
+                        uncertainty=("relative", 0.10))
+    arm_length_m: float = _p("SIM_ARM_L", 0.265, "m", "arm length l, centre to rotor", 0.0,
+                             lo_open=True, uncertainty=("absolute", 0.01))
+    ixx_kgm2: float = _p("SIM_IXX", 0.0232, "kg·m²", "moment of inertia about body x", 0.0,
+                         lo_open=True, uncertainty=("absolute", 0.01))
+    iyy_kgm2: float = _p("SIM_IYY", 0.0232, "kg·m²", "moment of inertia about body y", 0.0,
+                         lo_open=True, uncertainty=("absolute", 0.01))
+    izz_kgm2: float = _p("SIM_IZZ", 0.0468, "kg·m²", "moment of inertia about body z", 0.0,
+                         lo_open=True, uncertainty=("absolute", 0.01))
+    kt: float = _p("SIM_KT", 6.0e-6, "N/(rad/s)²", "rotor thrust coefficient kT (T_i = kT·Ω_i²)",
+                   0.0, lo_open=True)
+    kq: float = _p("SIM_KQ", 1.0e-7, "N·m/(rad/s)²", "rotor reaction-torque coefficient kQ", 0.0,
+                   lo_open=True)
+    omega_max_rad_s: float = _p("SIM_OMEGA_MAX", 1000.0, "rad/s",
+                                "maximum rotor speed Ω_max; T_max = 4·kT·Ω_max²", 0.0, lo_open=True)
+    omega_limit: int = _p("SIM_OMEGA_LIM", 0, "bool",
+                          "1: clamp rotor speeds to [0, Ω_max]; 0: ideal (the paper)", 0, 1, kind=int)
+    motor_tau_s: float = _p("SIM_MOT_TAU", 0.0, "s", "motor first-order lag time constant (0: none)",
+                            0.0, 1.0)
+    motor_delay_s: float = _p("SIM_MOT_DELAY", 0.0, "s",
+                              "motor transport delay, rounded to whole steps (0: none)", 0.0, 0.05)
+    gravity_m_s2: float = _p("SIM_GRAVITY", 9.81, "m/s²", "gravitational acceleration g", 0.0,
+                             lo_open=True)
+    tilt_guard_deg: float = _p("SIM_TILT_GUARD", 89.0, "deg",
+                               "|pitch| at which the Euler-angle model stops (singularity at 90°)",
+                               1.0, 89.9)
+
+    @property
+    def thrust_max_n(self) -> float:
+        """Collective thrust at Ω_max on all four rotors: the scale of normalised thrust."""
+        return 4.0 * self.kt * self.omega_max_rad_s**2
+
+    @property
+    def ideal_actuators(self) -> bool:
+        return self.motor_tau_s == 0.0 and self.motor_delay_s == 0.0 and not self.omega_limit
+
+
+@dataclass(frozen=True)
+class Gains:
+    """The four PID laws of paper section 3 (Table 3), and optional output limits / anti-windup."""
+
+    roll_p: float = _p("ATT_ROLL_P", 0.20, "N·m/rad", "roll proportional gain", 0.0, 100.0)
+    roll_i: float = _p("ATT_ROLL_I", 0.0, "N·m/(rad·s)", "roll integral gain", 0.0, 100.0)
+    roll_d: float = _p("ATT_ROLL_D", 0.15, "N·m·s/rad", "roll derivative gain (on −p)", 0.0, 100.0)
+    pitch_p: float = _p("ATT_PITCH_P", 0.20, "N·m/rad", "pitch proportional gain", 0.0, 100.0)
+    pitch_i: float = _p("ATT_PITCH_I", 0.0, "N·m/(rad·s)", "pitch integral gain", 0.0, 100.0)
+    pitch_d: float = _p("ATT_PITCH_D", 0.15, "N·m·s/rad", "pitch derivative gain (on Δe/dt)", 0.0,
+                        100.0)
+    yaw_p: float = _p("ATT_YAW_P", 0.80, "N·m/rad", "yaw proportional gain", 0.0, 100.0)
+    yaw_i: float = _p("ATT_YAW_I", 0.0, "N·m/(rad·s)", "yaw integral gain", 0.0, 100.0)
+    yaw_d: float = _p("ATT_YAW_D", 0.30, "N·m·s/rad", "yaw derivative gain (on Δe/dt)", 0.0, 100.0)
+    zvel_p: float = _p("ZVEL_P", 10.0, "N·s/m", "vertical-velocity proportional gain", 0.0, 1000.0)
+    zvel_i: float = _p("ZVEL_I", 0.2, "N/m", "vertical-velocity integral gain", 0.0, 1000.0)
+    zvel_d: float = _p("ZVEL_D", 0.0, "N·s²/m", "vertical-velocity derivative gain", 0.0, 1000.0)
+    moment_max_nm: float = _p("ATT_M_MAX", math.inf, "N·m",
+                              "limit on |M1|, |M2| (inf: none, the paper)", 0.0, lo_open=True)
+    yaw_moment_max_nm: float = _p("ATT_MZ_MAX", math.inf, "N·m", "limit on |M3| (inf: none)", 0.0,
+                                  lo_open=True)
+    anti_windup: int = _p("ATT_AWU", 0, "bool",
+                          "1: clamp each integral term to its output limit", 0, 1, kind=int)
+
+
+@dataclass(frozen=True)
+class OuterLoop:
+    """Position/velocity loop onto the attitude controller (Hold, takeoff, land, position targets).
+
+    The paper leaves it to 'a complete flight-control system'; these are ours, sized so the loop is
+    several times slower than the paper's sluggish attitude loop.
+    """
+
+    xy_p: float = _p("MPC_XY_P", 0.5, "1/s", "horizontal position error → velocity", 0.0, 10.0)
+    xy_vel_p: float = _p("MPC_XY_VEL_P", 0.8, "1/s", "horizontal velocity error → acceleration",
+                         0.0, 10.0)
+    xy_vel_max: float = _p("MPC_XY_VEL_MAX", 5.0, "m/s", "horizontal speed limit", 0.0, 50.0,
+                           lo_open=True)
+    z_p: float = _p("MPC_Z_P", 1.0, "1/s", "vertical position error → climb rate", 0.0, 10.0)
+    tilt_max_deg: float = _p("MPC_TILTMAX_AIR", 20.0, "deg", "tilt limit of the outer loop", 1.0,
+                             60.0)
+    land_speed: float = _p("MPC_LAND_SPEED", 0.7, "m/s", "descent rate when landing", 0.05, 5.0)
+    takeoff_speed: float = _p("MPC_TKO_SPEED", 1.5, "m/s", "climb rate during takeoff", 0.05, 5.0)
+
+
+@dataclass(frozen=True)
+class Setpoints:
+    """How MAVLink setpoints map onto the controller (CONVENTIONS.md, Setpoints)."""
+
+    thrust_mode: int = _p("ATT_THR_MODE", 0, "enum",
+                          "SET_ATTITUDE_TARGET thrust: 0 collective (·T_max), 1 climb rate", 0, 1,
+                          kind=int)
+    zvel_max_dn: float = _p("ZVEL_MAX_DN", 2.0, "m/s", "descent rate at thrust 0 (climb-rate mode)",
+                            0.0, 20.0, lo_open=True)
+    zvel_max_up: float = _p("ZVEL_MAX_UP", 2.0, "m/s", "climb rate at thrust 1 (climb-rate mode)",
+                            0.0, 20.0, lo_open=True)
+    offboard_loss_s: float = _p("COM_OF_LOSS_T", 1.0, "s",
+                                "setpoint silence after which OFFBOARD/GUIDED falls back to Hold",
+                                0.0, 60.0, lo_open=True)
+
+
+@dataclass(frozen=True)
+class Config:
+    """Everything that defines one vehicle's physics and control."""
+
+    plant: Plant = field(default_factory=Plant)
+    gains: Gains = field(default_factory=Gains)
+    outer: OuterLoop = field(default_factory=OuterLoop)
+    setpoints: Setpoints = field(default_factory=Setpoints)
+
+    def replace_param(self, name: str, value: float) -> Config:
+        """A copy with one MAVLink-named parameter changed; raises ConfigError if invalid."""
+        spec = PARAMS[name.upper()] if name.upper() in PARAMS else None
+        if spec is None:
+            raise ConfigError(f"unknown parameter {name!r}")
+        value = spec.check(value, key=name)
+        group = getattr(self, spec.group)
+        return dataclasses.replace(self, **{spec.group: dataclasses.replace(group, **{spec.field: value})})
+
+    def get_param(self, name: str) -> float:
+        spec = PARAMS[name.upper()]
+        return getattr(getattr(self, spec.group), spec.field)
+
+
+# ---------------------------------------------------------------------------------------------
+# The registry of parameters, derived from the dataclass declarations above.
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    name: str
+    group: str
+    field: str
+    unit: str
+    doc: str
+    lo: float
+    hi: float
+    lo_open: bool
+    kind: type
+    default: float
+    uncertainty: tuple[str, float] | None
+
+    def check(self, value: Any, key: str | None = None) -> float:
+        """Return the value as the right type, or raise ConfigError naming the key and the reason."""
+        key = key or self.name
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{key}: expected a number, got {type(value).__name__} {value!r}")
+        if math.isnan(value):
+            raise ConfigError(f"{key}: NaN is not a valid value")
+        if self.kind is int:
+            if value != int(value):
+                raise ConfigError(f"{key}: expected a whole number, got {value!r}")
+            value = int(value)
+        else:
+            value = float(value)
+        too_low = value <= self.lo if self.lo_open else value < self.lo
+        if too_low or value > self.hi:
+            lo_txt = f"{'>' if self.lo_open else '≥'} {self.lo:g}"
+            raise ConfigError(
+                f"{key}: {value!r} is out of range (must be {lo_txt} and ≤ {self.hi:g} {self.unit})"
+            )
+        if self.kind is float and math.isinf(value) and not math.isinf(self.default):
+            raise ConfigError(f"{key}: must be finite")
+        return value
+
+
+_GROUPS = {"plant": Plant, "gains": Gains, "outer": OuterLoop, "setpoints": Setpoints}
+
+
+def _build_registry() -> dict[str, ParamSpec]:
+    specs: dict[str, ParamSpec] = {}
+    for group, cls in _GROUPS.items():
+        for f in dataclasses.fields(cls):
+            m = f.metadata
+            specs[m["param"]] = ParamSpec(
+                m["param"], group, f.name, m["unit"], m["doc"], m["lo"], m["hi"], m["lo_open"],
+                m["kind"], f.default, m["uncertainty"],
+            )
+    return specs
+
+
+PARAMS: dict[str, ParamSpec] = _build_registry()
+"""Every parameter, by MAVLink name, in declaration order (that order is the PARAM index)."""
+
+
+def iter_params(config: Config) -> Iterator[tuple[ParamSpec, float]]:
+    for spec in PARAMS.values():
+        yield spec, getattr(getattr(config, spec.group), spec.field)
+
+
+# ---------------------------------------------------------------------------------------------
+# Presets and TOML
+
+
+def paper() -> Config:
+    """The paper's vehicle: Table 2 plant, Table 3 gains, ideal actuators, no limits."""
+    return Config()
+
+
+def realistic() -> Config:
+    """The paper's vehicle with real actuators: rotor-speed limits, 30 ms lag, 10 ms delay,
+    moment limits with anti-windup."""
+    return Config(
+        plant=Plant(omega_limit=1, motor_tau_s=0.03, motor_delay_s=0.01),
+        gains=Gains(moment_max_nm=1.5, yaw_moment_max_nm=0.3, anti_windup=1),
+    )
+
+
+AIRFRAMES = {"paper": paper, "realistic": realistic}
+
+
+def airframe(name: str) -> Config:
+    """A built-in airframe by name, or a TOML file's path."""
+    if name in AIRFRAMES:
+        return AIRFRAMES[name]()
+    path = Path(name)
+    if path.suffix == ".toml" or path.exists():
+        return load_config(path)
+    raise ConfigError(f"airframe: unknown airframe {name!r} (built in: {', '.join(AIRFRAMES)}, or a .toml file)")
+
+
+def apply_params(config: Config, table: dict[str, Any], where: str = "params") -> Config:
+    """Apply a {PARAM_NAME: value} table (names case-insensitive) onto config."""
+    for key, value in table.items():
+        name = key.upper()
+        if name not in PARAMS:
+            raise ConfigError(f"{where}.{key}: unknown parameter{_suggest(name)}")
+        config = config.replace_param(name, PARAMS[name].check(value, key=f"{where}.{key}"))
+    return config
+
+
+def config_from_table(doc: dict[str, Any], where: str = "") -> Config:
+    """Build a Config from a parsed TOML table: `airframe = "paper"` (base) and `[params]`."""
+    known = {"airframe", "params"}
+    for key in doc:
+        if key not in known:
+            raise ConfigError(f"{where}{key}: unknown key (expected one of: {', '.join(sorted(known))})")
+    base = doc.get("airframe", "paper")
+    if not isinstance(base, str) or base not in AIRFRAMES:
+        raise ConfigError(f"{where}airframe: expected one of {', '.join(AIRFRAMES)}, got {base!r}")
+    params = doc.get("params", {})
+    if not isinstance(params, dict):
+        raise ConfigError(f"{where}params: expected a table")
+    return apply_params(AIRFRAMES[base](), params, where=f"{where}params")
+
+
+def load_config(path: str | Path) -> Config:
+    """Load an airframe/controller TOML file (see presets/example.toml)."""
+    path = Path(path)
+    try:
+        doc = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    return config_from_table(doc, where=f"{path}: ")
+
+
+def _suggest(name: str) -> str:
+    import difflib
+
+    close = difflib.get_close_matches(name, PARAMS, n=1)
+    return f" (did you mean {close[0]}?)" if close else ""

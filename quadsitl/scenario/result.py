@@ -1,0 +1,36 @@
+"""What an offline run produces: time histories of one vehicle, in SI units, one row per step."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from quadsitl.core.record import STATE_NAMES
+
+
+@dataclass
+class RunResult:
+    """Histories of one vehicle over steps k = 0..K (t = k·dt).
+
+    Row k of `state` is the state at t_k, before step k → k+1 (CONVENTIONS.md, trajectory.csv).
+    Row k of `commands`, `inputs`, `rotor_speeds` and `pid` is what the controller and actuators
+    produced from state k, i.e. what acted over [t_k, t_{k+1}); the last row repeats the one before.
+    """
+
+    name: str
+    dt: float
+    t: np.ndarray  # (K+1,) s
+    state: np.ndarray  # (K+1, 12): x y z vx vy vz (m, m/s, NED) phi theta psi (rad) p q r (rad/s)
+    commands: np.ndarray  # (K+1, 4): phi_cmd, theta_cmd, psi_cmd (rad), zdot_cmd (m/s)
+    inputs: np.ndarray  # (K+1, 4): T (N), M1, M2, M3 (N·m) applied to the rigid body
+    rotor_speeds: np.ndarray  # (K+1, 4): Ω1..Ω4 (rad/s)
+    pid: np.ndarray  # (K+1, 12): P, I, D terms of roll, pitch, yaw, zvel (N·m or N)
+    status: str = "ok"
+    integrator: str = "euler"
+    airframe: str = "paper"
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+    def column(self, name: str) -> np.ndarray:
+        return self.state[:, STATE_NAMES.index(name)]
