@@ -1,0 +1,37 @@
+"""`quadsitl scenario paper|FILE.toml --out DIR`: run an offline scenario and report it."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from quadsitl.scenario import definition, report, runner
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", help="`paper` (the paper's section 4) or a scenario TOML file")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: out/<scenario name>)")
+    p.add_argument("--integrator", choices=["euler", "rk4"], default=None,
+                   help="override the scenario's integrator")
+    p.add_argument("--no-figure", action="store_true", help="skip figure.png")
+    p.add_argument("--no-recording", action="store_true", help="skip recording.rrd")
+
+
+def run(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    scenario = definition.resolve(args.scenario)
+    if args.integrator:
+        scenario = dataclasses.replace(scenario, integrator=args.integrator)
+    result = runner.run(scenario)
+    out = args.out or Path("out") / scenario.name
+    written = report.write_outputs(result, out, figure=not args.no_figure,
+                                   recording=not args.no_recording)
+    print(f"scenario {scenario.name}: {scenario.n_steps} steps of {scenario.dt:g} s "
+          f"({scenario.integrator}, airframe {scenario.airframe})\n")
+    print(report.table4(result))
+    print()
+    for path in written:
+        print(f"wrote {path}")
+    return 0 if result.status == "ok" else 1

@@ -1,0 +1,177 @@
+"""A scenario: vehicle, initial state, integrator, horizon and a timeline of setpoint steps.
+
+`paper()` is section 4 of the paper; `load(path)` reads the same from a TOML file (see
+docs/scenarios.md and examples/step.toml). Every key is checked: an unknown key or an impossible
+value raises ConfigError naming it.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from quadsitl.core import kernel
+from quadsitl.core.params import AIRFRAMES, Config, ConfigError, apply_params, paper as paper_config
+
+SETPOINT_KEYS = {
+    "t": "s, when the step is applied (required)",
+    "roll_deg": "roll command, degrees",
+    "pitch_deg": "pitch command, degrees",
+    "yaw_deg": "yaw command, degrees (absolute heading)",
+    "zdot": "vertical-velocity command, m/s, NED (+ descends)",
+}
+
+
+@dataclass(frozen=True)
+class SetpointStep:
+    """From time t on, the given commands (None: keep the previous one)."""
+
+    t: float
+    roll_deg: float | None = None
+    pitch_deg: float | None = None
+    yaw_deg: float | None = None
+    zdot: float | None = None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    config: Config = field(default_factory=paper_config)
+    airframe: str = "paper"
+    integrator: str = "euler"
+    dt: float = 0.01
+    duration_s: float = 2.0
+    initial_state: tuple[float, ...] = (0.0,) * 12
+    armed: bool = True
+    timeline: tuple[SetpointStep, ...] = ()
+
+    @property
+    def n_steps(self) -> int:
+        return round(self.duration_s / self.dt)
+
+
+def paper() -> Scenario:
+    """Paper section 4: hover at (0, 0, −5) m; at t = 0 roll −10°, pitch +10°, yaw +10°, ż = +1 m/s;
+    explicit Euler, dt = 0.01 s, 2 s."""
+    return Scenario(
+        name="paper",
+        initial_state=(0.0, 0.0, -5.0) + (0.0,) * 9,
+        timeline=(SetpointStep(0.0, roll_deg=-10.0, pitch_deg=10.0, yaw_deg=10.0, zdot=1.0),),
+    )
+
+
+BUILT_IN = {"paper": paper}
+
+
+def _number(value: Any, key: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ConfigError(f"{key}: expected a finite number, got {value!r}")
+    return float(value)
+
+
+def _vector(value: Any, key: str, n: int = 3) -> tuple[float, ...]:
+    if not isinstance(value, list) or len(value) != n:
+        raise ConfigError(f"{key}: expected a list of {n} numbers, got {value!r}")
+    return tuple(_number(v, f"{key}[{i}]") for i, v in enumerate(value))
+
+
+def _check_keys(table: dict[str, Any], allowed: set[str], where: str) -> None:
+    for key in table:
+        if key not in allowed:
+            raise ConfigError(f"{where}{key}: unknown key (expected one of: {', '.join(sorted(allowed))})")
+
+
+def from_table(doc: dict[str, Any], name: str, where: str = "") -> Scenario:
+    _check_keys(doc, {"name", "airframe", "integrator", "dt", "duration", "params", "initial",
+                      "setpoint"}, where)
+    airframe = doc.get("airframe", "paper")
+    if airframe not in AIRFRAMES:
+        raise ConfigError(f"{where}airframe: expected one of {', '.join(AIRFRAMES)}, got {airframe!r}")
+    config = AIRFRAMES[airframe]()
+    params = doc.get("params", {})
+    if not isinstance(params, dict):
+        raise ConfigError(f"{where}params: expected a table of PARAM = value")
+    config = apply_params(config, params, where=f"{where}params")
+    integrator = doc.get("integrator", "euler")
+    if integrator not in kernel.INTEGRATORS:
+        raise ConfigError(f"{where}integrator: expected one of {', '.join(kernel.INTEGRATORS)}, "
+                          f"got {integrator!r}")
+    dt = _number(doc.get("dt", 0.01), f"{where}dt")
+    if dt <= 0:
+        raise ConfigError(f"{where}dt: must be > 0 s, got {dt!r}")
+    duration = _number(doc.get("duration", 2.0), f"{where}duration")
+    if duration <= 0 or duration / dt > 1e8:
+        raise ConfigError(f"{where}duration: must be > 0 s and at most 1e8 steps, got {duration!r}")
+
+    initial = doc.get("initial", {})
+    if not isinstance(initial, dict):
+        raise ConfigError(f"{where}initial: expected a table")
+    _check_keys(initial, {"position", "velocity", "attitude_deg", "rates", "armed"}, f"{where}initial.")
+    pos = _vector(initial.get("position", [0.0, 0.0, -5.0]), f"{where}initial.position")
+    vel = _vector(initial.get("velocity", [0.0, 0.0, 0.0]), f"{where}initial.velocity")
+    att = _vector(initial.get("attitude_deg", [0.0, 0.0, 0.0]), f"{where}initial.attitude_deg")
+    rates = _vector(initial.get("rates", [0.0, 0.0, 0.0]), f"{where}initial.rates")
+    if abs(att[1]) >= config.plant.tilt_guard_deg:
+        raise ConfigError(f"{where}initial.attitude_deg[1]: pitch {att[1]}° is beyond the "
+                          f"singularity guard ±{config.plant.tilt_guard_deg}°")
+    armed = initial.get("armed", True)
+    if not isinstance(armed, bool):
+        raise ConfigError(f"{where}initial.armed: expected true or false, got {armed!r}")
+
+    steps = doc.get("setpoint", [])
+    if not isinstance(steps, list):
+        raise ConfigError(f"{where}setpoint: expected an array of tables ([[setpoint]])")
+    timeline = []
+    last_t = -math.inf
+    for i, step in enumerate(steps):
+        here = f"{where}setpoint[{i}]."
+        if not isinstance(step, dict):
+            raise ConfigError(f"{here[:-1]}: expected a table")
+        _check_keys(step, set(SETPOINT_KEYS), here)
+        if "t" not in step:
+            raise ConfigError(f"{here}t: missing (every setpoint step needs a time)")
+        t = _number(step["t"], f"{here}t")
+        if not 0.0 <= t <= duration:
+            raise ConfigError(f"{here}t: {t} s is outside the horizon [0, {duration}] s")
+        if t < last_t:
+            raise ConfigError(f"{here}t: {t} s comes before the previous step at {last_t} s")
+        last_t = t
+        values = {k: _number(v, f"{here}{k}") for k, v in step.items() if k != "t"}
+        for k in ("roll_deg", "pitch_deg"):
+            if k in values and abs(values[k]) >= config.plant.tilt_guard_deg:
+                raise ConfigError(f"{here}{k}: {values[k]}° is beyond the singularity guard")
+        timeline.append(SetpointStep(t, **values))
+
+    return Scenario(
+        name=str(doc.get("name", name)),
+        config=config,
+        airframe=airframe,
+        integrator=integrator,
+        dt=dt,
+        duration_s=duration,
+        initial_state=pos + vel + tuple(math.radians(a) for a in att) + rates,
+        armed=armed,
+        timeline=tuple(timeline),
+    )
+
+
+def load(path: str | Path) -> Scenario:
+    path = Path(path)
+    try:
+        doc = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    return from_table(doc, name=path.stem, where=f"{path}: ")
+
+
+def resolve(name_or_path: str) -> Scenario:
+    if name_or_path in BUILT_IN:
+        return BUILT_IN[name_or_path]()
+    if name_or_path.endswith(".toml") or Path(name_or_path).exists():
+        return load(name_or_path)
+    raise ConfigError(f"scenario: unknown {name_or_path!r} (built in: {', '.join(BUILT_IN)}, or a .toml file)")
