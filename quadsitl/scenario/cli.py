@@ -16,6 +16,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="override the scenario's integrator")
     p.add_argument("--no-figure", action="store_true", help="skip figure.png")
     p.add_argument("--no-recording", action="store_true", help="skip recording.rrd")
+    p.add_argument("--doc", type=Path, default=None,
+                   help="also write the reproduction report (Markdown) there, e.g. docs/reproduction.md")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -32,6 +34,16 @@ def run(args: argparse.Namespace) -> int:
           f"({scenario.integrator}, airframe {scenario.airframe})\n")
     print(report.table4(result))
     print()
+    if args.doc:
+        figure = out / "figure.png"
+        rel = None
+        if figure.exists():
+            import os
+
+            rel = os.path.relpath(figure, args.doc.parent)
+        args.doc.parent.mkdir(parents=True, exist_ok=True)
+        args.doc.write_text(report.reproduction_markdown(result, rel))
+        written.append(args.doc)
     for path in written:
         print(f"wrote {path}")
     return 0 if result.status == "ok" else 1
