@@ -1,0 +1,189 @@
+"""`quadsitl montecarlo paper --samples N --seed S`: the paper's scenario over Table 2's uncertainties.
+
+Writes DIR/summary.json (percentiles per channel, fraction diverged, worst cases with their
+parameters) and DIR/histogram.png; `--save-samples` adds DIR/samples.npz (every sample's parameters,
+status and metrics). Chunks run here (both cores, through the compiled batch) or on a Dask cluster
+(`--scheduler ADDRESS`, or `--workers K` for a LocalCluster on this machine); the result is the same
+for the same seed however the samples are split.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from quadsitl.montecarlo.batch import CHANNELS, METRICS, UNITS, run_chunk
+from quadsitl.montecarlo.sampling import DISTRIBUTIONS, UNCERTAIN
+from quadsitl.montecarlo.summary import histogram, summarise
+
+DEFAULT_CHUNK = 1 << 16
+PROGRESS_FROM = 50_000  # samples; smaller runs finish before a bar would help
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scenario", choices=["paper"], help="the scenario to perturb")
+    parser.add_argument("--samples", type=int, default=10_000, help="number of samples (default 10000)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("--distribution", choices=DISTRIBUTIONS, default="uniform",
+                        help="uniform over Table 2's range (default), or normal with σ = range/3 "
+                             "truncated to the range")
+    parser.add_argument("--integrator", choices=["euler", "rk4"], default="euler")
+    parser.add_argument("--out", type=Path, default=Path("montecarlo-out"), help="output folder")
+    parser.add_argument("--chunk", type=int, default=None,
+                        help=f"samples per chunk (default {DEFAULT_CHUNK}, or samples/(4·workers) "
+                             "on a cluster)")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="run the chunks on this Dask distributed scheduler (tcp://host:port)")
+    where.add_argument("--workers", type=int, metavar="K",
+                       help="start a Dask LocalCluster of K worker processes and run the chunks there")
+    parser.add_argument("--save-samples", action="store_true", help="also write samples.npz")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _chunk_task(seed, start, stop, distribution, integrator, threads):
+    """What a Dask worker runs: one chunk, with the compiled batch limited to `threads` threads."""
+    import numba
+
+    numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+    return run_chunk(seed, start, stop, distribution, integrator)
+
+
+def _bounds(n: int, chunk: int) -> list[tuple[int, int]]:
+    return [(a, min(a + chunk, n)) for a in range(0, n, chunk)]
+
+
+def _progress(total: int, disabled: bool):
+    try:
+        from tqdm import tqdm
+    except ModuleNotFoundError:
+        tqdm = None
+    if tqdm is None or disabled or total < PROGRESS_FROM:
+        return None
+    return tqdm(total=total, unit="sample", unit_scale=True, file=sys.stderr, desc="montecarlo")
+
+
+def run_local(seed, n, distribution, integrator, chunk, bar=None) -> list[dict]:
+    parts = []
+    for a, b in _bounds(n, chunk):
+        parts.append(run_chunk(seed, a, b, distribution, integrator))
+        if bar is not None:
+            bar.update(b - a)
+    return parts
+
+
+def run_dask(client, seed, n, distribution, integrator, chunk, bar=None) -> list[dict]:
+    from distributed import as_completed
+
+    futures = [client.submit(_chunk_task, seed, a, b, distribution, integrator, 1, pure=False)
+               for a, b in _bounds(n, chunk)]
+    parts = []
+    for fut in as_completed(futures):
+        part = fut.result()
+        parts.append(part)
+        if bar is not None:
+            bar.update(part["params"].shape[0])
+    return parts
+
+
+def _join(parts: list[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    parts = sorted(parts, key=lambda p: p["start"])
+    if not parts:
+        return np.empty((0, len(UNCERTAIN))), np.empty(0, np.int8), np.empty((0, 4, len(METRICS)))
+    return (np.concatenate([p["params"] for p in parts]),
+            np.concatenate([p["status"] for p in parts]),
+            np.concatenate([p["metrics"] for p in parts]))
+
+
+def simulate(seed: int, n: int, distribution: str = "uniform", integrator: str = "euler",
+             chunk: int | None = None, client=None, bar=None):
+    """All n samples: (params (n, 5), status (n,), metrics (n, 4, len(METRICS)))."""
+    if client is None:
+        return _join(run_local(seed, n, distribution, integrator, chunk or DEFAULT_CHUNK, bar))
+    if chunk is None:
+        workers = max(1, len(client.scheduler_info().get("workers", {})))
+        chunk = max(1024, min(DEFAULT_CHUNK, math.ceil(n / (4 * workers))))
+    return _join(run_dask(client, seed, n, distribution, integrator, chunk, bar))
+
+
+def _client(args):
+    if args.scheduler:
+        from distributed import Client
+
+        return Client(args.scheduler, timeout="30s"), None
+    if args.workers:
+        from distributed import Client, LocalCluster
+
+        cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
+                               host="127.0.0.1", dashboard_address=None)
+        return Client(cluster), cluster
+    return None, None
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.samples < 1:
+        print("quadsitl montecarlo: --samples must be ≥ 1", file=sys.stderr)
+        return 2
+    if args.chunk is not None and args.chunk < 1:
+        print("quadsitl montecarlo: --chunk must be ≥ 1", file=sys.stderr)
+        return 2
+    if (args.scheduler or args.workers) and not _has_distributed():
+        print("quadsitl montecarlo: --scheduler/--workers need dask.distributed "
+              "(pip install 'quadsitl[bench]')", file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    client, cluster = _client(args)
+    bar = _progress(args.samples, args.no_progress)
+    try:
+        params, status, metrics = simulate(args.seed, args.samples, args.distribution,
+                                           args.integrator, args.chunk, client, bar)
+    finally:
+        if bar is not None:
+            bar.close()
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    elapsed = time.perf_counter() - t0
+    summary = summarise(params, status, metrics, seed=args.seed, distribution=args.distribution,
+                        integrator=args.integrator)
+    summary["wall_time_s"] = round(elapsed, 3)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    histogram(metrics, args.out / "histogram.png",
+              f"paper scenario, {args.samples} samples, {args.distribution} (seed {args.seed})")
+    if args.save_samples:
+        np.savez_compressed(args.out / "samples.npz", params=params, status=status, metrics=metrics,
+                            param_names=np.array(UNCERTAIN), metric_names=np.array(METRICS),
+                            channels=np.array(CHANNELS))
+    _print(summary, elapsed)
+    print(f"wrote {args.out / 'summary.json'}, {args.out / 'histogram.png'}")
+    return 0
+
+
+def _has_distributed() -> bool:
+    try:
+        import distributed  # noqa: F401
+    except ModuleNotFoundError:
+        return False
+    return True
+
+
+def _print(summary: dict, elapsed: float) -> None:
+    n = summary["samples"]
+    print(f"{n} samples in {elapsed:.1f} s ({n / elapsed:,.0f} samples/s); "
+          f"diverged: {summary['fraction_diverged'] * 100:.3f} %")
+    print(f"{'channel':8} {'metric':16} {'p5':>10} {'p50':>10} {'p95':>10} {'max':>10}")
+    for name, ch in summary["channels"].items():
+        for m, label in (("overshoot_pct", "overshoot %"), ("settling_time_s", "settling s"),
+                         ("final_error", f"final err {UNITS[name]}")):
+            p = ch[m]
+            cells = [f"{p[k]:10.4g}" if p[k] is not None else f"{'—':>10}"
+                     for k in ("p5", "p50", "p95", "p100")]
+            print(f"{name:8} {label:16} {' '.join(cells)}")
