@@ -27,13 +27,20 @@ SETPOINT_KEYS = {
 
 @dataclass(frozen=True)
 class SetpointStep:
-    """From time t on, the given commands (None: keep the previous one)."""
+    """From time t on, the given commands in SI units (None: keep the previous one).
+
+    Angles are radians here; files give degrees, converted once on loading."""
 
     t: float
-    roll_deg: float | None = None
-    pitch_deg: float | None = None
-    yaw_deg: float | None = None
+    roll: float | None = None
+    pitch: float | None = None
+    yaw: float | None = None
     zdot: float | None = None
+
+    @classmethod
+    def from_degrees(cls, t: float, roll_deg=None, pitch_deg=None, yaw_deg=None, zdot=None):
+        rad = lambda a: None if a is None else math.radians(a)  # noqa: E731
+        return cls(t, rad(roll_deg), rad(pitch_deg), rad(yaw_deg), zdot)
 
 
 @dataclass(frozen=True)
@@ -59,7 +66,7 @@ def paper() -> Scenario:
     return Scenario(
         name="paper",
         initial_state=(0.0, 0.0, -5.0) + (0.0,) * 9,
-        timeline=(SetpointStep(0.0, roll_deg=-10.0, pitch_deg=10.0, yaw_deg=10.0, zdot=1.0),),
+        timeline=(SetpointStep.from_degrees(0.0, roll_deg=-10.0, pitch_deg=10.0, yaw_deg=10.0, zdot=1.0),),
     )
 
 
@@ -143,7 +150,7 @@ def from_table(doc: dict[str, Any], name: str, where: str = "") -> Scenario:
         for k in ("roll_deg", "pitch_deg"):
             if k in values and abs(values[k]) >= config.plant.tilt_guard_deg:
                 raise ConfigError(f"{here}{k}: {values[k]}° is beyond the singularity guard")
-        timeline.append(SetpointStep(t, **values))
+        timeline.append(SetpointStep.from_degrees(t, **values))
 
     return Scenario(
         name=str(doc.get("name", name)),

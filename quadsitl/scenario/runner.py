@@ -28,19 +28,23 @@ CHANNELS = (
     ("yaw", rec.PSI, rec.C_PSI, math.degrees, "deg"),
     ("zdot", rec.VZ, rec.C_ZDOT, float, "m/s"),
 )
-_STEP_FIELDS = {rec.C_PHI: "roll_deg", rec.C_THETA: "pitch_deg", rec.C_PSI: "yaw_deg", rec.C_ZDOT: "zdot"}
+_STEP_FIELDS = {rec.C_PHI: "roll", rec.C_THETA: "pitch", rec.C_PSI: "yaw", rec.C_ZDOT: "zdot"}
 
 
 def _apply_step(row: np.ndarray, step) -> None:
     for col, name in _STEP_FIELDS.items():
         value = getattr(step, name)
         if value is not None:
-            row[col] = math.radians(value) if name.endswith("_deg") else value
+            row[col] = value
 
 
-def run(scenario: Scenario) -> RunResult:
+def run(scenario: Scenario, initial_row: np.ndarray | None = None) -> RunResult:
+    """Fly the scenario. `initial_row`, a whole vehicle record (state, controller and motor memory),
+    replaces the scenario's initial state: it continues a vehicle exactly where another run left it."""
     fleet = Fleet(scenario.config, dt=scenario.dt, integrator=scenario.integrator)
     fleet.reset(0, scenario.initial_state, armed=scenario.armed)
+    if initial_row is not None:
+        fleet.ws[0] = initial_row
     row = fleet.ws[0]
     n = scenario.n_steps
     # Step index at which each timeline entry takes effect (the controller reads it at that step).
@@ -91,7 +95,8 @@ def compute_metrics(result: RunResult, scenario: Scenario) -> dict:
         k0 = min(round(last.t / scenario.dt), scenario.n_steps)
         y = result.state[k0:, state_col]
         ys = np.degrees(y) if unit == "deg" else y
-        channels[name] = channel_metrics(result.t[k0:], ys, getattr(last, field_name), unit)
+        command = getattr(last, field_name)
+        channels[name] = channel_metrics(result.t[k0:], ys, to_unit(command), unit)
     x, y, z = result.state[-1, :3]
     return {
         "scenario": scenario.name,
