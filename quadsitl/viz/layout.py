@@ -1,0 +1,207 @@
+"""The recording's shape: entity paths, static content (frames, airframe, series styles) and blueprint.
+
+Offline runs, the live sink and replayed .tlog files all log into this one tree, so the same blueprint
+opens any of them:
+
+    world                          ViewCoordinates FRD on NED (x north, y east, z down), static
+    world/trail                    LineStrips3D, the path flown so far
+    world/vehicle                  Transform3D: position (translation only)
+    world/vehicle/body             Transform3D: attitude (quaternion, body FRD → NED)
+    world/vehicle/body/arms        LineStrips3D, the four arms, static
+    world/vehicle/body/rotors      Cylinders3D, colour by spin (static), radius ∝ rotor speed
+    world/vehicle/body/axes        Arrows3D, body x (red), y (green), z (blue, down), static
+    world/vehicle/ghost            Transform3D: the commanded attitude
+    world/vehicle/ghost/arms       LineStrips3D, translucent grey, static
+    plots/<roll|pitch|yaw>/actual|command      Scalars, deg
+    plots/<x|y>/actual[|command]                Scalars, m
+    plots/zdot/actual|command                   Scalars, m/s (NED: + is descent)
+    plots/rotor_speeds             Scalars ×4, rad/s
+    plots/thrust                   Scalars, N;      plots/moments  Scalars ×3 (M1, M2, M3), N·m
+    plots/pid/<roll|pitch|yaw|zvel>  Scalars ×3 (P, I, D), N·m (N for zvel)
+    plots/setpoint/thrust          Scalars, normalised 0..1 (replayed setpoints only)
+    map/vehicle                    GeoPoints (replayed GLOBAL_POSITION_INT only)
+    events                         TextLog
+
+Rows handed to the loggers are "viz rows" of VIZ_WIDTH floats: state (12), commands (4: φc θc ψc
+in rad, żc m/s), inputs (4: T N, M1 M2 M3 N·m), rotor speeds (4, rad/s), PID terms (12) — the
+column order of RunResult's arrays side by side.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from quadsitl.core import record as rec
+from quadsitl.viz.geometry import rotor_colors, rotor_labels, rotor_positions
+
+TIMELINE = "sim_time"
+
+WORLD = "world"
+TRAIL = "world/trail"
+VEHICLE = "world/vehicle"
+BODY = "world/vehicle/body"
+ARMS = "world/vehicle/body/arms"
+ROTORS = "world/vehicle/body/rotors"
+AXES = "world/vehicle/body/axes"
+GHOST = "world/vehicle/ghost"
+GHOST_ARMS = "world/vehicle/ghost/arms"
+EVENTS = "events"
+MAP = "map/vehicle"
+THRUST_SETPOINT = "plots/setpoint/thrust"
+
+# viz row layout
+V_STATE, V_CMD, V_U, V_W, V_PID = 0, 12, 16, 20, 24
+VIZ_WIDTH = 36
+
+FLEET_COLS = np.r_[
+    0:12,
+    [rec.C_PHI, rec.C_THETA, rec.C_PSI, rec.C_ZDOT],
+    rec.U_T : rec.U_T + 4,
+    rec.W_1 : rec.W_1 + 4,
+    rec.PID_ROLL : rec.PID_ZVEL + 3,
+].astype(np.int64)
+"""Fleet record columns, in viz row order: `fleet.ws[i, FLEET_COLS]` is one viz row."""
+
+_DEG = 180.0 / math.pi
+_ACTUAL = (30, 90, 200)
+_COMMAND = (150, 150, 150)
+_PID = [(220, 60, 60), (60, 170, 60), (60, 90, 220)]
+_ROTOR = [(40, 120, 255), (255, 140, 0), (20, 60, 160), (200, 90, 0)]
+
+# (entity, viz row columns, scale to display units, series names, colours)
+SERIES: tuple[tuple[str, list[int], float, list[str], list[tuple[int, int, int]]], ...] = (
+    ("plots/roll/actual", [6], _DEG, ["roll φ (deg)"], [_ACTUAL]),
+    ("plots/roll/command", [12], _DEG, ["roll command (deg)"], [_COMMAND]),
+    ("plots/pitch/actual", [7], _DEG, ["pitch θ (deg)"], [_ACTUAL]),
+    ("plots/pitch/command", [13], _DEG, ["pitch command (deg)"], [_COMMAND]),
+    ("plots/yaw/actual", [8], _DEG, ["yaw ψ (deg)"], [_ACTUAL]),
+    ("plots/yaw/command", [14], _DEG, ["yaw command (deg)"], [_COMMAND]),
+    ("plots/x/actual", [0], 1.0, ["X north (m)"], [_ACTUAL]),
+    ("plots/y/actual", [1], 1.0, ["Y east (m)"], [_ACTUAL]),
+    ("plots/zdot/actual", [5], 1.0, ["ż (m/s, + down)"], [_ACTUAL]),
+    ("plots/zdot/command", [15], 1.0, ["ż command (m/s)"], [_COMMAND]),
+    ("plots/rotor_speeds", [20, 21, 22, 23], 1.0,
+     [f"Ω{n} {lbl} (rad/s)" for n, lbl in zip(range(1, 5), rotor_labels())], _ROTOR),
+    ("plots/thrust", [16], 1.0, ["T (N)"], [_ACTUAL]),
+    ("plots/moments", [17, 18, 19], 1.0, ["M1 roll (N·m)", "M2 pitch (N·m)", "M3 yaw (N·m)"], _PID),
+    ("plots/pid/roll", [24, 25, 26], 1.0, ["P", "I", "D"], _PID),
+    ("plots/pid/pitch", [27, 28, 29], 1.0, ["P", "I", "D"], _PID),
+    ("plots/pid/yaw", [30, 31, 32], 1.0, ["P", "I", "D"], _PID),
+    ("plots/pid/zvel", [33, 34, 35], 1.0, ["P (N)", "I (N)", "D (N)"], _PID),
+)
+
+# Styles of the series only replayed telemetry has.
+EXTRA_SERIES = (
+    ("plots/x/command", ["X setpoint (m)"], [_COMMAND]),
+    ("plots/y/command", ["Y setpoint (m)"], [_COMMAND]),
+    (THRUST_SETPOINT, ["thrust setpoint (0..1)"], [_ACTUAL]),
+)
+
+PROP_RADIUS_AT_MAX = 0.45
+"""Drawn rotor disc radius at Ω_max, as a fraction of the arm length (radius ∝ Ω)."""
+
+
+def series_entity(channel: str, kind: str = "actual") -> str:
+    return f"plots/{channel}/{kind}"
+
+
+def log_static(stream: rr.RecordingStream, arm_length_m: float) -> None:
+    """Frames, airframe drawing and series styles: everything that does not change over a run."""
+    l = float(arm_length_m)
+    stream.log(WORLD, rr.ViewCoordinates.FRD, static=True)  # NED is FRD seen from the origin
+    hubs = rotor_positions(l)
+    arms = [[[0.0, 0.0, 0.0], list(h)] for h in hubs]
+    stream.log(ARMS, rr.LineStrips3D(arms, radii=0.012 * l / 0.265, colors=[(60, 60, 60)]),
+               static=True)
+    stream.log(GHOST_ARMS, rr.LineStrips3D(arms, radii=0.02 * l / 0.265,
+                                            colors=[(160, 160, 160, 90)]), static=True)
+    # Rotor discs sit a little above the arms (−z is up in FRD); only their radii change in time.
+    stream.log(
+        ROTORS,
+        rr.Cylinders3D(
+            centers=hubs + [0.0, 0.0, -0.02 * l / 0.265],
+            lengths=[0.01 * l / 0.265] * len(hubs),
+            radii=[PROP_RADIUS_AT_MAX * l * 0.7] * len(hubs),
+            colors=rotor_colors(),
+            labels=rotor_labels(),
+            show_labels=False,
+        ),
+        static=True,
+    )
+    a = 0.6 * l
+    stream.log(
+        AXES,
+        rr.Arrows3D(
+            vectors=[[a, 0, 0], [0, a, 0], [0, 0, a]],
+            colors=[(230, 40, 40), (40, 200, 40), (40, 40, 230)],
+            labels=["x fwd", "y right", "z down"],
+            radii=0.006 * l / 0.265,
+        ),
+        static=True,
+    )
+    for entity, _cols, _scale, names, colors in SERIES:
+        widths = [1.0] if entity.endswith("/command") else [2.0] * len(names)
+        stream.log(entity, rr.SeriesLines(names=names, colors=colors, widths=widths), static=True)
+    for entity, names, colors in EXTRA_SERIES:
+        stream.log(entity, rr.SeriesLines(names=names, colors=colors, widths=[1.0]), static=True)
+
+
+def rotor_radii(omega: np.ndarray, arm_length_m: float, omega_max: float) -> np.ndarray:
+    """Disc radius ∝ rotor speed, PROP_RADIUS_AT_MAX·l at Ω_max (clamped so a stopped rotor shows)."""
+    frac = np.clip(np.abs(np.asarray(omega, dtype=float)) / omega_max, 0.05, 1.5)
+    return PROP_RADIUS_AT_MAX * arm_length_m * frac
+
+
+def _ts(origin: str, name: str) -> rrb.TimeSeriesView:
+    return rrb.TimeSeriesView(origin=origin, name=name)
+
+
+def blueprint(*, with_map: bool = False, with_setpoints: bool = False) -> rrb.Blueprint:
+    """The default layout: 3D scene and events on the left; Figure 1's six panels (top), and tabs
+    of rotor speeds, thrust, moments and PID terms (bottom) on the right."""
+    figure1 = rrb.Grid(
+        _ts("plots/roll", "roll φ (deg)"),
+        _ts("plots/pitch", "pitch θ (deg)"),
+        _ts("plots/yaw", "yaw ψ (deg)"),
+        _ts("plots/x", "X north (m)"),
+        _ts("plots/y", "Y east (m)"),
+        _ts("plots/zdot", "ż (m/s, + down)"),
+        grid_columns=3,
+        name="Figure 1",
+    )
+    tabs = [
+        _ts("plots/rotor_speeds", "rotor speeds (rad/s)"),
+        _ts("plots/thrust", "thrust T (N)"),
+        _ts("plots/moments", "moments (N·m)"),
+        _ts("plots/pid/roll", "PID roll (N·m)"),
+        _ts("plots/pid/pitch", "PID pitch (N·m)"),
+        _ts("plots/pid/yaw", "PID yaw (N·m)"),
+        _ts("plots/pid/zvel", "PID ż (N)"),
+    ]
+    if with_setpoints:
+        tabs.append(_ts("plots/setpoint", "thrust setpoint (0..1)"))
+    left = [
+        rrb.Spatial3DView(
+            origin=WORLD,
+            name="3D (NED, z down)",
+            eye_controls=rrb.EyeControls3D(tracking_entity=VEHICLE),
+        ),
+    ]
+    if with_map:
+        left.append(rrb.MapView(origin="map", name="map"))
+    left.append(rrb.TextLogView(origin=EVENTS, name="events"))
+    shares = [3, 2, 1] if with_map else [3, 1]
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(*left, row_shares=shares),
+            rrb.Vertical(figure1, rrb.Tabs(*tabs), row_shares=[2, 1]),
+            column_shares=[2, 3],
+        ),
+        rrb.BlueprintPanel(expanded=False),
+        rrb.SelectionPanel(expanded=False),
+        rrb.TimePanel(timeline=TIMELINE, expanded=True),
+    )

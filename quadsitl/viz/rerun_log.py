@@ -1,0 +1,343 @@
+"""rerun recordings of a run: offline (`write_recording`) and live from the simulator (`RerunSink`).
+
+Both go through `_Logger`, which takes blocks of viz rows (layout.py) and sends each entity's block
+as columns on the "sim_time" timeline. The live sink copies one Fleet row per logged tick into a
+buffer and sends it every `block` logged ticks, so a tick costs a row copy, not twenty log calls.
+
+The sink never raises into the simulator: a viewer that cannot be reached, or any error while
+logging, is reported once on stderr and the sink goes quiet (`ok` False, `error` says why) — or,
+with `fallback_save`, keeps recording to that file instead.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import sys
+from pathlib import Path
+from typing import TextIO
+from urllib.parse import urlparse
+
+import numpy as np
+import rerun as rr
+
+from quadsitl.core import record as rec
+from quadsitl.core.params import Plant
+from quadsitl.scenario.result import RunResult
+from quadsitl.viz import layout as L
+from quadsitl.viz.geometry import euler_to_quat, wxyz_to_xyzw
+
+APP_ID = "quadsitl"
+DEFAULT_URL = "rerun+http://127.0.0.1:9876/proxy"
+DEFAULT_PORT = 9876
+
+
+def new_stream(app_id: str = APP_ID, recording_id: str | None = None) -> rr.RecordingStream:
+    stream = rr.RecordingStream(app_id, recording_id=recording_id)
+    # Simulated time is the only clock that means anything in these recordings.
+    stream.set_log_time_enabled(False)
+    stream.set_log_tick_enabled(False)
+    return stream
+
+
+class _Trail:
+    """The path flown so far, thinned by halves past max_points so a long run stays bounded."""
+
+    def __init__(self, max_points: int = 2000) -> None:
+        self.max_points = max_points
+        self.points = np.empty((0, 3))
+
+    def extend(self, pos: np.ndarray) -> None:
+        self.points = np.vstack([self.points, pos])
+        if len(self.points) > self.max_points:
+            last = self.points[-1:]
+            self.points = np.vstack([self.points[:-1:2], last])
+
+
+class _Logger:
+    def __init__(self, stream: rr.RecordingStream, arm_length_m: float, omega_max: float) -> None:
+        self.stream = stream
+        self.arm_length_m = float(arm_length_m)
+        self.omega_max = float(omega_max)
+        self.trail = _Trail()
+        L.log_static(stream, self.arm_length_m)
+
+    def send_block(self, t: np.ndarray, rows: np.ndarray) -> None:
+        """Send rows (n, VIZ_WIDTH) at times t (n,) in seconds."""
+        n = len(t)
+        if n == 0:
+            return
+        s = self.stream
+        idx = [rr.TimeColumn(L.TIMELINE, duration=np.asarray(t, dtype=float))]
+        for entity, cols, scale, _names, _colors in L.SERIES:
+            values = rows[:, cols] * scale if scale != 1.0 else rows[:, cols]
+            s.send_columns(entity, idx, rr.Scalars.columns(scalars=values))
+        s.send_columns(L.VEHICLE, idx, rr.Transform3D.columns(translation=rows[:, 0:3]))
+        q = euler_to_quat(rows[:, 6], rows[:, 7], rows[:, 8])
+        s.send_columns(L.BODY, idx, rr.Transform3D.columns(quaternion=wxyz_to_xyzw(q)))
+        qc = euler_to_quat(rows[:, 12], rows[:, 13], rows[:, 14])
+        s.send_columns(L.GHOST, idx, rr.Transform3D.columns(quaternion=wxyz_to_xyzw(qc)))
+        radii = L.rotor_radii(rows[:, L.V_W : L.V_W + 4], self.arm_length_m, self.omega_max)
+        s.send_columns(
+            L.ROTORS, idx, rr.Cylinders3D.columns(radii=radii.ravel()).partition([4] * n)
+        )
+        self.trail.extend(rows[:, 0:3])
+        s.set_time(L.TIMELINE, duration=float(t[-1]))
+        s.log(L.TRAIL, rr.LineStrips3D([self.trail.points], colors=[(230, 120, 30)], radii=0.01))
+
+    def event(self, t: float, text: str, level: str = "INFO") -> None:
+        self.stream.set_time(L.TIMELINE, duration=float(t))
+        self.stream.log(L.EVENTS, rr.TextLog(text, level=level))
+
+
+def result_rows(result: RunResult) -> np.ndarray:
+    """A RunResult's arrays side by side, in viz row order (n, VIZ_WIDTH)."""
+    return np.hstack(
+        [result.state, result.commands, result.inputs, result.rotor_speeds, result.pid]
+    ).astype(float)
+
+
+def write_recording(
+    result: RunResult,
+    path: str | os.PathLike,
+    *,
+    events: list[tuple[float, str]] | None = None,
+    arm_length_m: float | None = None,
+    omega_max: float | None = None,
+    block_s: float = 0.1,
+) -> Path:
+    """Write an offline run to an .rrd file with the default blueprint; returns the path.
+
+    events: (t, text) pairs for the text log (a start line and a non-ok status are always added).
+    arm_length_m / omega_max: for drawing the airframe (default: Table 2's l, and Ω_max).
+    block_s: how often (simulated s) the trail is extended, as it would be live.
+    """
+    plant = Plant()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    stream = new_stream()
+    stream.save(path, default_blueprint=L.blueprint())
+    try:
+        log = _Logger(stream, arm_length_m or plant.arm_length_m, omega_max or plant.omega_max_rad_s)
+        t = np.asarray(result.t, dtype=float)
+        rows = result_rows(result)
+        log.event(float(t[0]) if len(t) else 0.0,
+                  f"scenario {result.name}: {result.integrator}, dt = {result.dt} s, "
+                  f"airframe {result.airframe}")
+        step = max(1, round(block_s / result.dt)) if result.dt > 0 else len(t)
+        for k in range(0, len(t), step):
+            log.send_block(t[k : k + step], rows[k : k + step])
+        for te, text in events or ():
+            log.event(te, text)
+        if result.status != "ok" and len(t):
+            log.event(float(t[-1]), result.status, level="ERROR")
+        stream.flush()
+    finally:
+        stream.disconnect()
+    return path
+
+
+def _has_display() -> bool:
+    if sys.platform.startswith("linux"):
+        return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    return True
+
+
+def _reachable(host: str, port: int, timeout_s: float = 1.0) -> bool:
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s):
+            return True
+    except OSError:
+        return False
+
+
+def _viewer_executable() -> str | None:
+    found = shutil.which("rerun")
+    if found:
+        return found
+    # The rerun-sdk wheel installs the viewer next to the interpreter, which may not be on PATH.
+    beside = Path(sys.executable).with_name("rerun")
+    return str(beside) if beside.exists() else None
+
+
+def open_stream(stream: rr.RecordingStream, mode: str, target, default_blueprint) -> str:
+    """Attach stream to a file ("save", target a path), a viewer it starts ("spawn", target a port)
+    or a running viewer ("connect", target a URL). Raises with a clear message when no viewer can
+    be reached, before anything is queued for it. Returns where the data goes."""
+    if mode == "save":
+        path = Path(target)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        stream.save(path, default_blueprint=default_blueprint)
+        return str(path)
+    if mode == "connect":
+        url = str(target) if target else DEFAULT_URL
+        parsed = urlparse(url.replace("rerun+", "", 1))
+        host, port = parsed.hostname or "127.0.0.1", parsed.port or DEFAULT_PORT
+        if not _reachable(host, port):
+            raise ConnectionError(f"no rerun viewer is listening at {url}")
+        stream.connect_grpc(url, default_blueprint=default_blueprint)
+        return url
+    if mode != "spawn":
+        raise ValueError(f"rerun: mode {mode!r} is not one of save, spawn, connect")
+    port = int(target) if target else DEFAULT_PORT
+    if not _reachable("127.0.0.1", port):
+        if not _has_display():
+            raise RuntimeError(
+                "cannot spawn a rerun viewer: no display (DISPLAY/WAYLAND_DISPLAY unset); "
+                "use save PATH, or connect to a viewer running elsewhere"
+            )
+        exe = _viewer_executable()
+        if exe is None:
+            raise RuntimeError("cannot spawn a rerun viewer: the `rerun` executable is not found")
+        rr.spawn(port=port, connect=False, executable_path=exe)
+        if not _reachable("127.0.0.1", port, timeout_s=2.0):
+            raise ConnectionError(f"the spawned rerun viewer is not listening on port {port}")
+    stream.connect_grpc(f"rerun+http://127.0.0.1:{port}/proxy", default_blueprint=default_blueprint)
+    return f"viewer on port {port}"
+
+
+class RerunSink:
+    """Live rerun logging from the simulator loop.
+
+    mode "save": target is the .rrd path (always works, headless).
+    mode "spawn": start a viewer (target: port, default 9876) and stream to it.
+    mode "connect": stream to a running viewer (target: URL, default DEFAULT_URL).
+
+    every: log every k-th tick only (throttle). block: logged ticks per send (latency vs cost).
+    fallback_save: where to record if the viewer cannot be reached (None: just stop logging).
+    """
+
+    def __init__(
+        self,
+        mode: str = "save",
+        target: str | os.PathLike | int | None = None,
+        *,
+        every: int = 1,
+        block: int = 10,
+        app_id: str = APP_ID,
+        recording_id: str | None = None,
+        fallback_save: str | os.PathLike | None = None,
+        messages: TextIO | None = None,
+    ) -> None:
+        if mode not in ("save", "spawn", "connect"):
+            raise ValueError(f"rerun sink mode: {mode!r} is not one of save, spawn, connect")
+        if mode == "save" and target is None:
+            raise ValueError("rerun sink mode save: needs a file path")
+        if int(every) < 1 or int(block) < 1:
+            raise ValueError("rerun sink: every and block must be at least 1")
+        self.mode = mode
+        self.every = int(every)
+        self.block = int(block)
+        self.ok = False
+        self.error: str | None = None
+        self.ticks_seen = 0
+        self.ticks_logged = 0
+        self._messages = messages if messages is not None else sys.stderr
+        self._log: _Logger | None = None
+        self._buf_t = np.empty(self.block)
+        self._buf = np.empty((self.block, L.VIZ_WIDTH))
+        self._n = 0
+        self._pending_events: list[tuple[float, str, str]] = []
+        self.stream = new_stream(app_id, recording_id)
+        try:
+            self._open(mode, target)
+            self.ok = True
+        except Exception as exc:  # noqa: BLE001 - any failure must leave the simulator running
+            self._fail(str(exc))
+            if fallback_save is not None:
+                try:
+                    self.stream = new_stream(app_id, recording_id)
+                    self._open("save", fallback_save)
+                    self.ok, self.mode = True, "save"
+                    self._say(f"recording to {fallback_save} instead")
+                except Exception as exc2:  # noqa: BLE001
+                    self._fail(f"fallback save failed: {exc2}")
+
+    def _open(self, mode: str, target) -> None:
+        self.where = open_stream(self.stream, mode, target, L.blueprint())
+
+    def _say(self, text: str) -> None:
+        try:
+            print(f"quadsitl: rerun: {text}", file=self._messages, flush=True)
+        except Exception:  # noqa: BLE001
+            pass
+
+    def _fail(self, why: str) -> None:
+        self.ok = False
+        self.error = why
+        self._say(f"{why}; the simulator continues without rerun logging")
+
+    # --- the simulator's side ----------------------------------------------------------------
+    def on_tick(self, t: float, fleet, i: int = 0) -> None:
+        """Called after each physics tick with the simulated time t (s) and the Fleet; vehicle i."""
+        if not self.ok:
+            return
+        self.ticks_seen += 1
+        if (self.ticks_seen - 1) % self.every:
+            return
+        try:
+            row = fleet.ws[i]
+            if self._log is None:
+                self._log = _Logger(self.stream, row[rec.K_ARM], row[rec.K_OMEGA_MAX])
+                for te, text, level in self._pending_events:
+                    self._log.event(te, text, level)
+                self._pending_events.clear()
+            self._buf_t[self._n] = t
+            self._buf[self._n] = row[L.FLEET_COLS]
+            self._n += 1
+            self.ticks_logged += 1
+            if self._n == self.block:
+                self._send()
+        except Exception as exc:  # noqa: BLE001
+            self._fail(f"logging failed: {exc!r}")
+
+    def on_event(self, t: float, text: str, level: str = "INFO") -> None:
+        """A text-log line (arming, mode change, rejected setpoint, failsafe…) at simulated time t."""
+        if not self.ok:
+            return
+        try:
+            if self._log is None:
+                self._pending_events.append((t, text, level))
+            else:
+                self._log.event(t, text, level)
+        except Exception as exc:  # noqa: BLE001
+            self._fail(f"logging failed: {exc!r}")
+
+    def _send(self) -> None:
+        if self._n and self._log is not None:
+            self._log.send_block(self._buf_t[: self._n].copy(), self._buf[: self._n].copy())
+        self._n = 0
+
+    def flush(self) -> None:
+        if not self.ok:
+            return
+        try:
+            self._send()
+            self.stream.flush(timeout_sec=2.0)
+        except Exception as exc:  # noqa: BLE001
+            self._fail(f"flush failed: {exc!r}")
+
+    def close(self) -> None:
+        """Send what is buffered and close the file or connection (safe to call twice)."""
+        if self.ok and self._log is None and self._pending_events:
+            try:  # events but no tick: draw the default airframe so the events are not lost
+                plant = Plant()
+                self._log = _Logger(self.stream, plant.arm_length_m, plant.omega_max_rad_s)
+                for te, text, level in self._pending_events:
+                    self._log.event(te, text, level)
+            except Exception as exc:  # noqa: BLE001
+                self._fail(f"logging failed: {exc!r}")
+        if self.ok:
+            self.flush()
+        try:
+            self.stream.disconnect()
+        except Exception:  # noqa: BLE001
+            pass
+        self.ok = False
+
+    def __enter__(self) -> RerunSink:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
