@@ -206,6 +206,7 @@ class RerunSink:
 
     every: log every k-th tick only (throttle). block: logged ticks per send (latency vs cost).
     fallback_save: where to record if the viewer cannot be reached (None: just stop logging).
+    vehicle: the Fleet index logged when on_tick is not given one.
     """
 
     def __init__(
@@ -219,6 +220,7 @@ class RerunSink:
         recording_id: str | None = None,
         fallback_save: str | os.PathLike | None = None,
         messages: TextIO | None = None,
+        vehicle: int = 0,
     ) -> None:
         if mode not in ("save", "spawn", "connect"):
             raise ValueError(f"rerun sink mode: {mode!r} is not one of save, spawn, connect")
@@ -227,6 +229,7 @@ class RerunSink:
         if int(every) < 1 or int(block) < 1:
             raise ValueError("rerun sink: every and block must be at least 1")
         self.mode = mode
+        self.vehicle = int(vehicle)
         self.every = int(every)
         self.block = int(block)
         self.ok = False
@@ -269,15 +272,16 @@ class RerunSink:
         self._say(f"{why}; the simulator continues without rerun logging")
 
     # --- the simulator's side ----------------------------------------------------------------
-    def on_tick(self, t: float, fleet, i: int = 0) -> None:
-        """Called after each physics tick with the simulated time t (s) and the Fleet; vehicle i."""
+    def on_tick(self, t: float, fleet, i: int | None = None) -> None:
+        """Called after each physics tick with the simulated time t (s) and the Fleet; logs vehicle
+        i (default: the sink's `vehicle`)."""
         if not self.ok:
             return
         self.ticks_seen += 1
         if (self.ticks_seen - 1) % self.every:
             return
         try:
-            row = fleet.ws[i]
+            row = fleet.ws[self.vehicle if i is None else i]
             if self._log is None:
                 self._log = _Logger(self.stream, row[rec.K_ARM], row[rec.K_OMEGA_MAX])
                 for te, text, level in self._pending_events:

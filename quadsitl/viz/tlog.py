@@ -1,0 +1,255 @@
+"""Replay a MAVLink telemetry log (.tlog: ours, PX4's or ArduPilot's) into the recording layout.
+
+A .tlog is, per message, an 8-byte big-endian µs timestamp then the raw MAVLink bytes; pymavlink
+reads it (v1 and v2 frames). Time on the "sim_time" timeline is the vehicle's `time_boot_ms`.
+Messages without it (HEARTBEAT, STATUSTEXT) or stamped by another clock (setpoints sent by a ground
+station or offboard program) are placed by the log's own timestamps, relative to the last vehicle
+message that carried `time_boot_ms`.
+
+What is read, from the vehicle (its system id; by default the first autopilot heartbeat's):
+ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, ATTITUDE_TARGET, POSITION_TARGET_LOCAL_NED,
+HEARTBEAT (arming and mode changes) and STATUSTEXT; from anyone: SET_ATTITUDE_TARGET and
+SET_POSITION_TARGET_LOCAL_NED addressed to the vehicle.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+
+from quadsitl.core.params import Plant
+from quadsitl.viz import layout as L
+from quadsitl.viz.geometry import euler_to_quat, quat_to_euler, wxyz_to_xyzw
+from quadsitl.viz.rerun_log import new_stream, open_stream
+
+_ATT_IGNORE_ATTITUDE = 128  # ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
+_ATT_IGNORE_THRUST = 64  # ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE
+_POS_IGNORE_X, _POS_IGNORE_Y, _POS_IGNORE_VZ = 1, 2, 32  # POSITION_TARGET_TYPEMASK bits
+_ARMED = 128  # MAV_MODE_FLAG_SAFETY_ARMED
+_AUTOPILOT_INVALID = 8
+_SEVERITY = {0: "CRITICAL", 1: "CRITICAL", 2: "CRITICAL", 3: "ERROR", 4: "WARN", 5: "INFO",
+             6: "INFO", 7: "DEBUG"}
+_TIMED = {"ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "ATTITUDE_TARGET",
+          "POSITION_TARGET_LOCAL_NED"}
+_SETPOINTS = {"SET_ATTITUDE_TARGET", "SET_POSITION_TARGET_LOCAL_NED"}
+_WANTED = sorted(_TIMED | _SETPOINTS | {"HEARTBEAT", "STATUSTEXT"})
+
+
+@dataclass
+class Telemetry:
+    """What a .tlog held, as arrays with time (s, vehicle boot clock) in column 0."""
+
+    sysid: int | None = None
+    attitude: np.ndarray = field(default_factory=lambda: np.empty((0, 4)))  # t, φ, θ, ψ (rad)
+    position: np.ndarray = field(default_factory=lambda: np.empty((0, 7)))  # t, x y z, vx vy vz
+    attitude_sp: np.ndarray = field(default_factory=lambda: np.empty((0, 6)))
+    """t, qw qx qy qz (nan when the attitude is not set), thrust 0..1 (nan when not set)"""
+    position_sp: np.ndarray = field(default_factory=lambda: np.empty((0, 4)))
+    """t, x, y (m), vz (m/s); nan where the type mask ignores the field"""
+    global_position: np.ndarray = field(default_factory=lambda: np.empty((0, 4)))
+    """t, lat, lon (deg), alt (m AMSL)"""
+    events: list[tuple[float, str, str]] = field(default_factory=list)  # t, text, level
+    counts: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def t_range(self) -> tuple[float, float] | None:
+        ts = [a[:, 0] for a in (self.attitude, self.position, self.global_position) if len(a)]
+        if not ts:
+            return None
+        allt = np.concatenate(ts)
+        return float(allt.min()), float(allt.max())
+
+
+def _read_all(path: str | os.PathLike) -> list:
+    from pymavlink import mavutil  # imported here: `quadsitl view` is the only user
+
+    conn = mavutil.mavlink_connection(str(path), robust_parsing=True)
+    try:
+        out = []
+        while True:
+            msg = conn.recv_match(type=_WANTED, blocking=False)
+            if msg is None:
+                break
+            out.append(msg)
+        return out
+    finally:
+        conn.close()
+
+
+def _mode_string(msg) -> str:
+    from pymavlink import mavutil
+
+    try:
+        return str(mavutil.mode_string_v10(msg))
+    except Exception:  # noqa: BLE001 - unknown autopilots: show the raw numbers
+        return f"base {msg.base_mode} custom {msg.custom_mode}"
+
+
+def read_tlog(path: str | os.PathLike, sysid: int | None = None) -> Telemetry:
+    """Parse a .tlog into Telemetry; sysid picks the vehicle (default: the first autopilot)."""
+    msgs = _read_all(path)
+    counts: dict[str, int] = {}
+    for m in msgs:
+        counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
+    if sysid is None:
+        for m in msgs:
+            if m.get_type() == "HEARTBEAT" and m.autopilot != _AUTOPILOT_INVALID:
+                sysid = m.get_srcSystem()
+                break
+        else:
+            sysid = next((m.get_srcSystem() for m in msgs if m.get_type() in _TIMED), None)
+    tel = Telemetry(sysid=sysid, counts=counts)
+
+    # Anchors pair a log timestamp with the vehicle's boot clock, to place untimed messages.
+    first_anchor = next(
+        ((m._timestamp, m.time_boot_ms / 1e3) for m in msgs
+         if m.get_type() in _TIMED and m.get_srcSystem() == sysid), None)
+    anchor = first_anchor or ((msgs[0]._timestamp, 0.0) if msgs else (0.0, 0.0))
+
+    att, pos, asp, psp, gpos = [], [], [], [], []
+    armed, mode = None, None
+    for m in msgs:
+        kind, src = m.get_type(), m.get_srcSystem()
+        from_vehicle = src == sysid
+        if kind in _TIMED and from_vehicle:
+            t = m.time_boot_ms / 1e3
+            anchor = (m._timestamp, t)
+        elif kind in _SETPOINTS and getattr(m, "target_system", sysid) in (sysid, 0):
+            t = anchor[1] + (m._timestamp - anchor[0])
+        elif kind in ("HEARTBEAT", "STATUSTEXT") and from_vehicle:
+            t = anchor[1] + (m._timestamp - anchor[0])
+        else:
+            continue
+        if kind == "ATTITUDE":
+            att.append((t, m.roll, m.pitch, m.yaw))
+        elif kind == "LOCAL_POSITION_NED":
+            pos.append((t, m.x, m.y, m.z, m.vx, m.vy, m.vz))
+        elif kind == "GLOBAL_POSITION_INT":
+            gpos.append((t, m.lat / 1e7, m.lon / 1e7, m.alt / 1e3))
+        elif kind in ("ATTITUDE_TARGET", "SET_ATTITUDE_TARGET"):
+            q = list(m.q) if not m.type_mask & _ATT_IGNORE_ATTITUDE else [math.nan] * 4
+            thrust = m.thrust if not m.type_mask & _ATT_IGNORE_THRUST else math.nan
+            asp.append((t, *q, thrust))
+        elif kind in ("POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_LOCAL_NED"):
+            tm = m.type_mask
+            psp.append((t, math.nan if tm & _POS_IGNORE_X else m.x,
+                        math.nan if tm & _POS_IGNORE_Y else m.y,
+                        math.nan if tm & _POS_IGNORE_VZ else m.vz))
+        elif kind == "HEARTBEAT":
+            now_armed, now_mode = bool(m.base_mode & _ARMED), _mode_string(m)
+            if now_armed != armed:
+                tel.events.append((t, "armed" if now_armed else "disarmed", "INFO"))
+            if now_mode != mode:
+                tel.events.append((t, f"mode {now_mode}", "INFO"))
+            armed, mode = now_armed, now_mode
+        elif kind == "STATUSTEXT":
+            tel.events.append((t, str(m.text), _SEVERITY.get(m.severity, "INFO")))
+
+    def arr(rows: list, width: int) -> np.ndarray:
+        a = np.array(rows, dtype=float).reshape(-1, width)
+        return a[np.argsort(a[:, 0], kind="stable")] if len(a) else a
+
+    tel.attitude, tel.position = arr(att, 4), arr(pos, 7)
+    tel.attitude_sp, tel.position_sp = arr(asp, 6), arr(psp, 4)
+    tel.global_position = arr(gpos, 4)
+    return tel
+
+
+def _scalars(stream: rr.RecordingStream, entity: str, t: np.ndarray, v: np.ndarray) -> None:
+    ok = np.isfinite(v)
+    if ok.any():
+        idx = [rr.TimeColumn(L.TIMELINE, duration=t[ok])]
+        stream.send_columns(entity, idx, rr.Scalars.columns(scalars=v[ok]))
+
+
+def log_telemetry(stream: rr.RecordingStream, tel: Telemetry, trail_period_s: float = 0.1) -> None:
+    """Log Telemetry into the recording layout (the static content included)."""
+    plant = Plant()
+    L.log_static(stream, plant.arm_length_m)
+    deg = 180.0 / math.pi
+    if len(tel.attitude):
+        t = tel.attitude[:, 0]
+        for j, ch in enumerate(("roll", "pitch", "yaw")):
+            _scalars(stream, L.series_entity(ch), t, tel.attitude[:, 1 + j] * deg)
+        q = euler_to_quat(tel.attitude[:, 1], tel.attitude[:, 2], tel.attitude[:, 3])
+        stream.send_columns(L.BODY, [rr.TimeColumn(L.TIMELINE, duration=t)],
+                            rr.Transform3D.columns(quaternion=wxyz_to_xyzw(q)))
+    if len(tel.position):
+        t = tel.position[:, 0]
+        _scalars(stream, L.series_entity("x"), t, tel.position[:, 1])
+        _scalars(stream, L.series_entity("y"), t, tel.position[:, 2])
+        _scalars(stream, L.series_entity("zdot"), t, tel.position[:, 6])
+        stream.send_columns(L.VEHICLE, [rr.TimeColumn(L.TIMELINE, duration=t)],
+                            rr.Transform3D.columns(translation=tel.position[:, 1:4]))
+        # The trail grows as the time cursor moves: one strip per period, thinned to ≤ 2000 points.
+        next_t = -math.inf
+        for k in range(len(t)):
+            if t[k] >= next_t or k == len(t) - 1:
+                pts = tel.position[: k + 1, 1:4]
+                if len(pts) > 2000:
+                    pts = pts[:: math.ceil(len(pts) / 2000)]
+                stream.set_time(L.TIMELINE, duration=float(t[k]))
+                stream.log(L.TRAIL, rr.LineStrips3D([pts], colors=[(230, 120, 30)], radii=0.01))
+                next_t = t[k] + trail_period_s
+    if len(tel.attitude_sp):
+        sp = tel.attitude_sp
+        has_q = np.isfinite(sp[:, 1:5]).all(axis=1)
+        if has_q.any():
+            t = sp[has_q, 0]
+            eul = quat_to_euler(sp[has_q, 1:5])
+            for j, ch in enumerate(("roll", "pitch", "yaw")):
+                _scalars(stream, L.series_entity(ch, "command"), t, eul[:, j] * deg)
+            qn = sp[has_q, 1:5] / np.linalg.norm(sp[has_q, 1:5], axis=1, keepdims=True)
+            stream.send_columns(L.GHOST, [rr.TimeColumn(L.TIMELINE, duration=t)],
+                                rr.Transform3D.columns(quaternion=wxyz_to_xyzw(qn)))
+        _scalars(stream, L.THRUST_SETPOINT, sp[:, 0], sp[:, 5])
+    if len(tel.position_sp):
+        sp = tel.position_sp
+        _scalars(stream, L.series_entity("x", "command"), sp[:, 0], sp[:, 1])
+        _scalars(stream, L.series_entity("y", "command"), sp[:, 0], sp[:, 2])
+        _scalars(stream, L.series_entity("zdot", "command"), sp[:, 0], sp[:, 3])
+    if len(tel.global_position):
+        g = tel.global_position
+        stream.send_columns(L.MAP, [rr.TimeColumn(L.TIMELINE, duration=g[:, 0])],
+                            rr.GeoPoints.columns(positions=g[:, 1:3]))
+    for t, text, level in tel.events:
+        stream.set_time(L.TIMELINE, duration=float(t))
+        stream.log(L.EVENTS, rr.TextLog(text, level=level))
+
+
+def replay(
+    tlog: str | os.PathLike,
+    *,
+    out: str | os.PathLike | None = None,
+    spawn: bool = False,
+    connect: str | None = None,
+    sysid: int | None = None,
+) -> tuple[Telemetry, list[str]]:
+    """Read a .tlog and log it to an .rrd (out), a spawned viewer, and/or a running one.
+    Returns the telemetry and where it went. Raises on an unreadable log or unreachable viewer."""
+    tel = read_tlog(tlog, sysid=sysid)
+    bp = L.blueprint(with_map=len(tel.global_position) > 0,
+                     with_setpoints=bool(np.isfinite(tel.attitude_sp[:, 5]).any())
+                     if len(tel.attitude_sp) else False)
+    targets = []
+    if out is not None:
+        targets.append(("save", out))
+    if spawn:
+        targets.append(("spawn", None))
+    if connect:
+        targets.append(("connect", connect))
+    where = []
+    for mode, target in targets:
+        stream = new_stream(recording_id=f"tlog-{Path(tlog).stem}")
+        try:
+            where.append(open_stream(stream, mode, target, bp))
+            log_telemetry(stream, tel)
+            stream.flush()
+        finally:
+            stream.disconnect()
+    return tel, where
