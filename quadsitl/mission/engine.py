@@ -1,0 +1,341 @@
+"""The mission runner's protocol core: flies a Mission as a MAVLink client, sans I/O.
+
+Bytes from the vehicle go in with `feed(datagram)`; bytes to send come out of `take_outgoing()`.
+The only clock is the vehicle's own simulated time, read from the telemetry it sends
+(`time_boot_ms`), so a mission behaves the same at `--speed 1`, `--speed 50` or on a virtual clock.
+
+The timeline is a generator: each action is a small sequential routine that sends messages and
+yields a condition to wait for; `feed` resumes it whenever new telemetry makes the condition true.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Generator
+from dataclasses import dataclass, field
+from typing import Any
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from quadsitl.mission.spec import Action, Mission
+
+Wait = Callable[[], bool]
+ACK_TIMEOUT_S = 1.0  # simulated seconds before a command is sent again
+ACK_TRIES = 3
+
+
+class MissionError(RuntimeError):
+    """The mission could not be flown (no ACK, command refused, timeout); the message says which."""
+
+
+@dataclass
+class Series:
+    t: list[float] = field(default_factory=list)
+    v: list[Any] = field(default_factory=list)
+
+    def add(self, t: float, v: Any) -> None:
+        self.t.append(t)
+        self.v.append(v)
+
+
+def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> list[float]:
+    """[w, x, y, z], NED → FRD, ZYX order (MAVLink SET_ATTITUDE_TARGET.q)."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return [cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]
+
+
+class MissionClient:
+    """Flies one Mission against one vehicle (system `target_system`, component 1)."""
+
+    def __init__(self, mission: Mission, target_system: int = 1, system_id: int = 255,
+                 component_id: int = 190) -> None:
+        self.mission = mission
+        self.target = target_system
+        self._mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self._mav.robust_parsing = True
+        self._out: list[bytes] = []
+        self.vehicle_t: float | None = None  # latest simulated time seen (s)
+        self.t0: float | None = None  # vehicle time at mission start
+        self.series: dict[str, Series] = {k: Series() for k in (
+            "roll_deg", "pitch_deg", "yaw_deg", "x_m", "y_m", "z_m", "altitude_m", "vz_m_s",
+            "vx_m_s", "vy_m_s", "armed", "landed", "mode")}
+        self.events: list[tuple[float, str]] = []
+        self.acks: dict[int, int] = {}  # command → last result
+        self.params: dict[str, float] = {}
+        self.heartbeat: Any = None
+        self.autopilot: int | None = None
+        self.rx_messages = 0
+        self.setpoints_sent = 0
+        self.stream_starts: list[float] = []  # mission time at which each stream action began
+        self.error: str | None = None
+        self.done = False
+        self._waiting: Wait | None = None
+        self._run = self._timeline()
+        self._pump()
+
+    # --- I/O surface ---------------------------------------------------------------------
+    @property
+    def mission_time(self) -> float:
+        if self.vehicle_t is None or self.t0 is None:
+            return 0.0
+        return self.vehicle_t - self.t0
+
+    def feed(self, datagram: bytes) -> None:
+        try:
+            msgs = self._mav.parse_buffer(datagram) or []
+        except Exception:  # a garbled datagram is the vehicle's problem, not the mission's
+            msgs = []
+        for msg in msgs:
+            if msg.get_srcSystem() == self.target:
+                self._on_message(msg)
+        self._pump()
+
+    def _pump(self) -> None:
+        while not self.done and (self._waiting is None or self._waiting()):
+            self._resume()
+
+    def take_outgoing(self) -> list[bytes]:
+        out, self._out = self._out, []
+        return out
+
+    # --- telemetry -------------------------------------------------------------------------
+    def _on_message(self, msg: Any) -> None:
+        self.rx_messages += 1
+        kind = msg.get_type()
+        boot = getattr(msg, "time_boot_ms", None)
+        if boot is not None and kind in ("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT",
+                                         "SYSTEM_TIME", "ATTITUDE_QUATERNION"):
+            t = boot / 1000.0
+            self.vehicle_t = t if self.vehicle_t is None else max(self.vehicle_t, t)
+        mt = self.mission_time
+        if kind == "ATTITUDE" and self.t0 is not None:
+            for name, v in (("roll_deg", msg.roll), ("pitch_deg", msg.pitch), ("yaw_deg", msg.yaw)):
+                self.series[name].add(msg.time_boot_ms / 1000.0 - self.t0, math.degrees(v))
+        elif kind == "LOCAL_POSITION_NED" and self.t0 is not None:
+            t = msg.time_boot_ms / 1000.0 - self.t0
+            for name, v in (("x_m", msg.x), ("y_m", msg.y), ("z_m", msg.z), ("altitude_m", -msg.z),
+                            ("vz_m_s", msg.vz), ("vx_m_s", msg.vx), ("vy_m_s", msg.vy)):
+                self.series[name].add(t, v)
+        elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
+            self.heartbeat = msg
+            self.autopilot = msg.autopilot
+            if self.t0 is not None:
+                self.series["armed"].add(mt, bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED))
+                self.series["mode"].add(mt, self.mode_name())
+        elif kind == "EXTENDED_SYS_STATE" and self.t0 is not None:
+            self.series["landed"].add(mt, msg.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND)
+        elif kind == "COMMAND_ACK":
+            self.acks[msg.command] = msg.result
+        elif kind == "PARAM_VALUE":
+            self.params[msg.param_id] = msg.param_value
+        elif kind == "STATUSTEXT":
+            self.events.append((mt, f"vehicle: {msg.text}"))
+
+    def mode_name(self) -> str:
+        hb = self.heartbeat
+        if hb is None:
+            return "?"
+        if hb.autopilot == mavlink.MAV_AUTOPILOT_PX4:
+            return mavutil.interpret_px4_mode(hb.base_mode, hb.custom_mode)
+        return mavutil.mode_mapping_acm.get(hb.custom_mode, str(hb.custom_mode))
+
+    def latest(self, name: str) -> Any:
+        s = self.series[name]
+        return s.v[-1] if s.v else None
+
+    # --- the timeline ----------------------------------------------------------------------
+    def _resume(self) -> None:
+        try:
+            self._waiting = next(self._run)
+        except StopIteration:
+            self.done = True
+            self._waiting = None
+        except MissionError as exc:
+            self.error = str(exc)
+            self.done = True
+            self._waiting = None
+            self.events.append((self.mission_time, f"mission error: {exc}"))
+
+    def _timeline(self) -> Generator[Wait, None, None]:
+        yield lambda: self.heartbeat is not None and self.vehicle_t is not None
+        self.t0 = self.vehicle_t
+        self.events.append((0.0, f"vehicle {self.target} found, mode {self.mode_name()}"))
+        for action in self.mission.actions:
+            if action.at is not None:
+                at = action.at
+                yield lambda: self.mission_time >= at
+            self.events.append((self.mission_time, f"action {action.do} {action.args or ''}".rstrip()))
+            yield from getattr(self, f"_do_{action.do}")(action)
+            self._check_timeout()
+        end = self.mission.timeout_s
+        last = max([e.t_to or e.by or 0.0 for e in self.mission.expectations] + [self.mission_time])
+        stop_at = min(end, last)
+        yield lambda: self.mission_time >= stop_at
+
+    def _check_timeout(self) -> None:
+        if self.mission_time > self.mission.timeout_s:
+            raise MissionError(f"mission timeout: {self.mission.timeout_s} s of simulated time passed")
+
+    def _until(self, cond: Wait, what: str, timeout_s: float) -> Generator[Wait, None, None]:
+        deadline = self.mission_time + timeout_s
+        yield lambda: cond() or self.mission_time >= deadline or self.mission_time > self.mission.timeout_s
+        if not cond():
+            raise MissionError(f"{what}: not reached within {timeout_s:g} s of simulated time")
+
+    def _send(self, msg: Any) -> None:
+        self._out.append(msg.pack(self._mav))
+
+    def _command(self, command: int, *params: float, name: str) -> Generator[Wait, None, None]:
+        p = list(params) + [0.0] * (7 - len(params))
+        for _ in range(ACK_TRIES):
+            self.acks.pop(command, None)
+            self._send(self._mav.command_long_encode(self.target, 1, command, 0, *p))
+            deadline = self.mission_time + ACK_TIMEOUT_S
+            yield lambda: command in self.acks or self.mission_time >= deadline
+            if command in self.acks:
+                result = self.acks[command]
+                if result != mavlink.MAV_RESULT_ACCEPTED:
+                    label = mavlink.enums["MAV_RESULT"][result].name if result in mavlink.enums["MAV_RESULT"] else result
+                    raise MissionError(f"{name}: refused by the vehicle ({label})")
+                return
+        raise MissionError(f"{name}: no COMMAND_ACK after {ACK_TRIES} tries")
+
+    # --- actions -----------------------------------------------------------------------------
+    def _do_wait_vehicle(self, a: Action):
+        yield from self._until(lambda: self.latest("roll_deg") is not None, "telemetry", 10.0)
+
+    def _do_wait(self, a: Action):
+        end = self.mission_time + a.args["duration"]
+        yield lambda: self.mission_time >= end
+
+    def _do_set_param(self, a: Action):
+        name = a.args["name"].upper()
+        value = float(a.args["value"])
+        for _ in range(ACK_TRIES):
+            self.params.pop(name, None)
+            self._send(self._mav.param_set_encode(self.target, 1, name.encode(), value,
+                                                  mavlink.MAV_PARAM_TYPE_REAL32))
+            deadline = self.mission_time + ACK_TIMEOUT_S
+            yield lambda: name in self.params or self.mission_time >= deadline
+            if name in self.params:
+                got = self.params[name]
+                if abs(got - value) > 1e-6 * max(1.0, abs(value)):
+                    raise MissionError(f"set_param {name}={value:g}: the vehicle kept {got:g}")
+                return
+        raise MissionError(f"set_param {name}: no PARAM_VALUE after {ACK_TRIES} tries")
+
+    def _is_armed(self) -> bool:
+        hb = self.heartbeat
+        return bool(hb and hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    def _do_arm(self, a: Action):
+        force = 21196.0 if a.args.get("force") else 0.0
+        yield from self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, force, name="arm")
+        yield from self._until(self._is_armed, "armed in HEARTBEAT", 3.0)
+
+    def _do_disarm(self, a: Action):
+        force = 21196.0 if a.args.get("force") else 0.0
+        yield from self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, force, name="disarm")
+        yield from self._until(lambda: not self._is_armed(), "disarmed in HEARTBEAT", 3.0)
+
+    def _mode_params(self, name: str) -> tuple[float, float, float]:
+        name = name.upper()
+        if self.autopilot == mavlink.MAV_AUTOPILOT_PX4:
+            aliases = {"HOLD": "LOITER", "POSITION": "POSCTL"}
+            name = aliases.get(name, name)
+            if name not in mavutil.px4_map:
+                raise MissionError(f"mode {name}: not a PX4 mode ({', '.join(mavutil.px4_map)})")
+            base, main, sub = mavutil.px4_map[name]
+            return float(base | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub)
+        aliases = {"HOLD": "LOITER", "OFFBOARD": "GUIDED_NOGPS"}
+        name = aliases.get(name, name)
+        by_name = {v: k for k, v in mavutil.mode_mapping_acm.items()}
+        if name not in by_name:
+            raise MissionError(f"mode {name}: not an ArduCopter mode")
+        return float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(by_name[name]), 0.0
+
+    def _set_mode(self, name: str):
+        base, main, sub = self._mode_params(name)
+        yield from self._command(mavlink.MAV_CMD_DO_SET_MODE, base, main, sub, name=f"mode {name}")
+
+    def _do_mode(self, a: Action):
+        yield from self._set_mode(a.args["name"])
+
+    def _do_hold(self, a: Action):
+        yield from self._set_mode("HOLD")
+
+    def _do_takeoff(self, a: Action):
+        alt = float(a.args["altitude"])
+        yield from self._command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan,
+                                 math.nan, alt, name="takeoff")
+        if a.args.get("wait", True):
+            yield from self._until(lambda: (self.latest("altitude_m") or 0.0) >= alt - 0.3,
+                                   f"altitude {alt:g} m", max(30.0, 4 * alt))
+
+    def _do_land(self, a: Action):
+        yield from self._command(mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan,
+                                 math.nan, name="land")
+        if a.args.get("wait", True):
+            yield from self._until(lambda: bool(self.latest("landed")), "landed", 60.0)
+
+    def _do_stream(self, a: Action):
+        args = a.args
+        period = 1.0 / args.get("rate_hz", 50.0)
+        start = self.mission_time
+        end = start + args["duration"]
+        offboard = args.get("offboard", True)
+        mode_pending = offboard
+        n = 0
+        self.stream_starts.append(start)
+        while True:
+            next_t = start + n * period
+            if next_t >= end:
+                break
+            yield lambda: self.mission_time >= next_t
+            self._send(self._setpoint(args))
+            self.setpoints_sent += 1
+            n += 1
+            if mode_pending and n >= 2:
+                mode_pending = False
+                base, main, sub = self._mode_params(
+                    "OFFBOARD" if args["kind"] in ("attitude", "rates") or self.autopilot == mavlink.MAV_AUTOPILOT_PX4
+                    else "GUIDED")
+                self.acks.pop(mavlink.MAV_CMD_DO_SET_MODE, None)
+                self._send(self._mav.command_long_encode(self.target, 1, mavlink.MAV_CMD_DO_SET_MODE,
+                                                         0, base, main, sub, 0, 0, 0, 0))
+        if offboard:
+            result = self.acks.get(mavlink.MAV_CMD_DO_SET_MODE)
+            if result is not None and result != mavlink.MAV_RESULT_ACCEPTED:
+                raise MissionError(f"stream: the vehicle refused OFFBOARD/GUIDED (result {result})")
+
+    def _setpoint(self, args: dict[str, Any]) -> Any:
+        boot_ms = int(self.mission_time * 1000) & 0xFFFFFFFF
+        kind = args["kind"]
+        yaw = math.radians(args.get("yaw_deg", 0.0))
+        if kind in ("attitude", "rates"):
+            thrust = args.get("thrust", 0.5)
+            if kind == "attitude":
+                q = euler_to_quaternion(math.radians(args.get("roll_deg", 0.0)),
+                                        math.radians(args.get("pitch_deg", 0.0)), yaw)
+                mask = 0b00000111  # body rates ignored
+                rates = [0.0, 0.0, 0.0]
+            else:
+                q = [1.0, 0.0, 0.0, 0.0]
+                mask = 0b10000000  # attitude ignored
+                rates = [math.radians(args.get(k, 0.0)) for k in
+                         ("roll_rate_dps", "pitch_rate_dps", "yaw_rate_dps")]
+            return self._mav.set_attitude_target_encode(boot_ms, self.target, 1, mask, q, *rates, thrust,
+                                                        [0.0, 0.0, 0.0])
+        ignore_acc = 0b111000000
+        if kind == "velocity":
+            mask = 0b000000111 | ignore_acc | 0b010000000000  # position and yaw rate ignored
+            values = (0, 0, 0, args.get("vx", 0.0), args.get("vy", 0.0), args.get("vz", 0.0))
+        else:
+            mask = 0b000111000 | ignore_acc | 0b010000000000  # velocity and yaw rate ignored
+            values = (args.get("x", 0.0), args.get("y", 0.0), args.get("z", 0.0), 0, 0, 0)
+        return self._mav.set_position_target_local_ned_encode(
+            boot_ms, self.target, 1, mavlink.MAV_FRAME_LOCAL_NED, mask, *values, 0, 0, 0, yaw, 0)
