@@ -204,7 +204,8 @@ class RerunSink:
     mode "spawn": start a viewer (target: port, default 9876) and stream to it.
     mode "connect": stream to a running viewer (target: URL, default DEFAULT_URL).
 
-    every: log every k-th tick only (throttle). block: logged ticks per send (latency vs cost).
+    every: log every k-th tick only (throttle). block: logged ticks per send; each send costs about
+    2 ms whatever its size, so block trades viewer latency (block·every·dt) against CPU.
     fallback_save: where to record if the viewer cannot be reached (None: just stop logging).
     vehicle: the Fleet index logged when on_tick is not given one.
     """
@@ -215,7 +216,7 @@ class RerunSink:
         target: str | os.PathLike | int | None = None,
         *,
         every: int = 1,
-        block: int = 10,
+        block: int = 20,
         app_id: str = APP_ID,
         recording_id: str | None = None,
         fallback_save: str | os.PathLike | None = None,

@@ -1,0 +1,58 @@
+"""The simulator's own telemetry: a .tlog it records replays into attitude series equal to the
+ATTITUDE messages it sent, and a RerunSink attached to it records the true state it flew."""
+
+import numpy as np
+import pytest
+
+sim_mod = pytest.importorskip("quadsitl.sitl.simulator")
+tlog_mod = pytest.importorskip("quadsitl.mavlink.tlog")
+protocol = pytest.importorskip("quadsitl.mavlink.protocol")
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+
+from quadsitl.core import record as rec  # noqa: E402
+from quadsitl.viz.readback import entities, series, verify  # noqa: E402
+from quadsitl.viz.rerun_log import RerunSink  # noqa: E402
+from quadsitl.viz.tlog import replay  # noqa: E402
+
+GCS = ("127.0.0.1", 14550)
+
+
+def test_sitl_tlog_replays_to_the_attitude_it_sent(tmp_path):
+    tlog_path, live_path, out = tmp_path / "sim.tlog", tmp_path / "live.rrd", tmp_path / "replay.rrd"
+    link = protocol.Link("gcs", remote=GCS)
+    writer = tlog_mod.TlogWriter(tlog_path, epoch_s=1_700_000_000.0)
+    link.on_bytes = writer.write
+    sim = sim_mod.Simulator(sim_mod.SimOptions(start_altitude_m=5.0), [link])
+    sink = RerunSink("save", live_path, block=10)
+    sim.sinks.append(sink)
+    row = sim.fleet.ws[0]
+    row[rec.C_PHI], row[rec.C_THETA] = np.radians([-5.0, 5.0])  # something to see
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    sent, true_phi = [], []
+    sim.announce()
+    for _ in range(150):
+        sim.step()
+        true_phi.append((sim.t, sim.fleet.ws[0, rec.PHI]))
+        for data, _addr in link.datagrams_to_send():
+            for m in parser.parse_buffer(data) or []:
+                if m.get_type() == "ATTITUDE":
+                    sent.append((m.time_boot_ms / 1e3, m.roll, m.pitch, m.yaw))
+    sink.close()
+    writer.close()
+    assert sink.error is None and len(sent) > 10
+
+    tel, _where = replay(tlog_path, out=out)
+    assert verify(out).returncode == 0
+    assert {"plots/roll/actual", "world/vehicle/body"} <= entities(out)
+    sent = np.array(sent)
+    for j, ch in enumerate(("roll", "pitch", "yaw")):
+        t, v = series(out, f"plots/{ch}/actual")
+        assert np.allclose(t, sent[:, 0], rtol=0, atol=1e-9)
+        assert np.array_equal(v, np.degrees(sent[:, 1 + j])), ch
+
+    t, phi = series(live_path, "plots/roll/actual")
+    true_phi = np.array(true_phi)
+    assert np.allclose(t, true_phi[:, 0], atol=1e-9)
+    assert np.array_equal(phi, np.degrees(true_phi[:, 1]))
