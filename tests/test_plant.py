@@ -213,3 +213,25 @@ def test_yaw_error_is_wrapped():
     # The short way round is −2°, not +358°.
     assert f.ws[0, rec.E_YAW] == pytest.approx(math.radians(-2))
     assert f.ws[0, rec.PID_YAW] == pytest.approx(0.8 * math.radians(-2))
+
+
+def test_output_limits_and_anti_windup():
+    import dataclasses
+
+    gains = dataclasses.replace(paper().gains, roll_i=0.5, moment_max_nm=0.05, anti_windup=1)
+    f = Fleet(dataclasses.replace(paper(), gains=gains))
+    f.reset(0, [0, 0, -50] + [0] * 9, armed=True)
+    f.ws[0, rec.C_PHI] = math.radians(-30)
+    f.step(1)
+    assert f.ws[0, rec.U_M1] == pytest.approx(-0.05)  # clamped to the limit
+    f.step(300)
+    # The integral term alone never exceeds the limit: KI·Σe·dt is clamped, so no wind-up.
+    assert abs(gains.roll_i * f.ws[0, rec.I_ROLL]) <= 0.05 + 1e-12
+    assert abs(f.ws[0, rec.U_M1]) <= 0.05 + 1e-12
+    # Without anti-windup the same integral keeps growing past the limit.
+    g2 = dataclasses.replace(gains, anti_windup=0)
+    f2 = Fleet(dataclasses.replace(paper(), gains=g2))
+    f2.reset(0, [0, 0, -50] + [0] * 9, armed=True)
+    f2.ws[0, rec.C_PHI] = math.radians(-30)
+    f2.step(50)
+    assert abs(g2.roll_i * f2.ws[0, rec.I_ROLL]) > 0.05
