@@ -166,3 +166,38 @@ def test_a_broken_fleet_row_disables_the_sink_instead_of_raising(tmp_path):
     sink.on_tick(0.0, object(), 0)  # not a Fleet
     assert not sink.ok and "logging failed" in sink.error
     sink.close()
+
+
+def test_the_default_blueprint_is_saved_with_the_recording(paper_rrd):
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(paper_rrd)
+    assert len(reader.blueprints()) == 1
+    origins, names = set(), set()
+    for chunk in reader.stream(store=reader.blueprints()[0]):
+        d = chunk.to_record_batch().to_pydict()
+        origins.update(v[0] for v in d.get("ViewBlueprint:space_origin", []))
+        names.update(v[0] for v in d.get("ContainerBlueprint:display_name", []))
+    assert "Figure 1" in names
+    assert {"world", "events", "plots/roll", "plots/pitch", "plots/yaw", "plots/x", "plots/y",
+            "plots/zdot", "plots/rotor_speeds", "plots/thrust", "plots/moments",
+            "plots/pid/roll", "plots/pid/zvel"} <= origins
+
+
+def test_rerun_option_parsing(tmp_path):
+    import argparse
+
+    from quadsitl.viz.rerun_log import add_rerun_option, parse_rerun_option, sink_from_option
+
+    p = argparse.ArgumentParser()
+    add_rerun_option(p)
+    assert parse_rerun_option(p.parse_args([]).rerun) is None
+    assert parse_rerun_option(p.parse_args(["--rerun", "spawn"]).rerun) == ("spawn", None)
+    assert parse_rerun_option(["connect", "rerun+http://h:1/proxy"]) == ("connect",
+                                                                        "rerun+http://h:1/proxy")
+    for bad in (["save"], ["open", "x"], ["spawn", "abc"], ["save", "a", "b"]):
+        with pytest.raises(ValueError):
+            parse_rerun_option(bad)
+    sink = sink_from_option(["save", str(tmp_path / "s.rrd")])
+    assert sink.ok
+    sink.close()

@@ -346,3 +346,36 @@ class RerunSink:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+RERUN_OPTION_HELP = ("log to rerun: `spawn [PORT]` (a new viewer), `connect [URL]` (a running viewer, "
+                     f"default {DEFAULT_URL}) or `save PATH` (an .rrd file)")
+
+
+def add_rerun_option(parser, flag: str = "--rerun") -> None:
+    """The `--rerun spawn|connect URL|save PATH` option, the same for sim, scenario and mission."""
+    parser.add_argument(flag, nargs="+", metavar="ARG", default=None, help=RERUN_OPTION_HELP)
+
+
+def parse_rerun_option(values: list[str] | None) -> tuple[str, str | None] | None:
+    """`--rerun` values → (mode, target), None when the option is absent; ValueError if malformed."""
+    if not values:
+        return None
+    mode, rest = values[0], values[1:]
+    if mode not in ("spawn", "connect", "save") or len(rest) > 1:
+        raise ValueError(f"--rerun: expected spawn [PORT], connect [URL] or save PATH, got "
+                         f"{' '.join(values)!r}")
+    if mode == "save" and not rest:
+        raise ValueError("--rerun save: needs a file path")
+    if mode == "spawn" and rest and not rest[0].isdigit():
+        raise ValueError(f"--rerun spawn: {rest[0]!r} is not a port number")
+    return mode, (rest[0] if rest else None)
+
+
+def sink_from_option(values: list[str] | None, **kwargs) -> RerunSink | None:
+    """A RerunSink for a `--rerun` option (None when absent). Never raises for an unreachable
+    viewer: the sink reports it and stays quiet (see RerunSink)."""
+    parsed = parse_rerun_option(values)
+    if parsed is None:
+        return None
+    return RerunSink(parsed[0], parsed[1], **kwargs)
