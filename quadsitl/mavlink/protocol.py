@@ -1,0 +1,126 @@
+"""The sans-I/O MAVLink core of one link: bytes and the current time in, messages and bytes out.
+
+A `Link` owns no socket and no clock. The transport hands it each datagram with the sender's address
+and the current simulated time (`receive`); the link parses it with pymavlink (robust parsing on, so
+garbage becomes a counted bad-data event instead of an exception), remembers the sender as a peer,
+and returns the messages. Messages to send are encoded with the sender's system id into datagrams
+that the transport collects with `datagrams_to_send()`. The same object therefore runs under the
+asyncio UDP adapter, under an in-memory test harness and under a virtual-clock runner.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+Addr = tuple[str, int]
+MAX_PEERS = 8  # per link; the oldest is forgotten first
+
+
+@dataclass
+class Received:
+    """One message that arrived, with where it came from and when (simulated seconds)."""
+
+    msg: mavlink.MAVLink_message
+    addr: Addr
+    t: float
+
+
+@dataclass
+class LinkStats:
+    rx_datagrams: int = 0
+    rx_messages: int = 0
+    rx_bad: int = 0  # datagrams or fragments that were not valid MAVLink
+    tx_messages: int = 0
+    tx_bytes: int = 0
+
+
+def _parser() -> mavlink.MAVLink:
+    p = mavlink.MAVLink(None)
+    p.robust_parsing = True
+    return p
+
+
+@dataclass
+class Link:
+    """One MAVLink link (one UDP socket's worth of protocol state)."""
+
+    name: str
+    remote: Addr | None = None  # udpout: where to send before anyone has spoken
+    stats: LinkStats = field(default_factory=LinkStats)
+    on_bytes: Callable[[bytes, str, float], None] | None = None  # tap: (message bytes, "rx"/"tx", t)
+
+    def __post_init__(self) -> None:
+        self._parser = _parser()
+        self._encoders: dict[tuple[int, int], mavlink.MAVLink] = {}
+        self._peers: OrderedDict[Addr, float] = OrderedDict()  # addr → last heard (sim s)
+        self._out: list[tuple[bytes, Addr]] = []
+        if self.remote is not None:
+            self._peers[self.remote] = -1.0
+
+    # --- in ------------------------------------------------------------------------------
+    def receive(self, datagram: bytes, addr: Addr, now: float) -> list[Received]:
+        """Parse one datagram; bad bytes are counted, never raised."""
+        self.stats.rx_datagrams += 1
+        try:
+            msgs = self._parser.parse_buffer(datagram) or []
+        except Exception:  # pymavlink raises a few odd errors even with robust parsing
+            msgs = []
+            self.stats.rx_bad += 1
+            self._parser = _parser()
+        if self._parser.buf_len() > 0:  # a datagram is whole: leftover bytes are a truncated frame
+            self.stats.rx_bad += 1
+            self._parser = _parser()
+        out: list[Received] = []
+        for m in msgs:
+            if m.get_type() == "BAD_DATA":
+                self.stats.rx_bad += 1
+                continue
+            out.append(Received(m, addr, now))
+            if self.on_bytes is not None:
+                self.on_bytes(bytes(m.get_msgbuf()), "rx", now)
+        if out:
+            self.stats.rx_messages += len(out)
+            self._learn(addr, now)
+        return out
+
+    def _learn(self, addr: Addr, now: float) -> None:
+        self._peers[addr] = now
+        self._peers.move_to_end(addr)
+        while len(self._peers) > MAX_PEERS:
+            self._peers.popitem(last=False)
+
+    @property
+    def peers(self) -> list[Addr]:
+        return list(self._peers)
+
+    # --- out -----------------------------------------------------------------------------
+    def encode(self, msg: mavlink.MAVLink_message, sysid: int, compid: int = 1) -> bytes:
+        """MAVLink 2 bytes of msg from (sysid, compid), with that sender's own sequence number."""
+        enc = self._encoders.get((sysid, compid))
+        if enc is None:
+            enc = self._encoders[(sysid, compid)] = mavlink.MAVLink(None, sysid, compid)
+        buf = msg.pack(enc)
+        enc.seq = (enc.seq + 1) % 256
+        return buf
+
+    def send(self, msg: mavlink.MAVLink_message, sysid: int, now: float, to: Addr | None = None,
+             compid: int = 1) -> None:
+        """Queue msg for one peer (`to`) or for every peer of this link."""
+        targets = [to] if to is not None else list(self._peers)
+        if not targets:
+            return
+        buf = self.encode(msg, sysid, compid)
+        self.stats.tx_messages += 1
+        if self.on_bytes is not None:
+            self.on_bytes(buf, "tx", now)
+        for addr in targets:
+            self._out.append((buf, addr))
+            self.stats.tx_bytes += len(buf)
+
+    def datagrams_to_send(self) -> list[tuple[bytes, Addr]]:
+        out, self._out = self._out, []
+        return out

@@ -1,0 +1,1 @@
+"""The SITL server: vehicles that fly the compiled kernel, spoken to over MAVLink."""

@@ -1,0 +1,143 @@
+"""`quadsitl sim`: the MAVLink SITL server's command line."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+from quadsitl.core.params import airframe
+from quadsitl.mavlink.endpoints import EndpointError, endpoints_from_args
+from quadsitl.mavlink.protocol import Link
+from quadsitl.mavlink.udp import PortInUse
+
+EPILOG = """\
+connect:
+  QGroundControl  opens UDP 14550 by default: just start it
+  MAVProxy        mavproxy.py --master=udpin:127.0.0.1:14550
+  MAVSDK          add_any_connection("udpin://0.0.0.0:14540")  (mavsdk_server: udpin://0.0.0.0:14540)
+  pymavlink       mavutil.mavlink_connection("udpin:127.0.0.1:14540")
+With --instance N every port is + N and the system id is 1 + N.
+"""
+
+
+def _speed(text: str) -> float:
+    if text.lower() in ("max", "inf"):
+        return math.inf
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or 'max', got {text!r}") from None
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError("must be > 0")
+    return value
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError("must be > 0")
+    return value
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.formatter_class = argparse.RawDescriptionHelpFormatter
+    p.epilog = EPILOG
+    p.add_argument("--personality", choices=("px4", "ardupilot"), default="px4",
+                   help="autopilot the vehicle poses as: heartbeat, mode numbers, parameter encoding, "
+                        "offboard rules (default px4)")
+    p.add_argument("--airframe", default="paper",
+                   help="'paper' (Table 2 plant, ideal actuators; default), 'realistic', or a TOML file")
+    p.add_argument("--rate", type=_positive, default=100.0, metavar="HZ",
+                   help="physics and control rate in Hz of simulated time (default 100, the paper's)")
+    p.add_argument("--speed", type=_speed, default=1.0, metavar="X|max",
+                   help="simulated seconds per wall second (default 1); 'max' runs as fast as the CPU allows")
+    p.add_argument("--count", type=int, default=1, metavar="N",
+                   help="number of vehicles, system ids 1..N on the same links, 2 m apart east (default 1)")
+    p.add_argument("--instance", type=int, default=0, metavar="N",
+                   help="add N to every default port and to the system id, as PX4 SITL does (default 0)")
+    p.add_argument("--mavlink", action="append", metavar="URL",
+                   help="udpout:HOST:PORT (send there) or udpin:HOST:PORT (listen); repeatable; replaces "
+                        "the default GCS 18570→14550 and API 14580→14540 links")
+    p.add_argument("--start-altitude", type=float, default=0.0, metavar="M",
+                   help="start armed, hovering at M metres in Hold (default 0: landed, disarmed); "
+                        "the paper's initial condition is 5")
+    p.add_argument("--home", nargs=3, type=float, metavar=("LAT", "LON", "ALT"),
+                   default=(47.397742, 8.545594, 488.0),
+                   help="home position: latitude, longitude (deg) and altitude AMSL (m) "
+                        "(default PX4 SITL's 47.397742 8.545594 488)")
+    p.add_argument("--tlog", metavar="PATH", help="record every MAVLink message, both directions, as a .tlog")
+    p.add_argument("--duration", type=_positive, metavar="S",
+                   help="stop after S seconds of simulated time (default: run until Ctrl-C / SIGTERM)")
+    p.add_argument("--integrator", choices=("euler", "rk4"), default="euler",
+                   help="rigid-body integrator (default euler, the paper's)")
+    p.add_argument("--quiet", action="store_true", help="no start-up banner")
+
+
+def banner(args, endpoints, sim) -> str:
+    v = sim.vehicles[0]
+    speed = "max" if math.isinf(args.speed) else f"{args.speed:g}×"
+    ids = f"{v.sysid}" if len(sim.vehicles) == 1 else f"{v.sysid}..{sim.vehicles[-1].sysid}"
+    lines = [
+        f"quadsitl sim: {args.personality} personality, airframe {args.airframe}, {len(sim.vehicles)} "
+        f"vehicle(s) (system id {ids}, component 1), {args.rate:g} Hz, speed {speed}",
+        f"  start: {'hovering at %g m, armed' % args.start_altitude if args.start_altitude > 0 else 'landed, disarmed'}"
+        f" in {v.mode.name}; home {args.home[0]:.6f}, {args.home[1]:.6f}, {args.home[2]:g} m",
+    ]
+    lines += ["  " + ep.describe() for ep in endpoints]
+    gcs = next((ep for ep in endpoints if ep.name == "gcs"), None)
+    api = next((ep for ep in endpoints if ep.name == "api"), None)
+    if gcs:
+        lines.append(f"  QGroundControl: listens on UDP {gcs.remote[1]}; just open it")
+        lines.append(f"  MAVProxy:       mavproxy.py --master=udpin:127.0.0.1:{gcs.remote[1]}")
+    if api:
+        lines.append(f"  MAVSDK:         add_any_connection(\"udpin://0.0.0.0:{api.remote[1]}\")")
+        lines.append(f"  pymavlink:      mavutil.mavlink_connection(\"udpin:127.0.0.1:{api.remote[1]}\")")
+    if not (gcs or api):
+        lines.append("  clients connect to the endpoints above (udpin: send to it; udpout: listen there)")
+    if args.tlog:
+        lines.append(f"  recording to {args.tlog}")
+    lines.append("  Ctrl-C stops.")
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    from quadsitl.core import kernel
+    from quadsitl.mavlink.tlog import TlogWriter
+    from quadsitl.sitl.server import Server, serve, wall_epoch
+    from quadsitl.sitl.simulator import SimOptions, Simulator
+    from quadsitl.sitl.telemetry import Home
+
+    try:
+        endpoints = endpoints_from_args(args.mavlink, args.instance)
+    except EndpointError as exc:
+        print(f"quadsitl sim: {exc}", file=sys.stderr)
+        return 2
+    if args.count < 1 or args.instance < 0 or args.start_altitude < 0:
+        print("quadsitl sim: --count must be ≥ 1, --instance and --start-altitude ≥ 0", file=sys.stderr)
+        return 2
+    epoch = wall_epoch()
+    opts = SimOptions(
+        personality=args.personality, config=airframe(args.airframe), count=args.count,
+        rate_hz=args.rate, start_altitude_m=args.start_altitude, home=Home(*args.home),
+        sysid=1 + args.instance, epoch_s=epoch, integrator=args.integrator,
+    )
+    kernel.warm_up()
+    try:
+        sim = Simulator(opts, [Link(ep.name, ep.remote) for ep in endpoints])
+    except ValueError as exc:
+        print(f"quadsitl sim: {exc}", file=sys.stderr)
+        return 2
+    tlog = TlogWriter(args.tlog, epoch) if args.tlog else None
+    server = Server(sim, endpoints, args.speed, tlog)
+    if not args.quiet:
+        print(banner(args, endpoints, sim), flush=True)
+    try:
+        serve(server, args.duration)
+    except PortInUse as exc:
+        print(f"quadsitl sim: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        pass
+    print(server.summary(), file=sys.stderr, flush=True)
+    return 0

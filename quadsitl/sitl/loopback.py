@@ -1,0 +1,75 @@
+"""In-process clients for the Simulator: the same byte path as UDP, without sockets or a clock.
+
+A `Loopback` joins a Simulator to any number of `Peer`s, each standing for one client socket on one
+link. Peers encode real MAVLink 2 bytes with pymavlink and parse what the simulator sends them;
+`run(seconds)` advances simulated time tick by tick. Tests use it with a hand-driven clock, and a
+deterministic virtual-clock runner can fly missions through it.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from quadsitl.sitl.simulator import Simulator
+
+
+class Peer:
+    def __init__(self, net: Loopback, link_index: int, addr: tuple[str, int], sysid: int, compid: int) -> None:
+        self.net = net
+        self.link_index = link_index
+        self.addr = addr
+        self.mav = mavlink.MAVLink(None, sysid, compid)
+        self.mav.robust_parsing = True
+        self.inbox: list = []
+
+    def send_bytes(self, data: bytes) -> None:
+        self.net.sim.receive(self.link_index, data, self.addr)
+        self.net.pump()
+
+    def send(self, msg) -> None:
+        buf = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        self.send_bytes(buf)
+
+    def deliver(self, data: bytes) -> None:
+        self.inbox.extend(m for m in (self.mav.parse_buffer(data) or []) if m.get_type() != "BAD_DATA")
+
+    def take(self, *types: str) -> list:
+        """Remove and return the received messages of these types (all if none given)."""
+        keep, out = [], []
+        for m in self.inbox:
+            (out if not types or m.get_type() in types else keep).append(m)
+        self.inbox = keep
+        return out
+
+    def last(self, msg_type: str):
+        got = self.take(msg_type)
+        return got[-1] if got else None
+
+
+class Loopback:
+    def __init__(self, sim: Simulator) -> None:
+        self.sim = sim
+        self._peers: dict[tuple[int, tuple[str, int]], Peer] = {}
+        self.undelivered: dict[tuple[int, tuple[str, int]], int] = defaultdict(int)
+
+    def peer(self, link_index: int = 0, port: int = 50000, sysid: int = 255, compid: int = 190) -> Peer:
+        p = Peer(self, link_index, ("127.0.0.1", port), sysid, compid)
+        self._peers[(link_index, p.addr)] = p
+        return p
+
+    def pump(self) -> None:
+        for li, link in enumerate(self.sim.links):
+            for buf, addr in link.datagrams_to_send():
+                p = self._peers.get((li, addr))
+                if p is None:
+                    self.undelivered[(li, addr)] += 1
+                else:
+                    p.deliver(buf)
+
+    def run(self, seconds: float) -> None:
+        for _ in range(round(seconds / self.sim.dt)):
+            self.sim.step()
+            self.pump()

@@ -1,0 +1,146 @@
+"""Flight modes of the two personalities and what each one makes the vehicle do.
+
+A vehicle has a *mode* (what the heartbeat reports, in the personality's encoding) and an
+*activity* (what the outer loop is doing: holding, following external setpoints, taking off,
+landing, returning). Several modes share an activity: with no RC in a simulator, PX4's manual
+modes and ArduCopter's STABILIZE/ALT_HOLD hold position like Hold does (docs/sitl.md).
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+
+class Activity(enum.Enum):
+    HOLD = "hold"
+    OFFBOARD = "offboard"  # external setpoints (PX4 OFFBOARD, ArduCopter GUIDED / GUIDED_NOGPS)
+    TAKEOFF = "takeoff"
+    LAND = "land"
+    RTL = "rtl"
+
+
+@dataclass(frozen=True)
+class Mode:
+    name: str
+    custom_mode: int
+    activity: Activity
+    autonomous: bool = True  # reported with the AUTO/GUIDED base_mode flags
+
+
+def _px4(main: int, sub: int = 0) -> int:
+    return (main << 16) | (sub << 24)
+
+
+@dataclass(frozen=True)
+class Personality:
+    """What differs between a PX4 and an ArduPilot vehicle, as data."""
+
+    name: str
+    autopilot: int
+    modes: tuple[Mode, ...]
+    start_mode: str
+    takeoff_mode: str | None  # the mode NAV_TAKEOFF switches to (None: stay in the current mode)
+    hold_mode: str  # where takeoff ends and the setpoint-loss failsafe goes
+    land_mode: str
+    rtl_mode: str
+    after_landing_mode: str  # the mode after touchdown and disarm
+    offboard_needs_fresh_setpoint: bool
+    params_bytewise: bool  # INT32 parameters copied bytewise into the float (PX4) or cast (ArduPilot)
+    default_thrust_mode: int  # ATT_THR_MODE at start: 0 collective, 1 climb rate
+    disarm_after_landing_s: float
+    flight_sw_version: int
+
+    def mode(self, name: str) -> Mode:
+        for m in self.modes:
+            if m.name == name:
+                return m
+        raise KeyError(name)
+
+    def by_custom_mode(self, custom_mode: int) -> Mode | None:
+        for m in self.modes:
+            if m.custom_mode == custom_mode:
+                return m
+        return None
+
+    def from_command(self, p1: float, p2: float, p3: float) -> Mode | None:
+        """The mode DO_SET_MODE(p1 base_mode, p2, p3) asks for, or None."""
+        if not int(p1) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return None
+        if self.autopilot == mavlink.MAV_AUTOPILOT_PX4:
+            return self.by_custom_mode(_px4(int(p2), int(p3)))
+        return self.by_custom_mode(int(p2))
+
+
+PX4 = Personality(
+    name="px4",
+    autopilot=mavlink.MAV_AUTOPILOT_PX4,
+    modes=(
+        Mode("MANUAL", _px4(1), Activity.HOLD, autonomous=False),
+        Mode("ALTCTL", _px4(2), Activity.HOLD, autonomous=False),
+        Mode("POSCTL", _px4(3), Activity.HOLD, autonomous=False),
+        Mode("AUTO_TAKEOFF", _px4(4, 2), Activity.TAKEOFF),
+        Mode("AUTO_LOITER", _px4(4, 3), Activity.HOLD),
+        Mode("AUTO_MISSION", _px4(4, 4), Activity.HOLD),
+        Mode("AUTO_RTL", _px4(4, 5), Activity.RTL),
+        Mode("AUTO_LAND", _px4(4, 6), Activity.LAND),
+        Mode("OFFBOARD", _px4(6), Activity.OFFBOARD),
+        Mode("STABILIZED", _px4(7), Activity.HOLD, autonomous=False),
+    ),
+    start_mode="AUTO_LOITER",
+    takeoff_mode="AUTO_TAKEOFF",
+    hold_mode="AUTO_LOITER",
+    land_mode="AUTO_LAND",
+    rtl_mode="AUTO_RTL",
+    after_landing_mode="AUTO_LOITER",
+    offboard_needs_fresh_setpoint=True,
+    params_bytewise=True,
+    default_thrust_mode=0,
+    disarm_after_landing_s=2.0,  # COM_DISARM_LAND
+    flight_sw_version=0x010F00FF,  # 1.15.0 official
+)
+
+ARDUPILOT = Personality(
+    name="ardupilot",
+    autopilot=mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+    modes=(
+        Mode("STABILIZE", 0, Activity.HOLD, autonomous=False),
+        Mode("ACRO", 1, Activity.HOLD, autonomous=False),
+        Mode("ALT_HOLD", 2, Activity.HOLD, autonomous=False),
+        Mode("AUTO", 3, Activity.HOLD),
+        Mode("GUIDED", 4, Activity.OFFBOARD),
+        Mode("LOITER", 5, Activity.HOLD),
+        Mode("RTL", 6, Activity.RTL),
+        Mode("LAND", 9, Activity.LAND),
+        Mode("POSHOLD", 16, Activity.HOLD, autonomous=False),
+        Mode("BRAKE", 17, Activity.HOLD),
+        Mode("GUIDED_NOGPS", 20, Activity.OFFBOARD),
+        Mode("SMART_RTL", 21, Activity.RTL),
+    ),
+    start_mode="LOITER",
+    takeoff_mode=None,  # ArduCopter takes off in GUIDED and stays in GUIDED
+    hold_mode="LOITER",
+    land_mode="LAND",
+    rtl_mode="RTL",
+    after_landing_mode="LAND",
+    offboard_needs_fresh_setpoint=False,
+    params_bytewise=False,
+    default_thrust_mode=1,
+    disarm_after_landing_s=1.0,
+    flight_sw_version=0x040500FF,  # 4.5.0 official
+)
+
+PERSONALITIES = {"px4": PX4, "ardupilot": ARDUPILOT}
+
+
+def base_mode(mode: Mode, armed: bool) -> int:
+    flags = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
+    if mode.autonomous:
+        flags |= mavlink.MAV_MODE_FLAG_AUTO_ENABLED | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+    else:
+        flags |= mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+    if armed:
+        flags |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    return flags

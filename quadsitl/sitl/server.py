@@ -1,0 +1,108 @@
+"""The asyncio runner: UDP sockets for the links, the wall-clock pacer, signals, the .tlog.
+
+Everything that decides anything lives in the Simulator; this file moves bytes, keeps time and
+reports. One tick per loop pass: wait for the tick's deadline, step, flush every link. Datagrams are
+handled the moment they arrive, at the current simulated time, and answered at once.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import signal
+import sys
+import time
+from collections.abc import Callable
+
+from quadsitl.mavlink.endpoints import Endpoint
+from quadsitl.mavlink.tlog import TlogWriter
+from quadsitl.mavlink.udp import LinkTransport, open_endpoint
+from quadsitl.sitl.clock import Pacer
+from quadsitl.sitl.simulator import Simulator
+
+REPORT_EVERY_S = 5.0  # wall seconds between overrun reports
+
+
+class Server:
+    def __init__(self, sim: Simulator, endpoints: list[Endpoint], speed: float,
+                 tlog: TlogWriter | None = None, log: Callable[[str], None] | None = None) -> None:
+        self.sim = sim
+        self.endpoints = endpoints
+        self.speed = speed
+        self.tlog = tlog
+        self.log = log or (lambda text: print(text, file=sys.stderr, flush=True))
+        self.transports: list[LinkTransport] = []
+        self.pacer: Pacer | None = None
+        self.wall_elapsed_s = 0.0
+        self.ready = asyncio.Event()
+        if tlog is not None:
+            for link in sim.links:
+                link.on_bytes = tlog.write
+
+    def _flush(self) -> None:
+        for tr in self.transports:
+            tr.flush()
+
+    async def run(self, stop: asyncio.Event, duration_s: float | None = None) -> None:
+        loop = asyncio.get_running_loop()
+        sim = self.sim
+        try:
+            for li, (ep, link) in enumerate(zip(self.endpoints, sim.links)):
+                def on_datagram(data, addr, li=li):
+                    sim.receive(li, data, addr)
+                    self.transports[li].flush()
+                self.transports.append(await open_endpoint(loop, ep, link, on_datagram))
+            pacer = self.pacer = Pacer(sim.dt, self.speed, loop.time)
+            started = loop.time()
+            sim.announce()
+            self._flush()
+            self.ready.set()
+            reported_overruns, next_report = 0, started + REPORT_EVERY_S
+            end_ticks = math.inf if duration_s is None else round(duration_s / sim.dt)
+            while not stop.is_set() and sim.counters.ticks < end_ticks:
+                delay = pacer.delay()
+                await asyncio.sleep(delay)  # 0 at --speed max: still lets the sockets be served
+                sim.step()
+                self._flush()
+                if pacer.stats.overruns != reported_overruns and loop.time() >= next_report:
+                    st = pacer.stats
+                    self.log(f"quadsitl sim: {st.overruns} ticks ran late so far (worst "
+                             f"{st.worst_lateness_s * 1e3:.0f} ms, {st.slips} clock slips)")
+                    reported_overruns, next_report = st.overruns, loop.time() + REPORT_EVERY_S
+            self.wall_elapsed_s = loop.time() - started
+        finally:
+            for tr in self.transports:
+                tr.close()
+            if self.tlog is not None:
+                self.tlog.close()
+
+    def summary(self) -> str:
+        sim, st = self.sim, self.pacer.stats if self.pacer else None
+        rtf = sim.t / self.wall_elapsed_s if self.wall_elapsed_s > 0 else math.nan
+        text = (f"quadsitl sim: stopped at t = {sim.t:.2f} s simulated after {self.wall_elapsed_s:.2f} s "
+                f"wall ({rtf:.1f}× real time), {sim.counters.ticks} ticks")
+        if st is not None:
+            text += f", {st.overruns} late ticks, {st.slips} clock slips"
+        bad = sum(link.stats.rx_bad for link in sim.links)
+        rejected = sum(v.setpoints_rejected for v in sim.vehicles)
+        return text + f", {bad} bad datagrams, {rejected} setpoints rejected"
+
+
+def serve(server: Server, duration_s: float | None = None) -> None:
+    """Run until Ctrl-C / SIGTERM (or duration_s simulated seconds)."""
+
+    async def main() -> None:
+        stop = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                loop.add_signal_handler(sig, stop.set)
+            except (NotImplementedError, RuntimeError):  # not the main thread
+                pass
+        await server.run(stop, duration_s)
+
+    asyncio.run(main())
+
+
+def wall_epoch() -> float:
+    return time.time()

@@ -1,0 +1,243 @@
+"""The whole simulator without I/O: a Fleet, its autopilots, and the MAVLink links they talk on.
+
+`Simulator.receive(link, datagram, addr)` handles what arrived at the current simulated time;
+`Simulator.step()` runs one fixed tick (mode logic, one kernel call for all vehicles, telemetry due);
+each `Link.datagrams_to_send()` gives the bytes to put on its socket. Time is the tick counter, so a
+wall-clock pacer (server.py), a virtual-clock runner or a test drive it the same way, and sinks with
+`on_tick(t, fleet)` / `on_event(t, text)` observe it without driving it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from quadsitl.core import record as rec
+from quadsitl.core.fleet import Fleet
+from quadsitl.core.params import Config, paper
+from quadsitl.mavlink.protocol import Link, Received
+from quadsitl.sitl import commands, services
+from quadsitl.sitl.modes import PERSONALITIES
+from quadsitl.sitl.params_protocol import ParamTable
+from quadsitl.sitl.telemetry import Home, Streams, Telemetry
+from quadsitl.sitl.vehicle import Vehicle
+
+M = mavlink
+COMPID = M.MAV_COMP_ID_AUTOPILOT1
+VEHICLE_SPACING_M = 2.0  # with --count N, vehicle i starts i·2 m east of the first
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    personality: str = "px4"
+    config: Config = field(default_factory=paper)
+    count: int = 1
+    rate_hz: float = 100.0
+    start_altitude_m: float = 0.0
+    home: Home = field(default_factory=Home)
+    sysid: int = 1  # of the first vehicle; vehicle i is sysid + i
+    epoch_s: float = 0.0  # Unix time of simulated t = 0 (SYSTEM_TIME, .tlog stamps)
+    integrator: str = "euler"
+
+
+@dataclass
+class Counters:
+    ticks: int = 0
+    unhandled: int = 0  # messages of types the simulator does not act on
+
+
+class Simulator:
+    def __init__(self, opts: SimOptions, links: list[Link]) -> None:
+        if opts.personality not in PERSONALITIES:
+            raise ValueError(f"unknown personality {opts.personality!r}")
+        if not (opts.count >= 1 and opts.sysid + opts.count - 1 <= 254):
+            raise ValueError("--count: system ids must stay within 1..254")
+        self.opts = opts
+        self.personality = PERSONALITIES[opts.personality]
+        self.links = links
+        self.dt = 1.0 / opts.rate_hz
+        self._dt_us = round(1e6 / opts.rate_hz)
+        config = opts.config.replace_param("ATT_THR_MODE", self.personality.default_thrust_mode)
+        self.fleet = Fleet(config, n=opts.count, dt=self.dt, integrator=opts.integrator)
+        self.sinks: list[Any] = []
+        self.counters = Counters()
+        self.events: list[tuple[float, int, str]] = []
+        self.vehicles: list[Vehicle] = []
+        self.telemetry: list[Telemetry] = []
+        self.params: list[ParamTable] = []
+        armed = opts.start_altitude_m > 0
+        for i in range(opts.count):
+            self.fleet.reset(i, [0, 0, -opts.start_altitude_m] + [0] * 9, armed=armed)
+            v = Vehicle(self.fleet, i, opts.sysid + i, self.personality, self._emitter(i))
+            self.vehicles.append(v)
+            self.telemetry.append(Telemetry(v, opts.home.offset(0.0, VEHICLE_SPACING_M * i), opts.epoch_s))
+            self.params.append(ParamTable(v))
+        self.streams = [[Streams() for _ in self.vehicles] for _ in links]
+        self._handlers = {
+            "COMMAND_LONG": self._on_command, "COMMAND_INT": self._on_command,
+            "SET_MODE": self._on_set_mode,
+            "SET_ATTITUDE_TARGET": lambda li, rx, v: v.on_attitude_target(rx.msg, self.t),
+            "SET_POSITION_TARGET_LOCAL_NED": lambda li, rx, v: v.on_position_target(rx.msg, self.t),
+            "PARAM_REQUEST_LIST": self._on_param_list, "PARAM_REQUEST_READ": self._on_param_read,
+            "PARAM_SET": self._on_param_set,
+            "FILE_TRANSFER_PROTOCOL": lambda li, rx, v: self._reply(li, rx, v, services.ftp_reply(rx.msg)),
+            "MISSION_REQUEST_LIST": self._on_mission, "MISSION_CLEAR_ALL": self._on_mission,
+            "MISSION_COUNT": self._on_mission,
+        }
+        self._silent = {"HEARTBEAT", "MISSION_ACK", "REQUEST_DATA_STREAM", "COMMAND_ACK", "RADIO_STATUS"}
+
+    # --- time ------------------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        """Simulated seconds since start (exact multiples of dt)."""
+        return self.counters.ticks * self.dt
+
+    @property
+    def now_us(self) -> int:
+        return self.counters.ticks * self._dt_us
+
+    # --- events ----------------------------------------------------------------------------
+    def _emitter(self, i: int):
+        def emit(severity: int, text: str) -> None:
+            self.event(severity, text, i)
+        return emit
+
+    def event(self, severity: int, text: str, vehicle: int = 0) -> None:
+        """STATUSTEXT to every peer of every link, and to the sinks' on_event."""
+        t = self.t
+        sysid = self.vehicles[vehicle].sysid if self.vehicles else self.opts.sysid
+        self.events.append((t, sysid, text))
+        del self.events[:-200]
+        msg = M.MAVLink_statustext_message(severity, text.encode()[:50])
+        for link in self.links:
+            link.send(msg, sysid, t, compid=COMPID)
+        for s in self.sinks:
+            if hasattr(s, "on_event"):
+                s.on_event(t, f"[{sysid}] {text}")
+
+    # --- the tick --------------------------------------------------------------------------
+    def step(self) -> None:
+        """One tick: mode logic at t, one kernel call for every vehicle, then telemetry at t + dt."""
+        t = self.t
+        for v in self.vehicles:
+            v.update(t, self.dt)
+        self.fleet.step(1)
+        self.counters.ticks += 1
+        self._stream()
+        for s in self.sinks:
+            if hasattr(s, "on_tick"):
+                s.on_tick(self.t, self.fleet)
+
+    def _stream(self) -> None:
+        now_us, t = self.now_us, self.t
+        for li, link in enumerate(self.links):
+            if not link.peers:
+                continue
+            for vi, streams in enumerate(self.streams[li]):
+                due = streams.due(now_us)
+                if due:
+                    tel, sysid = self.telemetry[vi], self.vehicles[vi].sysid
+                    for msg_id in due:
+                        link.send(tel.build(msg_id, t), sysid, t, compid=COMPID)
+
+    def announce(self) -> None:
+        """A heartbeat from every vehicle at once (start-up: the vehicle speaks first)."""
+        for link in self.links:
+            for tel, v in zip(self.telemetry, self.vehicles):
+                link.send(tel.heartbeat(self.t), v.sysid, self.t, compid=COMPID)
+
+    # --- receiving -------------------------------------------------------------------------
+    def receive(self, link_index: int, datagram: bytes, addr) -> None:
+        link = self.links[link_index]
+        for rx in link.receive(datagram, addr, self.t):
+            self.dispatch(link_index, rx)
+
+    def _targets(self, msg) -> list[Vehicle]:
+        ts = getattr(msg, "target_system", 0)
+        tc = getattr(msg, "target_component", 0)
+        if tc not in (0, COMPID):
+            return []
+        return [v for v in self.vehicles if ts in (0, v.sysid)]
+
+    def dispatch(self, li: int, rx: Received) -> None:
+        msg = rx.msg
+        kind = msg.get_type()
+        if kind == "PING":
+            self._reply_any(li, rx, services.ping_reply(msg))
+            return
+        if kind == "TIMESYNC":
+            self._reply_any(li, rx, services.timesync_reply(msg, self.now_us * 1000))
+            return
+        handler = self._handlers.get(kind)
+        if handler is None:
+            if kind not in self._silent:
+                self.counters.unhandled += 1
+            return
+        for v in self._targets(msg):
+            handler(li, rx, v)
+
+    def _reply(self, li: int, rx: Received, v: Vehicle, msg) -> None:
+        if msg is not None:
+            self.links[li].send(msg, v.sysid, self.t, to=rx.addr, compid=COMPID)
+
+    def _reply_any(self, li: int, rx: Received, msg) -> None:
+        if msg is not None:
+            for v in self._targets(rx.msg) or self.vehicles[:1]:
+                self._reply(li, rx, v, msg)
+
+    # --- handlers --------------------------------------------------------------------------
+    def _on_command(self, li: int, rx: Received, v: Vehicle) -> None:
+        msg = rx.msg
+        ctx = commands.CommandContext(v, self.telemetry[v.i], self.streams[li][v.i], self.t, self.now_us)
+        result = commands.execute(ctx, msg)
+        self._reply(li, rx, v, M.MAVLink_command_ack_message(
+            msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
+        for follow in ctx.followups:
+            self._reply(li, rx, v, follow)
+
+    def _on_set_mode(self, li: int, rx: Received, v: Vehicle) -> None:
+        msg = rx.msg
+        mode = v.p.by_custom_mode(msg.custom_mode) if msg.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED else None
+        if mode is None:
+            self.event(M.MAV_SEVERITY_WARNING, f"SET_MODE: unknown mode {msg.custom_mode}", v.i)
+            return
+        v.set_mode(mode, self.t)
+
+    def _on_param_list(self, li: int, rx: Received, v: Vehicle) -> None:
+        table = self.params[v.i]
+        for name in table.names:
+            self._reply(li, rx, v, table.value_message(name))
+
+    def _on_param_read(self, li: int, rx: Received, v: Vehicle) -> None:
+        table = self.params[v.i]
+        name = table.lookup(rx.msg.param_id, rx.msg.param_index)
+        if name is not None:  # unknown names (e.g. QGC's _HASH_CHECK) get no answer, as PX4
+            self._reply(li, rx, v, table.value_message(name))
+
+    def _on_param_set(self, li: int, rx: Received, v: Vehicle) -> None:
+        table = self.params[v.i]
+        msg = rx.msg
+        name, error = table.set(msg.param_id, msg.param_value, msg.param_type, self.t)
+        if error:
+            self.event(M.MAV_SEVERITY_WARNING, f"Param refused: {error}", v.i)
+        if name is not None:  # echo the value now in force: the ack for every client
+            pv = table.value_message(name)
+            for link in self.links:  # PX4 broadcasts a changed value so every GCS stays in step
+                link.send(pv, v.sysid, self.t, compid=COMPID)
+
+    def _on_mission(self, li: int, rx: Received, v: Vehicle) -> None:
+        self._reply(li, rx, v, services.mission_reply(rx.msg))
+
+    # --- introspection ---------------------------------------------------------------------
+    def status_line(self) -> str:
+        v = self.vehicles[0]
+        w = v.row
+        return (f"t={self.t:8.2f} s  {v.mode.name:<12} {'ARMED' if v.armed else 'disarmed':<8} "
+                f"z={w[rec.Z]:7.2f} m  roll={math.degrees(w[rec.PHI]):6.1f}° "
+                f"pitch={math.degrees(w[rec.THETA]):6.1f}°")
+
+
+__all__ = ["Simulator", "SimOptions", "replace"]

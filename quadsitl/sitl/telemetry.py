@@ -1,0 +1,232 @@
+"""Telemetry: one builder per message, reading a vehicle's record row, and per-link stream timers on
+simulated time (so a stream at 50 Hz is 50 Hz of simulated time at any --speed).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from quadsitl.core import record as rec
+from quadsitl.sitl.modes import base_mode
+from quadsitl.sitl.setpoints import quat_from_euler
+from quadsitl.sitl.vehicle import Vehicle
+
+M = mavlink
+EARTH_RADIUS_M = 6378137.0
+
+# Default stream rates (Hz), the same on every link; MAV_CMD_SET_MESSAGE_INTERVAL changes them per link.
+DEFAULT_RATES_HZ: dict[int, float] = {
+    M.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    M.MAVLINK_MSG_ID_ATTITUDE: 50.0,
+    M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 50.0,
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 50.0,
+    M.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0,
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 10.0,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+    M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 10.0,
+    M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
+    M.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
+    M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+}
+
+# SYS_STATUS sensor bits: what the simulated vehicle has, all healthy.
+_SENSORS = (
+    M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | M.MAV_SYS_STATUS_SENSOR_GPS
+    | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+    | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+    | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_SENSOR_BATTERY | M.MAV_SYS_STATUS_GEOFENCE
+    | M.MAV_SYS_STATUS_PREARM_CHECK
+)
+CAPABILITIES = (
+    M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+)
+BATTERY_MV = 16200  # a 4S pack at rest; the simulated battery does not drain
+
+
+@dataclass(frozen=True)
+class Home:
+    lat_deg: float = 47.397742  # PX4 SITL's default home (Zurich)
+    lon_deg: float = 8.545594
+    alt_m: float = 488.0  # AMSL
+
+    def offset(self, north_m: float, east_m: float) -> Home:
+        """The geodetic point north_m/east_m from here (flat earth, fine over a few km)."""
+        dlat = math.degrees(north_m / EARTH_RADIUS_M)
+        dlon = math.degrees(east_m / (EARTH_RADIUS_M * math.cos(math.radians(self.lat_deg))))
+        return Home(self.lat_deg + dlat, self.lon_deg + dlon, self.alt_m)
+
+
+class Telemetry:
+    """Builds the messages of one vehicle. `epoch_s` is the Unix time of simulated t = 0."""
+
+    def __init__(self, vehicle: Vehicle, home: Home, epoch_s: float) -> None:
+        self.v = vehicle
+        self.home = home
+        self.epoch_s = epoch_s
+        self.builders = {
+            M.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
+            M.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
+            M.MAVLINK_MSG_ID_ATTITUDE: self.attitude,
+            M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: self.attitude_quaternion,
+            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self.local_position_ned,
+            M.MAVLINK_MSG_ID_ATTITUDE_TARGET: self.attitude_target,
+            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self.global_position_int,
+            M.MAVLINK_MSG_ID_GPS_RAW_INT: self.gps_raw_int,
+            M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self.extended_sys_state,
+            M.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
+            M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self.servo_output_raw,
+            M.MAVLINK_MSG_ID_SYSTEM_TIME: self.system_time,
+            M.MAVLINK_MSG_ID_BATTERY_STATUS: self.battery_status,
+            M.MAVLINK_MSG_ID_VFR_HUD: self.vfr_hud,
+            M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
+        }
+
+    def build(self, msg_id: int, t: float):
+        return self.builders[msg_id](t)
+
+    # --- helpers ---------------------------------------------------------------------------
+    @staticmethod
+    def _ms(t: float) -> int:
+        return int(round(t * 1e3)) & 0xFFFFFFFF
+
+    @staticmethod
+    def _us(t: float) -> int:
+        return int(round(t * 1e6))
+
+    def _geo(self) -> tuple[int, int, int]:
+        w = self.v.row
+        g = self.home.offset(float(w[rec.X]), float(w[rec.Y]))
+        return int(round(g.lat_deg * 1e7)), int(round(g.lon_deg * 1e7)), int(round((self.home.alt_m - w[rec.Z]) * 1e3))
+
+    def _heading_cdeg(self) -> int:
+        return int(round(math.degrees(self.v.row[rec.PSI]) * 100)) % 36000
+
+    # --- builders --------------------------------------------------------------------------
+    def heartbeat(self, t: float):
+        v = self.v
+        if v.fleet.status(v.i) != rec.STATUS_OK:
+            status = M.MAV_STATE_CRITICAL
+        else:
+            status = M.MAV_STATE_ACTIVE if v.armed else M.MAV_STATE_STANDBY
+        return M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, v.p.autopilot, base_mode(v.mode, v.armed),
+                                           v.mode.custom_mode, status, 3)
+
+    def sys_status(self, t: float):
+        return M.MAVLink_sys_status_message(_SENSORS, _SENSORS, _SENSORS, 0, BATTERY_MV, -1, 100,
+                                            0, 0, 0, 0, 0, 0)
+
+    def attitude(self, t: float):
+        w = self.v.row
+        return M.MAVLink_attitude_message(self._ms(t), w[rec.PHI], w[rec.THETA],
+                                          math.remainder(w[rec.PSI], 2 * math.pi), w[rec.P], w[rec.Q], w[rec.R])
+
+    def attitude_quaternion(self, t: float):
+        w = self.v.row
+        q = quat_from_euler(w[rec.PHI], w[rec.THETA], w[rec.PSI])
+        return M.MAVLink_attitude_quaternion_message(self._ms(t), *q, w[rec.P], w[rec.Q], w[rec.R], (0, 0, 0, 0))
+
+    def local_position_ned(self, t: float):
+        w = self.v.row
+        return M.MAVLink_local_position_ned_message(self._ms(t), w[rec.X], w[rec.Y], w[rec.Z],
+                                                    w[rec.VX], w[rec.VY], w[rec.VZ])
+
+    def attitude_target(self, t: float):
+        w = self.v.row
+        q = quat_from_euler(w[rec.C_PHI], w[rec.C_THETA], w[rec.C_PSI])
+        thrust = w[rec.U_T] / self.v.config.plant.thrust_max_n
+        return M.MAVLink_attitude_target_message(self._ms(t), 0, q, w[rec.C_P], w[rec.C_Q], w[rec.C_R], thrust)
+
+    def global_position_int(self, t: float):
+        w = self.v.row
+        lat, lon, alt = self._geo()
+        return M.MAVLink_global_position_int_message(
+            self._ms(t), lat, lon, alt, int(round(-w[rec.Z] * 1e3)), int(round(w[rec.VX] * 100)),
+            int(round(w[rec.VY] * 100)), int(round(w[rec.VZ] * 100)), self._heading_cdeg())
+
+    def gps_raw_int(self, t: float):
+        w = self.v.row
+        lat, lon, alt = self._geo()
+        vel = int(round(math.hypot(w[rec.VX], w[rec.VY]) * 100))
+        cog = int(round(math.degrees(math.atan2(w[rec.VY], w[rec.VX])) * 100)) % 36000
+        return M.MAVLink_gps_raw_int_message(self._us(t), M.GPS_FIX_TYPE_3D_FIX, lat, lon, alt, 80, 120,
+                                             vel, cog, 12, alt, 500, 800, 100, 0, 0)
+
+    def extended_sys_state(self, t: float):
+        return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, self.v.landed_state())
+
+    def home_position(self, t: float):
+        h = self.home
+        return M.MAVLink_home_position_message(
+            int(round(h.lat_deg * 1e7)), int(round(h.lon_deg * 1e7)), int(round(h.alt_m * 1e3)),
+            0.0, 0.0, 0.0, (1.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, self._us(t))
+
+    def servo_output_raw(self, t: float):
+        """Rotor speeds as PWM: 1000 µs stopped, 2000 µs at Ω_max."""
+        omega_max = self.v.config.plant.omega_max_rad_s
+        pwm = [int(round(1000 + 1000 * min(max(o / omega_max, 0.0), 1.0))) for o in self.v.fleet.rotor_speeds(self.v.i)]
+        return M.MAVLink_servo_output_raw_message(self._us(t) & 0xFFFFFFFF, 0, *pwm, 0, 0, 0, 0)
+
+    def system_time(self, t: float):
+        return M.MAVLink_system_time_message(int((self.epoch_s + t) * 1e6), self._ms(t))
+
+    def battery_status(self, t: float):
+        return M.MAVLink_battery_status_message(0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 2500,
+                                                [BATTERY_MV] + [65535] * 9, -1, -1, -1, 100)
+
+    def vfr_hud(self, t: float):
+        w = self.v.row
+        speed = math.hypot(w[rec.VX], w[rec.VY])
+        throttle = int(round(100 * w[rec.U_T] / self.v.config.plant.thrust_max_n))
+        return M.MAVLink_vfr_hud_message(speed, speed, self._heading_cdeg() // 100, max(0, min(throttle, 100)),
+                                         self.home.alt_m - w[rec.Z], -w[rec.VZ])
+
+    def autopilot_version(self, t: float):
+        v = self.v
+        return M.MAVLink_autopilot_version_message(
+            CAPABILITIES | (M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE if v.p.params_bytewise
+                            else M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST),
+            v.p.flight_sw_version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, v.sysid, [0] * 18)
+
+
+class Streams:
+    """Stream timers of one vehicle on one link, in integer microseconds of simulated time."""
+
+    def __init__(self) -> None:
+        self.interval_us: dict[int, int] = {m: int(round(1e6 / hz)) for m, hz in DEFAULT_RATES_HZ.items()}
+        self._next_us: dict[int, int] = {m: 0 for m in self.interval_us}
+
+    def set_interval(self, msg_id: int, interval_us: float, now_us: int) -> None:
+        """MAV_CMD_SET_MESSAGE_INTERVAL semantics: 0 = default rate, −1 = off, else µs."""
+        if interval_us == -1:
+            self.interval_us.pop(msg_id, None)
+            self._next_us.pop(msg_id, None)
+            return
+        if interval_us == 0:
+            if msg_id not in DEFAULT_RATES_HZ:
+                self.set_interval(msg_id, -1, now_us)
+                return
+            interval_us = 1e6 / DEFAULT_RATES_HZ[msg_id]
+        self.interval_us[msg_id] = max(1, int(round(interval_us)))
+        self._next_us[msg_id] = now_us
+
+    def due(self, now_us: int) -> list[int]:
+        """Message ids due at now_us; each timer advances by its interval (no drift, no bursts)."""
+        out = []
+        for m, nxt in self._next_us.items():
+            if now_us >= nxt:
+                out.append(m)
+                step = self.interval_us[m]
+                nxt += step
+                self._next_us[m] = nxt if nxt > now_us else now_us + step
+        return out

@@ -1,0 +1,283 @@
+"""One simulated autopilot: arming, modes, setpoint handling and the failsafes, on top of one row of
+the Fleet. It decides *what* the kernel should track and writes that into the row; the kernel (and
+its outer loop) does the flying. Everything here runs on simulated time passed in as `t`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from quadsitl.core import record as rec
+from quadsitl.core.fleet import Fleet
+from quadsitl.core.params import Config
+from quadsitl.sitl import setpoints as sp
+from quadsitl.sitl.modes import Activity, Mode, Personality
+
+ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
+DENIED = mavlink.MAV_RESULT_DENIED
+TEMP_REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+FAILED = mavlink.MAV_RESULT_FAILED
+
+FORCE_MAGIC = (21196.0, 2989.0)  # PX4/MAVSDK and ArduPilot/MAVProxy/QGC "force" values of p2
+DEFAULT_TAKEOFF_ALT = 2.5  # m above home (PX4 MIS_TAKEOFF_ALT)
+MIN_RETURN_ALT = 2.5  # m: RTL climbs to at least this before flying home
+TAKEOFF_DONE_M = 0.1
+RTL_ARRIVED_M = 0.5
+REJECT_REPORT_S = 1.0  # at most one STATUSTEXT per second about rejected setpoints
+
+Emit = Callable[[int, str], None]  # (MAV_SEVERITY, text)
+
+
+class Vehicle:
+    """Autopilot logic for vehicle `index` of `fleet`, reporting as `sysid`."""
+
+    def __init__(self, fleet: Fleet, index: int, sysid: int, personality: Personality,
+                 emit: Emit) -> None:
+        self.fleet = fleet
+        self.i = index
+        self.sysid = sysid
+        self.p = personality
+        self.emit = emit
+        self.mode: Mode = personality.mode(personality.start_mode)
+        self.activity = self.mode.activity
+        self.setpoint: sp.AttitudeSetpoint | sp.PositionSetpoint | None = None
+        self.setpoint_t = -math.inf
+        self.setpoints_accepted = 0
+        self.setpoints_rejected = 0
+        self._reject_reported_t = -math.inf
+        self._reject_pending = 0
+        self._stale = False
+        self._takeoff_z = 0.0
+        self._landed_since: float | None = None
+        self._rtl_phase = ""
+        sp.hold_here(self.row)
+
+    # --- views ---------------------------------------------------------------------------
+    @property
+    def row(self):
+        return self.fleet.ws[self.i]
+
+    @property
+    def config(self) -> Config:
+        return self.fleet.configs[self.i]
+
+    @property
+    def armed(self) -> bool:
+        return self.fleet.armed(self.i)
+
+    @property
+    def landed(self) -> bool:
+        return self.fleet.landed(self.i)
+
+    def landed_state(self) -> int:
+        if self.landed:
+            return mavlink.MAV_LANDED_STATE_ON_GROUND
+        if self.activity is Activity.TAKEOFF:
+            return mavlink.MAV_LANDED_STATE_TAKEOFF
+        if self.activity is Activity.LAND:
+            return mavlink.MAV_LANDED_STATE_LANDING
+        return mavlink.MAV_LANDED_STATE_IN_AIR
+
+    def _fresh(self, t: float) -> bool:
+        return t - self.setpoint_t <= self.config.setpoints.offboard_loss_s
+
+    # --- arming ----------------------------------------------------------------------------
+    def arm(self, arm: bool, force: bool, t: float) -> int:
+        if arm:
+            if self.armed:
+                return ACCEPTED
+            if self.fleet.status(self.i) != rec.STATUS_OK:
+                self.emit(mavlink.MAV_SEVERITY_CRITICAL, "Arming denied: " + rec.STATUS_TEXT[self.fleet.status(self.i)])
+                return DENIED
+            if self.activity in (Activity.LAND, Activity.RTL) and not force:
+                self.emit(mavlink.MAV_SEVERITY_WARNING, f"Arming denied: not armable in {self.mode.name}")
+                return TEMP_REJECTED
+            self.fleet.arm(self.i, True)
+            if self.activity is Activity.HOLD:
+                sp.hold_here(self.row)
+            self.emit(mavlink.MAV_SEVERITY_INFO, "Armed")
+            return ACCEPTED
+        if not self.armed:
+            return ACCEPTED
+        if not self.landed and not force:
+            self.emit(mavlink.MAV_SEVERITY_WARNING, "Disarming denied: not landed (force to override)")
+            return DENIED
+        self._disarm("Disarmed")
+        return ACCEPTED
+
+    def _disarm(self, text: str) -> None:
+        self.fleet.arm(self.i, False)
+        self.emit(mavlink.MAV_SEVERITY_INFO, text)
+
+    # --- modes -----------------------------------------------------------------------------
+    def set_mode(self, mode: Mode, t: float) -> int:
+        if mode == self.mode:
+            return ACCEPTED
+        if mode.activity is Activity.OFFBOARD and self.p.offboard_needs_fresh_setpoint \
+                and not self._fresh(t):
+            self.emit(mavlink.MAV_SEVERITY_WARNING, f"{mode.name} rejected: no recent setpoint")
+            return TEMP_REJECTED
+        if mode.activity is Activity.TAKEOFF:
+            return self.takeoff(None, t)
+        if mode.activity is Activity.RTL and self.landed:
+            self.emit(mavlink.MAV_SEVERITY_WARNING, f"{mode.name} rejected: landed")
+            return TEMP_REJECTED
+        self._enter(mode, t)
+        return ACCEPTED
+
+    def _enter(self, mode: Mode, t: float, activity: Activity | None = None) -> None:
+        self.mode = mode
+        self.activity = activity or mode.activity
+        self._landed_since = None
+        w = self.row
+        if self.activity is Activity.OFFBOARD:
+            self._stale = False
+            if self.setpoint is not None and self._fresh(t):
+                self._apply_setpoint()
+            else:
+                sp.hold_here(w)
+        elif self.activity is Activity.LAND:
+            sp.hold_here(w)
+            w[rec.C_VZ] = self.config.outer.land_speed
+            w[rec.C_MODE] = rec.MODE_POS_XY | rec.MODE_VEL_Z
+        elif self.activity is Activity.RTL:
+            self._rtl_phase = "climb"
+            sp.hold_here(w, z=min(float(w[rec.Z]), -MIN_RETURN_ALT))
+        elif self.activity is Activity.HOLD:
+            sp.hold_here(w)
+
+    def takeoff(self, altitude_m: float | None, t: float) -> int:
+        """Climb to altitude_m above home (None: the default), then hold."""
+        if not self.armed:
+            self.emit(mavlink.MAV_SEVERITY_WARNING, "Takeoff denied: disarmed")
+            return TEMP_REJECTED
+        if self.p.takeoff_mode is None and self.mode.activity is not Activity.OFFBOARD:
+            self.emit(mavlink.MAV_SEVERITY_WARNING, "Takeoff denied: switch to GUIDED first")
+            return TEMP_REJECTED
+        alt = DEFAULT_TAKEOFF_ALT if altitude_m is None or not math.isfinite(altitude_m) \
+            or altitude_m < 0.5 else altitude_m
+        mode = self.p.mode(self.p.takeoff_mode) if self.p.takeoff_mode else self.mode
+        self._enter(mode, t, Activity.TAKEOFF)
+        self._takeoff_z = -alt
+        w = self.row
+        sp.hold_here(w)
+        w[rec.C_MODE] = rec.MODE_POS_XY | rec.MODE_POS_Z | rec.MODE_VEL_Z
+        self.emit(mavlink.MAV_SEVERITY_INFO, f"Taking off to {alt:.1f} m")
+        return ACCEPTED
+
+    def land(self, t: float) -> int:
+        if self.activity is not Activity.LAND:
+            self._enter(self.p.mode(self.p.land_mode), t)
+            self.emit(mavlink.MAV_SEVERITY_INFO, "Landing")
+        return ACCEPTED
+
+    def return_to_launch(self, t: float) -> int:
+        return self.set_mode(self.p.mode(self.p.rtl_mode), t)
+
+    def hold(self, t: float) -> int:
+        return self.set_mode(self.p.mode(self.p.hold_mode), t)
+
+    # --- setpoints -------------------------------------------------------------------------
+    def on_attitude_target(self, msg, t: float) -> None:
+        guard = math.radians(self.config.plant.tilt_guard_deg)
+        self._take(lambda: sp.decode_attitude_target(msg, guard), t)
+
+    def on_position_target(self, msg, t: float) -> None:
+        self._take(lambda: sp.decode_position_target(msg, self.row), t)
+
+    def _take(self, decode, t: float) -> None:
+        try:
+            setpoint = decode()
+        except sp.SetpointRejected as exc:
+            self.setpoints_rejected += 1
+            self._reject_pending += 1
+            if t - self._reject_reported_t >= REJECT_REPORT_S:
+                self.emit(mavlink.MAV_SEVERITY_WARNING,
+                          f"Setpoint rejected: {exc} ({self.setpoints_rejected} so far)"[:50])
+                self._reject_reported_t = t
+                self._reject_pending = 0
+            return
+        self.setpoints_accepted += 1
+        self.setpoint = setpoint
+        self.setpoint_t = t
+        if self.activity is Activity.OFFBOARD:
+            self._stale = False
+            self._apply_setpoint()
+
+    def _apply_setpoint(self) -> None:
+        if isinstance(self.setpoint, sp.AttitudeSetpoint):
+            sp.apply_attitude(self.row, self.setpoint, self.config)
+        elif isinstance(self.setpoint, sp.PositionSetpoint):
+            sp.apply_position(self.row, self.setpoint)
+
+    def params_changed(self, t: float) -> None:
+        """Re-map the current setpoint, so e.g. a new ATT_THR_MODE applies at once."""
+        if self.activity is Activity.OFFBOARD and self.setpoint is not None and not self._stale:
+            self._apply_setpoint()
+
+    # --- per tick --------------------------------------------------------------------------
+    def update(self, t: float, dt: float) -> None:
+        """Advance the mode logic to time t, before the physics step from t to t + dt."""
+        w = self.row
+        act = self.activity
+        if act is Activity.OFFBOARD:
+            if self.setpoint is not None and not self._stale and not self._fresh(t):
+                self._setpoint_lost(t)
+            elif isinstance(self.setpoint, sp.PositionSetpoint) and self.setpoint.yaw_rate \
+                    and not self._stale:
+                w[rec.C_PSI] = math.remainder(w[rec.C_PSI] + self.setpoint.yaw_rate * dt, 2 * math.pi)
+        elif act is Activity.TAKEOFF:
+            speed = self.config.outer.takeoff_speed
+            w[rec.C_Z] = max(self._takeoff_z, w[rec.C_Z] - speed * dt)
+            w[rec.C_VZ] = -speed if w[rec.C_Z] > self._takeoff_z else 0.0
+            if abs(w[rec.Z] - self._takeoff_z) < TAKEOFF_DONE_M:
+                self.emit(mavlink.MAV_SEVERITY_INFO, "Takeoff complete")
+                if self.p.takeoff_mode is not None:
+                    self._enter(self.p.mode(self.p.hold_mode), t)
+                else:
+                    self.activity = Activity.OFFBOARD
+                    self.setpoint = None
+                    sp.hold_here(w, z=self._takeoff_z)
+        elif act is Activity.RTL:
+            self._rtl_step(t)
+        elif act is Activity.LAND:
+            self._land_step(t)
+
+    def _setpoint_lost(self, t: float) -> None:
+        loss = self.config.setpoints.offboard_loss_s
+        if self.p.offboard_needs_fresh_setpoint:
+            self.emit(mavlink.MAV_SEVERITY_WARNING,
+                      f"Failsafe: no setpoint for {loss:g} s, switching to Hold"[:50])
+            self._enter(self.p.mode(self.p.hold_mode), t)
+        else:  # ArduCopter stays in GUIDED and holds when its targets time out
+            self.emit(mavlink.MAV_SEVERITY_WARNING, f"Setpoints timed out ({loss:g} s): holding"[:50])
+            self._stale = True
+            sp.hold_here(self.row)
+
+    def _land_step(self, t: float) -> None:
+        if not self.landed or not self.armed:
+            self._landed_since = None
+            return
+        if self._landed_since is None:
+            self._landed_since = t
+            self.emit(mavlink.MAV_SEVERITY_INFO, "Landing detected")
+        elif t - self._landed_since >= self.p.disarm_after_landing_s:
+            self._disarm("Landed: disarmed")
+            self._enter(self.p.mode(self.p.after_landing_mode), t)
+
+    def _rtl_step(self, t: float) -> None:
+        w = self.row
+        if self._rtl_phase == "climb" and abs(w[rec.Z] - w[rec.C_Z]) < TAKEOFF_DONE_M:
+            self._rtl_phase = "return"
+            sp.hold_here(w, x=0.0, y=0.0, z=float(w[rec.C_Z]))
+        elif self._rtl_phase == "return" and math.hypot(w[rec.X], w[rec.Y]) < RTL_ARRIVED_M \
+                and math.hypot(w[rec.VX], w[rec.VY]) < 0.3:
+            self._rtl_phase = "land"
+            self.activity = Activity.LAND
+            sp.hold_here(w, x=0.0, y=0.0)
+            w[rec.C_VZ] = self.config.outer.land_speed
+            w[rec.C_MODE] = rec.MODE_POS_XY | rec.MODE_VEL_Z
+            self.emit(mavlink.MAV_SEVERITY_INFO, "RTL: landing at home")
