@@ -44,7 +44,11 @@ _TWO_PI = 2.0 * math.pi
 @njit(cache=True, inline="always")
 def wrap_pi(a):
     """Wrap an angle to [−π, π)."""
-    return (a + math.pi) % _TWO_PI - math.pi
+    x = a + math.pi
+    # In range, Python's float modulo returns x itself: skip the fmod, same result bit for bit.
+    if 0.0 <= x < _TWO_PI:
+        return x - math.pi
+    return x % _TWO_PI - math.pi
 
 
 @njit(cache=True, inline="always")
