@@ -59,3 +59,18 @@ def test_bad_scenario_is_a_clear_error(tmp_path):
     r = run_cli("scenario", str(bad), "--out", str(tmp_path / "o"))
     assert r.returncode == 2
     assert "dt" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_rerun_option_saves_or_reports_a_missing_viewer(tmp_path):
+    from quadsitl.viz import readback
+
+    saved = tmp_path / "live.rrd"
+    r = run_cli("scenario", "paper", "--out", str(tmp_path / "a"), "--no-figure", "--rerun", "save", str(saved))
+    assert r.returncode == 0, r.stderr
+    assert {"world/vehicle", "plots/roll/actual", "plots/zdot/command"} <= readback.entities(saved)
+    # No viewer on a port nobody uses: one clear line, and every file is still written.
+    r = run_cli("scenario", "paper", "--out", str(tmp_path / "b"), "--no-figure",
+                "--rerun", "connect", "rerun+http://127.0.0.1:9/proxy")
+    assert r.returncode == 0
+    assert "no rerun viewer is listening" in r.stderr and "Traceback" not in r.stderr
+    assert (tmp_path / "b" / "metrics.json").exists()

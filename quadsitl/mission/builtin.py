@@ -63,7 +63,7 @@ def attitude_box() -> Mission:
             seg[f"{axis}_deg"] = 10.0 * sign
             segments.append(seg)
             expects.append(Expectation(f"{axis}_deg", near=10.0 * sign, within=1.0,
-                                       t_from=t + 2.5, t_to=t + 3.0))
+                                       t_from=t + 2.2, t_to=t + 2.8))
             t += 3.0
     expects.append(Expectation("altitude_m", above=8.0, t_from=1.5, t_to=t))
     return Mission("attitude-box", tuple(_hover_then(segments, 10.0)), tuple(expects),

@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import socket
 import subprocess
 import sys
 from pathlib import Path
 
-from quadsitl.core.params import ConfigError
 from quadsitl.mission import builtin, evaluate, record, spec, transport
 from quadsitl.mission.engine import MissionClient, MissionError
 
@@ -30,8 +28,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, default=None, help="folder for telemetry.csv and recording.rrd")
     p.add_argument("--first-contact", type=float, default=10.0,
                    help="seconds (wall clock) to wait for the vehicle before failing (default 10)")
-    p.add_argument("--rerun", default=None, metavar="save:PATH",
-                   help="also write the received telemetry as a rerun recording (default: in --out)")
+    from quadsitl.viz.rerun_log import add_rerun_option
+
+    add_rerun_option(p)
 
 
 def resolve(name: str) -> spec.Mission:
@@ -138,13 +137,19 @@ def run(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
         record.write_csv(client, out / "telemetry.csv")
         (out / "result.json").write_text(json.dumps(doc, indent=2, default=str) + "\n")
-        try:
-            from quadsitl.viz.rerun_log import write_recording
+        from quadsitl.viz.rerun_log import write_recording
 
-            write_recording(record.to_result(client, mission.name), out / "recording.rrd")
-        except ImportError:
-            pass
-        print(f"\nwrote {out / 'telemetry.csv'}, {out / 'result.json'}")
+        write_recording(record.to_result(client, mission.name), out / "recording.rrd",
+                        events=client.events)
+        print(f"\nwrote {out / 'telemetry.csv'}, {out / 'result.json'}, {out / 'recording.rrd'}")
+    if args.rerun:
+        from quadsitl.viz.rerun_log import log_result, parse_rerun_option
+
+        mode, target = parse_rerun_option(args.rerun)
+        try:
+            print(f"rerun: {log_result(record.to_result(client, mission.name), mode, target, events=client.events)}")
+        except Exception as exc:  # noqa: BLE001 - a missing viewer must not lose the verdict
+            print(f"quadsitl: rerun: {exc}", file=sys.stderr)
     if client.error:
         print(f"\nFAILED: {client.error}", file=sys.stderr)
         return 1

@@ -11,6 +11,7 @@ yields a condition to wait for; `feed` resumes it whenever new telemetry makes t
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Callable, Generator
 from dataclasses import dataclass, field
 from typing import Any
@@ -23,6 +24,8 @@ from quadsitl.mission.spec import Action, Mission
 Wait = Callable[[], bool]
 ACK_TIMEOUT_S = 1.0  # simulated seconds before a command is sent again
 ACK_TRIES = 3
+_INT_TYPES = (mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_INT16, mavlink.MAV_PARAM_TYPE_INT32,
+              mavlink.MAV_PARAM_TYPE_UINT8, mavlink.MAV_PARAM_TYPE_UINT16, mavlink.MAV_PARAM_TYPE_UINT32)
 
 
 class MissionError(RuntimeError):
@@ -67,6 +70,7 @@ class MissionClient:
         self.acks: dict[int, int] = {}  # command → last result
         self.params: dict[str, float] = {}
         self.heartbeat: Any = None
+        self.home_alt_m: float | None = None  # AMSL, from HOME_POSITION
         self.autopilot: int | None = None
         self.rx_messages = 0
         self.setpoints_sent = 0
@@ -128,10 +132,17 @@ class MissionClient:
                 self.series["mode"].add(mt, self.mode_name())
         elif kind == "EXTENDED_SYS_STATE" and self.t0 is not None:
             self.series["landed"].add(mt, msg.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND)
+        elif kind == "HOME_POSITION":
+            self.home_alt_m = msg.altitude / 1000.0
         elif kind == "COMMAND_ACK":
             self.acks[msg.command] = msg.result
         elif kind == "PARAM_VALUE":
-            self.params[msg.param_id] = msg.param_value
+            value = msg.param_value
+            if (self.autopilot == mavlink.MAV_AUTOPILOT_PX4
+                    and msg.param_type in _INT_TYPES):
+                # PX4 sends integers bytewise: the int's four bytes in the float field.
+                value = float(struct.unpack("<i", struct.pack("<f", value))[0])
+            self.params[msg.param_id] = value
         elif kind == "STATUSTEXT":
             self.events.append((mt, f"vehicle: {msg.text}"))
 
@@ -270,8 +281,16 @@ class MissionClient:
 
     def _do_takeoff(self, a: Action):
         alt = float(a.args["altitude"])
+        target = alt
+        if self.autopilot == mavlink.MAV_AUTOPILOT_PX4:
+            # PX4 reads NAV_TAKEOFF param 7 as altitude above mean sea level.
+            if self.home_alt_m is None:
+                yield from self._command(mavlink.MAV_CMD_REQUEST_MESSAGE,
+                                         mavlink.MAVLINK_MSG_ID_HOME_POSITION, name="home position")
+                yield from self._until(lambda: self.home_alt_m is not None, "HOME_POSITION", 2.0)
+            target = alt + self.home_alt_m
         yield from self._command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan,
-                                 math.nan, alt, name="takeoff")
+                                 math.nan, target, name="takeoff")
         if a.args.get("wait", True):
             yield from self._until(lambda: (self.latest("altitude_m") or 0.0) >= alt - 0.3,
                                    f"altitude {alt:g} m", max(30.0, 4 * alt))
@@ -328,8 +347,7 @@ class MissionClient:
                 mask = 0b10000000  # attitude ignored
                 rates = [math.radians(args.get(k, 0.0)) for k in
                          ("roll_rate_dps", "pitch_rate_dps", "yaw_rate_dps")]
-            return self._mav.set_attitude_target_encode(boot_ms, self.target, 1, mask, q, *rates, thrust,
-                                                        [0.0, 0.0, 0.0])
+            return self._mav.set_attitude_target_encode(boot_ms, self.target, 1, mask, q, *rates, thrust)
         ignore_acc = 0b111000000
         if kind == "velocity":
             mask = 0b000000111 | ignore_acc | 0b010000000000  # position and yaw rate ignored

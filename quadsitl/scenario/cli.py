@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from quadsitl.scenario import definition, report, runner
@@ -16,6 +17,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="override the scenario's integrator")
     p.add_argument("--no-figure", action="store_true", help="skip figure.png")
     p.add_argument("--no-recording", action="store_true", help="skip recording.rrd")
+    from quadsitl.viz.rerun_log import add_rerun_option
+
+    add_rerun_option(p)
     p.add_argument("--doc", type=Path, default=None,
                    help="also write the reproduction report (Markdown) there, e.g. docs/reproduction.md")
 
@@ -34,6 +38,14 @@ def run(args: argparse.Namespace) -> int:
           f"({scenario.integrator}, airframe {scenario.airframe})\n")
     print(report.table4(result))
     print()
+    if args.rerun:
+        from quadsitl.viz.rerun_log import log_result, parse_rerun_option
+
+        mode, target = parse_rerun_option(args.rerun)
+        try:
+            written.append(log_result(result, mode, target))
+        except Exception as exc:  # noqa: BLE001 - a missing viewer must not lose the run
+            print(f"quadsitl: rerun: {exc}; the outputs above are written", file=sys.stderr)
     if args.doc:
         figure = out / "figure.png"
         rel = None

@@ -113,11 +113,27 @@ def write_recording(
     arm_length_m / omega_max: for drawing the airframe (default: Table 2's l, and Ω_max).
     block_s: how often (simulated s) the trail is extended, as it would be live.
     """
-    plant = Plant()
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    log_result(result, "save", path, events=events, arm_length_m=arm_length_m,
+               omega_max=omega_max, block_s=block_s)
+    return path
+
+
+def log_result(
+    result: RunResult,
+    mode: str,
+    target: str | os.PathLike | int | None,
+    *,
+    events: list[tuple[float, str]] | None = None,
+    arm_length_m: float | None = None,
+    omega_max: float | None = None,
+    block_s: float = 0.1,
+) -> str:
+    """Log a whole run to a file ("save"), a viewer this starts ("spawn") or a running viewer
+    ("connect"); returns where it went. Raises with a clear message if no viewer can be reached."""
+    plant = Plant()
     stream = new_stream()
-    stream.save(path, default_blueprint=L.blueprint())
+    where = open_stream(stream, mode, target, L.blueprint())
     try:
         log = _Logger(stream, arm_length_m or plant.arm_length_m, omega_max or plant.omega_max_rad_s)
         t = np.asarray(result.t, dtype=float)
@@ -135,7 +151,7 @@ def write_recording(
         stream.flush()
     finally:
         stream.disconnect()
-    return path
+    return where
 
 
 def _has_display() -> bool:
