@@ -93,10 +93,17 @@ class MissionClient:
             msgs = self._mav.parse_buffer(datagram) or []
         except Exception:  # a garbled datagram is the vehicle's problem, not the mission's
             msgs = []
+        seen_attitude = False
         for msg in msgs:
             if msg.get_srcSystem() == self.target:
                 self._on_message(msg)
+                seen_attitude |= msg.get_type() == "ATTITUDE"
         self._pump()
+        if seen_attitude and self.vehicle_t is not None:
+            # "I have acted on everything up to vehicle time t": a TIMESYNC request whose ts1 is
+            # the vehicle's own clock. A simulator in lockstep (`quadsitl sim --lockstep`) waits
+            # for it before the next tick; any other vehicle just answers it.
+            self._send(self._mav.timesync_encode(0, round(self.vehicle_t * 1e9)))
 
     def _pump(self) -> None:
         while not self.done and (self._waiting is None or self._waiting()):
