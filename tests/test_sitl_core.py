@@ -10,8 +10,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as M
 
 from quadsitl.core import record as rec
-from quadsitl.core.fleet import Fleet
-from quadsitl.core.params import PARAMS, paper
+from quadsitl.core.params import PARAMS
 from quadsitl.mavlink.protocol import Link
 from quadsitl.sitl.loopback import Loopback
 from quadsitl.sitl.params_protocol import bytewise_float_to_int, int_to_bytewise_float
@@ -231,12 +230,11 @@ def run_paper(c, net, ticks=201):
 
 
 def offline_paper():
-    f = Fleet(paper(), 1, 0.01)
-    f.reset(0, [0, 0, -5] + [0] * 9, armed=True)
-    w = f.ws[0]
-    w[rec.C_PHI], w[rec.C_THETA], w[rec.C_PSI], w[rec.C_ZDOT] = map(math.radians, (-10, 10, 10, 0)) 
-    w[rec.C_ZDOT] = 1.0
-    return f.record(200, [rec.PHI, rec.THETA, rec.X, rec.Y])[:, 0, :]
+    """The offline scenario's (phi, theta, x, y) at t = 0, 0.01, …, 2 s."""
+    from quadsitl.scenario import definition, runner
+
+    r = runner.run(definition.paper())
+    return r.state[:, [rec.PHI, rec.THETA, rec.X, rec.Y]]
 
 
 def test_paper_scenario_through_the_byte_path_matches_offline():

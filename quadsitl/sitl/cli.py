@@ -72,6 +72,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--integrator", choices=("euler", "rk4"), default="euler",
                    help="rigid-body integrator (default euler, the paper's)")
     p.add_argument("--quiet", action="store_true", help="no start-up banner")
+    from quadsitl.viz.rerun_log import add_rerun_option
+
+    add_rerun_option(p)
+
+
+def connect_hints(ep) -> list[str]:
+    """How each client reaches one endpoint."""
+    if ep.remote is not None:  # we send there: the clients listen
+        host, port = ep.remote
+        hints = [f"MAVProxy:  mavproxy.py --master=udpin:{host}:{port}",
+                 f"MAVSDK:    add_any_connection(\"udpin://0.0.0.0:{port}\")",
+                 f"pymavlink: mavutil.mavlink_connection(\"udpin:{host}:{port}\")"]
+        if port == 14550:
+            hints.insert(0, "QGroundControl: listens on UDP 14550 by default; just open it")
+        return hints
+    host, port = ep.bind
+    host = "127.0.0.1" if host == "0.0.0.0" else host
+    return [f"MAVProxy:  mavproxy.py --master=udpout:{host}:{port}",
+            f"MAVSDK:    add_any_connection(\"udpout://{host}:{port}\")",
+            f"pymavlink: mavutil.mavlink_connection(\"udpout:{host}:{port}\")"]
 
 
 def banner(args, endpoints, sim) -> str:
@@ -84,17 +104,9 @@ def banner(args, endpoints, sim) -> str:
         f"  start: {'hovering at %g m, armed' % args.start_altitude if args.start_altitude > 0 else 'landed, disarmed'}"
         f" in {v.mode.name}; home {args.home[0]:.6f}, {args.home[1]:.6f}, {args.home[2]:g} m",
     ]
-    lines += ["  " + ep.describe() for ep in endpoints]
-    gcs = next((ep for ep in endpoints if ep.name == "gcs"), None)
-    api = next((ep for ep in endpoints if ep.name == "api"), None)
-    if gcs:
-        lines.append(f"  QGroundControl: listens on UDP {gcs.remote[1]}; just open it")
-        lines.append(f"  MAVProxy:       mavproxy.py --master=udpin:127.0.0.1:{gcs.remote[1]}")
-    if api:
-        lines.append(f"  MAVSDK:         add_any_connection(\"udpin://0.0.0.0:{api.remote[1]}\")")
-        lines.append(f"  pymavlink:      mavutil.mavlink_connection(\"udpin:127.0.0.1:{api.remote[1]}\")")
-    if not (gcs or api):
-        lines.append("  clients connect to the endpoints above (udpin: send to it; udpout: listen there)")
+    for ep in endpoints:
+        lines.append("  " + ep.describe())
+        lines += ["    " + hint for hint in connect_hints(ep)]
     if args.tlog:
         lines.append(f"  recording to {args.tlog}")
     lines.append("  Ctrl-C stops.")
@@ -128,6 +140,16 @@ def run(args) -> int:
     except ValueError as exc:
         print(f"quadsitl sim: {exc}", file=sys.stderr)
         return 2
+    sink = None
+    if getattr(args, "rerun", None):
+        from quadsitl.viz.rerun_log import sink_from_option
+
+        try:
+            sink = sink_from_option(args.rerun)
+        except ValueError as exc:
+            print(f"quadsitl sim: {exc}", file=sys.stderr)
+            return 2
+        sim.sinks.append(sink)
     tlog = TlogWriter(args.tlog, epoch) if args.tlog else None
     server = Server(sim, endpoints, args.speed, tlog)
     if not args.quiet:
@@ -139,5 +161,8 @@ def run(args) -> int:
         return 1
     except KeyboardInterrupt:
         pass
+    finally:
+        if sink is not None:
+            sink.close()
     print(server.summary(), file=sys.stderr, flush=True)
     return 0

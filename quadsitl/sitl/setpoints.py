@@ -250,3 +250,11 @@ def hold_here(w: np.ndarray, x: float | None = None, y: float | None = None,
     w[rec.C_VX] = w[rec.C_VY] = w[rec.C_VZ] = 0.0
     w[rec.C_P] = w[rec.C_Q] = w[rec.C_R] = 0.0
     w[rec.C_MODE] = rec.MODE_POS_XY | rec.MODE_POS_Z
+
+
+def ground_idle(w: np.ndarray) -> None:
+    """On the ground: level, heading held, zero collective thrust (the ż integral stays reset)."""
+    hold_here(w)
+    w[rec.C_PHI] = w[rec.C_THETA] = 0.0
+    w[rec.C_THRUST] = 0.0
+    w[rec.C_MODE] = rec.MODE_COLLECTIVE

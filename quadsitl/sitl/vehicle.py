@@ -53,7 +53,7 @@ class Vehicle:
         self._takeoff_z = 0.0
         self._landed_since: float | None = None
         self._rtl_phase = ""
-        sp.hold_here(self.row)
+        self._hold()
 
     # --- views ---------------------------------------------------------------------------
     @property
@@ -97,7 +97,7 @@ class Vehicle:
                 return TEMP_REJECTED
             self.fleet.arm(self.i, True)
             if self.activity is Activity.HOLD:
-                sp.hold_here(self.row)
+                self._hold()
             self.emit(mavlink.MAV_SEVERITY_INFO, "Armed")
             return ACCEPTED
         if not self.armed:
@@ -138,7 +138,7 @@ class Vehicle:
             if self.setpoint is not None and self._fresh(t):
                 self._apply_setpoint()
             else:
-                sp.hold_here(w)
+                self._hold()
         elif self.activity is Activity.LAND:
             sp.hold_here(w)
             w[rec.C_VZ] = self.config.outer.land_speed
@@ -147,7 +147,15 @@ class Vehicle:
             self._rtl_phase = "climb"
             sp.hold_here(w, z=min(float(w[rec.Z]), -MIN_RETURN_ALT))
         elif self.activity is Activity.HOLD:
-            sp.hold_here(w)
+            self._hold()
+
+    def _hold(self) -> None:
+        """Hold where it is; on the ground that means idle, not hovering at z = 0 (which would
+        lift it off by round-off and defeat the landed check)."""
+        if self.landed:
+            sp.ground_idle(self.row)
+        else:
+            sp.hold_here(self.row)
 
     def takeoff(self, altitude_m: float | None, t: float) -> int:
         """Climb to altitude_m above home (None: the default), then hold."""
@@ -255,7 +263,7 @@ class Vehicle:
         else:  # ArduCopter stays in GUIDED and holds when its targets time out
             self.emit(mavlink.MAV_SEVERITY_WARNING, f"Setpoints timed out ({loss:g} s): holding"[:50])
             self._stale = True
-            sp.hold_here(self.row)
+            self._hold()
 
     def _land_step(self, t: float) -> None:
         if not self.landed or not self.armed:
