@@ -1,0 +1,320 @@
+"""`bin/bench [--quick] [--json PATH] [--plot PATH]`: quadsitl's speed figures, each as the median
+and spread of several runs, next to baselines measured in the same run.
+
+Figures (targets from the performance issue):
+- single_steps_per_s: the paper scenario, one vehicle, 200 steps in one kernel call (≥ 2e6);
+- single_tick_per_call_steps_per_s: one kernel call per tick, as a real-time loop calls it;
+- batch_vehicle_steps_per_s_per_core: N vehicles in one call on one core, N = 1e4 … 1e6 (≥ 2.5e7);
+  the headline is the slowest N; the same on both cores (prange) is reported per core too;
+- sitl_speed_max_realtime_factor: `quadsitl sim --speed max`, one vehicle (≥ 500);
+- realtime_250_core_fraction: `quadsitl sim --count 250` at real time (≤ 0.25 of one core).
+Baselines: the paper's equations as a plain-Python loop (bit-identical results, checked first),
+RotorPy's simulate() on a comparable 2-s hover-and-step scenario, pymavlink's encode/parse cost.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from numba import njit, prange
+
+from benchmarks import mavlink_cost, pure_python, rotorpy_baseline, sitl
+from quadsitl.core import kernel
+from quadsitl.core import record as rec
+from quadsitl.montecarlo.batch import build_rows, template_row
+from quadsitl.montecarlo.sampling import draw
+
+TARGETS = {
+    "single_steps_per_s": (2.0e6, "min"),
+    "batch_vehicle_steps_per_s_per_core": (2.5e7, "min"),
+    "sitl_speed_max_realtime_factor": (500.0, "min"),
+    "realtime_250_core_fraction": (0.25, "max"),
+}
+DT = 0.01
+HORIZON = 200
+
+
+@njit(cache=True, parallel=True)
+def step_parallel(ws, dt, integrator, n_steps):
+    """kernel.step with the vehicles spread over all cores (each vehicle is independent)."""
+    for i in prange(ws.shape[0]):
+        w = ws[i]
+        for _ in range(n_steps):
+            kernel.tick(w, dt, integrator)
+
+
+def _stats(values: list[float], unit: str) -> dict:
+    med = statistics.median(values)
+    return {"median": med, "min": min(values), "max": max(values),
+            "spread_pct": (max(values) - min(values)) / med * 100.0 if med else 0.0,
+            "runs": len(values), "values": values, "unit": unit}
+
+
+def _verdict(name: str, fig: dict) -> None:
+    if name not in TARGETS or fig.get("status", "ok") != "ok":
+        return
+    target, kind = TARGETS[name]
+    fig["target"] = target
+    med = fig["median"]
+    ok = med >= target if kind == "min" else med <= target
+    fig["meets_target"] = ok
+    if not ok:
+        fig["shortfall"] = (f"{(1 - med / target) * 100:.0f} % below the target ({med / target:.2f}×)"
+                            if kind == "min" else f"{(med / target - 1) * 100:.0f} % above the limit")
+
+
+def single(runs: int, reps: int) -> dict:
+    ws = template_row()[None, :].copy()
+    w0 = ws.copy()
+    kernel.step(ws, DT, kernel.EULER, HORIZON)
+    if not np.array_equal(np.array(pure_python.paper_run(HORIZON)), ws[0, :12]):
+        raise SystemExit("bench: the plain-Python baseline no longer matches the kernel bit for bit")
+    values = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            ws[:] = w0
+            kernel.step(ws, DT, kernel.EULER, HORIZON)
+        values.append(reps * HORIZON / (time.perf_counter() - t0))
+    return _stats(values, "steps/s")
+
+
+def single_per_tick(runs: int, reps: int) -> dict:
+    ws = template_row()[None, :].copy()
+    w0 = ws.copy()
+    values = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            ws[:] = w0
+            for _ in range(HORIZON):
+                kernel.step(ws, DT, kernel.EULER, 1)
+        values.append(reps * HORIZON / (time.perf_counter() - t0))
+    return _stats(values, "steps/s")
+
+
+def batch(sizes: list[int], runs: int, parallel: bool = False) -> dict:
+    template = template_row()
+    fn = step_parallel if parallel else kernel.step
+    cores = (os.cpu_count() or 1) if parallel else 1
+    per_n = {}
+    for n in sizes:
+        base = build_rows(draw(0, 0, n), template)
+        ws = base.copy()
+        n_steps = max(20, min(HORIZON, int(4e6 // n)))
+        fn(ws, DT, kernel.EULER, 1)  # compile or load; touch the pages
+        values = []
+        for _ in range(runs):
+            ws[:] = base
+            t0 = time.perf_counter()
+            fn(ws, DT, kernel.EULER, n_steps)
+            values.append(n * n_steps / (time.perf_counter() - t0) / cores)
+        per_n[str(n)] = _stats(values, "vehicle-steps/s per core") | {"steps_per_call": n_steps}
+    worst = min(per_n.values(), key=lambda f: f["median"])
+    return {**worst, "cores": cores, "at_n": per_n, "bytes_per_vehicle": rec.WIDTH * 8,
+            "headline": "the slowest N"}
+
+
+def scaling(sizes: list[int]) -> dict:
+    """Wall time per vehicle-step against N, one core and both cores (best of 3)."""
+    template = template_row()
+    out = {"n": sizes, "ns_per_vehicle_step_1core": [], "ns_per_vehicle_step_all_cores": []}
+    for n in sizes:
+        base = build_rows(draw(0, 0, n), template)
+        n_steps = max(20, min(HORIZON, int(4e6 // n)))
+        reps = max(1, int(2e6 // (n * n_steps)))
+        for key, fn in (("ns_per_vehicle_step_1core", kernel.step),
+                        ("ns_per_vehicle_step_all_cores", step_parallel)):
+            best = math.inf
+            for _ in range(3):
+                ws = base.copy()
+                fn(ws, DT, kernel.EULER, 1)
+                t0 = time.perf_counter()
+                for _ in range(reps):
+                    fn(ws, DT, kernel.EULER, n_steps)
+                best = min(best, (time.perf_counter() - t0) / (reps * n * n_steps) * 1e9)
+            out[key].append(best)
+    return out
+
+
+def plot_scaling(data: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    n = np.array(data["n"])
+    ax.loglog(n, data["ns_per_vehicle_step_1core"], "o-", label="kernel.step, one core")
+    ax.loglog(n, data["ns_per_vehicle_step_all_cores"], "s-",
+              label=f"prange, {os.cpu_count()} cores (wall time)")
+    ax.axhline(1e9 / TARGETS["batch_vehicle_steps_per_s_per_core"][0], color="gray", ls="--",
+               label="target per core (40 ns)")
+    ax.set_xlabel("vehicles in the batch, N")
+    ax.set_ylabel("wall time per vehicle-step (ns)")
+    ax.set_title("Cost per vehicle-step against batch size (paper scenario, Euler, dt = 0.01 s)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def baselines(quick: bool) -> dict:
+    runs = 3 if quick else 7
+    py = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        for _ in range(5):
+            pure_python.paper_run(HORIZON)
+        py.append(5 * HORIZON / (time.perf_counter() - t0))
+    out = {"pure_python_steps_per_s": _stats(py, "steps/s")}
+    why = rotorpy_baseline.available()
+    if why is None:
+        rotorpy_baseline.steps_per_s()  # first run pays for imports and caches
+        out["rotorpy_simulate_steps_per_s"] = _stats(
+            [rotorpy_baseline.steps_per_s() for _ in range(2 if quick else 5)], "steps/s")
+    else:
+        out["rotorpy_simulate_steps_per_s"] = {"status": why}
+    n = 5000 if quick else 20000
+    for key, fn in (("pymavlink_encode_attitude_us", lambda: mavlink_cost.encode_us(n)),
+                    ("pymavlink_parse_attitude_us", lambda: mavlink_cost.parse_us("attitude", n)),
+                    ("pymavlink_parse_set_attitude_target_us",
+                     lambda: mavlink_cost.parse_us("set_attitude_target", n))):
+        out[key] = _stats([fn() for _ in range(runs)], "µs/message")
+    return out
+
+
+def _ratio(a: dict, b: dict) -> float | None:
+    if a.get("status", "ok") != "ok" or b.get("status", "ok") != "ok":
+        return None
+    return a["median"] / b["median"]
+
+
+def _sitl(fn, runs: int) -> dict:
+    why = sitl.available()
+    if why is not None:
+        return {"status": why}
+    results = [fn() for _ in range(runs)]
+    values = [r["value"] for r in results if r["status"] == "ok"]
+    if not values:
+        return {"status": results[0]["status"]}
+    return {"status": "ok", **_stats(values, ""), **{k: v for k, v in results[-1].items()
+                                                     if k not in ("status", "value")}}
+
+
+def measure(quick: bool, plot: Path | None = None) -> dict:
+    runs = 5 if quick else 9
+    report: dict = {
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
+                    "numpy": np.__version__, "numba": __import__("numba").__version__,
+                    "platform": platform.platform()},
+        "quick": quick,
+    }
+    report["baselines"] = baselines(quick)
+    base = report["baselines"]
+    report["single_steps_per_s"] = single(runs, 300 if quick else 2000)
+    report["single_tick_per_call_steps_per_s"] = single_per_tick(runs, 30 if quick else 200)
+    sizes = [10_000, 100_000] if quick else [10_000, 100_000, 1_000_000]
+    report["batch_vehicle_steps_per_s_per_core"] = batch(sizes, 3 if quick else 5)
+    report["batch_all_cores_vehicle_steps_per_s_per_core"] = batch(sizes, 3 if quick else 5,
+                                                                    parallel=True)
+    report["sitl_speed_max_realtime_factor"] = _sitl(
+        lambda: sitl.speed_max_factor(2.0 if quick else 4.0), 1 if quick else 3)
+    report["sitl_speed_max_realtime_factor"]["unit"] = "× real time"
+    report["realtime_250_core_fraction"] = _sitl(
+        lambda: sitl.realtime_core_fraction(250, 3.0 if quick else 6.0), 1 if quick else 3)
+    report["realtime_250_core_fraction"]["unit"] = "fraction of one core"
+    report["realtime_250_core_fraction"]["tick_lateness"] = (
+        "not measured from outside the process; see the simulator's own statistics")
+    py, rp = base["pure_python_steps_per_s"], base["rotorpy_simulate_steps_per_s"]
+    for key in ("single_steps_per_s", "single_tick_per_call_steps_per_s",
+                "batch_vehicle_steps_per_s_per_core",
+                "batch_all_cores_vehicle_steps_per_s_per_core"):
+        report[key]["ratio"] = {"pure_python": _ratio(report[key], py),
+                                "rotorpy_simulate": _ratio(report[key], rp)}
+    # What pymavlink alone costs for 250 vehicles' default telemetry (ATTITUDE and
+    # LOCAL_POSITION_NED at 50 Hz, HEARTBEAT at 1 Hz, on two links): the floor of that figure.
+    floor = 250 * 2 * 101 * base["pymavlink_encode_attitude_us"]["median"] * 1e-6
+    report["realtime_250_core_fraction"]["ratio"] = {
+        "pymavlink_encode_floor": (report["realtime_250_core_fraction"]["median"] / floor
+                                   if report["realtime_250_core_fraction"].get("status") == "ok"
+                                   else None),
+        "pymavlink_encode_floor_core_fraction": floor}
+    for key in TARGETS:
+        _verdict(key, report[key])
+    if plot is not None:
+        report["scaling"] = scaling([1, 10, 100, 1000, 10_000, 100_000, 1_000_000])
+        plot_scaling(report["scaling"], plot)
+    return report
+
+
+def _fmt(v: float | None, unit: str = "") -> str:
+    if v is None:
+        return "—"
+    if unit.startswith("µs"):
+        return f"{v:.2f} µs"
+    return f"{v:.3g}" if abs(v) < 1000 else f"{v:.3e}"
+
+
+def table(report: dict) -> str:
+    rows = [("figure", "median", "spread (min–max)", "target", "vs baselines")]
+    for key in ("single_steps_per_s", "single_tick_per_call_steps_per_s",
+                "batch_vehicle_steps_per_s_per_core", "batch_all_cores_vehicle_steps_per_s_per_core",
+                "sitl_speed_max_realtime_factor", "realtime_250_core_fraction"):
+        f = report[key]
+        if f.get("status", "ok") != "ok":
+            rows.append((key, f["status"], "", _fmt(TARGETS.get(key, (None,))[0]), ""))
+            continue
+        target = ""
+        if "target" in f:
+            target = f"{_fmt(f['target'])} {'ok' if f['meets_target'] else 'MISSED: ' + f['shortfall']}"
+        ratios = ", ".join(f"{k} ×{v:.3g}" for k, v in f.get("ratio", {}).items()
+                           if v is not None and not k.endswith("core_fraction"))
+        rows.append((key, _fmt(f["median"]), f"{_fmt(f['min'])}–{_fmt(f['max'])}", target, ratios))
+    for n, f in report["batch_vehicle_steps_per_s_per_core"]["at_n"].items():
+        rows.append((f"  batch, one core, N = {int(n):.0e}", _fmt(f["median"]),
+                     f"{_fmt(f['min'])}–{_fmt(f['max'])}", "", ""))
+    for n, f in report["batch_all_cores_vehicle_steps_per_s_per_core"]["at_n"].items():
+        rows.append((f"  batch, all cores, N = {int(n):.0e}", _fmt(f["median"]),
+                     f"{_fmt(f['min'])}–{_fmt(f['max'])}", "", "(per core)"))
+    for key, f in report["baselines"].items():
+        if f.get("status", "ok") != "ok":
+            rows.append((f"baseline: {key}", f["status"], "", "", ""))
+        else:
+            rows.append((f"baseline: {key}", _fmt(f["median"], f["unit"]),
+                         f"{_fmt(f['min'], f['unit'])}–{_fmt(f['max'], f['unit'])}", "", ""))
+    widths = [max(len(r[i]) for r in rows) for i in range(5)]
+    lines = [" | ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
+    lines.insert(1, "-+-".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="bench", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="fewer and shorter runs (< 1 min)")
+    parser.add_argument("--json", type=Path, help="write the report as JSON here")
+    parser.add_argument("--plot", type=Path, help="also sweep N = 1 … 1e6 and plot cost against N")
+    args = parser.parse_args(argv)
+    t0 = time.perf_counter()
+    report = measure(args.quick, args.plot)
+    report["wall_time_s"] = round(time.perf_counter() - t0, 1)
+    print(table(report))
+    print(f"({report['wall_time_s']} s; memory {rec.WIDTH * 8} B per vehicle)")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(report, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
