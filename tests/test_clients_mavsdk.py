@@ -1,0 +1,109 @@
+"""MAVSDK-Python 4.x (native) flies quadsitl: connect, health, arm, takeoff, offboard attitude
+setpoints read back through telemetry, stop, land, disarm. The client runs in its own process with
+every step bounded, so a hang fails the test instead of stalling the suite."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from quadsitl.sitl.testing import SimProcess, free_udp_ports
+
+pytestmark = [pytest.mark.network, pytest.mark.clients]
+mavsdk = pytest.importorskip("mavsdk")
+
+CLIENT = textwrap.dedent('''
+    import asyncio, json, sys
+    from mavsdk.asyncio import Mavsdk, Configuration, ComponentType
+    from mavsdk.asyncio.plugins.action import ActionAsync
+    from mavsdk.asyncio.plugins.offboard import OffboardAsync, Attitude
+    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+    PORT = int(sys.argv[1])
+    out = {}
+
+    def log(key, value=True):
+        out[key] = value
+        print(key, value, flush=True)
+
+    async def first(gen, cond, timeout):
+        async def scan():
+            async for item in gen:
+                if cond(item):
+                    return item
+        return await asyncio.wait_for(scan(), timeout)
+
+    async def poll(get, cond, timeout):
+        """Current values (native 4.x getters) until cond holds; subscriptions only report changes."""
+        async def scan():
+            while True:
+                value = await get()
+                if cond(value):
+                    return value
+                await asyncio.sleep(0.05)
+        return await asyncio.wait_for(scan(), timeout)
+
+    async def main():
+        cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+        async with Mavsdk(cfg) as sdk:
+            await sdk.add_any_connection(f"udpin://127.0.0.1:{PORT}")
+            drone = await sdk.first_autopilot(timeout_s=15.0)
+            log("connected", drone is not None)
+            action, offboard, tel = ActionAsync(drone), OffboardAsync(drone), TelemetryAsync(drone)
+            await first(tel.subscribe_health(), lambda h: h.is_global_position_ok and h.is_home_position_ok, 15)
+            log("health_ok")
+            await asyncio.wait_for(action.arm(), 10)
+            await poll(tel.armed, lambda a: a, 10)
+            log("armed")
+            await asyncio.wait_for(action.takeoff(), 10)
+            p = await first(tel.subscribe_position(), lambda p: p.relative_altitude_m > 2.0, 20)
+            log("took_off_m", p.relative_altitude_m)
+            await asyncio.sleep(0.5)
+            await offboard.set_attitude(Attitude(0.0, 0.0, 0.0, 0.52))
+            await asyncio.wait_for(offboard.start(), 10)
+            await poll(tel.flight_mode, lambda m: m.name == "OFFBOARD", 10)
+            log("offboard")
+            seen = []
+            for roll, pitch, yaw in ((10.0, 0.0, 0.0), (0.0, -10.0, 0.0), (0.0, 0.0, 30.0), (0.0, 0.0, 0.0)):
+                await offboard.set_attitude(Attitude(roll, pitch, yaw, 0.52))
+                await asyncio.sleep(1.0)  # several seconds simulated at --speed 4
+                e = await first(tel.subscribe_attitude_euler(), lambda e: True, 5)
+                seen.append([roll, pitch, yaw, e.roll_deg, e.pitch_deg, e.yaw_deg])
+            log("attitude", seen)
+            await asyncio.wait_for(offboard.stop(), 10)
+            m = await poll(tel.flight_mode, lambda m: m.name != "OFFBOARD", 10)
+            log("stopped_mode", m.name)
+            await asyncio.wait_for(action.land(), 10)
+            await poll(tel.armed, lambda a: not a, 40)
+            log("disarmed")
+            in_air = await tel.in_air()
+            log("in_air_at_end", in_air)
+        print("RESULT " + json.dumps(out), flush=True)
+
+    asyncio.run(main())
+''')
+
+
+def test_mavsdk_native_flies_offboard_attitude(tmp_path):
+    (port,) = free_udp_ports(1)
+    script = tmp_path / "mavsdk_client.py"
+    script.write_text(CLIENT)
+    with SimProcess("--speed", "4", "--mavlink", f"udpout:127.0.0.1:{port}") as sim:
+        sim.wait_banner()
+        r = subprocess.run([sys.executable, str(script), str(port)], capture_output=True, text=True, timeout=120)
+        sim.stop()
+    line = next((x for x in r.stdout.splitlines() if x.startswith("RESULT ")), None)
+    assert line is not None, f"MAVSDK client failed:\n{r.stdout}\n{r.stderr[-3000:]}\nsim:\n{sim.stderr}"
+    res = json.loads(line[7:])
+    assert res["connected"] and res["health_ok"] and res["armed"] and res["offboard"]
+    assert res["took_off_m"] > 2.0
+    for roll, pitch, yaw, r_deg, p_deg, y_deg in res["attitude"]:
+        assert r_deg == pytest.approx(roll, abs=1.5)
+        assert p_deg == pytest.approx(pitch, abs=1.5)
+        assert y_deg == pytest.approx(yaw, abs=3.0)
+    assert "HOLD" in res["stopped_mode"].upper()
+    assert res["disarmed"] and res["in_air_at_end"] is False
