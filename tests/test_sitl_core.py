@@ -523,3 +523,57 @@ def test_sinks_see_every_tick_and_event():
     cmd(c, 400, 1)
     net.run(0.5)
     assert seen["ticks"] == 50 and any("Armed" in e for e in seen["events"])
+
+
+# --- ArduPilot personality -----------------------------------------------------------------
+def test_ardupilot_guided_takeoff_and_climb_rate_attitude_default():
+    sim, net, c = make("ardupilot")
+    v = sim.vehicles[0]
+    assert cmd(c, 400, 1) == 0
+    assert cmd(c, 22, 0, 0, 0, 0, 0, 0, 4.0) == M.MAV_RESULT_TEMPORARILY_REJECTED  # not in GUIDED
+    assert cmd(c, 176, 1, 4) == 0  # GUIDED
+    assert cmd(c, 22, 0, 0, 0, 0, 0, 0, 4.0) == 0  # param 7 relative, as ArduCopter
+    net.run(8.0)
+    assert v.mode.name == "GUIDED" and v.row[rec.Z] == pytest.approx(-4.0, abs=0.15)
+    c.send(att_target(thrust=0.25))  # climb-rate semantics by default: descend at 1 m/s
+    assert v.row[rec.C_ZDOT] == pytest.approx(1.0)
+
+
+def test_ardupilot_setpoint_timeout_holds_in_guided():
+    sim, net, c = make("ardupilot", start_altitude_m=5)
+    v = sim.vehicles[0]
+    assert cmd(c, 176, 1, 20) == 0  # GUIDED_NOGPS
+    c.send(att_target(quat_from_euler(math.radians(5), 0, 0), 0.5))
+    net.run(1.2)
+    assert v.mode.name == "GUIDED_NOGPS" and any("timed out" in m.text for m in c.take("STATUSTEXT"))
+    assert int(v.row[rec.C_MODE]) == rec.MODE_POS_XY | rec.MODE_POS_Z  # holding, level
+    c.send(att_target(quat_from_euler(math.radians(5), 0, 0), 0.5))  # a new setpoint resumes
+    assert v.row[rec.C_PHI] == pytest.approx(math.radians(5))
+
+
+def test_ardupilot_land_mode_stays_after_touchdown_and_is_not_armable():
+    sim, net, c = make("ardupilot", start_altitude_m=1)
+    v = sim.vehicles[0]
+    assert cmd(c, 176, 1, 9) == 0  # LAND
+    net.run(5.0)
+    assert v.landed and not v.armed and v.mode.name == "LAND"
+    assert cmd(c, 400, 1) == M.MAV_RESULT_TEMPORARILY_REJECTED
+    assert cmd(c, 176, 1, 5) == 0 and cmd(c, 400, 1) == 0  # LOITER, then arm
+
+
+def test_mode_requests_that_make_no_sense_are_refused():
+    sim, net, c = make()
+    assert cmd(c, 176, 0, 6, 0) == M.MAV_RESULT_DENIED  # no CUSTOM_MODE_ENABLED
+    assert cmd(c, 176, 1, 42, 0) == M.MAV_RESULT_DENIED  # no such PX4 mode
+    assert cmd(c, 176, 1, 4, 5) == M.MAV_RESULT_TEMPORARILY_REJECTED  # RTL while landed
+    c.send(M.MAVLink_set_mode_message(1, 1, 12345))
+    assert sim.vehicles[0].mode.name == "AUTO_LOITER"
+
+
+def test_rate_option_keeps_stream_rates_in_simulated_time():
+    sim, net, c = make(rate_hz=250.0)
+    net.run(0.1)
+    c.take()
+    net.run(2.0)
+    assert sim.dt == pytest.approx(0.004) and len(c.take("ATTITUDE")) == 100
+    assert len(c.take("HEARTBEAT")) == 2
