@@ -151,19 +151,26 @@ def plot_scaling(data: dict, path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import ScalarFormatter
 
-    fig, ax = plt.subplots(figsize=(7, 4.2))
+    cores = os.cpu_count() or 1
+    target_ns = 1e9 / TARGETS["batch_vehicle_steps_per_s_per_core"][0]
+    fig, ax = plt.subplots(figsize=(7.5, 4.5))
     n = np.array(data["n"])
-    ax.loglog(n, data["ns_per_vehicle_step_1core"], "o-", label="kernel.step, one core")
-    ax.loglog(n, data["ns_per_vehicle_step_all_cores"], "s-",
-              label=f"prange, {os.cpu_count()} cores (wall time)")
-    ax.axhline(1e9 / TARGETS["batch_vehicle_steps_per_s_per_core"][0], color="gray", ls="--",
-               label="target per core (40 ns)")
+    ax.loglog(n, data["ns_per_vehicle_step_1core"], "o-", color="tab:blue",
+              label="kernel.step, one core")
+    ax.loglog(n, data["ns_per_vehicle_step_all_cores"], "s-", color="tab:orange",
+              label=f"prange over {cores} cores")
+    ax.axhline(target_ns, color="tab:blue", ls="--", lw=1, label=f"target, one core ({target_ns:.0f} ns)")
+    ax.axhline(target_ns / cores, color="tab:orange", ls="--", lw=1,
+               label=f"target, {cores} cores ({target_ns / cores:.0f} ns)")
+    ax.yaxis.set_major_formatter(ScalarFormatter())
+    ax.yaxis.set_minor_formatter(ScalarFormatter())
     ax.set_xlabel("vehicles in the batch, N")
     ax.set_ylabel("wall time per vehicle-step (ns)")
-    ax.set_title("Cost per vehicle-step against batch size (paper scenario, Euler, dt = 0.01 s)")
+    ax.set_title("Batch cost against N (paper scenario, Euler, dt = 0.01 s)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
