@@ -164,3 +164,17 @@ def test_cli_on_a_local_cluster_of_two_processes(tmp_path):
     a, b = np.load(local / "samples.npz"), np.load(remote / "samples.npz")
     for key in ("params", "status", "metrics"):
         assert np.array_equal(a[key], b[key], equal_nan=True)
+
+
+def test_cli_with_a_scheduler_address(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    from quadsitl.cli import main
+
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        assert main(["montecarlo", "paper", "--samples", "800", "--seed", "2", "--out",
+                     str(tmp_path), "--scheduler", cluster.scheduler_address]) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    local = simulate(2, 800)
+    over = local[2][:, 2, batch.METRICS.index("overshoot_pct")]
+    assert summary["channels"]["yaw"]["overshoot_pct"]["p100"] == float(over.max())
