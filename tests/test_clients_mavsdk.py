@@ -1,4 +1,4 @@
-"""MAVSDK-Python 4.x (native) flies quadsitl: connect, health, arm, takeoff, offboard attitude
+"""MAVSDK-Python, native 4.x and gRPC (bundled mavsdk_server), flies quadsitl: connect, health, arm, takeoff, offboard attitude
 setpoints read back through telemetry, stop, land, disarm. The client runs in its own process with
 every step bounded, so a hang fails the test instead of stalling the suite."""
 
@@ -88,10 +88,80 @@ CLIENT = textwrap.dedent('''
 ''')
 
 
-def test_mavsdk_native_flies_offboard_attitude(tmp_path):
+GRPC_CLIENT = textwrap.dedent('''
+    import asyncio, json, socket, sys
+    from mavsdk_grpc import System
+    from mavsdk_grpc.offboard import Attitude
+
+    PORT = int(sys.argv[1])
+    out = {}
+
+    def log(key, value=True):
+        out[key] = value
+        print(key, value, flush=True)
+
+    async def first(gen, cond, timeout):
+        async def scan():
+            async for item in gen:
+                if cond(item):
+                    return item
+        return await asyncio.wait_for(scan(), timeout)
+
+    def free_tcp_port():
+        s = socket.socket()
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+        s.close()
+        return port
+
+    async def main():
+        drone = System(port=free_tcp_port())
+        try:
+            await asyncio.wait_for(drone.connect(system_address=f"udpin://127.0.0.1:{PORT}"), 20)
+            await first(drone.core.connection_state(), lambda s: s.is_connected, 15)
+            log("connected")
+            await first(drone.telemetry.health(), lambda h: h.is_global_position_ok and h.is_home_position_ok, 15)
+            log("health_ok")
+            await asyncio.wait_for(drone.action.arm(), 10)
+            await first(drone.telemetry.armed(), lambda a: a, 10)
+            log("armed")
+            await asyncio.wait_for(drone.action.takeoff(), 10)
+            p = await first(drone.telemetry.position(), lambda p: p.relative_altitude_m > 2.0, 20)
+            log("took_off_m", p.relative_altitude_m)
+            await asyncio.sleep(0.5)
+            await drone.offboard.set_attitude(Attitude(0.0, 0.0, 0.0, 0.52))
+            await asyncio.wait_for(drone.offboard.start(), 10)
+            await first(drone.telemetry.flight_mode(), lambda m: m.name == "OFFBOARD", 10)
+            log("offboard")
+            seen = []
+            for roll, pitch, yaw in ((10.0, 0.0, 0.0), (0.0, -10.0, 0.0), (0.0, 0.0, 30.0), (0.0, 0.0, 0.0)):
+                await drone.offboard.set_attitude(Attitude(roll, pitch, yaw, 0.52))
+                await asyncio.sleep(1.0)
+                e = await first(drone.telemetry.attitude_euler(), lambda e: True, 5)
+                seen.append([roll, pitch, yaw, e.roll_deg, e.pitch_deg, e.yaw_deg])
+            log("attitude", seen)
+            await asyncio.wait_for(drone.offboard.stop(), 10)
+            m = await first(drone.telemetry.flight_mode(), lambda m: m.name != "OFFBOARD", 10)
+            log("stopped_mode", m.name)
+            await asyncio.wait_for(drone.action.land(), 10)
+            await first(drone.telemetry.armed(), lambda a: not a, 40)
+            log("disarmed")
+            log("in_air_at_end", await first(drone.telemetry.in_air(), lambda a: True, 5))
+            print("RESULT " + json.dumps(out), flush=True)
+        finally:
+            drone._stop_mavsdk_server()  # the bundled server is our child: end and reap it
+
+    asyncio.run(main())
+''')
+
+
+@pytest.mark.parametrize("client", ["native", "grpc"])
+def test_mavsdk_flies_offboard_attitude(tmp_path, client):
+    if client == "grpc":
+        pytest.importorskip("mavsdk_grpc")
     (port,) = free_udp_ports(1)
     script = tmp_path / "mavsdk_client.py"
-    script.write_text(CLIENT)
+    script.write_text(CLIENT if client == "native" else GRPC_CLIENT)
     with SimProcess("--speed", "4", "--mavlink", f"udpout:127.0.0.1:{port}") as sim:
         sim.wait_banner()
         r = subprocess.run([sys.executable, str(script), str(port)], capture_output=True, text=True, timeout=120)
