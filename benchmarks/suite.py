@@ -43,7 +43,9 @@ DT = 0.01
 HORIZON = 200
 
 
-@njit(cache=True, parallel=True)
+# Not cached: numba does not notice when kernel.tick (another file) changes, and would keep
+# running the old tick from its cache.
+@njit(cache=False, parallel=True)
 def step_parallel(ws, dt, integrator, n_steps):
     """kernel.step with the vehicles spread over all cores (each vehicle is independent)."""
     for i in prange(ws.shape[0]):

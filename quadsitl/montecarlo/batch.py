@@ -69,7 +69,9 @@ def _fold(out, i, c, k, y, cmd, dt):
     out[i, c, 3] = y
 
 
-@njit(cache=True, parallel=True)
+# Not cached: numba does not notice when kernel.tick (another file) changes, and would keep
+# running the old tick from its cache. Compiling takes ≈ 1.5 s once per process.
+@njit(cache=False, parallel=True)
 def fly(ws, dt, integrator, n_steps, cmd, acc, status):
     """Fly every row of ws for n_steps ticks, folding roll/pitch/yaw (deg) and ż into acc (N, 4, 4)."""
     for i in prange(ws.shape[0]):
