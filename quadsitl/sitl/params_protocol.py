@@ -88,6 +88,8 @@ class ParamTable:
         if name not in self.index:
             return None, f"unknown parameter {name}"
         value = self.decode_set(name, wire, ptype)
+        if self.is_int(name) and not (isinstance(value, int) or math.isfinite(value)):
+            return name, f"{name}: {value} is not a whole number"
         target, target_value = name, value
         if name == GUID_OPTIONS:
             if not isinstance(value, int) or value < 0:

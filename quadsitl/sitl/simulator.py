@@ -10,6 +10,7 @@ wall-clock pacer (server.py), a virtual-clock runner or a test drive it the same
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -47,6 +48,8 @@ class SimOptions:
 class Counters:
     ticks: int = 0
     unhandled: int = 0  # messages of types the simulator does not act on
+    handler_errors: int = 0  # messages whose handling raised (reported, never fatal)
+    telemetry_errors: int = 0  # messages that could not be encoded (e.g. a value beyond float32)
 
 
 class Simulator:
@@ -87,6 +90,7 @@ class Simulator:
             "MISSION_REQUEST_LIST": self._on_mission, "MISSION_CLEAR_ALL": self._on_mission,
             "MISSION_COUNT": self._on_mission,
         }
+        self._reported = [(v.mode, v.armed) for v in self.vehicles]
         self._silent = {"HEARTBEAT", "MISSION_ACK", "REQUEST_DATA_STREAM", "COMMAND_ACK", "RADIO_STATUS"}
 
     # --- time ------------------------------------------------------------------------------
@@ -126,6 +130,7 @@ class Simulator:
             v.update(t, self.dt)
         self.fleet.step(1)
         self.counters.ticks += 1
+        self._announce_changes()
         self._stream()
         for s in self.sinks:
             if hasattr(s, "on_tick"):
@@ -141,7 +146,25 @@ class Simulator:
                 if due:
                     tel, sysid = self.telemetry[vi], self.vehicles[vi].sysid
                     for msg_id in due:
-                        link.send(tel.build(msg_id, t), sysid, t, compid=COMPID)
+                        self._send_safely(link, lambda: tel.build(msg_id, t), sysid)
+
+    def _send_safely(self, link: Link, build, sysid: int, to=None) -> None:
+        """Build and queue one message; a value MAVLink cannot carry (a diverged state beyond
+        float32) costs that message, counted, never the simulator."""
+        try:
+            link.send(build(), sysid, self.t, to=to, compid=COMPID)
+        except (OverflowError, struct.error, ValueError):
+            self.counters.telemetry_errors += 1
+
+    def _announce_changes(self) -> None:
+        """An extra HEARTBEAT as soon as a vehicle's mode or arming changes (clients read both only
+        from heartbeats); the 1 Hz stream carries on unchanged."""
+        for i, v in enumerate(self.vehicles):
+            now = (v.mode, v.armed)
+            if now != self._reported[i]:
+                self._reported[i] = now
+                for link in self.links:
+                    self._send_safely(link, lambda: self.telemetry[i].heartbeat(self.t), v.sysid)
 
     def announce(self) -> None:
         """A heartbeat from every vehicle at once (start-up: the vehicle speaks first)."""
@@ -177,11 +200,16 @@ class Simulator:
                 self.counters.unhandled += 1
             return
         for v in self._targets(msg):
-            handler(li, rx, v)
+            try:
+                handler(li, rx, v)
+            except Exception as exc:  # a peer's message must never stop the simulator
+                self.counters.handler_errors += 1
+                self.event(M.MAV_SEVERITY_ERROR, f"{kind} not handled: {type(exc).__name__}", v.i)
+        self._announce_changes()
 
     def _reply(self, li: int, rx: Received, v: Vehicle, msg) -> None:
         if msg is not None:
-            self.links[li].send(msg, v.sysid, self.t, to=rx.addr, compid=COMPID)
+            self._send_safely(self.links[li], lambda: msg, v.sysid, to=rx.addr)
 
     def _reply_any(self, li: int, rx: Received, msg) -> None:
         if msg is not None:
