@@ -96,10 +96,6 @@ class Fleet:
         """(N, 12): x, y, z, vx, vy, vz, phi, theta, psi, p, q, r."""
         return self.ws[:, rec.STATE]
 
-    @property
-    def time_status(self) -> np.ndarray:
-        return self.ws[:, rec.S_STATUS]
-
     def status(self, i: int = 0) -> int:
         return int(self.ws[i, rec.S_STATUS])
 
