@@ -268,3 +268,46 @@ def test_speed_max_runs_faster_than_real_time_and_reports():
     assert r.returncode == 0
     rtf = float(r.stderr.split("wall (")[1].split("×")[0])
     assert rtf > 10, r.stderr
+
+
+def _free_instance() -> int:
+    """An --instance offset whose four default ports are all free right now."""
+    import random
+
+    for _ in range(50):
+        n = random.randint(20, 250)  # system id 1 + n must stay a valid MAVLink id
+        socks = []
+        try:
+            for port in (18570 + n, 14550 + n, 14580 + n, 14540 + n):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind(("127.0.0.1", port))
+            return n
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise RuntimeError("no free instance offset")
+
+
+def test_instance_count_and_home_on_the_default_layout():
+    n = _free_instance()
+    with SimProcess("--instance", str(n), "--count", "2", "--speed", "5", "--home", "-35.363261", "149.165230", "584") as sim:
+        banner = sim.wait_banner()
+        assert f"{18570 + n}" in banner and f"{14540 + n}" in banner
+        api = connect(14540 + n)
+        gcs = connect(14550 + n)
+        seen = set()
+        deadline = time.monotonic() + 10
+        while seen != {n + 1, n + 2} and time.monotonic() < deadline:
+            hb = api.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+            if hb is not None:
+                seen.add(hb.get_srcSystem())
+        assert seen == {n + 1, n + 2}
+        api.mav.command_long_send(n + 2, 1, 512, 0, 242, 0, 0, 0, 0, 0, 0)
+        home = wait(api, "HOME_POSITION", 3, lambda h: h.get_srcSystem() == n + 2)
+        assert home.latitude == pytest.approx(-353632610, abs=2) and home.altitude == 584000
+        assert home.longitude > 1491652300  # the second vehicle is 2 m east of the first
+        assert wait(gcs, "HEARTBEAT").autopilot == M.MAV_AUTOPILOT_PX4
+        api.close(), gcs.close()

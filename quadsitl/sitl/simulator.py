@@ -57,7 +57,8 @@ class Simulator:
         if opts.personality not in PERSONALITIES:
             raise ValueError(f"unknown personality {opts.personality!r}")
         if not (opts.count >= 1 and opts.sysid + opts.count - 1 <= 254):
-            raise ValueError("--count: system ids must stay within 1..254")
+            raise ValueError(f"system ids {opts.sysid}..{opts.sysid + opts.count - 1} must stay within 1..254 "
+                             "(--instance N gives system id 1 + N; --count adds one per vehicle)")
         self.opts = opts
         self.personality = PERSONALITIES[opts.personality]
         self.links = links
