@@ -577,3 +577,16 @@ def test_rate_option_keeps_stream_rates_in_simulated_time():
     net.run(2.0)
     assert sim.dt == pytest.approx(0.004) and len(c.take("ATTITUDE")) == 100
     assert len(c.take("HEARTBEAT")) == 2
+
+
+def test_command_int_is_handled_like_command_long():
+    sim, net, c = make()
+    c.send(M.MAVLink_command_int_message(1, 1, 0, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 1, NAN, NAN, NAN, 0, 0, NAN))
+    c.send(M.MAVLink_command_int_message(1, 1, 0, 31000, 0, 0, 0, 0, 0, 0, 0, 0, 0))
+    acks = c.take("COMMAND_ACK")
+    assert [(a.command, a.result) for a in acks] == [(400, 0), (31000, M.MAV_RESULT_UNSUPPORTED)]
+    home_alt = sim.telemetry[0].home.alt_m
+    c.send(M.MAVLink_command_int_message(1, 1, 0, 22, 0, 0, NAN, 0, 0, NAN, 0, 0, home_alt + 4.0))
+    assert c.take("COMMAND_ACK")[0].result == 0
+    net.run(6.0)
+    assert sim.vehicles[0].row[rec.Z] == pytest.approx(-4.0, abs=0.2)

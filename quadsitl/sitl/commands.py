@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.sitl.telemetry import Streams, Telemetry
-from quadsitl.sitl.vehicle import ACCEPTED, DENIED, FORCE_MAGIC, TEMP_REJECTED, Vehicle
+from quadsitl.sitl.vehicle import ACCEPTED, DENIED, FORCE_MAGIC, Vehicle
 
 M = mavlink
 UNSUPPORTED = M.MAV_RESULT_UNSUPPORTED
@@ -117,4 +117,4 @@ def execute(c: CommandContext, msg) -> int:
     return handler(c, command_params(msg))
 
 
-__all__ = ["CommandContext", "execute", "command_params", "HANDLERS", "TEMP_REJECTED"]
+__all__ = ["CommandContext", "execute", "command_params", "HANDLERS"]

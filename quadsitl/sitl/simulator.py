@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import struct
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -116,7 +116,7 @@ class Simulator:
         sysid = self.vehicles[vehicle].sysid if self.vehicles else self.opts.sysid
         self.events.append((t, sysid, text))
         del self.events[:-200]
-        msg = M.MAVLink_statustext_message(severity, text.encode()[:50])
+        msg = M.MAVLink_statustext_message(severity, text.encode()[:50])  # the field's size
         for link in self.links:
             link.send(msg, sysid, t, compid=COMPID)
         for s in self.sinks:
@@ -269,4 +269,4 @@ class Simulator:
                 f"pitch={math.degrees(w[rec.THETA]):6.1f}°")
 
 
-__all__ = ["Simulator", "SimOptions", "replace"]
+__all__ = ["Simulator", "SimOptions", "Counters"]

@@ -204,7 +204,7 @@ class Vehicle:
             self._reject_pending += 1
             if t - self._reject_reported_t >= REJECT_REPORT_S:
                 self.emit(mavlink.MAV_SEVERITY_WARNING,
-                          f"Setpoint rejected: {exc} ({self.setpoints_rejected} so far)"[:50])
+                          f"Setpoint rejected: {exc} ({self.setpoints_rejected} so far)")
                 self._reject_reported_t = t
                 self._reject_pending = 0
             return
@@ -258,10 +258,10 @@ class Vehicle:
         loss = self.config.setpoints.offboard_loss_s
         if self.p.offboard_needs_fresh_setpoint:
             self.emit(mavlink.MAV_SEVERITY_WARNING,
-                      f"Failsafe: no setpoint for {loss:g} s, switching to Hold"[:50])
+                      f"Failsafe: no setpoint for {loss:g} s, switching to Hold")
             self._enter(self.p.mode(self.p.hold_mode), t)
         else:  # ArduCopter stays in GUIDED and holds when its targets time out
-            self.emit(mavlink.MAV_SEVERITY_WARNING, f"Setpoints timed out ({loss:g} s): holding"[:50])
+            self.emit(mavlink.MAV_SEVERITY_WARNING, f"Setpoints timed out ({loss:g} s): holding")
             self._stale = True
             self._hold()
 
