@@ -13,6 +13,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as M
@@ -310,3 +311,37 @@ def test_instance_count_and_home_on_the_default_layout():
         assert home.longitude > 1491652300  # the second vehicle is 2 m east of the first
         assert wait(gcs, "HEARTBEAT").autopilot == M.MAV_AUTOPILOT_PX4
         api.close(), gcs.close()
+
+
+def test_timers_run_on_simulated_time_at_50x():
+    """At --speed 50 the heartbeat is still 1 Hz and the offboard-loss failsafe still fires after
+    COM_OF_LOSS_T = 1 s, both measured on the vehicle's own clock (time_boot_ms)."""
+    (port,) = free_udp_ports(1)
+    with SimProcess("--start-altitude", "5", "--speed", "50", "--mavlink", f"udpout:127.0.0.1:{port}") as sim:
+        sim.wait_banner()
+        m = connect(port)
+        for msg_id in (31, 32, 33, 36, 74, 83, 147, 24):
+            command(m, 511, msg_id, -1)
+        m.mav.set_attitude_target_send(0, 1, 1, 7, (1, 0, 0, 0), 0, 0, 0, 0.511)
+        assert command(m, 176, 129, 6, 0) == 0
+        t_sp = wait(m, "ATTITUDE").time_boot_ms  # no more setpoints from here on
+        now, beats, lost_at = t_sp, [], None
+        deadline = time.monotonic() + 10
+        while now < t_sp + 6000 and time.monotonic() < deadline:
+            msg = m.recv_match(type=["ATTITUDE", "HEARTBEAT", "STATUSTEXT"], blocking=True, timeout=0.2)
+            if msg is None:
+                continue
+            if msg.get_type() == "ATTITUDE":
+                now = msg.time_boot_ms
+            elif msg.get_type() == "HEARTBEAT":
+                beats.append(now)
+                if lost_at is None and msg.custom_mode == 50593792:
+                    lost_at = now
+            elif "Failsafe" in msg.text:
+                failsafe_at = now
+        m.close()
+    assert 1000 - 40 <= failsafe_at - t_sp <= 1000 + 40  # COM_OF_LOSS_T, to a couple of ATTITUDE periods
+    assert lost_at is not None and lost_at - failsafe_at <= 40  # Hold reported at once
+    regular = [b for b in beats if b > t_sp + 1500]  # skip the extra beats at the mode changes
+    gaps = np.diff(regular)
+    assert len(regular) >= 4 and np.all(np.abs(gaps - 1000) <= 20), regular

@@ -1,0 +1,70 @@
+"""The asyncio runner in-process: pacing against the loop's clock, overruns reported, sockets closed."""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+import time
+
+import pytest
+
+from quadsitl.mavlink.endpoints import parse_url
+from quadsitl.mavlink.protocol import Link
+from quadsitl.mavlink.udp import PortInUse
+from quadsitl.sitl import server as server_mod
+from quadsitl.sitl.server import Server
+from quadsitl.sitl.simulator import SimOptions, Simulator
+from quadsitl.sitl.testing import free_udp_ports
+
+pytestmark = pytest.mark.network
+
+
+def make_server(speed: float, port: int, logs: list[str]) -> Server:
+    ep = parse_url(f"udpin:127.0.0.1:{port}")
+    sim = Simulator(SimOptions(), [Link(ep.name, ep.remote)])
+    return Server(sim, [ep], speed, log=logs.append)
+
+
+def run(server: Server, duration_s: float) -> float:
+    async def main():
+        await server.run(asyncio.Event(), duration_s)
+    t = time.monotonic()
+    asyncio.run(main())
+    return time.monotonic() - t
+
+
+def test_real_time_pacing_holds_the_rate():
+    (port,) = free_udp_ports(1)
+    server = make_server(4.0, port, [])
+    wall = run(server, 2.0)  # 2 s simulated at 4× = 0.5 s wall
+    assert server.sim.counters.ticks == 200
+    assert 0.45 <= wall <= 0.9
+
+
+def test_slow_ticks_are_counted_and_reported(monkeypatch):
+    monkeypatch.setattr(server_mod, "REPORT_EVERY_S", 0.05)
+    (port,) = free_udp_ports(1)
+    logs: list[str] = []
+    server = make_server(1.0, port, logs)
+
+    class Slow:
+        def on_tick(self, t, fleet):
+            time.sleep(0.02)  # each tick takes twice its period
+
+    server.sim.sinks.append(Slow())
+    run(server, 0.3)
+    assert server.pacer.stats.overruns >= 10
+    assert any("ran late" in line for line in logs)
+    assert "late ticks" in server.summary() and f"{server.pacer.stats.overruns} late ticks" in server.summary()
+
+
+def test_sockets_are_closed_after_the_run_and_busy_ports_refused():
+    (port,) = free_udp_ports(1)
+    run(make_server(10.0, port, []), 0.1)
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", port))  # free again
+    try:
+        with pytest.raises(PortInUse, match=f"UDP port {port} on 127.0.0.1 is already in use"):
+            run(make_server(10.0, port, []), 0.1)
+    finally:
+        s.close()
