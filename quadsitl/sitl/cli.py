@@ -150,7 +150,11 @@ def run(args) -> int:
             print(f"quadsitl sim: {exc}", file=sys.stderr)
             return 2
         sim.sinks.append(sink)
-    tlog = TlogWriter(args.tlog, epoch) if args.tlog else None
+    try:
+        tlog = TlogWriter(args.tlog, epoch) if args.tlog else None
+    except OSError as exc:
+        print(f"quadsitl sim: --tlog {args.tlog}: {exc.strerror}", file=sys.stderr)
+        return 2
     server = Server(sim, endpoints, args.speed, tlog)
     if not args.quiet:
         print(banner(args, endpoints, sim), flush=True)
