@@ -590,3 +590,9 @@ def test_command_int_is_handled_like_command_long():
     assert c.take("COMMAND_ACK")[0].result == 0
     net.run(6.0)
     assert sim.vehicles[0].row[rec.Z] == pytest.approx(-4.0, abs=0.2)
+
+
+def test_land_on_the_ground_disarmed_is_a_no_op():
+    sim, net, c = make()
+    assert cmd(c, 21) == 0 and sim.vehicles[0].mode.name == "AUTO_LOITER"
+    assert cmd(c, 400, 1) == 0

@@ -177,6 +177,8 @@ class Vehicle:
         return ACCEPTED
 
     def land(self, t: float) -> int:
+        if self.landed and not self.armed:
+            return ACCEPTED  # already down: nothing to do, and the vehicle stays armable
         if self.activity is not Activity.LAND:
             self._enter(self.p.mode(self.p.land_mode), t)
             self.emit(mavlink.MAV_SEVERITY_INFO, "Landing")
