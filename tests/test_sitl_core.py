@@ -596,3 +596,15 @@ def test_land_on_the_ground_disarmed_is_a_no_op():
     sim, net, c = make()
     assert cmd(c, 21) == 0 and sim.vehicles[0].mode.name == "AUTO_LOITER"
     assert cmd(c, 400, 1) == 0
+
+
+def test_px4_int_params_bytewise_and_a_c_cast_script_is_understood():
+    sim, net, c = make()
+    set_param(c, "ATT_THR_MODE", int_to_bytewise_float(1), M.MAV_PARAM_TYPE_INT32)  # MAVSDK, MAVProxy, QGC
+    assert sim.vehicles[0].config.setpoints.thrust_mode == 1
+    set_param(c, "ATT_THR_MODE", 0.0, M.MAV_PARAM_TYPE_INT32)
+    assert sim.vehicles[0].config.setpoints.thrust_mode == 0
+    pv = set_param(c, "ATT_THR_MODE", 1.0, M.MAV_PARAM_TYPE_INT32)  # plain pymavlink: C cast
+    assert sim.vehicles[0].config.setpoints.thrust_mode == 1 and bytewise_float_to_int(pv[0].param_value) == 1
+    set_param(c, "ATT_THR_MODE", int_to_bytewise_float(7), M.MAV_PARAM_TYPE_INT32)  # out of range
+    assert sim.vehicles[0].config.setpoints.thrust_mode == 1

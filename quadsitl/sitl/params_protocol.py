@@ -77,10 +77,25 @@ class ParamTable:
 
     def decode_set(self, name: str, wire: float, ptype: int) -> float:
         if ptype in _INT_TYPES and self.v.p.params_bytewise:
-            return bytewise_float_to_int(wire)
+            value = bytewise_float_to_int(wire)
+            # A script that C-casts (pymavlink's plain param_set_send(name, 1, INT32)) sends 1.0,
+            # whose bytes read 1065353216: out of range for every integer parameter here, while
+            # 1.0 itself is fine. Take the cast reading only then; bytewise stays the rule.
+            if not self._valid(name, value) and math.isfinite(wire) and wire == int(wire) \
+                    and self._valid(name, int(wire)):
+                return int(wire)
+            return value
         if self.is_int(name) and math.isfinite(wire) and wire == int(wire):
             return int(wire)
         return wire
+
+    @staticmethod
+    def _valid(name: str, value: float) -> bool:
+        try:
+            PARAMS[name].check(value)
+        except (ConfigError, OverflowError, KeyError):
+            return False
+        return True
 
     def set(self, param_id, wire: float, ptype: int, t: float) -> tuple[str | None, str | None]:
         """Apply a PARAM_SET. Returns (name or None if unknown, error text or None)."""
