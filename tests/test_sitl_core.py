@@ -608,3 +608,20 @@ def test_px4_int_params_bytewise_and_a_c_cast_script_is_understood():
     assert sim.vehicles[0].config.setpoints.thrust_mode == 1 and bytewise_float_to_int(pv[0].param_value) == 1
     set_param(c, "ATT_THR_MODE", int_to_bytewise_float(7), M.MAV_PARAM_TYPE_INT32)  # out of range
     assert sim.vehicles[0].config.setpoints.thrust_mode == 1
+
+
+def test_do_reposition_goes_to_a_geodetic_point_in_hold():
+    sim, net, c = make(start_altitude_m=5)
+    home = sim.telemetry[0].home
+    target = home.offset(8.0, -6.0)
+    c.send(M.MAVLink_command_int_message(1, 1, 0, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0, 0, NAN,
+                                         int(round(target.lat_deg * 1e7)), int(round(target.lon_deg * 1e7)),
+                                         home.alt_m + 7.0))
+    assert c.take("COMMAND_ACK")[0].result == 0
+    net.run(25.0)
+    w = sim.vehicles[0].row
+    assert (w[rec.X], w[rec.Y], w[rec.Z]) == pytest.approx((8.0, -6.0, -7.0), abs=0.2)
+    assert sim.vehicles[0].mode.name == "AUTO_LOITER"
+    sim2, net2, c2 = make()
+    assert cmd(c2, M.MAV_CMD_DO_REPOSITION, -1, 0, 0, NAN, home.lat_deg, home.lon_deg, 500) == \
+        M.MAV_RESULT_TEMPORARILY_REJECTED  # on the ground

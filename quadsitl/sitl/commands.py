@@ -13,8 +13,11 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from quadsitl.core import record as rec
+from quadsitl.sitl import setpoints as sp
+from quadsitl.sitl.setpoints import MAX_POSITION
 from quadsitl.sitl.telemetry import Streams, Telemetry
-from quadsitl.sitl.vehicle import ACCEPTED, DENIED, FORCE_MAGIC, Vehicle
+from quadsitl.sitl.vehicle import ACCEPTED, DENIED, FORCE_MAGIC, TEMP_REJECTED, Vehicle
 
 M = mavlink
 UNSUPPORTED = M.MAV_RESULT_UNSUPPORTED
@@ -29,6 +32,7 @@ class CommandContext:
     streams: Streams
     t: float
     now_us: int
+    scaled_latlon: bool = False  # COMMAND_INT: params 5, 6 are degrees · 1e7
     followups: list = field(default_factory=list)  # messages to send after the ACK
 
 
@@ -53,6 +57,28 @@ def _takeoff(c: CommandContext, p: list[float]) -> int:
     if math.isfinite(alt) and v.p.name == "px4":
         alt -= c.telemetry.home.alt_m  # PX4: param 7 is AMSL
     return v.takeoff(alt if math.isfinite(alt) else None, c.t)
+
+
+def _reposition(c: CommandContext, p: list[float]) -> int:
+    """DO_REPOSITION (QGC "go to location", MAVSDK goto_location): hold at lat/lon/alt AMSL, in Hold.
+    Unset (NaN) fields keep the current value."""
+    v = c.vehicle
+    if not v.armed or v.landed:
+        return TEMP_REJECTED
+    scale = 1e-7 if c.scaled_latlon else 1.0
+    w = v.row
+    north, east, down = c.telemetry.home.ned(
+        p[4] * scale if math.isfinite(p[4]) else math.nan, p[5] * scale if math.isfinite(p[5]) else math.nan,
+        p[6] if math.isfinite(p[6]) else math.nan)
+    target = (north if math.isfinite(north) else float(w[rec.X]), east if math.isfinite(east) else float(w[rec.Y]),
+              down if math.isfinite(down) else float(w[rec.Z]))
+    if any(abs(x) > MAX_POSITION for x in target):
+        return DENIED
+    result = v.hold(c.t)
+    if result == ACCEPTED:
+        yaw = p[3] if math.isfinite(p[3]) else None
+        sp.hold_here(w, *target, psi=yaw)
+    return result
 
 
 def _request_message(c: CommandContext, p: list[float]) -> int:
@@ -93,6 +119,7 @@ HANDLERS: dict[int, Callable[[CommandContext, list[float]], int]] = {
     M.MAV_CMD_NAV_LAND: lambda c, p: c.vehicle.land(c.t),
     M.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda c, p: c.vehicle.return_to_launch(c.t),
     M.MAV_CMD_NAV_LOITER_UNLIM: lambda c, p: c.vehicle.hold(c.t),
+    M.MAV_CMD_DO_REPOSITION: _reposition,
     M.MAV_CMD_REQUEST_MESSAGE: _request_message,
     M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: _send(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION),
     M.MAV_CMD_GET_HOME_POSITION: _send(M.MAVLINK_MSG_ID_HOME_POSITION),

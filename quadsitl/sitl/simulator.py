@@ -220,7 +220,8 @@ class Simulator:
     # --- handlers --------------------------------------------------------------------------
     def _on_command(self, li: int, rx: Received, v: Vehicle) -> None:
         msg = rx.msg
-        ctx = commands.CommandContext(v, self.telemetry[v.i], self.streams[li][v.i], self.t, self.now_us)
+        ctx = commands.CommandContext(v, self.telemetry[v.i], self.streams[li][v.i], self.t, self.now_us,
+                                      scaled_latlon=msg.get_type() == "COMMAND_INT")
         result = commands.execute(ctx, msg)
         self._reply(li, rx, v, M.MAVLink_command_ack_message(
             msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))

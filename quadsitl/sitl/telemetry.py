@@ -66,6 +66,12 @@ class Home:
         dlon = math.degrees(east_m / (EARTH_RADIUS_M * math.cos(math.radians(self.lat_deg))))
         return Home(self.lat_deg + dlat, self.lon_deg + dlon, self.alt_m)
 
+    def ned(self, lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:
+        """The inverse of offset: local NED (m) of a geodetic point, altitude AMSL."""
+        north = math.radians(lat_deg - self.lat_deg) * EARTH_RADIUS_M
+        east = math.radians(lon_deg - self.lon_deg) * EARTH_RADIUS_M * math.cos(math.radians(self.lat_deg))
+        return north, east, self.alt_m - alt_m
+
 
 class Telemetry:
     """Builds the messages of one vehicle. `epoch_s` is the Unix time of simulated t = 0."""
