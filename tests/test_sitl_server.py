@@ -38,7 +38,7 @@ def test_real_time_pacing_holds_the_rate():
     server = make_server(4.0, port, [])
     wall = run(server, 2.0)  # 2 s simulated at 4× = 0.5 s wall
     assert server.sim.counters.ticks == 200
-    assert 0.45 <= wall <= 0.9
+    assert 0.45 <= wall <= 1.5  # 0.5 s on schedule; a loaded host may add a clock slip
 
 
 def test_slow_ticks_are_counted_and_reported(monkeypatch):

@@ -76,6 +76,7 @@ def fly_paper(speed: float):
         sim.wait_banner()
         m = connect(port)
         set_param(m, "ATT_THR_MODE", int_to_bytewise_float(1), M.MAV_PARAM_TYPE_INT32)
+        set_param(m, "COM_OF_LOSS_T", 5.0)  # a stalled test host must not trip the failsafe at 10×
         for msg_id in (30, 32, 83):
             assert command(m, 511, msg_id, 10000) == 0
         for msg_id in (31, 33, 36, 74, 147):  # quieter: what this test does not read
@@ -121,10 +122,11 @@ def test_paper_scenario_over_udp(speed):
 
 
 def test_gains_over_the_parameter_protocol_change_the_response():
-    gcs_port, api_port = free_udp_ports(2)
+    (api_port,) = free_udp_ports(1)
     with SimProcess("--start-altitude", "5", "--speed", "10", "--mavlink", f"udpout:127.0.0.1:{api_port}") as sim:
         sim.wait_banner()
         m = connect(api_port)
+        set_param(m, "COM_OF_LOSS_T", 5.0)  # a stalled test host must not trip the failsafe at 10×
         q = quat_from_euler(math.radians(-10), 0, 0)
 
         def roll_after(seconds_sim: float) -> float:
