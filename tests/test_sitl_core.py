@@ -625,3 +625,32 @@ def test_do_reposition_goes_to_a_geodetic_point_in_hold():
     sim2, net2, c2 = make()
     assert cmd(c2, M.MAV_CMD_DO_REPOSITION, -1, 0, 0, NAN, home.lat_deg, home.lon_deg, 500) == \
         M.MAV_RESULT_TEMPORARILY_REJECTED  # on the ground
+
+
+def test_a_stopped_vehicle_is_reported_and_not_armable():
+    sim, net, c = make(start_altitude_m=5)
+    c.send(att_target(quat_from_euler(0, math.radians(80), 0), 0.5, mask=7))
+    set_param(c, "SIM_TILT_GUARD", 30.0)
+    assert cmd(c, 176, 129, 6, 0) == 0
+    for _ in range(40):
+        c.send(att_target(quat_from_euler(0, math.radians(29), 0), 0.5))
+        set_param(c, "ATT_PITCH_P", 5.0)
+        net.run(0.05)
+    assert sim.fleet.status(0) == rec.STATUS_SINGULAR
+    texts = c.take("STATUSTEXT")
+    chunks = [m for m in texts if m.id != 0]
+    assert "".join(m.text for m in sorted(chunks, key=lambda m: m.chunk_seq)) == \
+        "Vehicle stopped: pitch reached the Euler-angle singularity guard"
+    assert heartbeat(c).system_status == M.MAV_STATE_CRITICAL
+    assert cmd(c, 400, 0, 21196) == 0 and cmd(c, 400, 1) == M.MAV_RESULT_DENIED
+
+
+def test_guided_entered_with_an_old_setpoint_just_holds():
+    sim, net, c = make("ardupilot", start_altitude_m=5)
+    c.send(att_target(quat_from_euler(math.radians(5), 0, 0), 0.5))
+    net.run(3.0)
+    c.take()
+    assert cmd(c, 176, 1, 4) == 0
+    net.run(0.5)
+    assert not any("timed out" in m.text for m in c.take("STATUSTEXT"))
+    assert sim.vehicles[0].row[rec.C_PHI] == pytest.approx(0.0, abs=1e-6)

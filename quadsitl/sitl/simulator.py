@@ -69,6 +69,7 @@ class Simulator:
         self.sinks: list[Any] = []
         self.counters = Counters()
         self.events: list[tuple[float, int, str]] = []
+        self._text_id = 0
         self.vehicles: list[Vehicle] = []
         self.telemetry: list[Telemetry] = []
         self.params: list[ParamTable] = []
@@ -92,6 +93,7 @@ class Simulator:
             "MISSION_COUNT": self._on_mission,
         }
         self._reported = [(v.mode, v.armed) for v in self.vehicles]
+        self._status = [rec.STATUS_OK] * len(self.vehicles)
         self._silent = {"HEARTBEAT", "MISSION_ACK", "REQUEST_DATA_STREAM", "COMMAND_ACK", "RADIO_STATUS"}
 
     # --- time ------------------------------------------------------------------------------
@@ -116,12 +118,24 @@ class Simulator:
         sysid = self.vehicles[vehicle].sysid if self.vehicles else self.opts.sysid
         self.events.append((t, sysid, text))
         del self.events[:-200]
-        msg = M.MAVLink_statustext_message(severity, text.encode()[:50])  # the field's size
-        for link in self.links:
-            link.send(msg, sysid, t, compid=COMPID)
+        for msg in self._statustext(severity, text):
+            for link in self.links:
+                link.send(msg, sysid, t, compid=COMPID)
         for s in self.sinks:
             if hasattr(s, "on_event"):
                 s.on_event(t, f"[{sysid}] {text}")
+
+    def _statustext(self, severity: int, text: str) -> list:
+        """STATUSTEXT, in 50-byte chunks sharing an id when longer (MAVLink 2 chunking; a chunk
+        shorter than 50 bytes ends the text, so a text of exactly 50·k bytes gets an empty tail)."""
+        data = text.encode()
+        if len(data) <= 50:
+            return [M.MAVLink_statustext_message(severity, data)]
+        self._text_id = self._text_id % 65535 + 1
+        chunks = [data[i : i + 50] for i in range(0, len(data), 50)]
+        if len(chunks[-1]) == 50:
+            chunks.append(b"")
+        return [M.MAVLink_statustext_message(severity, c, self._text_id, k) for k, c in enumerate(chunks)]
 
     # --- the tick --------------------------------------------------------------------------
     def step(self) -> None:
@@ -161,6 +175,10 @@ class Simulator:
         """An extra HEARTBEAT as soon as a vehicle's mode or arming changes (clients read both only
         from heartbeats); the 1 Hz stream carries on unchanged."""
         for i, v in enumerate(self.vehicles):
+            status = self.fleet.status(i)
+            if status != self._status[i]:
+                self._status[i] = status
+                self.event(M.MAV_SEVERITY_CRITICAL, "Vehicle " + rec.STATUS_TEXT[status], i)
             now = (v.mode, v.armed)
             if now != self._reported[i]:
                 self._reported[i] = now

@@ -134,8 +134,9 @@ class Vehicle:
         self._landed_since = None
         w = self.row
         if self.activity is Activity.OFFBOARD:
-            self._stale = False
-            if self.setpoint is not None and self._fresh(t):
+            fresh = self.setpoint is not None and self._fresh(t)
+            self._stale = not fresh  # an old setpoint is not applied, and its loss not reported
+            if fresh:
                 self._apply_setpoint()
             else:
                 self._hold()
