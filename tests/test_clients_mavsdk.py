@@ -172,8 +172,8 @@ def test_mavsdk_flies_offboard_attitude(tmp_path, client):
     assert res["connected"] and res["health_ok"] and res["armed"] and res["offboard"]
     assert res["took_off_m"] > 2.0
     for roll, pitch, yaw, r_deg, p_deg, y_deg in res["attitude"]:
-        assert r_deg == pytest.approx(roll, abs=1.5)
-        assert p_deg == pytest.approx(pitch, abs=1.5)
-        assert y_deg == pytest.approx(yaw, abs=3.0)
+        assert r_deg == pytest.approx(roll, abs=0.5)
+        assert p_deg == pytest.approx(pitch, abs=0.5)
+        assert y_deg == pytest.approx(yaw, abs=1.0)
     assert "HOLD" in res["stopped_mode"].upper()
     assert res["disarmed"] and res["in_air_at_end"] is False
