@@ -654,3 +654,28 @@ def test_guided_entered_with_an_old_setpoint_just_holds():
     net.run(0.5)
     assert not any("timed out" in m.text for m in c.take("STATUSTEXT"))
     assert sim.vehicles[0].row[rec.C_PHI] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_global_position_target_in_guided():
+    sim, net, c = make("ardupilot", start_altitude_m=3)
+    home = sim.telemetry[0].home
+    goal = home.offset(-5.0, 4.0)
+    assert cmd(c, 176, 1, 4) == 0
+    pos_only = 0b110111111000
+    sp_rel = M.MAVLink_set_position_target_global_int_message(
+        0, 1, 1, 6, pos_only, int(round(goal.lat_deg * 1e7)), int(round(goal.lon_deg * 1e7)), 6.0,
+        0, 0, 0, 0, 0, 0, 0, 0)
+    for _ in range(25):
+        c.send(sp_rel)
+        net.run(1.0)
+    w = sim.vehicles[0].row
+    assert (w[rec.X], w[rec.Y], w[rec.Z]) == pytest.approx((-5.0, 4.0, -6.0), abs=0.2)
+    amsl = M.MAVLink_set_position_target_global_int_message(
+        0, 1, 1, 5, pos_only, int(round(goal.lat_deg * 1e7)), int(round(goal.lon_deg * 1e7)), home.alt_m + 4.0,
+        0, 0, 0, 0, 0, 0, 0, 0)
+    c.send(amsl)
+    assert w[rec.C_Z] == pytest.approx(-4.0, abs=1e-3)
+    bad = M.MAVLink_set_position_target_global_int_message(0, 1, 1, 6, pos_only, 95 * 10**7, 0, 5.0,
+                                                           0, 0, 0, 0, 0, 0, 0, 0)
+    c.send(bad)
+    assert sim.vehicles[0].setpoints_rejected == 1

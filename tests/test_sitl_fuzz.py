@@ -48,6 +48,17 @@ def test_any_position_target(frame, mask, v):
     _sane()
 
 
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(frame=st.integers(0, 21), mask=st.integers(0, 4095), lat=st.integers(-2**31, 2**31 - 1),
+       lon=st.integers(-2**31, 2**31 - 1), v=st.lists(floats, min_size=9, max_size=9))
+def test_any_global_position_target(frame, mask, lat, lon, v):
+    SIM.vehicles[0].setpoint_t = SIM.t
+    SIM.vehicles[0].set_mode(SIM.personality.mode("OFFBOARD"), SIM.t)
+    PEER.send(M.MAVLink_set_position_target_global_int_message(0, 1, 1, frame, mask, lat, lon, *v))
+    NET.run(0.01)
+    _sane()
+
+
 @settings(max_examples=300, deadline=None)
 @given(cmd=st.sampled_from([16, 17, 20, 21, 22, 176, 192, 400, 401, 410, 510, 511, 512, 520, 31000]),
        p=st.lists(floats, min_size=7, max_size=7))

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import struct
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -173,6 +174,29 @@ def decode_position_target(msg, here: np.ndarray) -> PositionSetpoint:
     if yaw_rate is not None:
         _within("yaw_rate", yaw_rate, MAX_YAW_RATE)
     return PositionSetpoint(pos_xy, pos_z, vel_xy, vel_z, yaw, yaw_rate)
+
+
+FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT, FRAME_GLOBAL_TERRAIN_ALT_INT = 5, 6, 11
+
+
+def decode_global_position_target(msg, here: np.ndarray, to_ned) -> PositionSetpoint:
+    """SET_POSITION_TARGET_GLOBAL_INT: lat/lon (degE7) and altitude (AMSL for frame 5, above home
+    for 6 and 11, the ground being flat) become a LOCAL_NED target; to_ned(lat, lon, alt_amsl)."""
+    frame = int(msg.coordinate_frame)
+    if frame not in (FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT, FRAME_GLOBAL_TERRAIN_ALT_INT):
+        raise SetpointRejected(f"coordinate_frame {frame} is not supported (5, 6 or 11)")
+    mask = int(msg.type_mask)
+    lat, lon, alt = msg.lat_int * 1e-7, msg.lon_int * 1e-7, float(msg.alt)
+    if not mask & (PX_IGN | PY_IGN) and not (abs(lat) <= 90 and abs(lon) <= 180):
+        raise SetpointRejected(f"lat/lon {lat:g}, {lon:g} out of range")
+    if not mask & PZ_IGN:
+        _finite("alt", alt)
+    north, east, down = to_ned(lat, lon, 0.0)
+    down = -alt if frame != FRAME_GLOBAL_INT else to_ned(lat, lon, alt)[2]
+
+    local = SimpleNamespace(coordinate_frame=FRAME_LOCAL_NED, type_mask=mask, x=north, y=east, z=down,
+                            vx=msg.vx, vy=msg.vy, vz=msg.vz, yaw=msg.yaw, yaw_rate=msg.yaw_rate)
+    return decode_position_target(local, here)
 
 
 def climb_rate_from_thrust(thrust: float, config: Config) -> float:

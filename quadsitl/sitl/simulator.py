@@ -86,6 +86,8 @@ class Simulator:
             "SET_MODE": self._on_set_mode,
             "SET_ATTITUDE_TARGET": lambda li, rx, v: v.on_attitude_target(rx.msg, self.t),
             "SET_POSITION_TARGET_LOCAL_NED": lambda li, rx, v: v.on_position_target(rx.msg, self.t),
+            "SET_POSITION_TARGET_GLOBAL_INT": lambda li, rx, v: v.on_global_position_target(
+                rx.msg, self.t, self.telemetry[v.i].home.ned),
             "PARAM_REQUEST_LIST": self._on_param_list, "PARAM_REQUEST_READ": self._on_param_read,
             "PARAM_SET": self._on_param_set,
             "FILE_TRANSFER_PROTOCOL": lambda li, rx, v: self._reply(li, rx, v, services.ftp_reply(rx.msg)),

@@ -199,6 +199,9 @@ class Vehicle:
     def on_position_target(self, msg, t: float) -> None:
         self._take(lambda: sp.decode_position_target(msg, self.row), t)
 
+    def on_global_position_target(self, msg, t: float, to_ned) -> None:
+        self._take(lambda: sp.decode_global_position_target(msg, self.row, to_ned), t)
+
     def _take(self, decode, t: float) -> None:
         try:
             setpoint = decode()
