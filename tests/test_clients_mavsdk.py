@@ -16,13 +16,8 @@ from quadsitl.sitl.testing import SimProcess, free_udp_ports
 pytestmark = [pytest.mark.network, pytest.mark.clients]
 mavsdk = pytest.importorskip("mavsdk")
 
-CLIENT = textwrap.dedent('''
-    import asyncio, json, sys
-    from mavsdk.asyncio import Mavsdk, Configuration, ComponentType
-    from mavsdk.asyncio.plugins.action import ActionAsync
-    from mavsdk.asyncio.plugins.offboard import OffboardAsync, Attitude
-    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
-
+# Both client scripts start with these: the port, a result log and a bounded wait on a stream.
+HELPERS = textwrap.dedent('''
     PORT = int(sys.argv[1])
     out = {}
 
@@ -36,6 +31,15 @@ CLIENT = textwrap.dedent('''
                 if cond(item):
                     return item
         return await asyncio.wait_for(scan(), timeout)
+''')
+
+CLIENT = textwrap.dedent('''
+    import asyncio, json, sys
+    from mavsdk.asyncio import Mavsdk, Configuration, ComponentType
+    from mavsdk.asyncio.plugins.action import ActionAsync
+    from mavsdk.asyncio.plugins.offboard import OffboardAsync, Attitude
+    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+''') + HELPERS + textwrap.dedent('''
 
     async def poll(get, cond, timeout):
         """Current values (native 4.x getters) until cond holds; subscriptions only report changes."""
@@ -92,20 +96,7 @@ GRPC_CLIENT = textwrap.dedent('''
     import asyncio, json, socket, sys
     from mavsdk_grpc import System
     from mavsdk_grpc.offboard import Attitude
-
-    PORT = int(sys.argv[1])
-    out = {}
-
-    def log(key, value=True):
-        out[key] = value
-        print(key, value, flush=True)
-
-    async def first(gen, cond, timeout):
-        async def scan():
-            async for item in gen:
-                if cond(item):
-                    return item
-        return await asyncio.wait_for(scan(), timeout)
+''') + HELPERS + textwrap.dedent('''
 
     def free_tcp_port():
         s = socket.socket()

@@ -55,6 +55,19 @@ def with_thrust_body(c, mask, q, rates, thrust, tb):
     return bytes(header) + payload + struct.pack("<H", crc.crc)
 
 
+def start_offboard(c, sp):
+    """A setpoint, then OFFBOARD (accepted because the setpoint is fresh)."""
+    c.send(sp)
+    assert cmd(c, 176, 129, 6, 0) == 0
+
+
+def stream(c, sp, seconds, period):
+    """Send sp every period seconds of simulated time for a while, as a client would."""
+    for _ in range(round(seconds / period)):
+        c.send(sp)
+        c.net.run(period)
+
+
 def set_param(c, name, value, ptype=M.MAV_PARAM_TYPE_REAL32):
     c.send(M.MAVLink_param_set_message(1, 1, name.encode(), value, ptype))
     return c.take("PARAM_VALUE")
@@ -160,11 +173,9 @@ def test_takeoff_hold_land_disarm():
 def test_rtl_returns_home_and_lands():
     sim, net, c = make(start_altitude_m=3)
     w = sim.vehicles[0].row
-    c.send(M.MAVLink_set_position_target_local_ned_message(0, 1, 1, 1, 0b110111111000, 6, -4, -3, 0, 0, 0, 0, 0, 0, 0, 0))
-    assert cmd(c, 176, 129, 6, 0) == 0
-    for _ in range(12):
-        c.send(M.MAVLink_set_position_target_local_ned_message(0, 1, 1, 1, 0b110111111000, 6, -4, -3, 0, 0, 0, 0, 0, 0, 0, 0))
-        net.run(1.0)
+    sp = M.MAVLink_set_position_target_local_ned_message(0, 1, 1, 1, 0b110111111000, 6, -4, -3, 0, 0, 0, 0, 0, 0, 0, 0)
+    start_offboard(c, sp)
+    stream(c, sp, 12.0, 1.0)
     assert math.hypot(w[rec.X] - 6, w[rec.Y] + 4) < 0.5
     assert cmd(c, 20) == 0 and sim.vehicles[0].mode.name == "AUTO_RTL"
     net.run(40.0)
@@ -185,11 +196,8 @@ def test_offboard_needs_a_fresh_setpoint_not_a_duration():
 
 def test_offboard_loss_falls_back_to_hold_on_sim_time():
     sim, net, c = make(start_altitude_m=5)
-    c.send(att_target(thrust=0.5))
-    assert cmd(c, 176, 129, 6, 0) == 0
-    for _ in range(20):  # 20 Hz for 1 s keeps it
-        c.send(att_target(thrust=0.5))
-        net.run(0.05)
+    start_offboard(c, att_target(thrust=0.5))
+    stream(c, att_target(thrust=0.5), 1.0, 0.05)  # 20 Hz for 1 s keeps it
     assert sim.vehicles[0].mode.name == "OFFBOARD"
     net.run(0.9)
     assert sim.vehicles[0].mode.name == "OFFBOARD"  # COM_OF_LOSS_T = 1.0 s not yet passed
@@ -347,11 +355,8 @@ def test_position_target_flies_through_the_outer_loop():
     w = sim.vehicles[0].row
     pos_only = 0b100111111000
     sp = M.MAVLink_set_position_target_local_ned_message(0, 1, 1, 1, pos_only, 3, 2, -4, 0, 0, 0, 0, 0, 0, 0.5, 0)
-    c.send(sp)
-    assert cmd(c, 176, 129, 6, 0) == 0
-    for _ in range(30):
-        c.send(sp)
-        net.run(0.5)
+    start_offboard(c, sp)
+    stream(c, sp, 15.0, 0.5)
     assert (w[rec.X], w[rec.Y], w[rec.Z]) == pytest.approx((3, 2, -4), abs=0.1)
     assert w[rec.PSI] == pytest.approx(0.5, abs=0.01)
     vel_only = 0b110111000111
@@ -410,11 +415,8 @@ def test_gain_change_changes_the_response():
         set_param(c, "ATT_ROLL_P", kp)
         hover = 1.25 * 9.81 / sim.vehicles[0].config.plant.thrust_max_n
         sp = att_target(quat_from_euler(math.radians(-10), 0, 0), hover)
-        c.send(sp)
-        assert cmd(c, 176, 129, 6, 0) == 0
-        for _ in range(20):
-            c.send(sp)
-            net.run(0.05)
+        start_offboard(c, sp)
+        stream(c, sp, 1.0, 0.05)
         return math.degrees(sim.vehicles[0].row[rec.PHI])
     assert roll_after_1s(0.2) > roll_after_1s(0.8) + 1.0  # a stiffer loop gets closer to −10°
 
