@@ -681,3 +681,20 @@ def test_global_position_target_in_guided():
                                                            0, 0, 0, 0, 0, 0, 0, 0)
     c.send(bad)
     assert sim.vehicles[0].setpoints_rejected == 1
+
+
+def test_reboot_returns_to_the_start_condition_keeping_parameters():
+    sim, net, c = make()
+    set_param(c, "ATT_ROLL_P", 0.4)
+    assert cmd(c, 400, 1) == 0 and cmd(c, 22) == 0
+    net.run(4.0)
+    assert cmd(c, M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1) == M.MAV_RESULT_DENIED  # armed
+    assert cmd(c, 400, 0, 21196) == 0
+    net.run(3.0)
+    assert cmd(c, M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1) == 0
+    v = sim.vehicles[0]
+    assert v.mode.name == "AUTO_LOITER" and not v.armed and v.row[rec.Z] == 0.0
+    assert v.config.gains.roll_p == 0.4 and sim.fleet.ws[0, rec.G_ROLL_P] == 0.4
+    assert cmd(c, 400, 1) == 0 and cmd(c, 22) == 0  # flies again
+    net.run(3.0)
+    assert sim.vehicles[0].row[rec.Z] < -1.0

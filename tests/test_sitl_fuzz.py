@@ -60,7 +60,7 @@ def test_any_global_position_target(frame, mask, lat, lon, v):
 
 
 @settings(max_examples=300, deadline=None)
-@given(cmd=st.sampled_from([16, 17, 20, 21, 22, 176, 192, 400, 401, 410, 510, 511, 512, 520, 31000]),
+@given(cmd=st.sampled_from([16, 17, 20, 21, 22, 176, 192, 246, 400, 401, 410, 510, 511, 512, 520, 31000]),
        p=st.lists(floats, min_size=7, max_size=7))
 def test_any_command_gets_exactly_one_ack(cmd, p):
     PEER.take()

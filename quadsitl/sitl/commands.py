@@ -33,6 +33,7 @@ class CommandContext:
     t: float
     now_us: int
     scaled_latlon: bool = False  # COMMAND_INT: params 5, 6 are degrees · 1e7
+    reboot_requested: bool = False  # done by the simulator after the ACK has gone out
     followups: list = field(default_factory=list)  # messages to send after the ACK
 
 
@@ -81,6 +82,16 @@ def _reposition(c: CommandContext, p: list[float]) -> int:
     return result
 
 
+def _reboot(c: CommandContext, p: list[float]) -> int:
+    """PREFLIGHT_REBOOT_SHUTDOWN p1 = 1 reboots the autopilot: refused while armed, as PX4 does."""
+    if _int(p[0]) != 1:
+        return UNSUPPORTED
+    if c.vehicle.armed:
+        return DENIED
+    c.reboot_requested = True
+    return ACCEPTED
+
+
 def _request_message(c: CommandContext, p: list[float]) -> int:
     msg_id = _int(p[0], -1)
     if msg_id not in c.telemetry.builders:
@@ -126,6 +137,7 @@ HANDLERS: dict[int, Callable[[CommandContext, list[float]], int]] = {
     M.MAV_CMD_SET_MESSAGE_INTERVAL: _set_message_interval,
     M.MAV_CMD_GET_MESSAGE_INTERVAL: _get_message_interval,
     M.MAV_CMD_RUN_PREARM_CHECKS: lambda c, p: ACCEPTED,
+    M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: _reboot,
 }
 
 

@@ -32,6 +32,22 @@ def bytewise_float_to_int(value: float) -> int:
     return struct.unpack("<i", struct.pack("<f", value))[0]
 
 
+def shortest_decimal(value: float) -> float:
+    """The shortest decimal with the same float32 as value: a GCS that sends 0.4 means 0.4, not
+    the float32 0.4000000059604645 the wire can carry."""
+    try:
+        as32 = struct.pack("<f", value)
+    except OverflowError:  # beyond float32: not from the wire
+        return value
+    if not math.isfinite(value):
+        return value
+    for digits in range(1, 10):
+        candidate = float(f"{value:.{digits}g}")
+        if struct.pack("<f", candidate) == as32:
+            return candidate
+    return value
+
+
 def _name(param_id) -> str:
     if isinstance(param_id, bytes):
         param_id = param_id.decode("ascii", "replace")
@@ -87,7 +103,7 @@ class ParamTable:
             return value
         if self.is_int(name) and math.isfinite(wire) and wire == int(wire):
             return int(wire)
-        return wire
+        return shortest_decimal(wire)
 
     @staticmethod
     def _valid(name: str, value: float) -> bool:

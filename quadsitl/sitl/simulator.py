@@ -73,13 +73,11 @@ class Simulator:
         self.vehicles: list[Vehicle] = []
         self.telemetry: list[Telemetry] = []
         self.params: list[ParamTable] = []
-        armed = opts.start_altitude_m > 0
         for i in range(opts.count):
-            self.fleet.reset(i, [0, 0, -opts.start_altitude_m] + [0] * 9, armed=armed)
-            v = Vehicle(self.fleet, i, opts.sysid + i, self.personality, self._emitter(i))
-            self.vehicles.append(v)
-            self.telemetry.append(Telemetry(v, opts.home.offset(0.0, VEHICLE_SPACING_M * i), opts.epoch_s))
-            self.params.append(ParamTable(v))
+            self.vehicles.append(None)
+            self.telemetry.append(None)
+            self.params.append(None)
+            self._start_vehicle(i)
         self.streams = [[Streams() for _ in self.vehicles] for _ in links]
         self._handlers = {
             "COMMAND_LONG": self._on_command, "COMMAND_INT": self._on_command,
@@ -97,6 +95,22 @@ class Simulator:
         self._reported = [(v.mode, v.armed) for v in self.vehicles]
         self._status = [rec.STATUS_OK] * len(self.vehicles)
         self._silent = {"HEARTBEAT", "MISSION_ACK", "REQUEST_DATA_STREAM", "COMMAND_ACK", "RADIO_STATUS"}
+
+    def _start_vehicle(self, i: int) -> None:
+        """Vehicle i in its start condition (landed and disarmed, or hovering at --start-altitude),
+        with the parameters it has now."""
+        opts = self.opts
+        self.fleet.reset(i, [0, 0, -opts.start_altitude_m] + [0] * 9, armed=opts.start_altitude_m > 0)
+        v = Vehicle(self.fleet, i, opts.sysid + i, self.personality, self._emitter(i))
+        self.vehicles[i] = v
+        self.telemetry[i] = Telemetry(v, opts.home.offset(0.0, VEHICLE_SPACING_M * i), opts.epoch_s)
+        self.params[i] = ParamTable(v)
+
+    def reboot(self, i: int) -> None:
+        """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: back to the start condition; parameters are kept
+        (as PX4 keeps them across a reboot); simulated time goes on."""
+        self._start_vehicle(i)
+        self.event(M.MAV_SEVERITY_NOTICE, "Rebooted: back to the start condition", i)
 
     # --- time ------------------------------------------------------------------------------
     @property
@@ -247,6 +261,8 @@ class Simulator:
             msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
         for follow in ctx.followups:
             self._reply(li, rx, v, follow)
+        if ctx.reboot_requested:
+            self.reboot(v.i)
 
     def _on_set_mode(self, li: int, rx: Received, v: Vehicle) -> None:
         msg = rx.msg
