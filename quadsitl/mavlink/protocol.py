@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from quadsitl.mavlink.signing import Signing, Verdict
+
 Addr = tuple[str, int]
 MAX_PEERS = 8  # per link; the oldest is forgotten first
 
@@ -33,7 +35,12 @@ class Received:
 class LinkStats:
     rx_datagrams: int = 0
     rx_messages: int = 0
-    rx_bad: int = 0  # datagrams or fragments that were not valid MAVLink
+    rx_bad: int = 0  # datagrams or fragments that were not valid MAVLink (all of the next two too)
+    rx_bad_crc: int = 0  # whole frames whose checksum is wrong
+    rx_truncated: int = 0  # datagrams ending in an incomplete frame
+    rx_mavlink1: int = 0  # MAVLink 1 frames (accepted unless signing is required: they cannot be signed)
+    rx_unknown: int = 0  # frames with a message id the dialect does not know
+    rx_rejected: int = 0  # frames the signing policy refused (see signing.stats for why)
     tx_messages: int = 0
     tx_bytes: int = 0
 
@@ -52,6 +59,7 @@ class Link:
     remote: Addr | None = None  # udpout: where to send before anyone has spoken
     stats: LinkStats = field(default_factory=LinkStats)
     on_bytes: Callable[[bytes, str, float], None] | None = None  # tap: (message bytes, "rx"/"tx", t)
+    signing: Signing | None = None  # sign everything sent; with require, check everything received
 
     def __post_init__(self) -> None:
         self._parser = _parser()
@@ -73,17 +81,35 @@ class Link:
             self._parser = _parser()
         if self._parser.buf_len() > 0:  # a datagram is whole: leftover bytes are a truncated frame
             self.stats.rx_bad += 1
+            self.stats.rx_truncated += 1
             self._parser = _parser()
         out: list[Received] = []
+        learn = False
         for m in msgs:
             if m.get_type() == "BAD_DATA":
                 self.stats.rx_bad += 1
+                if "CRC" in str(getattr(m, "reason", "")):
+                    self.stats.rx_bad_crc += 1
                 continue
+            frame = bytes(m.get_msgbuf())
+            if m.get_msgId() < 0:  # pymavlink's MAVLink_unknown
+                self.stats.rx_unknown += 1
+            if frame[:1] == b"\xfe":
+                self.stats.rx_mavlink1 += 1
+            if self.signing is not None:
+                verdict = self.signing.check(frame)
+                if not self.signing.accepts(verdict):
+                    self.stats.rx_rejected += 1
+                    continue
+                learn = learn or verdict is Verdict.OK or not self.signing.require
+            else:
+                learn = True
             out.append(Received(m, addr, now))
             if self.on_bytes is not None:
-                self.on_bytes(bytes(m.get_msgbuf()), "rx", now)
+                self.on_bytes(frame, "rx", now)
         if out:
             self.stats.rx_messages += len(out)
+        if learn:  # only a sender we would obey becomes a peer (is sent telemetry)
             self._learn(addr, now)
         return out
 
@@ -103,7 +129,11 @@ class Link:
         enc = self._encoders.get((sysid, compid))
         if enc is None:
             enc = self._encoders[(sysid, compid)] = mavlink.MAVLink(None, sysid, compid)
+        if self.signing is not None:
+            self.signing.arm_encoder(enc)
         buf = msg.pack(enc)
+        if self.signing is not None:
+            self.signing.after_pack(enc)
         enc.seq = (enc.seq + 1) % 256
         return buf
 

@@ -83,10 +83,11 @@ def _reposition(c: CommandContext, p: list[float]) -> int:
 
 
 def _reboot(c: CommandContext, p: list[float]) -> int:
-    """PREFLIGHT_REBOOT_SHUTDOWN p1 = 1 reboots the autopilot: refused while armed, as PX4 does."""
+    """PREFLIGHT_REBOOT_SHUTDOWN p1 = 1 reboots the autopilot: refused while armed, as PX4 does,
+    unless the vehicle has failed (the kernel froze it): then the reboot is the way back."""
     if _int(p[0]) != 1:
         return UNSUPPORTED
-    if c.vehicle.armed:
+    if c.vehicle.armed and c.vehicle.fleet.status(c.vehicle.i) == rec.STATUS_OK:
         return DENIED
     c.reboot_requested = True
     return ACCEPTED

@@ -21,6 +21,7 @@ from quadsitl.core.fleet import Fleet
 from quadsitl.core.params import Config, paper
 from quadsitl.mavlink.protocol import Link, Received
 from quadsitl.sitl import commands, services
+from quadsitl.sitl.health import Health
 from quadsitl.sitl.modes import PERSONALITIES
 from quadsitl.sitl.params_protocol import ParamTable
 from quadsitl.sitl.telemetry import Home, Streams, Telemetry
@@ -50,6 +51,9 @@ class Counters:
     unhandled: int = 0  # messages of types the simulator does not act on
     handler_errors: int = 0  # messages whose handling raised (reported, never fatal)
     telemetry_errors: int = 0  # messages that could not be encoded (e.g. a value beyond float32)
+    wrong_target: int = 0  # messages addressed to a system or component that is not ours
+    commands_rejected: int = 0  # COMMAND_ACKs other than ACCEPTED / IN_PROGRESS
+    params_rejected: int = 0  # PARAM_SETs refused
 
 
 class Simulator:
@@ -73,6 +77,7 @@ class Simulator:
         self.vehicles: list[Vehicle] = []
         self.telemetry: list[Telemetry] = []
         self.params: list[ParamTable] = []
+        self.health = Health(self)
         for i in range(opts.count):
             self.vehicles.append(None)
             self.telemetry.append(None)
@@ -91,6 +96,7 @@ class Simulator:
             "FILE_TRANSFER_PROTOCOL": lambda li, rx, v: self._reply(li, rx, v, services.ftp_reply(rx.msg)),
             "MISSION_REQUEST_LIST": self._on_mission, "MISSION_CLEAR_ALL": self._on_mission,
             "MISSION_COUNT": self._on_mission,
+            "SETUP_SIGNING": self._on_setup_signing,
         }
         self._reported = [(v.mode, v.armed) for v in self.vehicles]
         self._status = [rec.STATUS_OK] * len(self.vehicles)
@@ -104,6 +110,7 @@ class Simulator:
         v = Vehicle(self.fleet, i, opts.sysid + i, self.personality, self._emitter(i))
         self.vehicles[i] = v
         self.telemetry[i] = Telemetry(v, opts.home.offset(0.0, VEHICLE_SPACING_M * i), opts.epoch_s)
+        self.telemetry[i].errors = self.health.sys_status_fields
         self.params[i] = ParamTable(v)
 
     def reboot(self, i: int) -> None:
@@ -163,6 +170,7 @@ class Simulator:
         self.counters.ticks += 1
         self._announce_changes()
         self._stream()
+        self.health.on_tick()
         for s in self.sinks:
             if hasattr(s, "on_tick"):
                 s.on_tick(self.t, self.fleet)
@@ -234,7 +242,10 @@ class Simulator:
             if kind not in self._silent:
                 self.counters.unhandled += 1
             return
-        for v in self._targets(msg):
+        targets = self._targets(msg)
+        if not targets:
+            self.counters.wrong_target += 1
+        for v in targets:
             try:
                 handler(li, rx, v)
             except Exception as exc:  # a peer's message must never stop the simulator
@@ -257,6 +268,8 @@ class Simulator:
         ctx = commands.CommandContext(v, self.telemetry[v.i], self.streams[li][v.i], self.t, self.now_us,
                                       scaled_latlon=msg.get_type() == "COMMAND_INT")
         result = commands.execute(ctx, msg)
+        if result not in (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_IN_PROGRESS):
+            self.counters.commands_rejected += 1
         self._reply(li, rx, v, M.MAVLink_command_ack_message(
             msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
         for follow in ctx.followups:
@@ -288,11 +301,17 @@ class Simulator:
         msg = rx.msg
         name, error = table.set(msg.param_id, msg.param_value, msg.param_type, self.t)
         if error:
+            self.counters.params_rejected += 1
             self.event(M.MAV_SEVERITY_WARNING, f"Param refused: {error}", v.i)
         if name is not None:  # echo the value now in force: the ack for every client
             pv = table.value_message(name)
             for link in self.links:  # PX4 broadcasts a changed value so every GCS stays in step
                 link.send(pv, v.sysid, self.t, compid=COMPID)
+
+    def _on_setup_signing(self, li: int, rx: Received, v: Vehicle) -> None:
+        """Refused: the key comes only from --signing-key (a key sent over the link would travel
+        in clear, and anyone could turn signing off with an all-zero key)."""
+        self.event(M.MAV_SEVERITY_WARNING, "SETUP_SIGNING refused: the key is set with --signing-key", v.i)
 
     def _on_mission(self, li: int, rx: Received, v: Vehicle) -> None:
         self._reply(li, rx, v, services.mission_reply(rx.msg))

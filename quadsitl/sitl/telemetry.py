@@ -128,9 +128,11 @@ class Telemetry:
         return M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, v.p.autopilot, base_mode(v.mode, v.armed),
                                            v.mode.custom_mode, status, 3)
 
+    errors = None  # () → (drop_rate_comm, errors_comm, errors_count1..4); see sitl/health.py
+
     def sys_status(self, t: float):
-        return M.MAVLink_sys_status_message(_SENSORS, _SENSORS, _SENSORS, 0, BATTERY_MV, -1, 100,
-                                            0, 0, 0, 0, 0, 0)
+        errors = self.errors() if self.errors is not None else (0, 0, 0, 0, 0, 0)
+        return M.MAVLink_sys_status_message(_SENSORS, _SENSORS, _SENSORS, 0, BATTERY_MV, -1, 100, *errors)
 
     def attitude(self, t: float):
         w = self.v.row

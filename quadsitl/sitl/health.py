@@ -1,0 +1,123 @@
+"""What the simulator refused, per kind, and how it tells the clients.
+
+Every kind of rejected input has a counter (`KINDS`; the name is also the NAMED_VALUE_INT name, at
+most 10 characters). Once a second of simulated time:
+
+* every vehicle sends one NAMED_VALUE_INT per kind whose count is non-zero (value: the total since
+  start), to every peer of every link;
+* if any count grew during that second, one STATUSTEXT (warning) lists the growth per kind, so a
+  flood costs at most one text a second;
+* SYS_STATUS (1 Hz stream) carries the sums: errors_comm = all rejected input, errors_count1 = bad
+  frames (garbage, truncated, bad CRC), errors_count2 = refused setpoints, commands and parameter
+  values, errors_count3 = signing rejections, errors_count4 = wrong target and unknown message ids;
+  drop_rate_comm = the rejected share of the datagrams of the last second, in 0.01 %.
+
+The counts are totals over all links and vehicles of the simulator; each vehicle sends the same.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+if TYPE_CHECKING:
+    from quadsitl.sitl.simulator import Simulator
+
+M = mavlink
+REPORT_PERIOD_S = 1.0
+U16 = 0xFFFF
+
+
+def _links(field: str) -> Callable[[Simulator], int]:
+    return lambda sim: sum(getattr(link.stats, field) for link in sim.links)
+
+
+def _signing(field: str) -> Callable[[Simulator], int]:
+    return lambda sim: sum(getattr(link.signing.stats, field) for link in sim.links if link.signing is not None)
+
+
+def _counter(field: str) -> Callable[[Simulator], int]:
+    return lambda sim: getattr(sim.counters, field)
+
+
+# name → (SYS_STATUS group 1..4, what it counts, how to read it)
+KINDS: dict[str, tuple[int, str, Callable[[Simulator], int]]] = {
+    "BAD_FRAME": (1, "bytes that are not a MAVLink frame, or end in a truncated one",
+                  lambda sim: sum(link.stats.rx_bad - link.stats.rx_bad_crc for link in sim.links)),
+    "BAD_CRC": (1, "frames with a wrong checksum", _links("rx_bad_crc")),
+    "SP_REJECT": (2, "setpoints refused (non-finite, out of range, zero quaternion, thrust outside [0, 1])",
+                  lambda sim: sum(v.setpoints_rejected for v in sim.vehicles)),
+    "CMD_REJECT": (2, "commands answered other than ACCEPTED (nonsense parameters, unsupported, denied)",
+                   _counter("commands_rejected")),
+    "PARAM_REJ": (2, "PARAM_SET values refused (the value stays)", _counter("params_rejected")),
+    "UNSIGNED": (3, "unsigned frames while signing is required", _signing("unsigned")),
+    "BAD_SIG": (3, "frames whose signature does not match the key", _signing("bad_signature")),
+    "REPLAYED": (3, "signed frames with an old timestamp (replays)", _signing("replayed")),
+    "WRONG_TGT": (4, "messages addressed to another system or component", _counter("wrong_target")),
+    "UNKNOWN_ID": (4, "message ids not in the dialect", _links("rx_unknown")),
+    "MAVLINK1": (0, "MAVLink 1 frames (accepted unless signing is required; counted, not an error)",
+                 _links("rx_mavlink1")),
+    "HANDLER_ER": (2, "messages whose handling failed (reported, never fatal)", _counter("handler_errors")),
+}
+
+
+class Health:
+    """Counts per kind, the 1 Hz NAMED_VALUE_INT report, the rate-limited STATUSTEXT, SYS_STATUS sums."""
+
+    def __init__(self, sim: Simulator) -> None:
+        self.sim = sim
+        self._period_ticks = max(1, round(REPORT_PERIOD_S / sim.dt))
+        self._last = {name: 0 for name in KINDS}
+        self._last_datagrams = 0
+        self._last_rejected = 0
+        self.drop_rate_cpct = 0  # of the last report period
+        self.texts = 0
+
+    def counts(self) -> dict[str, int]:
+        return {name: read(self.sim) for name, (_, _, read) in KINDS.items()}
+
+    def rejected(self, counts: dict[str, int] | None = None) -> int:
+        counts = self.counts() if counts is None else counts
+        return sum(n for name, n in counts.items() if KINDS[name][0] > 0)
+
+    def sys_status_fields(self) -> tuple[int, int, int, int, int, int]:
+        """(drop_rate_comm, errors_comm, errors_count1..4), each saturated to uint16."""
+        counts = self.counts()
+        groups = [0, 0, 0, 0, 0]
+        for name, n in counts.items():
+            groups[KINDS[name][0]] += n
+        return (self.drop_rate_cpct, min(U16, sum(groups[1:])), *(min(U16, g) for g in groups[1:]))
+
+    def on_tick(self) -> None:
+        sim = self.sim
+        if sim.counters.ticks % self._period_ticks:
+            return
+        counts = self.counts()
+        datagrams = sum(link.stats.rx_datagrams for link in sim.links)
+        rejected = self.rejected(counts)
+        d_datagrams, d_rejected = datagrams - self._last_datagrams, rejected - self._last_rejected
+        self.drop_rate_cpct = min(10000, round(10000 * d_rejected / d_datagrams)) if d_datagrams > 0 else 0
+        self._last_datagrams, self._last_rejected = datagrams, rejected
+        grown = [f"{counts[k] - self._last[k]} {k}" for k in KINDS if counts[k] > self._last[k] and KINDS[k][0] > 0]
+        self._last = counts
+        t_ms = int(round(sim.t * 1e3)) & 0xFFFFFFFF
+        for v in sim.vehicles:
+            for name, n in counts.items():
+                if n:
+                    msg = M.MAVLink_named_value_int_message(t_ms, name.encode(), min(n, 2**31 - 1))
+                    for link in sim.links:
+                        link.send(msg, v.sysid, sim.t, compid=M.MAV_COMP_ID_AUTOPILOT1)
+        if grown:
+            self.texts += 1
+            sim.event(M.MAV_SEVERITY_WARNING, "Input rejected in the last second: " + ", ".join(grown))
+
+    def summary(self) -> str:
+        """One line for the server's exit report: the non-zero counts."""
+        counts = self.counts()
+        parts = [f"{n} {name}" for name, n in counts.items() if n]
+        return "rejected input: " + (", ".join(parts) if parts else "none")
+
+
+__all__ = ["Health", "KINDS"]
