@@ -83,3 +83,9 @@ def test_replace_param_validates_and_keeps_the_old_value():
         c.replace_param("SIM_MASS", 0.0)
     assert c.replace_param("sim_mass", 1.5).plant.mass_kg == 1.5
     assert c.plant.mass_kg == 1.25  # frozen: the original is unchanged
+
+
+@pytest.mark.parametrize("value", [math.inf, -math.inf, 0.5])
+def test_integer_parameters_refuse_non_integers(value):
+    with pytest.raises(ConfigError, match="ATT_THR_MODE"):
+        paper().replace_param("ATT_THR_MODE", value)

@@ -202,7 +202,7 @@ class ParamSpec:
         if math.isnan(value):
             raise ConfigError(f"{key}: NaN is not a valid value")
         if self.kind is int:
-            if value != int(value):
+            if math.isinf(value) or value != int(value):
                 raise ConfigError(f"{key}: expected a whole number, got {value!r}")
             value = int(value)
         else:
