@@ -41,7 +41,7 @@ def resolve(name: str) -> spec.Mission:
 
 def spawn_command(mission: spec.Mission, port: int, speed: str) -> list[str]:
     cmd = [sys.executable, "-m", "quadsitl", "sim", "--mavlink", f"udpout:127.0.0.1:{port}",
-           "--speed", str(speed), "--personality", mission.personality]
+           "--speed", str(speed), "--personality", mission.personality, "--lockstep", "--quiet"]
     if mission.start_altitude:
         cmd += ["--start-altitude", str(mission.start_altitude)]
     return cmd

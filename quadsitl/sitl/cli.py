@@ -71,6 +71,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="stop after S seconds of simulated time (default: run until Ctrl-C / SIGTERM)")
     p.add_argument("--integrator", choices=("euler", "rk4"), default="euler",
                    help="rigid-body integrator (default euler, the paper's)")
+    p.add_argument("--lockstep", action="store_true",
+                   help="hold each tick until a lockstep client (quadsitl mission) has acted on the "
+                        "telemetry already sent: closed-loop results then do not depend on --speed")
     p.add_argument("--quiet", action="store_true", help="no start-up banner")
     from quadsitl.viz.rerun_log import add_rerun_option
 
@@ -155,7 +158,7 @@ def run(args) -> int:
     except OSError as exc:
         print(f"quadsitl sim: --tlog {args.tlog}: {exc.strerror}", file=sys.stderr)
         return 2
-    server = Server(sim, endpoints, args.speed, tlog)
+    server = Server(sim, endpoints, args.speed, tlog, lockstep=args.lockstep)
     if not args.quiet:
         print(banner(args, endpoints, sim), flush=True)
     try:

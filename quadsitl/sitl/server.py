@@ -21,12 +21,17 @@ from quadsitl.sitl.clock import Pacer
 from quadsitl.sitl.simulator import Simulator
 
 REPORT_EVERY_S = 5.0  # wall seconds between overrun reports
+LOCKSTEP_WAIT_S = 1.0  # wall seconds a lockstep tick waits for its client
 
 
 class Server:
     def __init__(self, sim: Simulator, endpoints: list[Endpoint], speed: float,
-                 tlog: TlogWriter | None = None, log: Callable[[str], None] | None = None) -> None:
+                 tlog: TlogWriter | None = None, log: Callable[[str], None] | None = None,
+                 lockstep: bool = False) -> None:
         self.sim = sim
+        self.lockstep = lockstep
+        self.lockstep_timeouts = 0
+        self._lockstep_released_at = -2.0
         self.endpoints = endpoints
         self.speed = speed
         self.tlog = tlog
@@ -62,6 +67,8 @@ class Server:
             while not stop.is_set() and sim.counters.ticks < end_ticks:
                 delay = pacer.delay()
                 await asyncio.sleep(delay)  # 0 at --speed max: still lets the sockets be served
+                if self.lockstep:
+                    await self._wait_for_client(loop, stop)
                 sim.step()
                 self._flush()
                 if pacer.stats.overruns != reported_overruns and loop.time() >= next_report:
@@ -75,6 +82,25 @@ class Server:
                 tr.close()
             if self.tlog is not None:
                 self.tlog.close()
+
+    async def _wait_for_client(self, loop, stop: asyncio.Event) -> None:
+        """Lockstep: before the next tick, wait until a client that acknowledges vehicle time
+        (TIMESYNC with ts1 = our clock) has acted on the telemetry sent so far. Bounded: after
+        LOCKSTEP_WAIT_S of wall clock the client counts as gone and the clock runs free until it
+        acknowledges again."""
+        sim = self.sim
+        behind = lambda: sim.client_time_s < sim.attitude_sent_t - 1e-9  # noqa: E731
+        if sim.client_time_s < 0 or not behind() or self._lockstep_released_at == sim.client_time_s:
+            return
+        deadline = loop.time() + LOCKSTEP_WAIT_S
+        while behind() and not stop.is_set():
+            if loop.time() > deadline:
+                self.lockstep_timeouts += 1
+                self._lockstep_released_at = sim.client_time_s
+                self.log(f"quadsitl sim: lockstep client silent for {LOCKSTEP_WAIT_S:g} s at "
+                         f"t = {sim.t:.2f} s; running free until it acknowledges again")
+                return
+            await asyncio.sleep(0 if self.speed == math.inf else 0.0005)
 
     def summary(self) -> str:
         sim, st = self.sim, self.pacer.stats if self.pacer else None

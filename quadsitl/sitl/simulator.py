@@ -72,6 +72,8 @@ class Simulator:
         self.fleet = Fleet(config, n=opts.count, dt=self.dt, integrator=opts.integrator)
         self.sinks: list[Any] = []
         self.counters = Counters()
+        self.client_time_s = -1.0  # latest simulated time a lockstep client has acknowledged
+        self.attitude_sent_t = -1.0  # time of the latest ATTITUDE sent (what lockstep waits on)
         self.events: list[tuple[float, int, str]] = []
         self._text_id = 0
         self.vehicles: list[Vehicle] = []
@@ -186,6 +188,8 @@ class Simulator:
                     tel, sysid = self.telemetry[vi], self.vehicles[vi].sysid
                     for msg_id in due:
                         self._send_safely(link, lambda: tel.build(msg_id, t), sysid)
+                    if M.MAVLINK_MSG_ID_ATTITUDE in due:
+                        self.attitude_sent_t = t
 
     def _send_safely(self, link: Link, build, sysid: int, to=None) -> None:
         """Build and queue one message; a value MAVLink cannot carry (a diverged state beyond
@@ -235,6 +239,10 @@ class Simulator:
             self._reply_any(li, rx, services.ping_reply(msg))
             return
         if kind == "TIMESYNC":
+            if msg.tc1 == 0:
+                # A request whose ts1 is *our* clock means "acted on everything up to ts1": what a
+                # lockstep client (the mission runner) sends; see Server(lockstep=True).
+                self.client_time_s = max(self.client_time_s, msg.ts1 / 1e9)
             self._reply_any(li, rx, services.timesync_reply(msg, self.now_us * 1000))
             return
         handler = self._handlers.get(kind)
