@@ -89,6 +89,7 @@ def test_every_kind_is_counted_and_reported_over_mavlink():
     offboard(sim, peer)
     mass = sim.vehicles[0].config.plant.mass_kg
     expected = hostile(peer)
+    said = statustexts(peer)  # the immediate answers
     peer.take()
     net.run(1.0)  # the 1 Hz report falls on t = 1 s
     assert named_values(peer) == expected
@@ -97,6 +98,8 @@ def test_every_kind_is_counted_and_reported_over_mavlink():
     rejected = [t for t in texts if t.startswith("Input rejected")]
     assert len(rejected) == 1 and "1 BAD_CRC" in rejected[0] and "7 SP_REJECT" in rejected[0]
     assert "MAVLINK1" not in rejected[0]  # counted, but MAVLink 1 is accepted
+    assert any(t.startswith("Param refused: ") and "SIM_MASS" in t for t in said)  # and why
+    assert any(t.startswith("Setpoint rejected: thrust") for t in said)
     net.run(1.0)
     st = peer.take("SYS_STATUS")[-1]
     assert st.errors_count1 == 3 and st.errors_count2 == 11 and st.errors_count3 == 0 and st.errors_count4 == 3

@@ -4,9 +4,11 @@ prefixed by its time as a big-endian uint64 of microseconds since the Unix epoch
 from __future__ import annotations
 
 import struct
+import time
 from pathlib import Path
 
 _STAMP = struct.Struct(">Q")
+FLUSH_EVERY_S = 0.2  # wall seconds: a killed process (SIGKILL) loses at most this much of the log
 
 
 class TlogWriter:
@@ -18,10 +20,15 @@ class TlogWriter:
         self._f = open(self.path, "wb")
         self.epoch_s = epoch_s
         self.messages = 0
+        self._flushed = time.monotonic()
 
     def write(self, buf: bytes, direction: str, t: float) -> None:
         self._f.write(_STAMP.pack(int((self.epoch_s + t) * 1e6)) + buf)
         self.messages += 1
+        now = time.monotonic()
+        if now - self._flushed >= FLUSH_EVERY_S:
+            self._f.flush()
+            self._flushed = now
 
     def close(self) -> None:
         if not self._f.closed:

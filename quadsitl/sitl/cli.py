@@ -9,6 +9,7 @@ import sys
 from quadsitl.core.params import airframe
 from quadsitl.mavlink.endpoints import EndpointError, endpoints_from_args
 from quadsitl.mavlink.protocol import Link
+from quadsitl.mavlink.signing import Signing, SigningKeyError, load_key
 from quadsitl.mavlink.udp import PortInUse
 
 EPILOG = """\
@@ -71,6 +72,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="stop after S seconds of simulated time (default: run until Ctrl-C / SIGTERM)")
     p.add_argument("--integrator", choices=("euler", "rk4"), default="euler",
                    help="rigid-body integrator (default euler, the paper's)")
+    p.add_argument("--signing-key", metavar="FILE",
+                   help="MAVLink 2 signing: sign everything sent with this key (a file of 32 raw bytes, "
+                        "64 hex digits, or a passphrase, hashed with SHA-256 as the spec says)")
+    p.add_argument("--require-signing", action="store_true",
+                   help="with --signing-key: drop (and count) unsigned, wrongly signed and replayed "
+                        "messages; RADIO_STATUS alone is accepted unsigned")
     p.add_argument("--lockstep", action="store_true",
                    help="hold each tick until a lockstep client (quadsitl mission) has acted on the "
                         "telemetry already sent: closed-loop results then do not depend on --speed")
@@ -112,6 +119,9 @@ def banner(args, endpoints, sim) -> str:
         lines += ["    " + hint for hint in connect_hints(ep)]
     if args.tlog:
         lines.append(f"  recording to {args.tlog}")
+    if getattr(args, "signing_key", None):
+        lines.append("  MAVLink 2 signing: " + ("required on every link" if args.require_signing
+                                                 else "sending signed, accepting unsigned"))
     lines.append("  Ctrl-C stops.")
     return "\n".join(lines)
 
@@ -137,9 +147,20 @@ def run(args) -> int:
         rate_hz=args.rate, start_altitude_m=args.start_altitude, home=Home(*args.home),
         sysid=1 + args.instance, epoch_s=epoch, integrator=args.integrator,
     )
+    key = None
+    if args.require_signing and not args.signing_key:
+        print("quadsitl sim: --require-signing needs --signing-key FILE", file=sys.stderr)
+        return 2
+    if args.signing_key:
+        try:
+            key = load_key(args.signing_key)
+        except SigningKeyError as exc:
+            print(f"quadsitl sim: {exc}", file=sys.stderr)
+            return 2
     kernel.warm_up()
     try:
-        sim = Simulator(opts, [Link(ep.name, ep.remote) for ep in endpoints])
+        sim = Simulator(opts, [Link(ep.name, ep.remote, signing=Signing(key, require=args.require_signing)
+                                    if key else None) for ep in endpoints])
     except ValueError as exc:
         print(f"quadsitl sim: {exc}", file=sys.stderr)
         return 2

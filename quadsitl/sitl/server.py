@@ -111,7 +111,10 @@ class Server:
             text += f", {st.overruns} late ticks, {st.slips} clock slips"
         bad = sum(link.stats.rx_bad for link in sim.links)
         rejected = sum(v.setpoints_rejected for v in sim.vehicles)
-        return text + f", {bad} bad datagrams, {rejected} setpoints rejected"
+        return (text + f", {bad} bad datagrams, {rejected} setpoints rejected\n"
+                + "quadsitl sim: " + sim.health.summary()
+                + f"\nquadsitl sim: {sum(link.stats.rx_messages for link in sim.links)} messages accepted, "
+                + f"{sum(link.stats.tx_messages for link in sim.links)} sent")
 
 
 def serve(server: Server, duration_s: float | None = None) -> None:
