@@ -1,0 +1,151 @@
+"""Numerical faults are contained to their vehicle, and failsafes run on simulated time."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import threading
+import time
+
+import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as M
+
+from quadsitl.core import record as rec
+from quadsitl.mavlink.endpoints import parse_url
+from quadsitl.mavlink.protocol import Link
+from quadsitl.sitl.loopback import Loopback
+from quadsitl.sitl.server import Server
+from quadsitl.sitl.simulator import SimOptions, Simulator
+from quadsitl.sitl.testing import free_udp_ports
+
+REBOOT = M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN
+
+
+def two_vehicles():
+    sim = Simulator(SimOptions(start_altitude_m=5, count=2), [Link("api")])
+    net = Loopback(sim)
+    return sim, net, net.peer(0)
+
+
+def by_sys(msgs, sysid):
+    return [m for m in msgs if m.get_srcSystem() == sysid]
+
+
+def command(peer, sysid, cmd, *p):
+    p = list(p) + [0.0] * (7 - len(p))
+    peer.send(M.MAVLink_command_long_message(sysid, 1, cmd, 0, *p))
+    acks = [a for a in by_sys(peer.take("COMMAND_ACK"), sysid) if a.command == cmd]
+    assert len(acks) == 1
+    return acks[0].result
+
+
+def failed_then_reset(sim, net, peer, fault):
+    """Apply `fault` to vehicle 0; check containment, reporting, and the reset."""
+    peer.send(M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
+    fault()
+    net.run(1.0)
+    assert sim.fleet.status(0) != rec.STATUS_OK and sim.fleet.status(1) == rec.STATUS_OK
+    got = peer.take()
+    texts = [m.text for m in by_sys(got, 1) if m.get_type() == "STATUSTEXT"]
+    assert any(t.startswith("Vehicle stopped") for t in texts)
+    hb1 = [m for m in by_sys(got, 1) if m.get_type() == "HEARTBEAT"]
+    hb2 = [m for m in by_sys(got, 2) if m.get_type() == "HEARTBEAT"]
+    assert hb1 and all(h.system_status == M.MAV_STATE_CRITICAL for h in hb1[1:])
+    assert hb2 and all(h.system_status == M.MAV_STATE_ACTIVE for h in hb2)
+    # telemetry keeps flowing for both; the healthy one still hovers and obeys
+    assert len([m for m in by_sys(got, 1) if m.get_type() == "ATTITUDE"]) >= 49
+    assert len([m for m in by_sys(got, 2) if m.get_type() == "ATTITUDE"]) >= 49
+    assert abs(sim.vehicles[1].row[rec.Z] + 5.0) < 0.05
+    assert command(peer, 2, M.MAV_CMD_NAV_LAND) == M.MAV_RESULT_ACCEPTED
+    # the documented reset: reboot, accepted even armed because the vehicle has failed
+    assert command(peer, 1, REBOOT, 1) == M.MAV_RESULT_ACCEPTED
+    net.run(1.0)
+    assert sim.fleet.status(0) == rec.STATUS_OK and abs(sim.vehicles[0].row[rec.Z] + 5.0) < 0.05
+    hb1 = [m for m in by_sys(peer.take("HEARTBEAT"), 1)]
+    assert hb1 and hb1[-1].system_status == M.MAV_STATE_ACTIVE
+    assert sim.counters.handler_errors == 0
+
+
+def test_nan_in_the_state():
+    sim, net, peer = two_vehicles()
+    failed_then_reset(sim, net, peer, lambda: sim.fleet.ws.__setitem__((0, rec.VX), math.nan))
+
+
+def test_euler_singularity():
+    sim, net, peer = two_vehicles()
+    failed_then_reset(sim, net, peer, lambda: sim.fleet.ws.__setitem__((0, rec.THETA), math.radians(89.99)))
+
+
+def test_divergent_gains():
+    sim, net, peer = two_vehicles()
+
+    def diverge():
+        for name in ("ATT_PITCH_P", "ATT_PITCH_D", "ATT_ROLL_D"):
+            peer.send(M.MAVLink_param_set_message(1, 1, name.encode(), 100.0, M.MAV_PARAM_TYPE_REAL32))
+        sim.fleet.ws[0, rec.Q] = 0.5  # a nudge for the unstable loop to grow
+    failed_then_reset(sim, net, peer, diverge)
+    assert sim.vehicles[0].config.gains.pitch_d == 100.0  # parameters survive the reset
+
+
+def test_reboot_of_a_healthy_armed_vehicle_is_still_refused():
+    sim, net, peer = two_vehicles()
+    assert command(peer, 1, REBOOT, 1) == M.MAV_RESULT_DENIED
+
+
+def test_gcs_heartbeat_loss_changes_nothing():
+    """PX4's default NAV_DLL_ACT = 0: data-link loss is not a failsafe. A vehicle that heard one GCS
+    heartbeat and then nothing for 30 s stays in its mode, armed, where it was."""
+    sim, net, peer = two_vehicles()
+    peer.send(M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
+    before = [(v.mode, v.armed) for v in sim.vehicles]
+    net.run(30.0)
+    assert [(v.mode, v.armed) for v in sim.vehicles] == before
+    assert abs(sim.vehicles[0].row[rec.Z] + 5.0) < 0.05
+
+
+def _serve_in_thread(server: Server, duration_s: float):
+    stop = asyncio.Event()
+    th = threading.Thread(target=lambda: asyncio.run(server.run(stop, duration_s)), daemon=True)
+    th.start()
+    return th
+
+
+@pytest.mark.network
+@pytest.mark.parametrize("speed", [1.0, math.inf], ids=["speed1", "speedmax"])
+def test_offboard_loss_holds_within_timeout_plus_one_step(speed):
+    (port,) = free_udp_ports(1)
+    ep = parse_url(f"udpin:127.0.0.1:{port}")
+    sim = Simulator(SimOptions(start_altitude_m=5), [Link(ep.name)])
+    server = Server(sim, [ep], speed, log=lambda text: None)
+    th = _serve_in_thread(server, 4.0 if speed == 1.0 else 400.0)
+    try:
+        deadline = time.monotonic() + 10
+        while not server.ready.is_set() and time.monotonic() < deadline:  # the socket is bound
+            time.sleep(0.01)
+        m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190)
+        q = (1.0, 0.0, 0.0, 0.0)
+        deadline = time.monotonic() + 10
+        sent = 0
+        while time.monotonic() < deadline and sent < 60:  # setpoints, with OFFBOARD asked for once in
+            m.mav.set_attitude_target_send(0, 1, 1, 0b111, q, 0, 0, 0, 0.5)
+            sent += 1
+            if sent == 5:
+                m.mav.command_long_send(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0)
+            time.sleep(0.01 if speed == 1.0 else 0.0005)
+        held = None
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and held is None:
+            hb = m.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+            if hb is not None and hb.custom_mode == sim.personality.mode("AUTO_LOITER").custom_mode \
+                    and any(e[2].startswith("Failsafe") for e in sim.events):
+                held = hb
+        assert held is not None, "no Hold after the setpoints stopped"
+        m.close()
+    finally:
+        th.join(timeout=30)
+    v = sim.vehicles[0]
+    loss = v.config.setpoints.offboard_loss_s
+    (t_failsafe,) = [e[0] for e in sim.events if e[2].startswith("Failsafe")]
+    assert v.setpoints_accepted == sent
+    assert loss < t_failsafe - v.setpoint_t <= loss + sim.dt + 1e-9
