@@ -8,10 +8,14 @@ from __future__ import annotations
 
 import asyncio
 import errno
+import socket
 from collections.abc import Callable
 
 from quadsitl.mavlink.endpoints import Endpoint
 from quadsitl.mavlink.protocol import Addr, Link
+
+
+RCVBUF_BYTES = 4 << 20  # room for a burst of datagrams while a tick runs (the kernel caps it at rmem_max)
 
 
 class PortInUse(OSError):
@@ -60,4 +64,10 @@ async def open_endpoint(loop: asyncio.AbstractEventLoop, endpoint: Endpoint, lin
             raise PortInUse(f"UDP port {port} on {host} is already in use ({endpoint.name} link): is another "
                             f"simulator running? Try --instance 1 or --mavlink URLs.") from None
         raise PortInUse(f"cannot bind UDP {host}:{port} for the {endpoint.name} link: {exc.strerror}") from None
+    sock = proto.transport.get_extra_info("socket") if proto.transport is not None else None
+    if sock is not None:
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
+        except OSError:
+            pass  # the default buffer still works; floods just drop sooner
     return proto
