@@ -83,6 +83,13 @@ def test_cli_deterministic_exit_codes(tmp_path):
     assert r.returncode == 0, r.stdout + r.stderr
     assert "Table 4 from the telemetry received" in r.stdout
     assert (out / "telemetry.csv").read_text().count("\n") > 100
+    from PIL import Image
+
+    with Image.open(out / "figure.png") as png:  # Figure 1's layout, from the telemetry received
+        assert png.size[0] > 800 and png.size[1] > 400
+    from quadsitl.viz import readback
+
+    assert {"world/vehicle", "plots/roll/actual"} <= readback.entities(out / "recording.rrd")
 
 
 def test_mission_against_no_simulator_ends_with_a_clear_error():

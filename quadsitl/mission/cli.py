@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import socket
 import subprocess
 import sys
@@ -105,6 +106,16 @@ def paper_report(client: MissionClient, mission: spec.Mission) -> tuple[str, dic
     return text, {"flown": flown, "offline": offline, "paper_table4": PAPER_TABLE4, "t_step_s": t0}
 
 
+def figure_result(client: MissionClient, mission: spec.Mission):
+    """What the Figure-1 PNG shows: for `paper`, the 2 s from the step with its commands (and the
+    paper's marks); otherwise the whole flight."""
+    if mission.paper_metrics and client.stream_starts:
+        t0 = client.stream_starts[-1]
+        return record.to_result(client, "paper", t_from=t0, t_to=t0 + 2.0,
+                                commands=(math.radians(-10), math.radians(10), math.radians(10), 1.0))
+    return record.to_result(client, mission.name)
+
+
 def run(args: argparse.Namespace) -> int:
     mission = resolve(args.mission)
     try:
@@ -137,11 +148,14 @@ def run(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
         record.write_csv(client, out / "telemetry.csv")
         (out / "result.json").write_text(json.dumps(doc, indent=2, default=str) + "\n")
+        from quadsitl.viz.figure import write_figure
         from quadsitl.viz.rerun_log import write_recording
 
         write_recording(record.to_result(client, mission.name), out / "recording.rrd",
                         events=client.events)
-        print(f"\nwrote {out / 'telemetry.csv'}, {out / 'result.json'}, {out / 'recording.rrd'}")
+        write_figure(figure_result(client, mission), out / "figure.png")
+        print(f"\nwrote {out / 'telemetry.csv'}, {out / 'result.json'}, {out / 'recording.rrd'}, "
+              f"{out / 'figure.png'}")
     if args.rerun:
         from quadsitl.viz.rerun_log import log_result, parse_rerun_option
 

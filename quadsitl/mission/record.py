@@ -39,20 +39,20 @@ def to_result(client: MissionClient, name: str, t_from: float = 0.0, t_to: float
     t = att_t[keep]
     state = np.zeros((len(t), 12))
 
-    def sample(name):
-        s = client.series[name]
+    def sample(series):
+        s = client.series[series]
         if not s.t:
             return np.zeros(len(t))
         return np.interp(t, np.array(s.t), np.array(s.v, dtype=float))
 
-    for col, name in enumerate(("x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s")):
-        state[:, col] = sample(name)
-    for col, name in zip((6, 7, 8), ("roll_deg", "pitch_deg", "yaw_deg")):
-        state[:, col] = np.radians(sample(name))
+    for col, series in enumerate(("x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s")):
+        state[:, col] = sample(series)
+    for col, series in zip((6, 7, 8), ("roll_deg", "pitch_deg", "yaw_deg")):
+        state[:, col] = np.radians(sample(series))
     cmd = np.zeros((len(t), 4))
     if commands is not None:
         cmd[:] = commands
-    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.02
+    dt = round(float(np.median(np.diff(t))), 6) if len(t) > 1 else 0.02
     return RunResult(name=name, dt=dt, t=t - t_from, state=state, commands=cmd,
                      inputs=np.zeros((len(t), 4)), rotor_speeds=np.zeros((len(t), 4)),
                      pid=np.zeros((len(t), 12)), status="ok" if client.error is None else client.error,
