@@ -10,11 +10,11 @@ ensure_venv() {
     if [[ ! -x "$PY" ]]; then
         echo "quadsitl: creating $VENV (first run only)" >&2
         python3 -m venv "$VENV"
-        "$PY" -m pip install --quiet --upgrade pip >&2
+        "$PY" -m pip install -qq --upgrade pip >&2
     fi
     if [[ ! -f "$stamp" || "$ROOT/pyproject.toml" -nt "$stamp" ]]; then
         echo "quadsitl: installing quadsitl${extras:+[$extras]} into .venv" >&2
-        "$PY" -m pip install --quiet -e "$ROOT${extras:+[$extras]}" >&2
+        "$PY" -m pip install -qq -e "$ROOT${extras:+[$extras]}" >&2
         touch "$stamp"
     fi
 }
