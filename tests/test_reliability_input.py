@@ -15,6 +15,7 @@ from pymavlink.generator.mavcrc import x25crc
 
 from quadsitl.core import record as rec
 from quadsitl.mavlink.protocol import Link
+from quadsitl.sitl.fuzz import Target, mutate, seeds
 from quadsitl.sitl.health import KINDS
 from quadsitl.sitl.loopback import Loopback
 from quadsitl.sitl.simulator import SimOptions, Simulator
@@ -167,43 +168,17 @@ def test_valid_setpoints_among_garbage_are_all_applied(plan):
     assert sim.counters.handler_errors == 0 and sim.fleet.status(0) == rec.STATUS_OK
 
 
-def _mutate(buf: bytes, ops) -> bytes:
-    b = bytearray(buf)
-    for pos, val, kind in ops:
-        if not b:
-            break
-        i = pos % len(b)
-        if kind == 0:
-            b[i] = val
-        elif kind == 1:
-            del b[i:]
-        else:
-            b.insert(i, val)
-    return bytes(b)
-
-
-SEEDS = [attitude().pack(M.MAVLink(None, 255, 190)),
-         M.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0).pack(M.MAVLink(None, 255, 190)),
-         M.MAVLink_param_set_message(1, 1, b"ATT_ROLL_P", 0.3, 9).pack(M.MAVLink(None, 255, 190))]
-FUZZ_SIM, FUZZ_NET, FUZZ_PEER = hover_net(count=2)
+FUZZ = Target()
 
 
 @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.sampled_from(SEEDS), ops=st.lists(st.tuples(st.integers(0, 400), st.integers(0, 255),
+@given(seed=st.sampled_from(seeds()), ops=st.lists(st.tuples(st.integers(0, 400), st.integers(0, 255),
                                                           st.integers(0, 2)), max_size=6),
        repeat=st.integers(1, 3))
 def test_receive_path_fuzz_mutated_frames(seed, ops, repeat):
-    """Bounded fuzz of the receive path: mutated real frames (byte flips, cuts, insertions), alone
-    or concatenated. The counters only grow and add up, and nothing escapes as an exception."""
-    sim, link = FUZZ_SIM, FUZZ_SIM.links[0]
-    before = link.stats.rx_datagrams
-    FUZZ_PEER.send_bytes(_mutate(seed, ops) * repeat)
-    FUZZ_NET.run(0.01)
-    assert link.stats.rx_datagrams == before + 1
-    assert sim.counters.handler_errors == 0
-    for i in range(2):
-        w = sim.vehicles[i].row
-        assert np.all(np.isfinite(w[rec.C_PHI : rec.C_MODE + 1]))
+    """Bounded fuzz of the receive path (bin/fuzz runs the same for longer): mutated real frames
+    (byte changes, cuts, insertions), alone or repeated; the target checks its invariants."""
+    FUZZ(mutate(seed, ops) * repeat)
 
 
 def test_kind_names_fit_named_value_int():
