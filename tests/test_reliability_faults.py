@@ -104,11 +104,21 @@ def test_gcs_heartbeat_loss_changes_nothing():
     assert abs(sim.vehicles[0].row[rec.Z] + 5.0) < 0.05
 
 
-def _serve_in_thread(server: Server, duration_s: float):
-    stop = asyncio.Event()
-    th = threading.Thread(target=lambda: asyncio.run(server.run(stop, duration_s)), daemon=True)
+def _serve_in_thread(server: Server):
+    """Run the server until the returned stop() is called."""
+    box: dict = {}
+
+    async def main():
+        box["loop"], box["stop"] = asyncio.get_running_loop(), asyncio.Event()
+        await server.run(box["stop"])
+    th = threading.Thread(target=lambda: asyncio.run(main()), daemon=True)
     th.start()
-    return th
+
+    def stop():
+        if "loop" in box:
+            box["loop"].call_soon_threadsafe(box["stop"].set)
+        th.join(timeout=30)
+    return stop
 
 
 @pytest.mark.network
@@ -118,7 +128,14 @@ def test_offboard_loss_holds_within_timeout_plus_one_step(speed):
     ep = parse_url(f"udpin:127.0.0.1:{port}")
     sim = Simulator(SimOptions(start_altitude_m=5), [Link(ep.name)])
     server = Server(sim, [ep], speed, log=lambda text: None)
-    th = _serve_in_thread(server, 4.0 if speed == 1.0 else 400.0)
+    arrivals: list[float] = []  # ground truth: simulated time of each setpoint's arrival
+    take = sim.vehicles[0].on_attitude_target
+
+    def record(msg, t):
+        arrivals.append(t)
+        take(msg, t)
+    sim.vehicles[0].on_attitude_target = record
+    stop = _serve_in_thread(server)
     try:
         deadline = time.monotonic() + 10
         while not server.ready.is_set() and time.monotonic() < deadline:  # the socket is bound
@@ -143,9 +160,14 @@ def test_offboard_loss_holds_within_timeout_plus_one_step(speed):
         assert held is not None, "no Hold after the setpoints stopped"
         m.close()
     finally:
-        th.join(timeout=30)
+        stop()
     v = sim.vehicles[0]
     loss = v.config.setpoints.offboard_loss_s
-    (t_failsafe,) = [e[0] for e in sim.events if e[2].startswith("Failsafe")]
-    assert v.setpoints_accepted == sent
-    assert loss < t_failsafe - v.setpoint_t <= loss + sim.dt + 1e-9
+    assert v.setpoints_accepted == sent == len(arrivals)
+    # At full speed the client cannot keep up, so a gap may open while it still sends: every
+    # failsafe must come more than COM_OF_LOSS_T, and at most one step more, after the last arrival.
+    failsafes = [e[0] for e in sim.events if e[2].startswith("Failsafe")]
+    assert failsafes
+    for t_failsafe in failsafes:
+        last = max(a for a in arrivals if a <= t_failsafe)
+        assert loss < t_failsafe - last <= loss + sim.dt + 1e-9
