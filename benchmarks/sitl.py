@@ -58,7 +58,9 @@ def _stop(proc: subprocess.Popen) -> str:
         except subprocess.TimeoutExpired:
             continue
     err = proc.stderr.read().decode(errors="replace") if proc.stderr else ""
-    return err.strip().splitlines()[-1] if err.strip() else ""
+    lines = err.strip().splitlines()
+    stopped = [line for line in lines if "stopped at" in line]  # the exit report's first line
+    return (stopped or lines or [""])[-1]
 
 
 def _cpu_s(pid: int) -> float:
@@ -73,10 +75,15 @@ def _attitudes(sock: socket.socket, until: float):
             data = sock.recv(65536)
         except TimeoutError:
             continue
-        if len(data) >= 12 and data[0] == 0xFD and int.from_bytes(data[7:10], "little") == ATTITUDE:
-            # MAVLink 2 drops trailing zero bytes of a payload: pad before reading time_boot_ms.
-            payload = data[10 : 10 + data[1]] + bytes(4)
-            yield time.monotonic(), data[5], struct.unpack_from("<I", payload)[0]
+        now = time.monotonic()
+        at = 0  # a datagram may carry several frames, one after another
+        while at + 12 <= len(data) and data[at] == 0xFD:
+            n = data[at + 1]
+            if int.from_bytes(data[at + 7 : at + 10], "little") == ATTITUDE:
+                # MAVLink 2 drops trailing zero bytes of a payload: pad before reading time_boot_ms.
+                payload = data[at + 10 : at + 10 + n] + bytes(4)
+                yield now, data[at + 5], struct.unpack_from("<I", payload)[0]
+            at += 12 + n + (13 if data[at + 2] & 1 else 0)
 
 
 def speed_max_factor(window_s: float = 3.0) -> dict:

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from quadsitl.mavlink.fastpack import Packed
 from quadsitl.mavlink.signing import Signing, Verdict
 
 Addr = tuple[str, int]
@@ -150,6 +151,52 @@ class Link:
         for addr in targets:
             self._out.append((buf, addr))
             self.stats.tx_bytes += len(buf)
+
+    def send_packed(self, packed: Packed, now: float, to: Addr | None = None) -> None:
+        """send() for a message already packed (fastpack): the same bytes, the same sequence
+        numbers, without re-packing the payload. A signing link signs the pymavlink message."""
+        if self.signing is not None:
+            self.send(packed.message(), packed.sysid, now, to=to, compid=packed.compid)
+            return
+        targets = [to] if to is not None else self._peers
+        if not targets:
+            return
+        key = (packed.sysid, packed.compid)
+        enc = self._encoders.get(key)
+        if enc is None:
+            enc = self._encoders[key] = mavlink.MAVLink(None, *key)
+        buf = packed.frame(enc.seq)
+        enc.seq = (enc.seq + 1) % 256
+        stats = self.stats
+        stats.tx_messages += 1
+        if self.on_bytes is not None:
+            self.on_bytes(buf, "tx", now)
+        out = self._out
+        for addr in targets:
+            out.append((buf, addr))
+            stats.tx_bytes += len(buf)
+
+    def send_packed_all(self, packs: list[Packed], sysid: int, compid: int, now: float) -> None:
+        """send_packed() of each message (all from sysid/compid) to every peer, in order."""
+        if self.signing is not None or not self._peers:
+            for p in packs:
+                self.send_packed(p, now)
+            return
+        key = (sysid, compid)
+        enc = self._encoders.get(key)
+        if enc is None:
+            enc = self._encoders[key] = mavlink.MAVLink(None, *key)
+        seq, stats, on_bytes, out, targets = enc.seq, self.stats, self.on_bytes, self._out, list(self._peers)
+        for p in packs:
+            buf = p.frame(seq)
+            seq = (seq + 1) & 0xFF
+            stats.tx_messages += 1
+            if on_bytes is not None:
+                on_bytes(buf, "tx", now)
+            for addr in targets:
+                out.append((buf, addr))
+                stats.tx_bytes += len(buf)
+        enc.seq = seq
 
     def datagrams_to_send(self) -> list[tuple[bytes, Addr]]:
         out, self._out = self._out, []

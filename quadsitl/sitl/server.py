@@ -1,8 +1,9 @@
 """The asyncio runner: UDP sockets for the links, the wall-clock pacer, signals, the .tlog.
 
 Everything that decides anything lives in the Simulator; this file moves bytes, keeps time and
-reports. One tick per loop pass: wait for the tick's deadline, step, flush every link. Datagrams are
-handled the moment they arrive, at the current simulated time, and answered at once.
+reports. One tick per loop pass: wait for the tick's deadline, step, flush every link (at --speed max
+without lockstep, up to 0.2 ms of ticks per pass). Datagrams are handled the moment they arrive, at
+the current simulated time, and answered at once.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from quadsitl.sitl.simulator import Simulator
 
 REPORT_EVERY_S = 5.0  # wall seconds between overrun reports
 LOCKSTEP_WAIT_S = 1.0  # wall seconds a lockstep tick waits for its client
+MAX_BURST_S = 0.0002  # --speed max (without lockstep): wall seconds of ticks run back to back
 
 
 class Server:
@@ -64,12 +66,17 @@ class Server:
             self.ready.set()
             reported_overruns, next_report = 0, started + REPORT_EVERY_S
             end_ticks = math.inf if duration_s is None else round(duration_s / sim.dt)
+            burst = math.isinf(self.speed) and not self.lockstep
             while not stop.is_set() and sim.counters.ticks < end_ticks:
                 delay = pacer.delay()
                 await asyncio.sleep(delay)  # 0 at --speed max: still lets the sockets be served
                 if self.lockstep:
                     await self._wait_for_client(loop, stop)
                 sim.step()
+                if burst:  # --speed max: a few ticks (MAX_BURST_S) between visits to the sockets
+                    until = loop.time() + MAX_BURST_S
+                    while sim.counters.ticks < end_ticks and loop.time() < until and not stop.is_set():
+                        sim.step()
                 self._flush()
                 if pacer.stats.overruns != reported_overruns and loop.time() >= next_report:
                     st = pacer.stats

@@ -25,6 +25,7 @@ from quadsitl.sitl.health import Health
 from quadsitl.sitl.modes import PERSONALITIES
 from quadsitl.sitl.params_protocol import ParamTable
 from quadsitl.sitl.telemetry import Home, Streams, Telemetry
+from quadsitl.sitl.telemetry_batch import Streamer
 from quadsitl.sitl.vehicle import Vehicle
 
 M = mavlink
@@ -86,6 +87,7 @@ class Simulator:
             self.params.append(None)
             self._start_vehicle(i)
         self.streams = [[Streams() for _ in self.vehicles] for _ in links]
+        self._streamer = Streamer(self)
         self._handlers = {
             "COMMAND_LONG": self._on_command, "COMMAND_INT": self._on_command,
             "SET_MODE": self._on_set_mode,
@@ -178,18 +180,8 @@ class Simulator:
                 s.on_tick(self.t, self.fleet)
 
     def _stream(self) -> None:
-        now_us, t = self.now_us, self.t
-        for li, link in enumerate(self.links):
-            if not link.peers:
-                continue
-            for vi, streams in enumerate(self.streams[li]):
-                due = streams.due(now_us)
-                if due:
-                    tel, sysid = self.telemetry[vi], self.vehicles[vi].sysid
-                    for msg_id in due:
-                        self._send_safely(link, lambda: tel.build(msg_id, t), sysid)
-                    if M.MAVLINK_MSG_ID_ATTITUDE in due:
-                        self.attitude_sent_t = t
+        """The telemetry due on every link, each message packed once (telemetry_batch)."""
+        self._streamer.stream()
 
     def _send_safely(self, link: Link, build, sysid: int, to=None) -> None:
         """Build and queue one message; a value MAVLink cannot carry (a diverged state beyond

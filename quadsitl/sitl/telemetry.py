@@ -213,6 +213,7 @@ class Streams:
     def __init__(self) -> None:
         self.interval_us: dict[int, int] = {m: int(round(1e6 / hz)) for m, hz in DEFAULT_RATES_HZ.items()}
         self._next_us: dict[int, int] = {m: 0 for m in self.interval_us}
+        self._earliest_us = 0  # no timer is due before this
 
     def set_interval(self, msg_id: int, interval_us: float, now_us: int) -> None:
         """MAV_CMD_SET_MESSAGE_INTERVAL semantics: 0 = default rate, −1 = off, else µs."""
@@ -227,14 +228,24 @@ class Streams:
             interval_us = 1e6 / DEFAULT_RATES_HZ[msg_id]
         self.interval_us[msg_id] = max(1, int(round(interval_us)))
         self._next_us[msg_id] = now_us
+        self._earliest_us = min(self._earliest_us, now_us)
 
     def due(self, now_us: int) -> list[int]:
         """Message ids due at now_us; each timer advances by its interval (no drift, no bursts)."""
+        if now_us < self._earliest_us:
+            return []
         out = []
-        for m, nxt in self._next_us.items():
+        earliest = None
+        next_us = self._next_us
+        for m, nxt in next_us.items():
             if now_us >= nxt:
                 out.append(m)
                 step = self.interval_us[m]
                 nxt += step
-                self._next_us[m] = nxt if nxt > now_us else now_us + step
+                if nxt <= now_us:
+                    nxt = now_us + step
+                next_us[m] = nxt
+            if earliest is None or nxt < earliest:
+                earliest = nxt
+        self._earliest_us = now_us + 1 if earliest is None else earliest
         return out

@@ -1,0 +1,162 @@
+"""MAVLink 2 frames without pymavlink's per-message objects, byte for byte what pymavlink sends.
+
+A message sent on several links, or to several peers, differs between them only in the sequence
+number (per link and per sender) and therefore in the checksum. `Packed` holds everything else,
+computed once: the payload (packed with the message class's own struct layout and trimmed of
+trailing zero bytes as MAVLink 2 does, keeping at least one byte), the header bytes around the
+sequence number, and the checksum the frame would have with sequence number 0. The X.25 checksum
+(CRC-16/MCRF4XX) is affine in the bytes it covers, so the checksum for sequence number s is that
+base value XOR a term that depends only on s and on how many bytes follow it (`_seq_terms`).
+`Packed.frame(seq)` then costs one table look-up and one join.
+
+Unsigned frames only: a link that signs sends the pymavlink message instead (`Packed.message()`).
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Callable
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+try:  # the C implementation pymavlink itself prefers
+    from fastcrc.crc16 import mcrf4xx as _mcrf4xx
+except Exception:  # pragma: no cover - pymavlink's pure-Python checksum
+    _mcrf4xx = None
+
+STX = b"\xfd"
+_SEQ_BYTES = [bytes((s,)) for s in range(256)]
+_PRE = struct.Struct("<BBB")  # length, incompat flags, compat flags
+_HEAD = struct.Struct("<BBBB")  # the same after the start marker
+_POST = struct.Struct("<BBHB")  # system id, component id, message id (24 bits)
+_CRC = struct.Struct("<H")
+
+
+def crc16(data: bytes, crc: int = 0xFFFF) -> int:
+    """CRC-16/MCRF4XX (MAVLink's X.25 checksum) of data, continuing from crc."""
+    if _mcrf4xx is not None:
+        return _mcrf4xx(data, crc)
+    for b in data:
+        tmp = b ^ (crc & 0xFF)
+        tmp = (tmp ^ (tmp << 4)) & 0xFF
+        crc = (crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)
+    return crc
+
+
+_terms: dict[int, list[int]] = {}
+
+
+def _seq_terms(after: int) -> list[int]:
+    """For each sequence number s, the checksum change from seq 0 to seq s when `after` checksummed
+    bytes follow the sequence number (with a zero start value the leading bytes do not matter)."""
+    terms = _terms.get(after)
+    if terms is None:
+        tail = bytes(after)
+        terms = _terms[after] = [crc16(_SEQ_BYTES[s] + tail, 0) for s in range(256)]
+    return terms
+
+
+def trim(payload: bytes) -> bytes:
+    """MAVLink 2 payload truncation: trailing zero bytes go, at least one byte stays."""
+    return payload.rstrip(b"\x00") or payload[:1]
+
+
+class Layout:
+    """What packing a message type takes, read from pymavlink's message class."""
+
+    __slots__ = ("cls", "msg_id", "crc_extra", "struct", "pack")
+
+    def __init__(self, cls: type[mavlink.MAVLink_message]) -> None:
+        self.cls = cls
+        self.msg_id = cls.id
+        self.crc_extra = cls.crc_extra
+        self.struct = cls.unpacker
+        self.pack = cls.unpacker.pack  # arguments in wire order, arrays expanded
+
+
+_layouts: dict[int, Layout] = {}
+
+
+def layout(cls: type[mavlink.MAVLink_message]) -> Layout:
+    found = _layouts.get(cls.id)
+    if found is None:
+        found = _layouts[cls.id] = Layout(cls)
+    return found
+
+
+_scratch = mavlink.MAVLink(None, 0, 0)
+
+
+def payload_of(msg: mavlink.MAVLink_message) -> bytes:
+    """The trimmed payload pymavlink packs for msg (any message type; no signing)."""
+    _scratch.seq = 0
+    buf = msg.pack(_scratch)
+    return buf[10:-2]
+
+
+class Packed:
+    """One message from one sender, ready to frame with any sequence number."""
+
+    __slots__ = ("sysid", "compid", "msg_id", "_head", "_tail", "_crc0", "_terms", "_build", "_msg")
+
+    def __init__(self, msg_id: int, crc_extra: int, payload: bytes, sysid: int, compid: int,
+                 build: Callable[[], mavlink.MAVLink_message] | None = None) -> None:
+        """payload: already trimmed (`trim`). build: makes the same message as a pymavlink object
+        (for links that sign)."""
+        self.sysid, self.compid, self.msg_id = sysid, compid, msg_id
+        n = len(payload)
+        tail = _POST.pack(sysid, compid, msg_id & 0xFFFF, msg_id >> 16) + payload
+        self._head = _HEAD.pack(0xFD, n, 0, 0)
+        self._tail = tail
+        self._crc0 = crc16(b"".join((_PRE.pack(n, 0, 0), b"\x00", tail, _SEQ_BYTES[crc_extra])))
+        terms = _terms.get(n + 6)  # the bytes after the sequence number: 5 of header, payload, crc_extra
+        self._terms = terms if terms is not None else _seq_terms(n + 6)
+        self._build = build
+        self._msg = None
+
+    def frame(self, seq: int) -> bytes:
+        return b"".join((self._head, _SEQ_BYTES[seq], self._tail, _CRC.pack(self._crc0 ^ self._terms[seq])))
+
+    def message(self) -> mavlink.MAVLink_message:
+        """The message as a pymavlink object (built on first use)."""
+        if self._msg is None:
+            if self._build is None:
+                raise ValueError("this Packed has no pymavlink builder")
+            self._msg = self._build()
+        return self._msg
+
+    @classmethod
+    def of(cls, msg: mavlink.MAVLink_message, sysid: int, compid: int) -> Packed:
+        """From a pymavlink message object (its payload packed by pymavlink once)."""
+        p = cls(msg.get_msgId(), msg.crc_extra, payload_of(msg), sysid, compid, None)
+        p._msg = msg
+        return p
+
+
+__all__ = ["Packed", "Layout", "layout", "trim", "crc16", "payload_of", "coalesce", "MAX_DATAGRAM_BYTES"]
+
+
+MAX_DATAGRAM_BYTES = 1200  # several frames share a datagram up to this size (well under a 1500-byte MTU)
+
+
+def coalesce(queue: list[tuple[bytes, object]], limit: int = MAX_DATAGRAM_BYTES) -> list[tuple[bytes, object]]:
+    """Queued (frame, address) pairs as datagrams of whole frames, each at most `limit` bytes
+    (a longer frame alone), in queue order per address. MAVLink parsers read every frame of a
+    datagram, as they do from PX4 and ArduPilot, which pack theirs the same way."""
+    if len(queue) < 2:
+        return queue
+    pending: dict[object, list] = {}
+    out: list[tuple[bytes, object]] = []
+    for buf, addr in queue:
+        group = pending.get(addr)
+        if group is None:
+            pending[addr] = [len(buf), buf]
+        elif group[0] + len(buf) <= limit:
+            group[0] += len(buf)
+            group.append(buf)
+        else:
+            out.append((b"".join(group[1:]), addr))
+            pending[addr] = [len(buf), buf]
+    for addr, group in pending.items():
+        out.append((b"".join(group[1:]) if len(group) > 2 else group[1], addr))
+    return out
