@@ -183,3 +183,16 @@ def test_receive_path_fuzz_mutated_frames(seed, ops, repeat):
 
 def test_kind_names_fit_named_value_int():
     assert all(len(name) <= 10 for name in KINDS)
+
+
+def test_drop_rate_is_the_refused_share_of_the_last_second():
+    sim, net, peer = hover_net()
+    for _ in range(10):
+        peer.send_bytes(b"\x01\x02\x03")  # refused
+        peer.send(M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))  # fine
+    net.run(1.5)  # the report at t = 1 s covers (0, 1]
+    peer.take()
+    net.run(1.0)  # SYS_STATUS at t = 2 s carries it
+    assert [m.drop_rate_comm for m in peer.take("SYS_STATUS")] == [5000]
+    net.run(1.0)  # nothing refused in (1, 2]
+    assert [m.drop_rate_comm for m in peer.take("SYS_STATUS")] == [0]

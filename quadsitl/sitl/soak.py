@@ -113,6 +113,87 @@ def soak(duration_s: float, report_every_s: float = 600.0, out=sys.stdout) -> di
     return result
 
 
+def soak_udp(duration_s: float, out=sys.stdout) -> dict:
+    """The real `quadsitl sim --speed max --duration S` as a process, hovering, sending to a client
+    socket on 127.0.0.1 that counts every message by type; RSS is the process's, sampled twice a
+    wall second, with the baseline taken once the telemetry says the first simulated minute is over."""
+    import re
+    import socket
+    import threading
+
+    from quadsitl.sitl.testing import SimProcess, free_udp_ports
+
+    (port,) = free_udp_ports(1)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
+    sock.bind(("127.0.0.1", port))
+    sock.settimeout(0.2)
+    parser = M.MAVLink(None)
+    parser.robust_parsing = True
+    counts: Counter[str] = Counter()
+    state = {"t_ms": 0, "running": True}
+
+    def receive() -> None:
+        while state["running"]:
+            try:
+                data = sock.recv(65536)
+            except TimeoutError:
+                continue
+            for m in parser.parse_buffer(data) or []:
+                counts[m.get_type()] += 1
+                if m.get_type() == "ATTITUDE":
+                    state["t_ms"] = m.time_boot_ms
+
+    reader = threading.Thread(target=receive, daemon=True)
+    reader.start()
+    samples: list[tuple[int, int]] = []  # (simulated ms, RSS KiB)
+    wall0 = time.perf_counter()
+    with SimProcess("--speed", "max", "--duration", f"{duration_s:g}", "--start-altitude", "5",
+                    "--mavlink", f"udpout:127.0.0.1:{port}") as sim:
+        sim.wait_banner()
+        while sim.proc.poll() is None and time.perf_counter() - wall0 < 4 * duration_s + 120:
+            try:
+                with open(f"/proc/{sim.proc.pid}/status") as f:
+                    rss = next(int(x.split()[1]) for x in f if x.startswith("VmRSS:"))
+                samples.append((state["t_ms"], rss))
+            except (OSError, StopIteration):
+                pass
+            time.sleep(0.5)
+        sim.stop()
+    wall = time.perf_counter() - wall0
+    time.sleep(0.5)  # the last datagrams
+    state["running"] = False
+    reader.join(timeout=5)
+    sock.close()
+    sent = int(re.search(r"(\d+) sent", sim.stderr).group(1)) if " sent" in sim.stderr else -1
+    warm = [r for t, r in samples if t >= WARM_UP_S * 1e3] or [r for _, r in samples]
+    base, end = (warm[0], warm[-1]) if warm else (0, 0)
+    expected = {M.mavlink_map[mid].msgname: round(duration_s * hz) + 1 for mid, hz in DEFAULT_RATES_HZ.items()}
+    expected["HEARTBEAT"] += 1  # the start-up announcement
+    got = dict(counts)
+    mismatched = {k: (got.get(k, 0), n) for k, n in expected.items() if got.get(k, 0) != n}
+    growth = 100.0 * (end - base) / base if base else float("nan")
+    return {"simulated_s": duration_s, "wall_s": wall, "received": got, "expected_streams": expected,
+            "stream_mismatches": mismatched, "sent_by_simulator": sent, "received_total": sum(got.values()),
+            "rss_after_warm_up_kib": base, "rss_end_kib": end, "rss_peak_kib": max((r for _, r in samples), default=0),
+            "rss_growth_pct": growth,
+            "ok": not mismatched and sent == sum(got.values()) and growth <= GOAL_PCT}
+
+
+def report_udp(r: dict, out=sys.stdout) -> None:
+    print(f"quadsitl sim --speed max: {r['simulated_s']:.0f} s simulated in {r['wall_s']:.1f} s wall "
+          f"({r['simulated_s'] / r['wall_s']:.0f}× real time)", file=out)
+    print(f"RSS of the process: {r['rss_after_warm_up_kib'] / 1024:.1f} MiB after the first simulated minute, "
+          f"{r['rss_end_kib'] / 1024:.1f} MiB at the end, peak {r['rss_peak_kib'] / 1024:.1f} MiB: growth "
+          f"{r['rss_growth_pct']:+.2f} % (goal ≤ {GOAL_PCT:g} %)", file=out)
+    print(f"messages: {r['sent_by_simulator']} sent by the simulator, {r['received_total']} received", file=out)
+    for name in sorted(r["received"]):
+        exp = r["expected_streams"].get(name)
+        mark = "" if exp is None else (" = expected" if r["received"][name] == exp else f" ≠ expected {exp}")
+        print(f"  {name:<24} {r['received'][name]:>9}{mark}", file=out)
+    print("soak: OK" if r["ok"] else "soak: FAILED", file=out)
+
+
 def report(r: dict, out=sys.stdout) -> None:
     print(f"simulated {r['simulated_s']:.0f} s in {r['wall_s']:.1f} s wall ({r['real_time_factor']:.0f}× real time), "
           f"{r['ticks']} ticks", file=out)
@@ -133,9 +214,17 @@ def report(r: dict, out=sys.stdout) -> None:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="bin/soak", description=__doc__.split("\n\n")[0])
     p.add_argument("--minutes", type=float, default=60.0, help="simulated minutes (default 60)")
+    p.add_argument("--udp", action="store_true",
+                   help="run the real `quadsitl sim --speed max` process, hovering, and count what reaches "
+                        "a client socket on 127.0.0.1 (instead of flying offboard in memory)")
     args = p.parse_args(argv)
     if not args.minutes > 0:
         p.error("--minutes must be > 0")
+    if args.udp:
+        print(f"soak: quadsitl sim --speed max over UDP, {args.minutes:g} simulated minutes", flush=True)
+        r = soak_udp(args.minutes * 60.0)
+        report_udp(r)
+        return 0 if r["ok"] else 1
     print(f"soak: {args.minutes:g} simulated minutes at full speed", flush=True)
     r = soak(args.minutes * 60.0, report_every_s=min(600.0, args.minutes * 15.0))
     report(r)
