@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import io
 
-from quadsitl.sitl.soak import GOAL_PCT, report, soak
+import pytest
+
+from quadsitl.sitl.soak import GOAL_PCT, report, report_udp, soak, soak_udp
 
 
 def test_short_soak_counts_exactly_and_holds_memory():
@@ -17,3 +19,14 @@ def test_short_soak_counts_exactly_and_holds_memory():
     assert r["rejected_input"] == {"BAD_FRAME": 90}  # one garbage datagram a second, t = 1 … 90 s
     assert r["rss_growth_pct"] <= GOAL_PCT and r["ok"]
     assert "soak: OK" in out.getvalue()
+
+
+@pytest.mark.network
+def test_short_udp_soak_of_the_real_process():
+    """`bin/soak --udp` for 90 simulated seconds: every message the process sent reached the client."""
+    r = soak_udp(90.0)
+    out = io.StringIO()
+    report_udp(r, out)
+    assert r["stream_mismatches"] == {}, out.getvalue()
+    assert r["sent_by_simulator"] == r["received_total"] > 15_000
+    assert r["received"]["ATTITUDE"] == 50 * 90 + 1
