@@ -171,9 +171,10 @@ def _fly_and_stop(tmp_path, sig, *extra):
     return path, sim, rc, last_ms
 
 
-def test_sigterm_leaves_a_complete_tlog_and_recording(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_sigterm_leaves_a_complete_tlog_and_recording(tmp_path, sig):
     rrd = tmp_path / "run.rrd"
-    path, sim, rc, last_ms = _fly_and_stop(tmp_path, signal.SIGTERM, "--rerun", "save", str(rrd))
+    path, sim, rc, last_ms = _fly_and_stop(tmp_path, sig, "--rerun", "save", str(rrd))
     assert rc == 0 and "Traceback" not in sim.stderr
     msgs = _read_tlog(path)
     accepted = int(re.search(r"(\d+) messages accepted", sim.stderr).group(1))

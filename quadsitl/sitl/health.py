@@ -74,6 +74,7 @@ class Health:
         self._last_rejected = 0
         self.drop_rate_cpct = 0  # of the last report period
         self.texts = 0
+        self._fields: tuple[int, tuple[int, ...]] = (-1, ())  # (tick, SYS_STATUS sums) — one sum per tick
 
     def counts(self) -> dict[str, int]:
         return {name: read(self.sim) for name, (_, _, read) in KINDS.items()}
@@ -84,11 +85,16 @@ class Health:
 
     def sys_status_fields(self) -> tuple[int, int, int, int, int, int]:
         """(drop_rate_comm, errors_comm, errors_count1..4), each saturated to uint16."""
+        tick = self.sim.counters.ticks
+        if self._fields[0] == tick:  # every vehicle's SYS_STATUS of a tick reads the same sums
+            return self._fields[1]
         counts = self.counts()
         groups = [0, 0, 0, 0, 0]
         for name, n in counts.items():
             groups[KINDS[name][0]] += n
-        return (self.drop_rate_cpct, min(U16, sum(groups[1:])), *(min(U16, g) for g in groups[1:]))
+        fields = (self.drop_rate_cpct, min(U16, sum(groups[1:])), *(min(U16, g) for g in groups[1:]))
+        self._fields = (tick, fields)
+        return fields
 
     def on_tick(self) -> None:
         sim = self.sim
