@@ -103,7 +103,9 @@ def run_atheris(seconds: float) -> int:
     corpus = Path(tempfile.mkdtemp(prefix="quadsitl-fuzz-"))
     for i, s in enumerate(seeds()):
         (corpus / f"seed{i:02d}").write_bytes(s)
-    atheris.Setup([sys.argv[0], f"-max_total_time={max(1, int(seconds))}", "-max_len=300", str(corpus)], target)
+    print(f"fuzz: corpus and any crash-* inputs in {corpus}", flush=True)
+    atheris.Setup([sys.argv[0], f"-max_total_time={max(1, int(seconds))}", "-max_len=300",
+                   f"-artifact_prefix={corpus}/", str(corpus)], target)
     atheris.Fuzz()  # exits the process with libFuzzer's status
     return 0
 
