@@ -89,7 +89,7 @@ def test_divergent_gains():
 
 
 def test_reboot_of_a_healthy_armed_vehicle_is_still_refused():
-    sim, net, peer = two_vehicles()
+    _sim, _net, peer = two_vehicles()
     assert command(peer, 1, REBOOT, 1) == M.MAV_RESULT_DENIED
 
 
@@ -171,3 +171,28 @@ def test_offboard_loss_holds_within_timeout_plus_one_step(speed):
     for t_failsafe in failsafes:
         last = max(a for a in arrivals if a <= t_failsafe)
         assert loss < t_failsafe - last <= loss + sim.dt + 1e-9
+
+
+@pytest.mark.parametrize("personality,mode,text", [("px4", "OFFBOARD", "Failsafe"),
+                                                   ("ardupilot", "GUIDED", "Setpoints timed out")])
+@pytest.mark.parametrize("last_at", [0.5, 0.99])
+def test_setpoint_loss_timing_in_memory(personality, mode, text, last_at):
+    """The loss reaction comes more than COM_OF_LOSS_T and at most one step after the last setpoint
+    (PX4: Hold; ArduCopter: stays in GUIDED and holds position)."""
+    sim = Simulator(SimOptions(start_altitude_m=5, personality=personality), [Link("api")])
+    net = Loopback(sim)
+    peer = net.peer(0)
+    v = sim.vehicles[0]
+    peer.send(M.MAVLink_set_attitude_target_message(0, 1, 1, 0b111, (1, 0, 0, 0), 0, 0, 0, 0.5))
+    assert v.set_mode(sim.personality.mode(mode), sim.t) == M.MAV_RESULT_ACCEPTED
+    net.run(last_at)
+    peer.send(M.MAVLink_set_attitude_target_message(0, 1, 1, 0b111, (1, 0, 0, 0), 0, 0, 0, 0.5))
+    arrived = v.setpoint_t
+    net.run(3.0)
+    (t_lost,) = [t for t, _, s in sim.events if s.startswith(text)]
+    loss = v.config.setpoints.offboard_loss_s
+    assert loss < t_lost - arrived <= loss + sim.dt + 1e-9
+    if personality == "px4":
+        assert v.mode.name == "AUTO_LOITER"
+    else:
+        assert v.mode.name == "GUIDED" and abs(v.row[rec.Z] + 5.0) < 0.1  # ArduCopter holds in GUIDED

@@ -110,7 +110,7 @@ def test_every_kind_is_counted_and_reported_over_mavlink():
 
 
 def test_reports_are_rate_limited_and_quiet_when_clean():
-    sim, net, peer = hover_net()
+    _sim, net, peer = hover_net()
     for _ in range(50):  # a second of flood: 50 batches
         hostile(peer)
         net.run(0.02)
@@ -124,7 +124,7 @@ def test_reports_are_rate_limited_and_quiet_when_clean():
 
 
 def test_slightly_non_unit_quaternion_is_normalised_far_one_refused():
-    sim, net, peer = hover_net()
+    sim, _net, peer = hover_net()
     offboard(sim, peer)
     roll = math.radians(10)
     q = [c * 1.05 for c in (math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0)]
@@ -186,7 +186,7 @@ def test_kind_names_fit_named_value_int():
 
 
 def test_drop_rate_is_the_refused_share_of_the_last_second():
-    sim, net, peer = hover_net()
+    _sim, net, peer = hover_net()
     for _ in range(10):
         peer.send_bytes(b"\x01\x02\x03")  # refused
         peer.send(M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))  # fine

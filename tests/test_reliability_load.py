@@ -29,9 +29,10 @@ Q = (1.0, 0.0, 0.0, 0.0)
 
 
 def rss_kib(pid: int) -> int:
-    for line in open(f"/proc/{pid}/status"):
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1])
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
     raise RuntimeError("no VmRSS")
 
 
@@ -125,7 +126,8 @@ def test_flood_while_flying(tmp_path):
                 mismatches.append((msg.time_boot_ms, msg.thrust, current))
     assert arrived == valid and checked >= 0.9 * 100 * FLOOD_S
     assert not mismatches, mismatches[:5]
-    counts = dict((k, int(n)) for n, k in re.findall(r"(\d+) ([A-Z_]+)", sim.stderr.split("rejected input:")[1]))
+    counts = {k: int(n) for n, k in re.findall(r"(\d+) ([A-Z_]+)", sim.stderr.split("rejected input:")[1])}
     assert counts["BAD_CRC"] > 0 and counts["SP_REJECT"] > 0 and counts["WRONG_TGT"] > 0
     print(f"flood {sent / wall:.0f} datagrams/s for {wall:.1f} s; {valid} valid setpoints, {checked} steps checked; "
-          f"ATTITUDE {len(span)} vs {expected:.0f} expected; RSS {rss_before} → {rss_after} KiB; {os.cpu_count()} cores")
+          f"ATTITUDE {len(span)} vs {expected:.0f} expected; RSS {rss_before} → {rss_after} KiB; "
+          f"{os.cpu_count()} cores")

@@ -88,7 +88,9 @@ def test_require_signing_with_a_pymavlink_client(tmp_path):
 
 
 def _local_address(port: int) -> str | None:
-    for line in open("/proc/net/udp").read().splitlines()[1:]:
+    with open("/proc/net/udp") as f:
+        lines = f.read().splitlines()[1:]
+    for line in lines:
         local = line.split()[1]
         host, p = local.split(":")
         if int(p, 16) == port:
@@ -187,9 +189,49 @@ def test_sigterm_leaves_a_complete_tlog_and_recording(tmp_path, sig):
 
 
 def test_sigkill_leaves_a_tlog_readable_to_its_last_whole_record(tmp_path):
-    path, sim, rc, last_ms = _fly_and_stop(tmp_path, signal.SIGKILL)
+    path, _sim, rc, last_ms = _fly_and_stop(tmp_path, signal.SIGKILL)
     assert rc == -signal.SIGKILL
     msgs = _read_tlog(path)
     times = [x.time_boot_ms for x in msgs if x.get_type() == "ATTITUDE"]
     assert times == sorted(times) and len(times) > 50
     assert max(times) >= last_ms - 500  # the log is flushed every 0.2 s of wall time
+
+
+def test_a_failed_vehicle_is_contained_and_reset_over_udp():
+    """`--count 2`: vehicle 1 is given divergent gains and a pitch step until the kernel stops it;
+    it reports MAV_STATE_CRITICAL while vehicle 2 stays ACTIVE and both keep streaming; a reboot
+    of vehicle 1 brings it back."""
+    (port,) = free_udp_ports(1)
+    with SimProcess("--count", "2", "--start-altitude", "5", "--mavlink", f"udpin:127.0.0.1:{port}") as sim:
+        sim.wait_banner()
+        m = signed_client(port, None)
+        m.mav.heartbeat_send(6, 8, 0, 0, 0)
+        for name in ("ATT_PITCH_P", "ATT_PITCH_D"):
+            m.mav.param_set_send(1, 1, name.encode(), 100.0, M.MAV_PARAM_TYPE_REAL32)
+        q = (0.999048, 0.0, 0.043619, 0.0)  # pitch 5°
+        m.mav.set_attitude_target_send(0, 1, 1, 0b111, q, 0, 0, 0, 0.5)
+        m.mav.command_long_send(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0)
+        status: dict[int, int] = {}
+        texts: list[str] = []
+        attitudes = {1: 0, 2: 0}
+        deadline = time.monotonic() + 10
+        failed = lambda: status.get(1) == M.MAV_STATE_CRITICAL
+        while time.monotonic() < deadline and not (failed() and min(attitudes.values()) > 50):
+            msg = m.recv_match(type=["HEARTBEAT", "STATUSTEXT", "ATTITUDE"], blocking=True, timeout=0.5)
+            if msg is None:
+                continue
+            if msg.get_type() == "HEARTBEAT":
+                status[msg.get_srcSystem()] = msg.system_status
+            elif msg.get_type() == "STATUSTEXT":
+                texts.append(msg.text)
+            elif status.get(1) == M.MAV_STATE_CRITICAL:
+                attitudes[msg.get_srcSystem()] += 1  # streaming goes on after the failure
+        assert status.get(1) == M.MAV_STATE_CRITICAL and status.get(2) == M.MAV_STATE_ACTIVE
+        assert any(t.startswith("Vehicle stopped") for t in texts) and attitudes[1] > 50 and attitudes[2] > 50
+        m.mav.command_long_send(1, 1, M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 0, 1, 0, 0, 0, 0, 0, 0)
+        ack = wait(m, "COMMAND_ACK", 3.0, lambda a: a.command == M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN)
+        assert ack.result == M.MAV_RESULT_ACCEPTED and ack.get_srcSystem() == 1
+        back = wait(m, "HEARTBEAT", 3.0, lambda h: h.get_srcSystem() == 1 and h.system_status != M.MAV_STATE_CRITICAL)
+        assert back.system_status == M.MAV_STATE_ACTIVE
+        m.close()
+        assert sim.stop() == 0

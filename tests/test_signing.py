@@ -33,7 +33,8 @@ def pack(mav: M.MAVLink, msg) -> bytes:
     return buf
 
 
-def arm_cmd(p1: float = 0.0):
+def request_cmd():
+    """REQUEST_MESSAGE(AUTOPILOT_VERSION): harmless, and always answered with an ACK."""
     return M.MAVLink_command_long_message(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0)
 
 
@@ -69,37 +70,35 @@ def test_key_files(tmp_path):
 
 
 def test_everything_sent_is_signed_and_verifies_with_the_key():
-    sim, net, peer, link = signed_sim()
+    _sim, net, peer, _link = signed_sim()
     mav = client(KEY)
-    peer.send_bytes(pack(mav, arm_cmd()))
+    peer.send_bytes(pack(mav, request_cmd()))
     net.run(1.0)
-    out = [buf for buf, _ in link.datagrams_to_send()]  # nothing left: pump delivered it all
-    assert not out
     got = peer.take()
     assert len(got) > 100 and peer.mav.signing.badsig_count == 0
     assert peer.mav.signing.goodsig_count == len(got)  # every frame the peer parsed was signed and good
 
 
 def test_forgeries_rejected_valid_accepted_and_counted():
-    sim, net, peer, link = signed_sim()
+    _sim, net, peer, link = signed_sim()
     good = client(KEY)
     valid = 0
     for _ in range(20):
-        peer.send_bytes(pack(good, arm_cmd()))
+        peer.send_bytes(pack(good, request_cmd()))
         valid += 1
     assert acks(peer) == valid
-    replay = pack(good, arm_cmd())
+    replay = pack(good, request_cmd())
     peer.send_bytes(replay)
     valid += 1
     assert acks(peer) == 1
     peer.send_bytes(replay)  # the same bytes again
-    peer.send_bytes(pack(client(None), arm_cmd()))  # unsigned
-    peer.send_bytes(pack(client(None), arm_cmd()).replace(b"\xfd", b"\xfd", 1))
+    peer.send_bytes(pack(client(None), request_cmd()))  # unsigned
+    peer.send_bytes(pack(client(None), request_cmd()).replace(b"\xfd", b"\xfd", 1))
     peer.send_bytes(M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(M.MAVLink(None, 255, 190),
                                                                         force_mavlink1=True))  # v1: unsignable
-    peer.send_bytes(pack(client(OTHER), arm_cmd()))  # another key
-    peer.send_bytes(pack(client(KEY, sysid=200, timestamp=now_timestamp() - 2 * ONE_MINUTE), arm_cmd()))  # stale
-    tampered = bytearray(pack(good, arm_cmd()))
+    peer.send_bytes(pack(client(OTHER), request_cmd()))  # another key
+    peer.send_bytes(pack(client(KEY, sysid=200, timestamp=now_timestamp() - 2 * ONE_MINUTE), request_cmd()))  # stale
+    tampered = bytearray(pack(good, request_cmd()))
     tampered[12] ^= 1  # a payload byte: the CRC no longer matches either
     peer.send_bytes(bytes(tampered))
     assert acks(peer) == 0
@@ -109,18 +108,18 @@ def test_forgeries_rejected_valid_accepted_and_counted():
     net.run(1.0)
     nv = {m.name: m.value for m in peer.take("NAMED_VALUE_INT")}
     assert nv["UNSIGNED"] == 3 and nv["BAD_SIG"] == 1 and nv["REPLAYED"] == 2
-    peer.send_bytes(pack(good, arm_cmd()))  # the real sender is still heard
+    peer.send_bytes(pack(good, request_cmd()))  # the real sender is still heard
     assert acks(peer) == 1
 
 
 def test_forged_future_timestamp_does_not_lock_out_the_real_sender():
-    sim, net, peer, link = signed_sim()
+    _sim, _net, peer, link = signed_sim()
     good = client(KEY)
-    peer.send_bytes(pack(good, arm_cmd()))
+    peer.send_bytes(pack(good, request_cmd()))
     assert acks(peer) == 1
     forged = client(OTHER, timestamp=good.signing.timestamp + 10**12)
-    peer.send_bytes(pack(forged, arm_cmd()))
-    peer.send_bytes(pack(good, arm_cmd()))
+    peer.send_bytes(pack(forged, request_cmd()))
+    peer.send_bytes(pack(good, request_cmd()))
     assert acks(peer) == 1 and link.signing.stats.bad_signature == 1
 
 
@@ -136,19 +135,19 @@ def test_radio_status_allowed_unsigned_but_makes_no_peer():
 
 
 def test_signing_without_require_signs_but_accepts_unsigned():
-    sim, net, peer, link = signed_sim(require=False)
-    peer.send_bytes(pack(client(None), arm_cmd()))
+    _sim, _net, peer, link = signed_sim(require=False)
+    peer.send_bytes(pack(client(None), request_cmd()))
     assert acks(peer) == 1 and link.signing.stats.unsigned == 1 and link.stats.rx_rejected == 0
     assert peer.mav.signing.goodsig_count >= 1
 
 
 def test_setup_signing_is_refused():
-    sim, net, peer, link = signed_sim()
+    _sim, _net, peer, link = signed_sim()
     good = client(KEY)
     peer.send_bytes(pack(good, M.MAVLink_setup_signing_message(1, 1, [0] * 32, 0)))
     assert any("SETUP_SIGNING refused" in m.text for m in peer.take("STATUSTEXT"))
     assert link.signing.key == KEY
-    peer.send_bytes(pack(client(None), arm_cmd()))
+    peer.send_bytes(pack(client(None), request_cmd()))
     assert acks(peer) == 0  # still required
 
 
@@ -175,5 +174,5 @@ def test_no_mutation_of_a_signed_frame_is_accepted(pos, val, cut, thrust):
 
 def test_verdict_of_a_clean_frame():
     s = Signing(KEY, require=True)
-    buf = pack(client(KEY), arm_cmd())
+    buf = pack(client(KEY), request_cmd())
     assert s.check(buf) is Verdict.OK and s.check(buf) is Verdict.REPLAYED

@@ -175,5 +175,13 @@ class Signing:
         self.timestamp = max(self.timestamp, enc.signing.timestamp)
 
 
-__all__ = ["Signing", "SigningStats", "Verdict", "load_key", "key_from_passphrase", "now_timestamp",
-           "ALLOWED_UNSIGNED", "SigningKeyError"]
+__all__ = [
+    "ALLOWED_UNSIGNED",
+    "Signing",
+    "SigningKeyError",
+    "SigningStats",
+    "Verdict",
+    "key_from_passphrase",
+    "load_key",
+    "now_timestamp",
+]

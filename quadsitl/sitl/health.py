@@ -108,7 +108,7 @@ class Health:
         self._last_datagrams, self._last_rejected = datagrams, rejected
         grown = [f"{counts[k] - self._last[k]} {k}" for k in KINDS if counts[k] > self._last[k] and KINDS[k][0] > 0]
         self._last = counts
-        t_ms = int(round(sim.t * 1e3)) & 0xFFFFFFFF
+        t_ms = round(sim.t * 1e3) & 0xFFFFFFFF
         for v in sim.vehicles:
             for name, n in counts.items():
                 if n:
@@ -126,4 +126,4 @@ class Health:
         return "rejected input: " + (", ".join(parts) if parts else "none")
 
 
-__all__ = ["Health", "KINDS"]
+__all__ = ["KINDS", "Health"]

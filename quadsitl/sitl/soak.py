@@ -5,8 +5,8 @@ The simulator is driven through the in-memory Loopback (the same MAVLink bytes a
 sockets, so every count is exact and can be checked): a client flies OFFBOARD attitude setpoints at
 50 Hz (a slow roll and yaw weave), sends one garbage datagram a second and one PARAM_REQUEST_READ
 every 10 s. At the end, each stream's count must equal its rate × duration + 1 (the message at t = 0
-counts: streams start at once; one more HEARTBEAT announces OFFBOARD), every setpoint must have been accepted, and RSS growth after the first
-simulated minute is reported against the 5 % goal.
+counts: streams start at once; one more HEARTBEAT announces OFFBOARD), every setpoint must have been
+accepted, and RSS growth after the first simulated minute is reported against the 5 % goal.
 """
 
 from __future__ import annotations
