@@ -298,15 +298,24 @@ def config_from_table(doc: dict[str, Any], where: str = "") -> Config:
     return apply_params(AIRFRAMES[base](), params, where=f"{where}params")
 
 
-def load_config(path: str | Path) -> Config:
-    """Load an airframe/controller TOML file (see presets/example.toml)."""
+def read_toml(path: str | Path) -> tuple[dict[str, Any], str]:
+    """Parse a TOML file → (table, text); a missing or malformed file is a ConfigError naming it."""
     path = Path(path)
     try:
-        doc = tomllib.loads(path.read_text())
+        text = path.read_text()
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such file") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
+    try:
+        return tomllib.loads(text), text
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+
+
+def load_config(path: str | Path) -> Config:
+    """Load an airframe/controller TOML file (see presets/example.toml)."""
+    doc, _ = read_toml(path)
     return config_from_table(doc, where=f"{path}: ")
 
 

@@ -27,12 +27,11 @@ from __future__ import annotations
 
 import math
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from quadsitl.core.params import ConfigError
+from quadsitl.core.params import ConfigError, read_toml
 
 # action → {key: (type, required, doc)}
 _NUM = "number"
@@ -284,13 +283,5 @@ def from_table(doc: dict[str, Any], text: str = "", path: str = "<mission>") -> 
 
 
 def load(path: str | Path) -> Mission:
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such file") from None
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    doc, text = read_toml(path)
     return from_table(doc, text, str(path))

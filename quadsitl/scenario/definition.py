@@ -8,13 +8,14 @@ value raises ConfigError naming it.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from quadsitl.core import kernel
-from quadsitl.core.params import AIRFRAMES, Config, ConfigError, apply_params, paper as paper_config
+from quadsitl.core.params import (
+    AIRFRAMES, Config, ConfigError, apply_params, paper as paper_config, read_toml,
+)
 
 SETPOINT_KEYS = {
     "t": "s, when the step is applied (required)",
@@ -166,14 +167,8 @@ def from_table(doc: dict[str, Any], name: str, where: str = "") -> Scenario:
 
 
 def load(path: str | Path) -> Scenario:
-    path = Path(path)
-    try:
-        doc = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-    return from_table(doc, name=path.stem, where=f"{path}: ")
+    doc, _ = read_toml(path)
+    return from_table(doc, name=Path(path).stem, where=f"{path}: ")
 
 
 def resolve(name_or_path: str) -> Scenario:
