@@ -98,8 +98,19 @@ def _local_address(port: int) -> str | None:
     return None
 
 
+def _bindable(port: int) -> bool:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.bind(("127.0.0.1", port))  # fails if anything holds the port, on any address
+        return True
+    except OSError:
+        return False
+    finally:
+        s.close()
+
+
 def test_sockets_bind_loopback_unless_asked():
-    instance = 40 + free_udp_ports(1)[0] % 50  # any instance whose ports are free
+    instance = next(i for i in range(40, 90) if _bindable(18570 + i) and _bindable(14580 + i))
     (other,) = free_udp_ports(1)
     with SimProcess("--instance", str(instance), "--quiet", "--duration", "60") as sim:
         time.sleep(0.1)
