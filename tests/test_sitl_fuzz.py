@@ -88,3 +88,14 @@ def test_any_param_set(name, value, ptype):
     _sane()
     c = SIM.vehicles[0].config
     assert c.plant.mass_kg > 0 and math.isfinite(c.gains.roll_p)
+
+
+def test_shortest_decimal_near_the_float32_limit():
+    import struct
+
+    from quadsitl.sitl.params_protocol import shortest_decimal
+
+    # The largest float32: rounding it to fewer digits overflows float32 and must be skipped.
+    top = struct.unpack("<f", b"\xff\xff\x7f\x7f")[0]
+    for v in (top, -top):
+        assert struct.pack("<f", shortest_decimal(v)) == struct.pack("<f", v)

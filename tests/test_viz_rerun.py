@@ -12,6 +12,7 @@ from quadsitl.scenario.definition import paper
 from quadsitl.scenario.runner import run
 from quadsitl.viz import layout as L
 from quadsitl.viz.geometry import euler_to_quat, quat_to_euler, wxyz_to_xyzw
+from quadsitl.viz import readback
 from quadsitl.viz.readback import component, entities, series, verify
 from quadsitl.viz.rerun_log import RerunSink, write_recording
 
@@ -175,7 +176,7 @@ def test_the_default_blueprint_is_saved_with_the_recording(paper_rrd):
     assert len(reader.blueprints()) == 1
     origins, names = set(), set()
     for chunk in reader.stream(store=reader.blueprints()[0]):
-        d = chunk.to_record_batch().to_pydict()
+        d = readback.chunk_columns(chunk)
         origins.update(v[0] for v in d.get("ViewBlueprint:space_origin", []))
         names.update(v[0] for v in d.get("ContainerBlueprint:display_name", []))
     assert "Figure 1" in names

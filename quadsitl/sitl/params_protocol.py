@@ -43,8 +43,11 @@ def shortest_decimal(value: float) -> float:
         return value
     for digits in range(1, 10):
         candidate = float(f"{value:.{digits}g}")
-        if struct.pack("<f", candidate) == as32:
-            return candidate
+        try:
+            if struct.pack("<f", candidate) == as32:
+                return candidate
+        except OverflowError:  # near float32's largest value, rounding up can leave its range
+            continue
     return value
 
 

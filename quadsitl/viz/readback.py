@@ -12,9 +12,22 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 from rerun.chunk import RrdReader
 
 from quadsitl.viz.layout import TIMELINE
+
+
+def chunk_columns(chunk) -> dict[str, list]:
+    """A chunk's columns as Python lists. Time columns come out as int64 nanoseconds: pyarrow
+    would otherwise convert them to datetime objects, which cannot hold nanoseconds without pandas."""
+    batch = chunk.to_record_batch()
+    out = {}
+    for name, col in zip(batch.schema.names, batch.columns):
+        if pa.types.is_temporal(col.type):
+            col = col.cast(pa.int64())
+        out[name] = col.to_pylist()
+    return out
 
 
 def chunks_by_entity(path: str | os.PathLike) -> dict[str, list]:
@@ -33,13 +46,12 @@ def component(path: str | os.PathLike, entity: str, name: str) -> tuple[np.ndarr
     """Times (s; nan for static rows) and per-row values of one component, e.g. "Scalars:scalars"."""
     times, values = [], []
     for chunk in chunks_by_entity(path).get(entity.lstrip("/"), []):
-        d = chunk.to_record_batch().to_pydict()
+        d = chunk_columns(chunk)
         if name not in d:
             continue
         col = d.get(TIMELINE)
         for k, v in enumerate(d[name]):
-            times.append(col[k].total_seconds() if col is not None and col[k] is not None
-                         else np.nan)
+            times.append(col[k] / 1e9 if col is not None and col[k] is not None else np.nan)
             values.append(v)
     order = np.argsort(np.asarray(times), kind="stable")
     return np.asarray(times)[order], [values[k] for k in order]
