@@ -13,10 +13,11 @@ from pymavlink.generator import mavcrc
 
 from quadsitl.core import record as rec
 from quadsitl.mavlink import fastpack
+from quadsitl.mavlink.batchpack import Frames
 from quadsitl.mavlink.fastpack import MAX_DATAGRAM_BYTES, Packed, coalesce, trim
 from quadsitl.mavlink.protocol import Link
 from quadsitl.mavlink.signing import Signing, Verdict
-from quadsitl.sitl import telemetry_batch
+from quadsitl.sitl import fleet_telemetry, telemetry_batch
 from quadsitl.sitl.simulator import SimOptions, Simulator
 
 M = mavlink
@@ -149,12 +150,15 @@ def test_streamed_ticks_are_byte_identical_to_the_pymavlink_path():
     assert sent > 5000
 
 
-def test_a_signing_link_sends_signed_telemetry_and_the_other_link_does_not():
+@pytest.mark.parametrize("n", [2, 12])  # one by one, and a link batched beside the signing one
+def test_a_signing_link_sends_signed_telemetry_and_the_other_link_does_not(n):
     key = bytes(range(32))
-    sim = _sim(2)
+    sim = _sim(n)
     sim.links[1].signing = Signing(key)
     for _ in range(4):
         sim.step()
+    assert any(type(buf) is Frames for buf, _ in sim.links[0]._out) == (n >= telemetry_batch.BATCH_MIN)
+    assert not any(type(buf) is Frames for buf, _ in sim.links[1]._out)
     plain = [buf for buf, _ in sim.links[0].datagrams_to_send()]
     signed = [buf for buf, _ in sim.links[1].datagrams_to_send()]
     assert plain and signed
@@ -164,6 +168,7 @@ def test_a_signing_link_sends_signed_telemetry_and_the_other_link_does_not():
     parser = M.MAVLink(None)
     names = [m.get_type() for buf in signed for m in parser.parse_buffer(buf) or []]
     assert "ATTITUDE" in names and "BAD_DATA" not in names
+    assert {buf[5] for buf in signed} == set(range(1, n + 1))
 
 
 def test_coalesced_datagrams_carry_every_frame_in_order_per_address():
@@ -186,3 +191,97 @@ def test_coalesced_datagrams_carry_every_frame_in_order_per_address():
     assert coalesce(queue[:1]) == queue[:1] and coalesce([]) == []
     big = [(bytes(280), "a")] * 3
     assert coalesce(big, limit=300) == big
+
+
+# --- the batched path: many vehicles, one message type at a time ------------------------------
+
+def test_vectorised_payloads_equal_the_scalar_packers_on_random_and_edge_states():
+    sim = _sim(40)
+    rng = np.random.default_rng(11)
+    checked = refused = 0
+    for k in range(60):
+        _scramble(sim, rng, k)
+        if k % 5 == 0:  # whole columns of edge values too
+            col = list(telemetry_batch.COLUMNS)[k % len(telemetry_batch.COLUMNS)]
+            sim.fleet.ws[:, col] = rng.choice(SPECIAL + [1e39, -1e39, 3e5, 1e300, 2 * math.pi, -math.pi], 40)
+        if k % 5 == 1:  # NaNs of both signs in several angles of one row (the sign of NaN results)
+            for col in (rec.PHI, rec.THETA, rec.PSI, rec.C_PHI, rec.C_THETA, rec.C_PSI):
+                sim.fleet.ws[:, col] = rng.choice([math.nan, -math.nan, 0.5, -0.0], 40)
+        t = k * 0.01 + rng.choice([0.0, 1e-7, 4294967.2955])
+        w = telemetry_batch.state_columns(sim.fleet)
+        for msg_id, vec in fleet_telemetry.VECTOR.items():
+            rows, ok = vec(sim, t)
+            scalar = telemetry_batch.FAST[msg_id][0]
+            for vi, tel in enumerate(sim.telemetry):
+                try:
+                    want = scalar(tel, w[vi], t)
+                except telemetry_batch.ERRORS:
+                    assert not ok[vi], (msg_id, w[vi])
+                    refused += 1
+                    continue
+                assert ok[vi], (msg_id, w[vi])
+                assert trim(rows[vi].tobytes()) == want, (msg_id, w[vi])
+                checked += 1
+    assert checked > 10000 and refused > 100
+
+
+def _by_sender(queue) -> dict:
+    """Frames per (address, system id), in queue order: what a receiver can tell apart."""
+    out: dict = {}
+    for buf, addr in queue:
+        out.setdefault((addr, buf[5]), []).append(buf)
+    return out
+
+
+@pytest.mark.parametrize("n", [10, 60])
+def test_batched_ticks_are_byte_identical_to_the_pymavlink_path(n):
+    fast, ref = _sim(n), _sim(n)
+    ref._stream = lambda: _reference_stream(ref)
+    for sim in (fast, ref):  # per-link rates that differ, and a stream switched off
+        sim.links[0]._learn(("127.0.0.1", 9999), 0.0)  # a second peer on one link
+        sim.streams[1][2].set_interval(M.MAVLINK_MSG_ID_ATTITUDE, 7000, 0)
+        sim.streams[0][1].set_interval(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, -1, 0)
+        sim.streams[0][n - 1].set_interval(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 500000, 0)
+    assert fast.stream_groups[0].following.sum() == n - 2  # the others still batched
+    rng_f, rng_r = np.random.default_rng(5), np.random.default_rng(5)
+    runs = sent = 0
+    for k in range(450):
+        if k >= 200 and k % 5 == 0:  # scrambled states, refused values included
+            _scramble(fast, rng_f, k)
+            _scramble(ref, rng_r, k)
+        if k == 300:  # a vehicle leaves the group mid-flight, its timers where the group's were
+            for sim in (fast, ref):
+                sim.streams[1][3].set_interval(M.MAVLINK_MSG_ID_VFR_HUD, 0, sim.now_us)
+        fast.step()
+        ref.step()
+        for lf, lr in zip(fast.links, ref.links):
+            runs += sum(type(buf) is Frames for buf, _ in lf._out)
+            got, want = lf.datagrams_to_send(), lr.datagrams_to_send()
+            assert _by_sender(got) == _by_sender(want), k
+            assert sorted(got) == sorted(want), k
+            sent += len(got)
+    assert fast.counters.telemetry_errors == ref.counters.telemetry_errors > 0
+    assert fast.attitude_sent_t == ref.attitude_sent_t
+    assert [vars(lk.stats) for lk in fast.links] == [vars(lk.stats) for lk in ref.links]
+    assert runs > 400 and sent > 20 * n * 20
+
+
+def test_runs_of_frames_coalesce_exactly_as_their_frames_one_by_one():
+    rng = np.random.default_rng(2)
+    for trial in range(300):
+        queue, flat = [], []
+        for _ in range(int(rng.integers(0, 12))):
+            addr = ("h", int(rng.integers(0, 3)))
+            sizes = rng.integers(12, 290, int(rng.integers(0, 40)))
+            frames = [bytes([int(rng.integers(0, 256))]) * int(s) for s in sizes]
+            if rng.random() < 0.6:
+                ends = np.cumsum([len(f) for f in frames]).tolist()
+                queue.append((Frames(b"".join(frames), ends), addr))
+            else:
+                queue.extend((f, addr) for f in frames)
+            flat.extend((f, addr) for f in frames)
+        limit = int(rng.choice([280, 300, 1200, 4000]))
+        assert coalesce(queue, limit) == coalesce(flat, limit), trial
+        link = Link("x")
+        link._out = list(queue)
+        assert link.datagrams_to_send() == flat

@@ -15,9 +15,12 @@ Unsigned frames only: a link that signs sends the pymavlink message instead (`Pa
 from __future__ import annotations
 
 import struct
+from bisect import bisect_right
 from collections.abc import Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from quadsitl.mavlink.batchpack import Frames
 
 try:  # the C implementation pymavlink itself prefers
     from fastcrc.crc16 import mcrf4xx as _mcrf4xx
@@ -117,6 +120,11 @@ class Packed:
     def frame(self, seq: int) -> bytes:
         return b"".join((self._head, _SEQ_BYTES[seq], self._tail, _CRC.pack(self._crc0 ^ self._terms[seq])))
 
+    @property
+    def payload(self) -> bytes:
+        """The trimmed payload."""
+        return self._tail[_POST.size:]
+
     def message(self) -> mavlink.MAVLink_message:
         """The message as a pymavlink object (built on first use)."""
         if self._msg is None:
@@ -142,12 +150,16 @@ MAX_DATAGRAM_BYTES = 1200  # several frames share a datagram up to this size (we
 def coalesce(queue: list[tuple[bytes, object]], limit: int = MAX_DATAGRAM_BYTES) -> list[tuple[bytes, object]]:
     """Queued (frame, address) pairs as datagrams of whole frames, each at most `limit` bytes
     (a longer frame alone), in queue order per address. MAVLink parsers read every frame of a
-    datagram, as they do from PX4 and ArduPilot, which pack theirs the same way."""
-    if len(queue) < 2:
+    datagram, as they do from PX4 and ArduPilot, which pack theirs the same way. An entry may also
+    be a `batchpack.Frames` run: it is split as its frames one by one would be."""
+    if len(queue) < 2 and not (queue and type(queue[0][0]) is Frames):
         return queue
     pending: dict[object, list] = {}
     out: list[tuple[bytes, object]] = []
     for buf, addr in queue:
+        if type(buf) is Frames:
+            _coalesce_run(buf, addr, pending, out, limit)
+            continue
         group = pending.get(addr)
         if group is None:
             pending[addr] = [len(buf), buf]
@@ -160,3 +172,27 @@ def coalesce(queue: list[tuple[bytes, object]], limit: int = MAX_DATAGRAM_BYTES)
     for addr, group in pending.items():
         out.append((b"".join(group[1:]) if len(group) > 2 else group[1], addr))
     return out
+
+
+def _coalesce_run(run: Frames, addr, pending: dict, out: list, limit: int) -> None:
+    """coalesce()'s greedy rule over a run of frames, as many whole frames per slice as fit."""
+    buf, ends = run.buf, run.ends
+    i, n = 0, len(ends)
+    if n == 0:
+        return
+    group = pending.get(addr)
+    if group is None:
+        group = pending[addr] = [0]
+    while i < n:
+        start = ends[i - 1] if i else 0
+        j = bisect_right(ends, start + limit - group[0], i)  # frames i … j-1 still fit
+        if j == i:
+            if len(group) > 1:  # full: this datagram leaves, the next one starts with frame i
+                out.append((b"".join(group[1:]), addr))
+                group = pending[addr] = [0]  # (same key: the address keeps its place in the order)
+                continue
+            j = i + 1  # a frame longer than the limit goes alone
+        piece = buf[start:ends[j - 1]]
+        group[0] += len(piece)
+        group.append(piece)
+        i = j

@@ -16,7 +16,8 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from quadsitl.mavlink.fastpack import Packed
+from quadsitl.mavlink.batchpack import Frames
+from quadsitl.mavlink.fastpack import MAX_DATAGRAM_BYTES, Packed, coalesce
 from quadsitl.mavlink.signing import Signing, Verdict
 
 Addr = tuple[str, int]
@@ -198,6 +199,44 @@ class Link:
                 stats.tx_bytes += len(buf)
         enc.seq = seq
 
-    def datagrams_to_send(self) -> list[tuple[bytes, Addr]]:
-        out, self._out = self._out, []
+    def encoders(self, sysids: list[int], compid: int) -> list[mavlink.MAVLink]:
+        """The per-sender encoders (their `seq` is the sender's next sequence number on this link)
+        of these system ids, created as needed: a caller that frames messages itself reads and
+        advances the same sequence numbers send() uses."""
+        encs = self._encoders
+        out = []
+        for sysid in sysids:
+            enc = encs.get((sysid, compid))
+            if enc is None:
+                enc = encs[(sysid, compid)] = mavlink.MAVLink(None, sysid, compid)
+            out.append(enc)
         return out
+
+    def send_frames(self, buf: bytes, ends: list[int], now: float) -> None:
+        """Queue finished unsigned frames (back to back in buf, each ending at its `ends` offset,
+        sequence numbers already taken from encoders()) for every peer, as one run."""
+        if not ends or not self._peers:
+            return
+        run = Frames(buf, ends)
+        stats = self.stats
+        stats.tx_messages += len(ends)
+        if self.on_bytes is not None:  # the tap (.tlog) records each frame on its own
+            for frame in run.split():
+                self.on_bytes(frame, "tx", now)
+        for addr in self._peers:
+            self._out.append((run, addr))
+            stats.tx_bytes += len(buf)
+
+    def datagrams_to_send(self) -> list[tuple[bytes, Addr]]:
+        """Everything queued since the last call, one (frame, address) pair per message."""
+        out, self._out = self._out, []
+        if any(type(buf) is Frames for buf, _ in out):
+            out = [(frame, addr) for buf, addr in out
+                   for frame in (buf.split() if type(buf) is Frames else (buf,))]
+        return out
+
+    def coalesced(self, limit: int = MAX_DATAGRAM_BYTES) -> list[tuple[bytes, Addr]]:
+        """Everything queued since the last call as datagrams: `coalesce(datagrams_to_send())`,
+        without splitting runs of frames first."""
+        out, self._out = self._out, []
+        return coalesce(out, limit)

@@ -12,7 +12,6 @@ import socket
 from collections.abc import Callable
 
 from quadsitl.mavlink.endpoints import Endpoint
-from quadsitl.mavlink.fastpack import coalesce
 from quadsitl.mavlink.protocol import Addr, Link
 
 
@@ -43,7 +42,7 @@ class LinkTransport(asyncio.DatagramProtocol):
     def flush(self) -> None:
         if self.transport is None:
             return
-        for buf, addr in coalesce(self.link.datagrams_to_send()):
+        for buf, addr in self.link.coalesced():
             try:
                 self.transport.sendto(buf, addr)
             except OSError:

@@ -24,7 +24,7 @@ from quadsitl.sitl import commands, services
 from quadsitl.sitl.health import Health
 from quadsitl.sitl.modes import PERSONALITIES
 from quadsitl.sitl.params_protocol import ParamTable
-from quadsitl.sitl.telemetry import Home, Streams, Telemetry
+from quadsitl.sitl.telemetry import Home, StreamGroup, Telemetry
 from quadsitl.sitl.telemetry_batch import Streamer
 from quadsitl.sitl.vehicle import Vehicle
 
@@ -86,7 +86,8 @@ class Simulator:
             self.telemetry.append(None)
             self.params.append(None)
             self._start_vehicle(i)
-        self.streams = [[Streams() for _ in self.vehicles] for _ in links]
+        self.stream_groups = [StreamGroup(len(self.vehicles)) for _ in links]
+        self.streams = [g.streams for g in self.stream_groups]  # [link][vehicle]
         self._streamer = Streamer(self)
         self._handlers = {
             "COMMAND_LONG": self._on_command, "COMMAND_INT": self._on_command,

@@ -7,6 +7,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core import record as rec
@@ -208,15 +210,41 @@ class Telemetry:
 
 
 class Streams:
-    """Stream timers of one vehicle on one link, in integer microseconds of simulated time."""
+    """Stream timers of one vehicle on one link, in integer microseconds of simulated time.
 
-    def __init__(self) -> None:
-        self.interval_us: dict[int, int] = {m: int(round(1e6 / hz)) for m, hz in DEFAULT_RATES_HZ.items()}
-        self._next_us: dict[int, int] = {m: 0 for m in self.interval_us}
-        self._earliest_us = 0  # no timer is due before this
+    Created in a `StreamGroup`, the timers are the group's (shared with every other vehicle of the
+    link that has the same ones) until the first set_interval, which gives this vehicle its own copy."""
+
+    def __init__(self, group: StreamGroup | None = None, index: int = -1) -> None:
+        self._group, self._index = group, index
+        if group is None:
+            self.interval_us: dict[int, int] = {m: int(round(1e6 / hz)) for m, hz in DEFAULT_RATES_HZ.items()}
+            self._next_us: dict[int, int] = {m: 0 for m in self.interval_us}
+            self._earliest_us = 0  # no timer is due before this
+
+    def __getattr__(self, name: str):  # interval_us etc. of the group, while following it
+        group = self.__dict__.get("_group")
+        if group is None or name.startswith("__"):
+            raise AttributeError(name)
+        return getattr(group.timers, name)
+
+    @property
+    def shared(self) -> bool:
+        """True while the timers are the group's."""
+        return self._group is not None
+
+    def _detach(self) -> None:
+        group, timers = self._group, self._group.timers
+        self.interval_us = dict(timers.interval_us)
+        self._next_us = dict(timers._next_us)
+        self._earliest_us = timers._earliest_us
+        self._group = None
+        group.leave(self._index)
 
     def set_interval(self, msg_id: int, interval_us: float, now_us: int) -> None:
         """MAV_CMD_SET_MESSAGE_INTERVAL semantics: 0 = default rate, −1 = off, else µs."""
+        if self._group is not None:
+            self._detach()
         if interval_us == -1:
             self.interval_us.pop(msg_id, None)
             self._next_us.pop(msg_id, None)
@@ -232,6 +260,8 @@ class Streams:
 
     def due(self, now_us: int) -> list[int]:
         """Message ids due at now_us; each timer advances by its interval (no drift, no bursts)."""
+        if self._group is not None:
+            return self._group.due(now_us)
         if now_us < self._earliest_us:
             return []
         out = []
@@ -249,3 +279,28 @@ class Streams:
                 earliest = nxt
         self._earliest_us = now_us + 1 if earliest is None else earliest
         return out
+
+
+class StreamGroup:
+    """The default stream timers of n vehicles on one link, run once for all of them.
+
+    Every vehicle starts with the same timers, asked at the same ticks, so they stay equal until a
+    vehicle's rates are changed: until then one set of timers answers for the group (`due` advances
+    it once per time asked), and the telemetry of all followers can be packed as one batch."""
+
+    def __init__(self, n: int) -> None:
+        self.timers = Streams()
+        self.streams = [Streams(self, i) for i in range(n)]
+        self.following = np.ones(n, dtype=bool)
+        self.version = 0  # changes whenever a vehicle leaves
+        self._at = None
+        self._due: list[int] = []
+
+    def due(self, now_us: int) -> list[int]:
+        if now_us != self._at:
+            self._at, self._due = now_us, self.timers.due(now_us)
+        return self._due
+
+    def leave(self, i: int) -> None:
+        self.following[i] = False
+        self.version += 1

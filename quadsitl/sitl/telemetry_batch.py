@@ -16,10 +16,13 @@ import struct
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core import record as rec
+from quadsitl.mavlink import batchpack
 from quadsitl.mavlink.fastpack import Packed, layout, trim
+from quadsitl.sitl import fleet_telemetry
 from quadsitl.sitl.setpoints import quat_from_euler
 from quadsitl.sitl.telemetry import Telemetry
 
@@ -132,22 +135,42 @@ def pack(tel: Telemetry, msg_id: int, t: float, sysid: int, w: list | None = Non
     return Packed.of(builder(t), sysid, COMPID)
 
 
+BATCH_MIN = 8  # vehicles following a link's default timers from which one batch beats the loop
+
+
 class Streamer:
-    """Sends the telemetry due at the current tick on every link (Simulator._stream)."""
+    """Sends the telemetry due at the current tick on every link (Simulator._stream).
+
+    On a link that does not sign, the vehicles still on its default timers (`StreamGroup`) are
+    sent as one batch: the group's due messages, payloads for all of them at once (vectorised for
+    the `fleet_telemetry.VECTOR` messages, per vehicle for the rest), framed in one compiled pass
+    (`batchpack.frames`) and queued as one run of frames. The other vehicles — rates of their own,
+    or a link that signs — go message by message as before. Every frame is pymavlink's."""
 
     def __init__(self, sim: Simulator) -> None:
         self.sim = sim
+        self._members: dict[int, tuple[int, np.ndarray, list, np.ndarray]] = {}  # link → (version, …)
+        self._buf = np.zeros(0, dtype=np.uint8)
 
     def stream(self) -> None:
         sim = self.sim
         now_us, t = sim.now_us, sim.t
         cache: dict[tuple[int, int], Packed | None] = {}
+        vector_rows: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         rows = None
         counters = sim.counters
         for li, link in enumerate(sim.links):
             if not link.peers:
                 continue
+            group = sim.stream_groups[li]
+            batch = link.signing is None and int(group.following.sum()) >= BATCH_MIN
+            if batch:
+                due = group.due(now_us)
+                if due:
+                    self._send_batch(li, link, group, due, t, cache, vector_rows)
             for vi, streams in enumerate(sim.streams[li]):
+                if batch and streams.shared:
+                    continue
                 due = streams.due(now_us)
                 if not due:
                     continue
@@ -182,6 +205,82 @@ class Streamer:
                                 counters.telemetry_errors += 1
                 if M.MAVLINK_MSG_ID_ATTITUDE in due:
                     sim.attitude_sent_t = t
+
+    def _followers(self, li: int, link, group):
+        """(vehicle indices, their encoders on this link, their system ids), kept until one leaves."""
+        found = self._members.get(li)
+        if found is None or found[0] != group.version:
+            members = np.flatnonzero(group.following)
+            sysids = [self.sim.vehicles[i].sysid for i in members]
+            found = self._members[li] = (group.version, members, link.encoders(sysids, COMPID),
+                                         np.array(sysids, dtype=np.uint8))
+        return found[1:]
+
+    def _send_batch(self, li, link, group, due, t, cache, vector_rows) -> None:
+        sim = self.sim
+        members, encoders, sysids = self._followers(li, link, group)
+        n_all, n = len(sim.vehicles), len(members)
+        everyone = n == n_all
+        parts = []  # per due message: (payload bytes matrix over the members, accepted rows)
+        for msg_id in due:
+            vec = fleet_telemetry.VECTOR.get(msg_id)
+            if vec is not None and getattr(sim.telemetry[0].builders[msg_id], "__func__", None) is FAST[msg_id][1]:
+                found = vector_rows.get(msg_id)
+                if found is None:  # once per tick, whatever the number of links
+                    payload, ok = vec(sim, t)
+                    found = vector_rows[msg_id] = (payload.view(np.uint8).reshape(n_all, -1), ok)
+                matrix, ok = found
+                parts.append((matrix, ok) if everyone else (matrix[members], ok[members]))
+            else:
+                parts.append(self._payloads_one_by_one(msg_id, members, t, cache))
+        size = max(m.shape[1] for m, _ in parts)
+        payloads = np.zeros((n, len(due), size), dtype=np.uint8)
+        ok = np.empty((n, len(due)), dtype=bool)
+        for k, (matrix, accepted) in enumerate(parts):
+            payloads[:, k, : matrix.shape[1]] = matrix
+            ok[:, k] = accepted
+        sizes = np.array([m.shape[1] for m, _ in parts], dtype=np.int64)
+        ids = np.array(due, dtype=np.int64)
+        extras = np.array([mavlink.mavlink_map[m].crc_extra for m in due], dtype=np.uint8)
+        need = n * len(due) * (12 + size)
+        if len(self._buf) < need:
+            self._buf = np.zeros(need, dtype=np.uint8)
+        ends = np.zeros(n * len(due), dtype=np.int64)
+        seqs = np.fromiter((e.seq for e in encoders), dtype=np.uint8, count=n)
+        nbytes, nframes = batchpack.frames(payloads, sizes, ok, ids, extras, sysids, COMPID, seqs,
+                                           self._buf, ends)
+        link.send_frames(self._buf[:nbytes].tobytes(), ends[:nframes].tolist(), t)
+        for enc, seq in zip(encoders, seqs.tolist()):
+            enc.seq = seq
+        sim.counters.telemetry_errors += ok.size - nframes
+        if M.MAVLINK_MSG_ID_ATTITUDE in due and n:
+            sim.attitude_sent_t = t
+
+    def _payloads_one_by_one(self, msg_id, members, t, cache):
+        """Payloads of one message for each member, packed as the per-vehicle path packs them."""
+        sim = self.sim
+        size = mavlink.mavlink_map[msg_id].unpacker.size
+        blobs, ok = [], np.ones(len(members), dtype=bool)
+        rows = None
+        for j, vi in enumerate(members.tolist()):
+            key = (vi, msg_id)
+            packed = cache.get(key, _MISSING)
+            if packed is _MISSING:
+                if rows is None and msg_id in FAST:
+                    rows = state_columns(sim.fleet)
+                try:
+                    packed = pack(sim.telemetry[vi], msg_id, t, sim.vehicles[vi].sysid,
+                                  rows[vi] if rows is not None else None)
+                except ERRORS:
+                    packed = None
+                cache[key] = packed
+            if packed is None:
+                ok[j] = False
+                blobs.append(bytes(size))
+            else:
+                blobs.append(packed.payload.ljust(size, b"\x00"))
+        matrix = np.frombuffer(b"".join(blobs), dtype=np.uint8).reshape(len(members), size)
+        return matrix, ok
 
 
 _MISSING = object()
