@@ -138,6 +138,9 @@ def realtime_core_fraction(count: int = 250, window_s: float = 5.0) -> dict:
             found = re.search(pattern, report)
             if found:
                 out[key] = int(found.group(1))
+        found = re.search(r"median lateness ([\d.]+) ms", report)  # the server's own histogram
+        if found:
+            out["median_lateness_ms"] = float(found.group(1))
         return out
     except FileNotFoundError:
         return {"status": f"not available (the simulator exited: {_stop(proc)})"}

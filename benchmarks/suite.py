@@ -39,6 +39,7 @@ TARGETS = {
     "sitl_speed_max_realtime_factor": (500.0, "min"),
     "realtime_250_core_fraction": (0.25, "max"),
 }
+LATENESS_TARGET_MS = 1.5  # median tick lateness of realtime_250 (the server's own histogram)
 DT = 0.01
 HORIZON = 200
 
@@ -217,8 +218,15 @@ def _sitl(fn, runs: int) -> dict:
     values = [r["value"] for r in results if r["status"] == "ok"]
     if not values:
         return {"status": results[0]["status"]}
-    return {"status": "ok", **_stats(values, ""), **{k: v for k, v in results[-1].items()
-                                                     if k not in ("status", "value")}}
+    out = {"status": "ok", **_stats(values, ""), **{k: v for k, v in results[-1].items()
+                                                    if k not in ("status", "value")}}
+    lateness = [r["median_lateness_ms"] for r in results if "median_lateness_ms" in r]
+    if lateness:  # the median over runs of each run's median tick lateness
+        out["median_lateness_ms"] = statistics.median(lateness)
+        out["median_lateness_ms_runs"] = lateness
+        out["median_lateness_target_ms"] = LATENESS_TARGET_MS
+        out["median_lateness_meets_target"] = out["median_lateness_ms"] <= LATENESS_TARGET_MS
+    return out
 
 
 def measure(quick: bool, plot: Path | None = None) -> dict:
@@ -243,8 +251,6 @@ def measure(quick: bool, plot: Path | None = None) -> dict:
     report["realtime_250_core_fraction"] = _sitl(
         lambda: sitl.realtime_core_fraction(250, 3.0 if quick else 6.0), 1 if quick else 3)
     report["realtime_250_core_fraction"]["unit"] = "fraction of one core"
-    report["realtime_250_core_fraction"]["tick_lateness"] = (
-        "not measured from outside the process; see the simulator's own statistics")
     py, rp = base["pure_python_steps_per_s"], base["rotorpy_simulate_steps_per_s"]
     for key in ("single_steps_per_s", "single_tick_per_call_steps_per_s",
                 "batch_vehicle_steps_per_s_per_core",
@@ -290,6 +296,12 @@ def table(report: dict) -> str:
         ratios = ", ".join(f"{k} ×{v:.3g}" for k, v in f.get("ratio", {}).items()
                            if v is not None and not k.endswith("core_fraction"))
         rows.append((key, _fmt(f["median"]), f"{_fmt(f['min'])}–{_fmt(f['max'])}", target, ratios))
+    f = report["realtime_250_core_fraction"]
+    if "median_lateness_ms" in f:
+        ok = f["median_lateness_meets_target"]
+        rows.append(("  realtime_250 median tick lateness (ms)", f"{f['median_lateness_ms']:.2f}",
+                     f"{min(f['median_lateness_ms_runs']):.2f}–{max(f['median_lateness_ms_runs']):.2f}",
+                     f"{LATENESS_TARGET_MS:g} {'ok' if ok else 'MISSED'}", ""))
     for n, f in report["batch_vehicle_steps_per_s_per_core"]["at_n"].items():
         rows.append((f"  batch, one core, N = {int(n):.0e}", _fmt(f["median"]),
                      f"{_fmt(f['min'])}–{_fmt(f['max'])}", "", ""))

@@ -13,6 +13,7 @@ that signs keeps the per-message pymavlink path.
 from __future__ import annotations
 
 import re
+from functools import cache
 
 import numpy as np
 from numba import njit
@@ -22,6 +23,7 @@ _CODES = {"B": "u1", "b": "i1", "H": "<u2", "h": "<i2", "I": "<u4", "i": "<i4", 
           "q": "<i8", "f": "<f4", "d": "<f8", "c": "S1"}
 
 
+@cache
 def row_dtype(cls) -> np.dtype:
     """A structured dtype with one field per argument of `cls.unpacker.pack` (arrays expanded),
     named a0, a1, …, in wire order; its bytes are the struct's bytes."""

@@ -125,6 +125,10 @@ class Link:
     def peers(self) -> list[Addr]:
         return list(self._peers)
 
+    @property
+    def has_peers(self) -> bool:
+        return bool(self._peers)
+
     # --- out -----------------------------------------------------------------------------
     def encode(self, msg: mavlink.MAVLink_message, sysid: int, compid: int = 1) -> bytes:
         """MAVLink 2 bytes of msg from (sysid, compid), with that sender's own sequence number."""

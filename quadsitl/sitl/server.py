@@ -72,6 +72,7 @@ class Server:
                 await asyncio.sleep(delay)  # 0 at --speed max: still lets the sockets be served
                 if self.lockstep:
                     await self._wait_for_client(loop, stop)
+                pacer.started()
                 sim.step()
                 if burst:  # --speed max: a few ticks (MAX_BURST_S) between visits to the sockets
                     until = loop.time() + MAX_BURST_S
@@ -116,6 +117,9 @@ class Server:
                 f"wall ({rtf:.1f}× real time), {sim.counters.ticks} ticks")
         if st is not None:
             text += f", {st.overruns} late ticks, {st.slips} clock slips"
+            median = st.median_lateness_s()
+            if median is not None:
+                text += f", median lateness {median * 1e3:.2f} ms"
         bad = sum(link.stats.rx_bad for link in sim.links)
         rejected = sum(v.setpoints_rejected for v in sim.vehicles)
         return (text + f", {bad} bad datagrams, {rejected} setpoints rejected\n"

@@ -104,6 +104,7 @@ class Simulator:
             "SETUP_SIGNING": self._on_setup_signing,
         }
         self._reported = [(v.mode, v.armed) for v in self.vehicles]
+        self._seen = None  # (status column, armed column, modes) when last compared
         self._status = [rec.STATUS_OK] * len(self.vehicles)
         self._silent = {"HEARTBEAT", "MISSION_ACK", "REQUEST_DATA_STREAM", "COMMAND_ACK", "RADIO_STATUS"}
 
@@ -195,6 +196,12 @@ class Simulator:
     def _announce_changes(self) -> None:
         """An extra HEARTBEAT as soon as a vehicle's mode or arming changes (clients read both only
         from heartbeats); the 1 Hz stream carries on unchanged."""
+        # Most ticks nothing changed: one look at the status and arming columns and the modes.
+        ws = self.fleet.ws
+        seen = (ws[:, rec.S_STATUS].tobytes(), ws[:, rec.S_ARMED].tobytes(), [v.mode for v in self.vehicles])
+        if seen == self._seen:
+            return
+        self._seen = seen
         for i, v in enumerate(self.vehicles):
             status = self.fleet.status(i)
             if status != self._status[i]:

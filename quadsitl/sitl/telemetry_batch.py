@@ -159,19 +159,20 @@ class Streamer:
         vector_rows: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         rows = None
         counters = sim.counters
+        n_all = len(sim.vehicles)
         for li, link in enumerate(sim.links):
-            if not link.peers:
+            if not link.has_peers:
                 continue
             group = sim.stream_groups[li]
-            batch = link.signing is None and int(group.following.sum()) >= BATCH_MIN
-            if batch:
-                due = group.due(now_us)
-                if due:
-                    self._send_batch(li, link, group, due, t, cache, vector_rows)
-            for vi, streams in enumerate(sim.streams[li]):
-                if batch and streams.shared:
-                    continue
-                due = streams.due(now_us)
+            group_due = group.due(now_us)  # the timers of every vehicle that has not changed its own
+            members, encoders, sysids, others = self._followers(li, link, group)
+            batch = link.signing is None and len(members) >= BATCH_MIN
+            if batch and group_due:
+                self._send_batch(link, group_due, t, cache, vector_rows, members, encoders, sysids)
+            streams_of = sim.streams[li]
+            for vi in (others if batch else range(n_all)):
+                streams = streams_of[vi]
+                due = group_due if streams.shared else streams.due(now_us)
                 if not due:
                     continue
                 tel = None
@@ -207,18 +208,19 @@ class Streamer:
                     sim.attitude_sent_t = t
 
     def _followers(self, li: int, link, group):
-        """(vehicle indices, their encoders on this link, their system ids), kept until one leaves."""
+        """(indices of the vehicles on the group's timers, their encoders on this link, their
+        system ids, the indices of the others), kept until a vehicle leaves the group."""
         found = self._members.get(li)
         if found is None or found[0] != group.version:
             members = np.flatnonzero(group.following)
             sysids = [self.sim.vehicles[i].sysid for i in members]
             found = self._members[li] = (group.version, members, link.encoders(sysids, COMPID),
-                                         np.array(sysids, dtype=np.uint8))
+                                         np.array(sysids, dtype=np.uint8),
+                                         np.flatnonzero(~group.following).tolist())
         return found[1:]
 
-    def _send_batch(self, li, link, group, due, t, cache, vector_rows) -> None:
+    def _send_batch(self, link, due, t, cache, vector_rows, members, encoders, sysids) -> None:
         sim = self.sim
-        members, encoders, sysids = self._followers(li, link, group)
         n_all, n = len(sim.vehicles), len(members)
         everyone = n == n_all
         parts = []  # per due message: (payload bytes matrix over the members, accepted rows)
