@@ -61,3 +61,24 @@ def test_speed_max_never_waits():
     assert all(pacer.delay() == 0.0 for _ in range(100)) and pacer.stats.overruns == 0
     with pytest.raises(ValueError):
         Pacer(0.01, 0.0, clock)
+
+
+def test_median_lateness_counts_how_late_each_tick_started_after_its_wait():
+    clock = FakeClock()
+    pacer = Pacer(0.01, 1.0, clock)
+    assert pacer.stats.median_lateness_s() is None
+    oversleep = [0.0002] * 6 + [0.0031] * 3 + [0.5]  # the wait overshoots; one tick after a stall
+    for extra in oversleep:
+        clock.t += pacer.delay() + extra
+        pacer.started()
+        clock.t += 0.001
+    median = pacer.stats.median_lateness_s()
+    assert 0.0002 <= median <= 0.0002 + 50e-6
+    assert sum(pacer.stats.lateness) == len(oversleep) and pacer.stats.lateness[-1] == 1
+
+
+def test_speed_max_records_no_lateness():
+    pacer = Pacer(0.01, math.inf, FakeClock())
+    pacer.delay()
+    pacer.started()
+    assert pacer.stats.median_lateness_s() is None

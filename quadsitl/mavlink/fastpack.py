@@ -33,6 +33,8 @@ _PRE = struct.Struct("<BBB")  # length, incompat flags, compat flags
 _HEAD = struct.Struct("<BBBB")  # the same after the start marker
 _POST = struct.Struct("<BBHB")  # system id, component id, message id (24 bits)
 _CRC = struct.Struct("<H")
+_HEADS = [_HEAD.pack(0xFD, n, 0, 0) for n in range(256)]  # by payload length
+_PRES = [_PRE.pack(n, 0, 0) + b"\x00" for n in range(256)]  # the checksummed header up to seq (= 0)
 
 
 def crc16(data: bytes, crc: int = 0xFFFF) -> int:
@@ -109,9 +111,9 @@ class Packed:
         self.sysid, self.compid, self.msg_id = sysid, compid, msg_id
         n = len(payload)
         tail = _POST.pack(sysid, compid, msg_id & 0xFFFF, msg_id >> 16) + payload
-        self._head = _HEAD.pack(0xFD, n, 0, 0)
+        self._head = _HEADS[n]
         self._tail = tail
-        self._crc0 = crc16(b"".join((_PRE.pack(n, 0, 0), b"\x00", tail, _SEQ_BYTES[crc_extra])))
+        self._crc0 = crc16(b"".join((_PRES[n], tail, _SEQ_BYTES[crc_extra])))
         terms = _terms.get(n + 6)  # the bytes after the sequence number: 5 of header, payload, crc_extra
         self._terms = terms if terms is not None else _seq_terms(n + 6)
         self._build = build

@@ -116,11 +116,14 @@ FAST: dict[int, tuple[Callable[[Telemetry, list, float], bytes], Callable, int]]
 }
 
 
+_COLUMN_INDEX = np.array(COLUMNS)
+
+
 def state_columns(fleet, i: int | None = None) -> list:
     """The COLUMNS of every vehicle (a list of lists of floats), or of vehicle i."""
     if i is not None:
-        return fleet.ws[i, list(COLUMNS)].tolist()
-    return fleet.ws[:, list(COLUMNS)].tolist()
+        return fleet.ws[i, _COLUMN_INDEX].tolist()
+    return fleet.ws[:, _COLUMN_INDEX].tolist()
 
 
 def pack(tel: Telemetry, msg_id: int, t: float, sysid: int, w: list | None = None) -> Packed:
@@ -165,14 +168,16 @@ class Streamer:
                 continue
             group = sim.stream_groups[li]
             group_due = group.due(now_us)  # the timers of every vehicle that has not changed its own
-            members, encoders, sysids, others = self._followers(li, link, group)
+            _, members, encoders, sysids, others = self._followers(li, link, group)
             batch = link.signing is None and len(members) >= BATCH_MIN
             if batch and group_due:
                 self._send_batch(link, group_due, t, cache, vector_rows, members, encoders, sysids)
             streams_of = sim.streams[li]
-            for vi in (others if batch else range(n_all)):
+            # One by one: the vehicles off the group's timers, and the group's too if not batched
+            # and due (in vehicle order, as before).
+            for vi in (others if batch or not group_due else range(n_all)):
                 streams = streams_of[vi]
-                due = group_due if streams.shared else streams.due(now_us)
+                due = group_due if streams._group is not None else streams.due(now_us)
                 if not due:
                     continue
                 tel = None
@@ -208,8 +213,8 @@ class Streamer:
                     sim.attitude_sent_t = t
 
     def _followers(self, li: int, link, group):
-        """(indices of the vehicles on the group's timers, their encoders on this link, their
-        system ids, the indices of the others), kept until a vehicle leaves the group."""
+        """(group version, indices of the vehicles on the group's timers, their encoders on this
+        link, their system ids, the indices of the others), kept until a vehicle leaves the group."""
         found = self._members.get(li)
         if found is None or found[0] != group.version:
             members = np.flatnonzero(group.following)
@@ -217,7 +222,7 @@ class Streamer:
             found = self._members[li] = (group.version, members, link.encoders(sysids, COMPID),
                                          np.array(sysids, dtype=np.uint8),
                                          np.flatnonzero(~group.following).tolist())
-        return found[1:]
+        return found
 
     def _send_batch(self, link, due, t, cache, vector_rows, members, encoders, sysids) -> None:
         sim = self.sim
