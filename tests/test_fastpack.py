@@ -233,7 +233,7 @@ def _by_sender(queue) -> dict:
     return out
 
 
-@pytest.mark.parametrize("n", [10, 60])
+@pytest.mark.parametrize("n", [14, 60])
 def test_batched_ticks_are_byte_identical_to_the_pymavlink_path(n):
     fast, ref = _sim(n), _sim(n)
     ref._stream = lambda: _reference_stream(ref)

@@ -138,7 +138,7 @@ def pack(tel: Telemetry, msg_id: int, t: float, sysid: int, w: list | None = Non
     return Packed.of(builder(t), sysid, COMPID)
 
 
-BATCH_MIN = 8  # vehicles following a link's default timers from which one batch beats the loop
+BATCH_MIN = 12  # vehicles on a link's shared timers from which one batch beats the loop (measured: 8–16)
 
 
 class Streamer:
