@@ -14,9 +14,9 @@ pytestmark = pytest.mark.network
 
 def _offboard_roll(conn, roll_deg, seconds, sim):
     """Stream a SET_ATTITUDE_TARGET (climb-rate thrust 0.5 holds altitude) and enter OFFBOARD."""
-    from quadsitl.mission.engine import euler_to_quaternion
+    from quadsitl.core.attitude import quat_from_euler
 
-    q = euler_to_quaternion(math.radians(roll_deg), 0.0, 0.0)
+    q = quat_from_euler(math.radians(roll_deg), 0.0, 0.0)
     base, main, sub = mavutil.px4_map["OFFBOARD"]
     end = sim.sim_time + seconds
     sent = 0

@@ -14,7 +14,7 @@ from quadsitl.core.params import PARAMS
 from quadsitl.mavlink.protocol import Link
 from quadsitl.sitl.loopback import Loopback
 from quadsitl.sitl.params_protocol import bytewise_float_to_int, int_to_bytewise_float
-from quadsitl.sitl.setpoints import quat_from_euler
+from quadsitl.core.attitude import quat_from_euler
 from quadsitl.sitl.simulator import SimOptions, Simulator
 
 NAN = math.nan

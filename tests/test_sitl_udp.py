@@ -19,7 +19,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as M
 
 from quadsitl.sitl.params_protocol import int_to_bytewise_float
-from quadsitl.sitl.setpoints import quat_from_euler
+from quadsitl.core.attitude import quat_from_euler
 from quadsitl.sitl.testing import SimProcess, free_udp_ports
 
 pytestmark = pytest.mark.network

@@ -19,6 +19,7 @@ from typing import Any
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from quadsitl.core.attitude import quat_from_euler
 from quadsitl.mission.spec import Action, Mission
 
 Wait = Callable[[], bool]
@@ -40,15 +41,6 @@ class Series:
     def add(self, t: float, v: Any) -> None:
         self.t.append(t)
         self.v.append(v)
-
-
-def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> list[float]:
-    """[w, x, y, z], NED → FRD, ZYX order (MAVLink SET_ATTITUDE_TARGET.q)."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return [cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]
 
 
 class MissionClient:
@@ -345,7 +337,7 @@ class MissionClient:
         if kind in ("attitude", "rates"):
             thrust = args.get("thrust", 0.5)
             if kind == "attitude":
-                q = euler_to_quaternion(math.radians(args.get("roll_deg", 0.0)),
+                q = quat_from_euler(math.radians(args.get("roll_deg", 0.0)),
                                         math.radians(args.get("pitch_deg", 0.0)), yaw)
                 mask = 0b00000111  # body rates ignored
                 rates = [0.0, 0.0, 0.0]

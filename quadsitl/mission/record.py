@@ -19,7 +19,7 @@ def write_csv(client: MissionClient, path: Path) -> None:
     with path.open("w") as f:
         f.write("t," + ",".join(NUMERIC) + ",armed,landed,mode\n")
         idx = {k: 0 for k in client.series}
-        for i, t in enumerate(att.t):
+        for t in att.t:
             row = [repr(t)]
             for name in NUMERIC + ("armed", "landed", "mode"):
                 s = client.series[name]

@@ -24,7 +24,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core import record as rec
 from quadsitl.mavlink.batchpack import row_dtype
-from quadsitl.sitl.setpoints import quat_from_euler
+from quadsitl.core.attitude import quat_from_euler
 from quadsitl.sitl.telemetry import EARTH_RADIUS_M
 
 M = mavlink
@@ -34,7 +34,7 @@ RAD_TO_DEG = 180.0 / math.pi  # math.degrees multiplies by this very constant
 
 @njit(cache=True)
 def _quaternions(phi, theta, psi):
-    """setpoints.quat_from_euler for each row."""
+    """core.attitude.quat_from_euler for each row."""
     n = phi.shape[0]
     out = np.empty((4, n))
     for i in range(n):

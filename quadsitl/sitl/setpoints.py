@@ -17,6 +17,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from quadsitl.core import record as rec
+from quadsitl.core.attitude import euler_from_quat
 from quadsitl.core.params import Config
 
 # SET_ATTITUDE_TARGET type_mask bits (ATTITUDE_TARGET_TYPEMASK)
@@ -37,22 +38,6 @@ _SAT_LEN = 39  # SET_ATTITUDE_TARGET payload bytes before the thrust_body extens
 
 class SetpointRejected(ValueError):
     """The setpoint is unusable; the message names the field."""
-
-
-def euler_from_quat(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
-    """3-2-1 (ZYX) Euler angles of a unit quaternion rotating body vectors into NED."""
-    phi = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    theta = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
-    psi = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return phi, theta, psi
-
-
-def quat_from_euler(phi: float, theta: float, psi: float) -> tuple[float, float, float, float]:
-    cr, sr = math.cos(phi / 2), math.sin(phi / 2)
-    cp, sp = math.cos(theta / 2), math.sin(theta / 2)
-    cy, sy = math.cos(psi / 2), math.sin(psi / 2)
-    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
 
 
 def _finite(name: str, *values: float) -> None:

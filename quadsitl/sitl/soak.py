@@ -22,7 +22,7 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 
 from quadsitl.mavlink.protocol import Link
 from quadsitl.sitl.loopback import Loopback
-from quadsitl.sitl.setpoints import quat_from_euler
+from quadsitl.core.attitude import quat_from_euler
 from quadsitl.sitl.simulator import SimOptions, Simulator
 from quadsitl.sitl.telemetry import DEFAULT_RATES_HZ
 

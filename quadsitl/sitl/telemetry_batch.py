@@ -23,7 +23,7 @@ from quadsitl.core import record as rec
 from quadsitl.mavlink import batchpack
 from quadsitl.mavlink.fastpack import Packed, layout, trim
 from quadsitl.sitl import fleet_telemetry
-from quadsitl.sitl.setpoints import quat_from_euler
+from quadsitl.core.attitude import quat_from_euler
 from quadsitl.sitl.telemetry import Telemetry
 
 if TYPE_CHECKING:
