@@ -17,7 +17,7 @@ from quadsitl.mavlink.batchpack import Frames
 from quadsitl.mavlink.fastpack import MAX_DATAGRAM_BYTES, Packed, coalesce, trim
 from quadsitl.mavlink.protocol import Link
 from quadsitl.mavlink.signing import Signing, Verdict
-from quadsitl.sitl import fleet_telemetry, telemetry_batch
+from quadsitl.sitl import fleet_telemetry, telemetry_batch, vehicle_frames
 from quadsitl.sitl.simulator import SimOptions, Simulator
 
 M = mavlink
@@ -109,6 +109,66 @@ def test_fast_packers_equal_telemetry_builders_on_random_and_edge_states():
     assert checked > 1000 and errors > 10  # both outcomes exercised
 
 
+_F32_MAX = float(np.finfo(np.float32).max)
+_EDGE = [0.0, -0.0, 5e-324, -1e-40, 1e-30, _F32_MAX, -_F32_MAX, 3.4028235677973366e38,  # rounds to max
+         3.40282357e38, -1e39, 1e300, math.pi, -math.pi, 3 * math.pi, -5 * math.pi, 2 * math.pi,
+         math.nextafter(math.pi, 0.0), 1e16, 7.0]
+
+
+def _edge_row(sim: Simulator, rng: np.random.Generator) -> None:
+    """Vehicle 0's state: mostly flight-like values, now and then an edge case (beyond float32,
+    exactly at its limit, signed zeros, half-way points of the 2π remainder, NaN, ±inf)."""
+    values = rng.normal(0.0, 10.0 ** rng.integers(-3, 5), 12)
+    pick = rng.random(12)
+    values[pick < 0.15] = rng.choice(_EDGE, int((pick < 0.15).sum()))
+    values[pick > 0.99] = rng.choice([math.nan, -math.nan, math.inf, -math.inf])
+    sim.fleet.ws[0, :12] = values
+
+
+def test_compiled_frames_equal_the_python_packers_or_hand_over_to_them():
+    sim = _sim(1)
+    tel = sim.telemetry[0]
+    rng = np.random.default_rng(17)
+    out, ends = np.zeros(vehicle_frames.MAX_BYTES, np.uint8), np.zeros(3, np.int64)
+    subsets = [(30,), (31,), (32,), (30, 31, 32), (32, 30), (31, 32)]
+    compiled = handed_over = 0
+    for k in range(3000):
+        _edge_row(sim, rng)
+        t = float(rng.choice([0.0, k * 0.01, 4294967.2955, 1e-4]))
+        due = subsets[k % len(subsets)]
+        seq = int(rng.integers(0, 256))
+        n = vehicle_frames.frames(sim.fleet.ws[0], telemetry_batch._ms(t), np.array(due), 7, 1, seq, out, ends)
+        w = telemetry_batch.state_columns(sim.fleet, 0)
+        if n < 0:  # handed to the Python path: a value it must refuse, or one it cannot judge
+            handed_over += 1
+            refused = 0
+            for msg_id in due:
+                try:
+                    telemetry_batch.pack(tel, msg_id, t, 7, w)
+                except telemetry_batch.ERRORS:
+                    refused += 1
+            assert refused or not np.isfinite(sim.fleet.ws[0, :12]).all(), sim.fleet.ws[0, :12]
+            continue
+        want, want_ends, _ = Packed.run([telemetry_batch.pack(tel, m, t, 7, w) for m in due], seq)
+        assert out[:n].tobytes() == want, (due, sim.fleet.ws[0, :12])
+        assert ends[: len(due)].tolist() == want_ends
+        compiled += 1
+    assert compiled > 2000 and handed_over > 100
+
+
+def test_one_vehicle_streams_through_the_compiled_path(monkeypatch):
+    calls = []
+    frames = vehicle_frames.frames
+    monkeypatch.setattr(vehicle_frames, "frames", lambda *a: calls.append(a[2].tolist()) or frames(*a))
+    sim = _sim(1)
+    for _ in range(10):
+        sim.step()
+    # The first tick sends every stream (the Python path); then once per 50 Hz tick, for both links.
+    assert calls == [[30, 31, 32]] * 4
+    sent = [m.get_type() for buf, _ in sim.links[1].datagrams_to_send() for m in M.MAVLink(None).parse_buffer(buf)]
+    assert sent.count("ATTITUDE") == 6 and "BAD_DATA" not in sent  # and at 0.01 s and 0.1 s (10 Hz too)
+
+
 def _reference_stream(sim: Simulator) -> None:
     """Every due message built by Telemetry and packed by pymavlink on each link."""
     now_us, t = sim.now_us, sim.t
@@ -157,7 +217,7 @@ def test_a_signing_link_sends_signed_telemetry_and_the_other_link_does_not(n):
     sim.links[1].signing = Signing(key)
     for _ in range(4):
         sim.step()
-    assert any(type(buf) is Frames for buf, _ in sim.links[0]._out) == (n >= telemetry_batch.BATCH_MIN)
+    assert any(type(buf) is Frames for buf, _ in sim.links[0]._out)  # runs of frames, batched or not
     assert not any(type(buf) is Frames for buf, _ in sim.links[1]._out)
     plain = [buf for buf, _ in sim.links[0].datagrams_to_send()]
     signed = [buf for buf, _ in sim.links[1].datagrams_to_send()]

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import math
 
+from numba import njit
+
 
 def euler_from_quat(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
     """3-2-1 (ZYX) Euler angles of a unit quaternion rotating body vectors into NED."""
@@ -23,3 +25,9 @@ def quat_from_euler(phi: float, theta: float, psi: float) -> tuple[float, float,
     cy, sy = math.cos(psi / 2), math.sin(psi / 2)
     return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
             cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
+
+
+# The same function compiled, for compiled telemetry loops: the same libm calls and the same
+# operation order, so the same bits for finite angles (with NaN operands the sign of a NaN result
+# may differ: the compiler may swap the operands of a product or sum).
+quat_from_euler_compiled = njit(cache=True, inline="always")(quat_from_euler)

@@ -49,6 +49,34 @@ def _x25(crc, b):
     return ((crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
 
 
+@njit(cache=True, inline="always")
+def write_frame(out, pos, payload, size, seq, sysid, compid, msg_id, crc_extra):
+    """The MAVLink 2 frame of payload[:size] at out[pos:], trailing zero bytes of the payload
+    dropped (at least one byte stays, as pymavlink does). Returns the frame's end offset."""
+    n = size
+    while n > 1 and payload[n - 1] == 0:
+        n -= 1
+    out[pos] = 0xFD
+    out[pos + 1] = n
+    out[pos + 2] = 0
+    out[pos + 3] = 0
+    out[pos + 4] = seq
+    out[pos + 5] = sysid
+    out[pos + 6] = compid
+    out[pos + 7] = msg_id & 0xFF
+    out[pos + 8] = (msg_id >> 8) & 0xFF
+    out[pos + 9] = (msg_id >> 16) & 0xFF
+    for j in range(n):
+        out[pos + 10 + j] = payload[j]
+    crc = 0xFFFF
+    for j in range(pos + 1, pos + 10 + n):
+        crc = _x25(crc, out[j])
+    crc = _x25(crc, crc_extra)
+    out[pos + 10 + n] = crc & 0xFF
+    out[pos + 11 + n] = crc >> 8
+    return pos + 12 + n
+
+
 @njit(cache=True)
 def frames(payloads, sizes, ok, msg_ids, crc_extras, sysids, compid, seqs, out, ends):
     """Frames of K messages for each of V senders, sender by sender, message by message.
@@ -66,29 +94,8 @@ def frames(payloads, sizes, ok, msg_ids, crc_extras, sysids, compid, seqs, out, 
         for k in range(payloads.shape[1]):
             if not ok[v, k]:
                 continue
-            n = sizes[k]
-            while n > 1 and payloads[v, k, n - 1] == 0:
-                n -= 1
-            mid = msg_ids[k]
-            out[pos] = 0xFD
-            out[pos + 1] = n
-            out[pos + 2] = 0
-            out[pos + 3] = 0
-            out[pos + 4] = seq
-            out[pos + 5] = sysid
-            out[pos + 6] = compid
-            out[pos + 7] = mid & 0xFF
-            out[pos + 8] = (mid >> 8) & 0xFF
-            out[pos + 9] = (mid >> 16) & 0xFF
-            for j in range(n):
-                out[pos + 10 + j] = payloads[v, k, j]
-            crc = 0xFFFF
-            for j in range(pos + 1, pos + 10 + n):
-                crc = _x25(crc, out[j])
-            crc = _x25(crc, crc_extras[k])
-            out[pos + 10 + n] = crc & 0xFF
-            out[pos + 11 + n] = crc >> 8
-            pos += 12 + n
+            pos = write_frame(out, pos, payloads[v, k], sizes[k], seq, sysid, compid, msg_ids[k],
+                              crc_extras[k])
             ends[nf] = pos
             nf += 1
             seq = (seq + 1) & 0xFF
@@ -117,4 +124,4 @@ class Frames:
         return len(self.buf)
 
 
-__all__ = ["row_dtype", "frames", "Frames"]
+__all__ = ["row_dtype", "frames", "write_frame", "Frames"]

@@ -48,6 +48,7 @@ def crc16(data: bytes, crc: int = 0xFFFF) -> int:
     return crc
 
 
+_crc16 = _mcrf4xx if _mcrf4xx is not None else crc16
 _terms: dict[int, list[int]] = {}
 
 
@@ -102,7 +103,7 @@ def payload_of(msg: mavlink.MAVLink_message) -> bytes:
 class Packed:
     """One message from one sender, ready to frame with any sequence number."""
 
-    __slots__ = ("sysid", "compid", "msg_id", "_head", "_tail", "_crc0", "_terms", "_build", "_msg")
+    __slots__ = ("sysid", "compid", "msg_id", "size", "_head", "_tail", "_crc0", "_terms", "_build", "_msg")
 
     def __init__(self, msg_id: int, crc_extra: int, payload: bytes, sysid: int, compid: int,
                  build: Callable[[], mavlink.MAVLink_message] | None = None) -> None:
@@ -110,10 +111,11 @@ class Packed:
         (for links that sign)."""
         self.sysid, self.compid, self.msg_id = sysid, compid, msg_id
         n = len(payload)
+        self.size = n + 12  # of the unsigned frame
         tail = _POST.pack(sysid, compid, msg_id & 0xFFFF, msg_id >> 16) + payload
         self._head = _HEADS[n]
         self._tail = tail
-        self._crc0 = crc16(b"".join((_PRES[n], tail, _SEQ_BYTES[crc_extra])))
+        self._crc0 = _crc16(b"".join((_PRES[n], tail, _SEQ_BYTES[crc_extra])), 0xFFFF)
         terms = _terms.get(n + 6)  # the bytes after the sequence number: 5 of header, payload, crc_extra
         self._terms = terms if terms is not None else _seq_terms(n + 6)
         self._build = build
@@ -121,6 +123,18 @@ class Packed:
 
     def frame(self, seq: int) -> bytes:
         return b"".join((self._head, _SEQ_BYTES[seq], self._tail, _CRC.pack(self._crc0 ^ self._terms[seq])))
+
+    @staticmethod
+    def run(packs: list[Packed], seq: int) -> tuple[bytes, list[int], int]:
+        """The frames of packs (one sender), numbered from seq, back to back: (bytes, each frame's
+        end offset, the sequence number after the last) — one join for the whole run."""
+        parts, ends, end = [], [], 0
+        for p in packs:
+            parts += (p._head, _SEQ_BYTES[seq], p._tail, _CRC.pack(p._crc0 ^ p._terms[seq]))
+            end += p.size
+            ends.append(end)
+            seq = (seq + 1) & 0xFF
+        return b"".join(parts), ends, seq
 
     @property
     def payload(self) -> bytes:

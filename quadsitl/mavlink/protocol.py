@@ -132,9 +132,7 @@ class Link:
     # --- out -----------------------------------------------------------------------------
     def encode(self, msg: mavlink.MAVLink_message, sysid: int, compid: int = 1) -> bytes:
         """MAVLink 2 bytes of msg from (sysid, compid), with that sender's own sequence number."""
-        enc = self._encoders.get((sysid, compid))
-        if enc is None:
-            enc = self._encoders[(sysid, compid)] = mavlink.MAVLink(None, sysid, compid)
+        enc = self.encoder(sysid, compid)
         if self.signing is not None:
             self.signing.arm_encoder(enc)
         buf = msg.pack(enc)
@@ -166,10 +164,7 @@ class Link:
         targets = [to] if to is not None else self._peers
         if not targets:
             return
-        key = (packed.sysid, packed.compid)
-        enc = self._encoders.get(key)
-        if enc is None:
-            enc = self._encoders[key] = mavlink.MAVLink(None, *key)
+        enc = self.encoder(packed.sysid, packed.compid)
         buf = packed.frame(enc.seq)
         enc.seq = (enc.seq + 1) % 256
         stats = self.stats
@@ -181,40 +176,18 @@ class Link:
             out.append((buf, addr))
             stats.tx_bytes += len(buf)
 
-    def send_packed_all(self, packs: list[Packed], sysid: int, compid: int, now: float) -> None:
-        """send_packed() of each message (all from sysid/compid) to every peer, in order."""
-        if self.signing is not None or not self._peers:
-            for p in packs:
-                self.send_packed(p, now)
-            return
-        key = (sysid, compid)
-        enc = self._encoders.get(key)
+    def encoder(self, sysid: int, compid: int) -> mavlink.MAVLink:
+        """The encoder of one sender on this link (its `seq`: the sender's next sequence number)."""
+        enc = self._encoders.get((sysid, compid))
         if enc is None:
-            enc = self._encoders[key] = mavlink.MAVLink(None, *key)
-        seq, stats, on_bytes, out, targets = enc.seq, self.stats, self.on_bytes, self._out, list(self._peers)
-        for p in packs:
-            buf = p.frame(seq)
-            seq = (seq + 1) & 0xFF
-            stats.tx_messages += 1
-            if on_bytes is not None:
-                on_bytes(buf, "tx", now)
-            for addr in targets:
-                out.append((buf, addr))
-                stats.tx_bytes += len(buf)
-        enc.seq = seq
+            enc = self._encoders[(sysid, compid)] = mavlink.MAVLink(None, sysid, compid)
+        return enc
 
     def encoders(self, sysids: list[int], compid: int) -> list[mavlink.MAVLink]:
         """The per-sender encoders (their `seq` is the sender's next sequence number on this link)
         of these system ids, created as needed: a caller that frames messages itself reads and
         advances the same sequence numbers send() uses."""
-        encs = self._encoders
-        out = []
-        for sysid in sysids:
-            enc = encs.get((sysid, compid))
-            if enc is None:
-                enc = encs[(sysid, compid)] = mavlink.MAVLink(None, sysid, compid)
-            out.append(enc)
-        return out
+        return [self.encoder(sysid, compid) for sysid in sysids]
 
     def send_frames(self, buf: bytes, ends: list[int], now: float) -> None:
         """Queue finished unsigned frames (back to back in buf, each ending at its `ends` offset,

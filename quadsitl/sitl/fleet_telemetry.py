@@ -24,7 +24,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core import record as rec
 from quadsitl.mavlink.batchpack import row_dtype
-from quadsitl.core.attitude import quat_from_euler
+from quadsitl.core.attitude import quat_from_euler, quat_from_euler_compiled
 from quadsitl.sitl.telemetry import EARTH_RADIUS_M
 
 M = mavlink
@@ -38,13 +38,7 @@ def _quaternions(phi, theta, psi):
     n = phi.shape[0]
     out = np.empty((4, n))
     for i in range(n):
-        cr, sr = math.cos(phi[i] / 2), math.sin(phi[i] / 2)
-        cp, sp = math.cos(theta[i] / 2), math.sin(theta[i] / 2)
-        cy, sy = math.cos(psi[i] / 2), math.sin(psi[i] / 2)
-        out[0, i] = cr * cp * cy + sr * sp * sy
-        out[1, i] = sr * cp * cy - cr * sp * sy
-        out[2, i] = cr * sp * cy + sr * cp * sy
-        out[3, i] = cr * cp * sy - sr * sp * cy
+        out[0, i], out[1, i], out[2, i], out[3, i] = quat_from_euler_compiled(phi[i], theta[i], psi[i])
     return out
 
 

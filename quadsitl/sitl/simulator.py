@@ -196,9 +196,9 @@ class Simulator:
     def _announce_changes(self) -> None:
         """An extra HEARTBEAT as soon as a vehicle's mode or arming changes (clients read both only
         from heartbeats); the 1 Hz stream carries on unchanged."""
-        # Most ticks nothing changed: one look at the status and arming columns and the modes.
+        # Most ticks nothing changed: one look at the status, landed and armed columns and the modes.
         ws = self.fleet.ws
-        seen = (ws[:, rec.S_STATUS].tobytes(), ws[:, rec.S_ARMED].tobytes(), [v.mode for v in self.vehicles])
+        seen = (ws[:, rec.S_STATUS : rec.S_ARMED + 1].tobytes(), [v.mode for v in self.vehicles])
         if seen == self._seen:
             return
         self._seen = seen

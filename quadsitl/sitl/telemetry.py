@@ -221,6 +221,7 @@ class Streams:
             self.interval_us: dict[int, int] = {m: int(round(1e6 / hz)) for m, hz in DEFAULT_RATES_HZ.items()}
             self._next_us: dict[int, int] = {m: 0 for m in self.interval_us}
             self._earliest_us = 0  # no timer is due before this
+            self._cohorts = None
 
     def __getattr__(self, name: str):  # interval_us etc. of the group, while following it
         group = self.__dict__.get("_group")
@@ -238,6 +239,7 @@ class Streams:
         self.interval_us = dict(timers.interval_us)
         self._next_us = dict(timers._next_us)
         self._earliest_us = timers._earliest_us
+        self._cohorts = None
         self._group = None
         group.leave(self._index)
 
@@ -245,6 +247,7 @@ class Streams:
         """MAV_CMD_SET_MESSAGE_INTERVAL semantics: 0 = default rate, −1 = off, else µs."""
         if self._group is not None:
             self._detach()
+        self._cohorts = None
         if interval_us == -1:
             self.interval_us.pop(msg_id, None)
             self._next_us.pop(msg_id, None)
@@ -259,26 +262,53 @@ class Streams:
         self._earliest_us = min(self._earliest_us, now_us)
 
     def due(self, now_us: int) -> list[int]:
-        """Message ids due at now_us; each timer advances by its interval (no drift, no bursts)."""
+        """Message ids due at now_us, in the order the timers were set; each timer advances by its
+        interval (no drift, no bursts)."""
         if self._group is not None:
             return self._group.due(now_us)
         if now_us < self._earliest_us:
             return []
+        # The timers in cohorts of equal interval and next time, which stay together: a tick visits
+        # a few cohorts instead of every timer (the default 14 timers make 5).
+        cohorts = self._cohorts
+        if cohorts is None:
+            cohorts = self._cohorts = self._make_cohorts()
         out = []
+        several = False
         earliest = None
         next_us = self._next_us
-        for m, nxt in next_us.items():
+        for c in cohorts:
+            nxt = c[0]
             if now_us >= nxt:
-                out.append(m)
-                step = self.interval_us[m]
+                several = bool(out)
+                out += c[2]
+                step = c[1]
                 nxt += step
                 if nxt <= now_us:
                     nxt = now_us + step
-                next_us[m] = nxt
+                c[0] = nxt
+                for m in c[2]:
+                    next_us[m] = nxt
             if earliest is None or nxt < earliest:
                 earliest = nxt
+        if several:
+            rank = c[3]
+            out.sort(key=rank.__getitem__)
         self._earliest_us = now_us + 1 if earliest is None else earliest
         return out
+
+    def _make_cohorts(self) -> list[list]:
+        """[next time, interval, message ids in timer order, every id's rank] per cohort."""
+        rank = {m: k for k, m in enumerate(self._next_us)}
+        by_key: dict[tuple[int, int], list] = {}
+        for m, nxt in self._next_us.items():
+            key = (nxt, self.interval_us[m])
+            found = by_key.get(key)
+            if found is None:
+                by_key[key] = [nxt, key[1], [m], rank]
+            else:
+                found[2].append(m)
+        return list(by_key.values())
 
 
 class StreamGroup:

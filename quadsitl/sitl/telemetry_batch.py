@@ -22,7 +22,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from quadsitl.core import record as rec
 from quadsitl.mavlink import batchpack
 from quadsitl.mavlink.fastpack import Packed, layout, trim
-from quadsitl.sitl import fleet_telemetry
+from quadsitl.sitl import fleet_telemetry, vehicle_frames
 from quadsitl.core.attitude import quat_from_euler
 from quadsitl.sitl.telemetry import Telemetry
 
@@ -48,6 +48,7 @@ _TARGET = layout(M.MAVLink_attitude_target_message)
 _GLOBAL = layout(M.MAVLink_global_position_int_message)
 _SERVO = layout(M.MAVLink_servo_output_raw_message)
 _HUD = layout(M.MAVLink_vfr_hud_message)
+_pack_attitude, _pack_attitude_q, _pack_local = _ATTITUDE.pack, _ATTITUDE_Q.pack, _LOCAL.pack
 
 
 def _ms(t: float) -> int:
@@ -61,17 +62,23 @@ def _us(t: float) -> int:
 # --- the fast packers: (telemetry, state columns, t) → trimmed payload -------------------------
 # Arguments in the wire order of the message class (pymavlink's `unpacker`), arrays expanded.
 
+# The three 50 Hz ones spell out _ms and trim: they run on every other tick at 100 Hz.
+
 def _attitude(tel: Telemetry, w: list, t: float) -> bytes:
-    return trim(_ATTITUDE.pack(_ms(t), w[PHI], w[THETA], math.remainder(w[PSI], TWO_PI), w[P], w[Q], w[R]))
+    b = _pack_attitude(int(round(t * 1e3)) & 0xFFFFFFFF, w[PHI], w[THETA], math.remainder(w[PSI], TWO_PI),
+                       w[P], w[Q], w[R])
+    return b.rstrip(b"\x00") or b[:1]
 
 
 def _attitude_quaternion(tel: Telemetry, w: list, t: float) -> bytes:
     q1, q2, q3, q4 = quat_from_euler(w[PHI], w[THETA], w[PSI])
-    return trim(_ATTITUDE_Q.pack(_ms(t), q1, q2, q3, q4, w[P], w[Q], w[R], 0, 0, 0, 0))
+    b = _pack_attitude_q(int(round(t * 1e3)) & 0xFFFFFFFF, q1, q2, q3, q4, w[P], w[Q], w[R], 0, 0, 0, 0)
+    return b.rstrip(b"\x00") or b[:1]
 
 
 def _local_position_ned(tel: Telemetry, w: list, t: float) -> bytes:
-    return trim(_LOCAL.pack(_ms(t), w[X], w[Y], w[Z], w[VX], w[VY], w[VZ]))
+    b = _pack_local(int(round(t * 1e3)) & 0xFFFFFFFF, w[X], w[Y], w[Z], w[VX], w[VY], w[VZ])
+    return b.rstrip(b"\x00") or b[:1]
 
 
 def _attitude_target(tel: Telemetry, w: list, t: float) -> bytes:
@@ -123,7 +130,7 @@ def state_columns(fleet, i: int | None = None) -> list:
     """The COLUMNS of every vehicle (a list of lists of floats), or of vehicle i."""
     if i is not None:
         return fleet.ws[i, _COLUMN_INDEX].tolist()
-    return fleet.ws[:, _COLUMN_INDEX].tolist()
+    return fleet.ws.take(_COLUMN_INDEX, axis=1).tolist()  # take: half the cost of fancy indexing
 
 
 def pack(tel: Telemetry, msg_id: int, t: float, sysid: int, w: list | None = None) -> Packed:
@@ -154,63 +161,86 @@ class Streamer:
         self.sim = sim
         self._members: dict[int, tuple[int, np.ndarray, list, np.ndarray]] = {}  # link → (version, …)
         self._buf = np.zeros(0, dtype=np.uint8)
+        self._frame_buf = np.zeros(vehicle_frames.MAX_BYTES, dtype=np.uint8)
+        self._frame_ends = np.zeros(len(vehicle_frames.MESSAGES), dtype=np.int64)
 
     def stream(self) -> None:
         sim = self.sim
-        now_us, t = sim.now_us, sim.t
-        cache: dict[tuple[int, int], Packed | None] = {}
-        vector_rows: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        rows = None
-        counters = sim.counters
-        n_all = len(sim.vehicles)
+        now_us = sim.now_us
+        plan = []  # the links with something to send: most ticks at 100 Hz have nothing due
         for li, link in enumerate(sim.links):
             if not link.has_peers:
                 continue
             group = sim.stream_groups[li]
             group_due = group.due(now_us)  # the timers of every vehicle that has not changed its own
-            _, members, encoders, sysids, others = self._followers(li, link, group)
+            found = self._members.get(li)
+            if found is None or found[0] != group.version:
+                found = self._followers(li, link, group)
+            if group_due or found[4]:
+                plan.append((li, link, group_due, found))
+        if not plan:
+            return
+        t = sim.t
+        tick = _Tick(sim, t)
+        for li, link, group_due, (_, members, encoders, sysids, others) in plan:
             batch = link.signing is None and len(members) >= BATCH_MIN
             if batch and group_due:
-                self._send_batch(link, group_due, t, cache, vector_rows, members, encoders, sysids)
+                self._send_batch(link, group_due, t, tick, members, encoders, sysids)
             streams_of = sim.streams[li]
             # One by one: the vehicles off the group's timers, and the group's too if not batched
             # and due (in vehicle order, as before).
-            for vi in (others if batch or not group_due else range(n_all)):
+            for vi in (others if batch or not group_due else range(len(sim.vehicles))):
                 streams = streams_of[vi]
                 due = group_due if streams._group is not None else streams.due(now_us)
-                if not due:
-                    continue
-                tel = None
-                sysid = sim.vehicles[vi].sysid
-                packs = []
-                for msg_id in due:
-                    key = (vi, msg_id)
-                    packed = cache.get(key, _MISSING)
-                    if packed is _MISSING:
-                        if tel is None:
-                            tel = sim.telemetry[vi]
-                        if rows is None and msg_id in FAST:
-                            rows = state_columns(sim.fleet)
-                        try:
-                            packed = pack(tel, msg_id, t, sysid, rows[vi] if rows is not None else None)
-                        except ERRORS:
-                            packed = None
-                        cache[key] = packed
-                    if packed is None:
-                        counters.telemetry_errors += 1
-                    else:
-                        packs.append(packed)
-                if packs:
-                    if link.signing is None:
-                        link.send_packed_all(packs, sysid, COMPID, t)
-                    else:
-                        for packed in packs:
-                            try:  # a signing link packs the pymavlink message itself
-                                link.send_packed(packed, t)
-                            except ERRORS:
-                                counters.telemetry_errors += 1
-                if M.MAVLINK_MSG_ID_ATTITUDE in due:
-                    sim.attitude_sent_t = t
+                if due:
+                    self._send_one(link, vi, due, tick)
+
+    def _send_one(self, link, vi: int, due: list[int], tick: _Tick) -> None:
+        """The due messages of vehicle vi on one link, each packed once per tick for all links."""
+        sim, t = self.sim, tick.t
+        sysid = sim.vehicles[vi].sysid
+        if link.signing is None:
+            # One run of frames. A link whose sequence number for this sender matches another's
+            # sends the very same bytes, so the run is built once per tick for all of them.
+            enc = link.encoder(sysid, COMPID)
+            key = (vi, enc.seq, tuple(due))
+            run = tick.runs.get(key)
+            if run is None:
+                run = self._compiled_run(vi, sysid, key[2], enc.seq, tick)
+                if run is None:
+                    packs = tick.packs(vi, sysid, due)
+                    run = (*Packed.run(packs, enc.seq), len(due) - len(packs))
+                tick.runs[key] = run
+            buf, ends, enc.seq, refused = run
+            link.send_frames(buf, ends, t)
+        else:
+            packs = tick.packs(vi, sysid, due)
+            refused = len(due) - len(packs)
+            for packed in packs:
+                try:  # a signing link packs the pymavlink message itself
+                    link.send_packed(packed, t)
+                except ERRORS:
+                    refused += 1
+        sim.counters.telemetry_errors += refused
+        if M.MAVLINK_MSG_ID_ATTITUDE in due:
+            sim.attitude_sent_t = t
+
+    def _compiled_run(self, vi: int, sysid: int, due: tuple[int, ...], seq: int, tick: _Tick):
+        """The run of frames from vehicle_frames (one compiled call) when every due message is one
+        it packs with Telemetry's own builder in place and the values are plain; else None."""
+        ids = vehicle_frames.due_array(due)
+        if ids is None:
+            return None
+        builders = self.sim.telemetry[vi].builders
+        for msg_id in due:
+            if getattr(builders[msg_id], "__func__", None) is not FAST[msg_id][1]:
+                return None
+        out, ends = self._frame_buf, self._frame_ends
+        n = vehicle_frames.frames(self.sim.fleet.ws[vi], tick.t_ms, ids, sysid, COMPID, seq, out, ends)
+        if n < 0:
+            return None
+        k = len(due)
+        return out[:n].tobytes(), ends[:k].tolist(), (seq + k) & 0xFF, 0
 
     def _followers(self, li: int, link, group):
         """(group version, indices of the vehicles on the group's timers, their encoders on this
@@ -224,7 +254,7 @@ class Streamer:
                                          np.flatnonzero(~group.following).tolist())
         return found
 
-    def _send_batch(self, link, due, t, cache, vector_rows, members, encoders, sysids) -> None:
+    def _send_batch(self, link, due, t, tick: _Tick, members, encoders, sysids) -> None:
         sim = self.sim
         n_all, n = len(sim.vehicles), len(members)
         everyone = n == n_all
@@ -232,14 +262,14 @@ class Streamer:
         for msg_id in due:
             vec = fleet_telemetry.VECTOR.get(msg_id)
             if vec is not None and getattr(sim.telemetry[0].builders[msg_id], "__func__", None) is FAST[msg_id][1]:
-                found = vector_rows.get(msg_id)
+                found = tick.vector_rows.get(msg_id)
                 if found is None:  # once per tick, whatever the number of links
                     payload, ok = vec(sim, t)
-                    found = vector_rows[msg_id] = (payload.view(np.uint8).reshape(n_all, -1), ok)
+                    found = tick.vector_rows[msg_id] = (payload.view(np.uint8).reshape(n_all, -1), ok)
                 matrix, ok = found
                 parts.append((matrix, ok) if everyone else (matrix[members], ok[members]))
             else:
-                parts.append(self._payloads_one_by_one(msg_id, members, t, cache))
+                parts.append(self._payloads_one_by_one(msg_id, members, t, tick))
         size = max(m.shape[1] for m, _ in parts)
         payloads = np.zeros((n, len(due), size), dtype=np.uint8)
         ok = np.empty((n, len(due)), dtype=bool)
@@ -263,24 +293,13 @@ class Streamer:
         if M.MAVLINK_MSG_ID_ATTITUDE in due and n:
             sim.attitude_sent_t = t
 
-    def _payloads_one_by_one(self, msg_id, members, t, cache):
+    def _payloads_one_by_one(self, msg_id, members, t, tick: _Tick):
         """Payloads of one message for each member, packed as the per-vehicle path packs them."""
         sim = self.sim
         size = mavlink.mavlink_map[msg_id].unpacker.size
         blobs, ok = [], np.ones(len(members), dtype=bool)
-        rows = None
         for j, vi in enumerate(members.tolist()):
-            key = (vi, msg_id)
-            packed = cache.get(key, _MISSING)
-            if packed is _MISSING:
-                if rows is None and msg_id in FAST:
-                    rows = state_columns(sim.fleet)
-                try:
-                    packed = pack(sim.telemetry[vi], msg_id, t, sim.vehicles[vi].sysid,
-                                  rows[vi] if rows is not None else None)
-                except ERRORS:
-                    packed = None
-                cache[key] = packed
+            packed = tick.pack(vi, sim.vehicles[vi].sysid, msg_id)
             if packed is None:
                 ok[j] = False
                 blobs.append(bytes(size))
@@ -288,6 +307,46 @@ class Streamer:
                 blobs.append(packed.payload.ljust(size, b"\x00"))
         matrix = np.frombuffer(b"".join(blobs), dtype=np.uint8).reshape(len(members), size)
         return matrix, ok
+
+
+class _Tick:
+    """What one tick's telemetry computes once for every link: each vehicle's packed messages
+    (None where a value cannot be carried), the state columns they read, the vectorised payloads,
+    and the runs of frames already built."""
+
+    __slots__ = ("sim", "t", "t_ms", "rows", "packed", "vector_rows", "runs")
+
+    def __init__(self, sim: Simulator, t: float) -> None:
+        self.sim, self.t = sim, t
+        self.t_ms = _ms(t)
+        self.rows = None
+        self.packed: dict[tuple[int, int], Packed | None] = {}
+        self.vector_rows: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self.runs: dict[tuple, tuple[bytes, list[int], int]] = {}
+
+    def pack(self, vi: int, sysid: int, msg_id: int) -> Packed | None:
+        key = (vi, msg_id)
+        packed = self.packed.get(key, _MISSING)
+        if packed is _MISSING:
+            sim = self.sim
+            if self.rows is None and msg_id in FAST:
+                self.rows = state_columns(sim.fleet)
+            try:
+                packed = pack(sim.telemetry[vi], msg_id, self.t, sysid,
+                              self.rows[vi] if self.rows is not None else None)
+            except ERRORS:
+                packed = None
+            self.packed[key] = packed
+        return packed
+
+    def packs(self, vi: int, sysid: int, due: list[int]) -> list[Packed]:
+        """The due messages of vehicle vi that could be packed, in order."""
+        out = []
+        for msg_id in due:
+            packed = self.pack(vi, sysid, msg_id)
+            if packed is not None:
+                out.append(packed)
+        return out
 
 
 _MISSING = object()
