@@ -123,21 +123,28 @@ def _edge_row(sim: Simulator, rng: np.random.Generator) -> None:
     values[pick < 0.15] = rng.choice(_EDGE, int((pick < 0.15).sum()))
     values[pick > 0.99] = rng.choice([math.nan, -math.nan, math.inf, -math.inf])
     sim.fleet.ws[0, :12] = values
+    # the other columns the packers read: commands, thrust, rotor speeds
+    others = rng.normal(0.0, 10.0 ** rng.integers(-3, 4), 11)
+    others[rng.random(11) < 0.03] = rng.choice(_EDGE + [math.nan, math.inf])
+    sim.fleet.ws[0, [rec.C_PHI, rec.C_THETA, rec.C_PSI, rec.C_P, rec.C_Q, rec.C_R, rec.U_T,
+                     rec.W_1, rec.W_2, rec.W_3, rec.W_4]] = others
 
 
 def test_compiled_frames_equal_the_python_packers_or_hand_over_to_them():
     sim = _sim(1)
     tel = sim.telemetry[0]
     rng = np.random.default_rng(17)
-    out, ends = np.zeros(vehicle_frames.MAX_BYTES, np.uint8), np.zeros(3, np.int64)
-    subsets = [(30,), (31,), (32,), (30, 31, 32), (32, 30), (31, 32)]
+    out, ends = np.zeros(vehicle_frames.MAX_BYTES, np.uint8), np.zeros(6, np.int64)
+    subsets = [(30,), (31,), (32,), (30, 31, 32), (32, 30), (31, 32), (83,), (33,), (36,),
+               (30, 31, 32, 83, 33, 36)]
     compiled = handed_over = 0
     for k in range(3000):
         _edge_row(sim, rng)
         t = float(rng.choice([0.0, k * 0.01, 4294967.2955, 1e-4]))
         due = subsets[k % len(subsets)]
         seq = int(rng.integers(0, 256))
-        n = vehicle_frames.frames(sim.fleet.ws[0], telemetry_batch._ms(t), np.array(due), 7, 1, seq, out, ends)
+        n = vehicle_frames.frames(sim.fleet.ws[0], vehicle_frames.constants(tel, due), telemetry_batch._ms(t),
+                                  telemetry_batch._us(t) & 0xFFFFFFFF, np.array(due), 7, 1, seq, out, ends)
         w = telemetry_batch.state_columns(sim.fleet, 0)
         if n < 0:  # handed to the Python path: a value it must refuse, or one it cannot judge
             handed_over += 1
@@ -147,24 +154,29 @@ def test_compiled_frames_equal_the_python_packers_or_hand_over_to_them():
                     telemetry_batch.pack(tel, msg_id, t, 7, w)
                 except telemetry_batch.ERRORS:
                     refused += 1
-            assert refused or not np.isfinite(sim.fleet.ws[0, :12]).all(), sim.fleet.ws[0, :12]
+            huge_heading = 33 in due and abs(math.degrees(w[telemetry_batch.PSI]) * 100) >= 2.0 ** 62
+            assert refused or not np.isfinite(w).all() or huge_heading, (due, w)
             continue
         want, want_ends, _ = Packed.run([telemetry_batch.pack(tel, m, t, 7, w) for m in due], seq)
-        assert out[:n].tobytes() == want, (due, sim.fleet.ws[0, :12])
+        assert out[:n].tobytes() == want, (due, w)
         assert ends[: len(due)].tolist() == want_ends
         compiled += 1
-    assert compiled > 2000 and handed_over > 100
+    assert compiled > 1500 and handed_over > 300  # both outcomes exercised
 
 
 def test_one_vehicle_streams_through_the_compiled_path(monkeypatch):
     calls = []
     frames = vehicle_frames.frames
-    monkeypatch.setattr(vehicle_frames, "frames", lambda *a: calls.append(a[2].tolist()) or frames(*a))
+    def counted(w, k, t_ms, t_us, ids, *rest):
+        calls.append(ids.tolist())
+        return frames(w, k, t_ms, t_us, ids, *rest)
+    monkeypatch.setattr(vehicle_frames, "frames", counted)
     sim = _sim(1)
     for _ in range(10):
         sim.step()
-    # The first tick sends every stream (the Python path); then once per 50 Hz tick, for both links.
-    assert calls == [[30, 31, 32]] * 4
+    # The first tick sends every stream (the Python path); then one call per 50 Hz tick for both
+    # links, at 0.1 s with the 10 Hz messages.
+    assert calls == [[30, 31, 32]] * 4 + [[30, 31, 32, 83, 33, 36]]
     sent = [m.get_type() for buf, _ in sim.links[1].datagrams_to_send() for m in M.MAVLink(None).parse_buffer(buf)]
     assert sent.count("ATTITUDE") == 6 and "BAD_DATA" not in sent  # and at 0.01 s and 0.1 s (10 Hz too)
 
@@ -210,7 +222,7 @@ def test_streamed_ticks_are_byte_identical_to_the_pymavlink_path():
     assert sent > 5000
 
 
-@pytest.mark.parametrize("n", [2, 12])  # one by one, and a link batched beside the signing one
+@pytest.mark.parametrize("n", [2, telemetry_batch.BATCH_MIN])  # one by one; batched beside the signing link
 def test_a_signing_link_sends_signed_telemetry_and_the_other_link_does_not(n):
     key = bytes(range(32))
     sim = _sim(n)
@@ -294,7 +306,8 @@ def _by_sender(queue) -> dict:
 
 
 @pytest.mark.parametrize("n", [14, 60])
-def test_batched_ticks_are_byte_identical_to_the_pymavlink_path(n):
+def test_batched_ticks_are_byte_identical_to_the_pymavlink_path(n, monkeypatch):
+    monkeypatch.setattr(telemetry_batch, "BATCH_MIN", min(telemetry_batch.BATCH_MIN, n - 2))  # batched
     fast, ref = _sim(n), _sim(n)
     ref._stream = lambda: _reference_stream(ref)
     for sim in (fast, ref):  # per-link rates that differ, and a stream switched off

@@ -145,7 +145,9 @@ def pack(tel: Telemetry, msg_id: int, t: float, sysid: int, w: list | None = Non
     return Packed.of(builder(t), sysid, COMPID)
 
 
-BATCH_MIN = 12  # vehicles on a link's shared timers from which one batch beats the loop (measured: 8–16)
+# Vehicles on a link's shared timers from which one batch beats the compiled call per vehicle
+# (measured, both links' telemetry per tick: 123 against 131 µs at 32 vehicles, 181 against 146 at 48).
+BATCH_MIN = 34
 
 
 class Streamer:
@@ -231,12 +233,14 @@ class Streamer:
         ids = vehicle_frames.due_array(due)
         if ids is None:
             return None
-        builders = self.sim.telemetry[vi].builders
+        tel = self.sim.telemetry[vi]
+        builders = tel.builders
         for msg_id in due:
             if getattr(builders[msg_id], "__func__", None) is not FAST[msg_id][1]:
                 return None
         out, ends = self._frame_buf, self._frame_ends
-        n = vehicle_frames.frames(self.sim.fleet.ws[vi], tick.t_ms, ids, sysid, COMPID, seq, out, ends)
+        n = vehicle_frames.frames(self.sim.fleet.ws[vi], vehicle_frames.constants(tel, due), tick.t_ms,
+                                  tick.t_us, ids, sysid, COMPID, seq, out, ends)
         if n < 0:
             return None
         k = len(due)
@@ -314,11 +318,12 @@ class _Tick:
     (None where a value cannot be carried), the state columns they read, the vectorised payloads,
     and the runs of frames already built."""
 
-    __slots__ = ("sim", "t", "t_ms", "rows", "packed", "vector_rows", "runs")
+    __slots__ = ("sim", "t", "t_ms", "t_us", "rows", "packed", "vector_rows", "runs")
 
     def __init__(self, sim: Simulator, t: float) -> None:
         self.sim, self.t = sim, t
         self.t_ms = _ms(t)
+        self.t_us = _us(t) & 0xFFFFFFFF
         self.rows = None
         self.packed: dict[tuple[int, int], Packed | None] = {}
         self.vector_rows: dict[int, tuple[np.ndarray, np.ndarray]] = {}
