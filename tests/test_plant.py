@@ -182,6 +182,35 @@ def test_batch_of_n_equals_n_single_runs():
             assert np.array_equal(batch.ws[i], singles[i].ws[0])
 
 
+@pytest.mark.parametrize("integrator", ["euler", "rk4"])
+def test_one_call_of_n_steps_leaves_every_column_as_n_single_ticks(integrator):
+    """A call of n steps skips outputs nothing reads back (the ideal mixer's rotor speeds) until its
+    last tick, or the tick that stops a vehicle: every column must still end as n single ticks leave
+    it — both airframes, moving and landed vehicles, and vehicles stopped mid-call."""
+    rng = np.random.default_rng(3)
+    configs = [paper(), realistic(), Config(gains=Gains(*([0.0] * 12)))] * 6
+    one_call, one_by_one = (Fleet(configs, integrator=integrator) for _ in range(2))
+    for i in range(len(configs)):
+        x0 = [0, 0, -5] + list(rng.normal(0, 0.05, 9))
+        if i % 3 == 2:
+            x0[7], x0[10] = math.radians(80), 2.0  # no gains: pitches into the singularity guard
+        cmd = rng.normal(0, 0.2, 4)
+        for f in (one_call, one_by_one):
+            f.reset(i, x0, armed=True)
+            f.ws[i, [rec.C_PHI, rec.C_THETA, rec.C_PSI, rec.C_ZDOT]] = cmd
+    for f in (one_call, one_by_one):
+        f.ws[0, rec.C_ZDOT] = 1e308 * 1e10  # +inf: non-finite on its first tick
+        f.ws[4, rec.C_ZDOT] = 8.0  # descends onto the ground
+    one_call.step(120)
+    for _ in range(120):
+        for w in one_by_one.ws:
+            kernel.tick(w, one_by_one.dt, kernel.INTEGRATORS[integrator])
+    stopped = {one_call.status(i) for i in range(len(configs))}
+    assert {rec.STATUS_OK, rec.STATUS_SINGULAR, rec.STATUS_NONFINITE} <= stopped
+    assert one_call.ws[4, rec.S_LANDED] == 1.0
+    assert np.array_equal(one_call.ws, one_by_one.ws, equal_nan=True)
+
+
 def _open_loop_error(integrator, dt, horizon=1.0):
     """Gains all zero: T = m·g and M = 0 held, a torque-free tumbling body with tilted thrust."""
     cfg = Config(gains=Gains(*([0.0] * 12)))

@@ -225,6 +225,13 @@ def _controller(w, dt):
 
 
 @njit(cache=True, inline="always")
+def _ideal(w):
+    """No rotor-speed limit, no delay, no lag: u is applied as the controller computed it, and the
+    rotor speeds are outputs only — nothing in the tick reads them back."""
+    return int(w[K_DELAY_STEPS]) == 0 and w[K_MOT_TAU] == 0.0 and w[K_OMEGA_LIM] == 0.0
+
+
+@njit(cache=True, inline="always")
 def _actuators(w, dt, thrust, m1, m2, m3):
     """Mixer and motor model. Returns the thrust and moments the rotors actually produce."""
     kt = w[K_KT]
@@ -276,12 +283,18 @@ def _actuators(w, dt, thrust, m1, m2, m3):
 
 
 @njit(cache=True)
-def tick(w, dt, integrator):
-    """Advance one vehicle row by one step of dt. A stopped vehicle (status ≠ ok) stays frozen."""
+def tick(w, dt, integrator, report=True):
+    """Advance one vehicle row by one step of dt. A stopped vehicle (status ≠ ok) stays frozen.
+
+    With ideal actuators the mixer only reports rotor speeds (nothing in the tick reads them back),
+    so it runs only when `report`: a caller that steps many ticks asks for it on the last one, the
+    only one whose outputs can be seen; a tick that stops the vehicle reports them anyway."""
     if w[S_STATUS] != 0.0:
         return
     thrust, m1, m2, m3 = _controller(w, dt)
-    thrust, m1, m2, m3 = _actuators(w, dt, thrust, m1, m2, m3)
+    ideal = _ideal(w)
+    if report or not ideal:
+        thrust, m1, m2, m3 = _actuators(w, dt, thrust, m1, m2, m3)
     w[U_T] = thrust
     w[U_M1] = m1
     w[U_M2] = m2
@@ -335,11 +348,15 @@ def tick(w, dt, integrator):
     for v in n:
         if not math.isfinite(v):
             w[S_STATUS] = STATUS_NONFINITE  # keep the last finite state, for diagnosis
+            if ideal and not report:  # the vehicle's last tick: its rotor speeds stay visible
+                _actuators(w, dt, thrust, m1, m2, m3)
             return
     for c in range(12):
         w[c] = n[c]
     if abs(w[THETA]) >= w[K_TILT_GUARD]:
         w[S_STATUS] = STATUS_SINGULAR
+        if ideal and not report:
+            _actuators(w, dt, thrust, m1, m2, m3)
         return
     # Ground contact: the vehicle rests on z = 0 (NED: z > 0 is below ground) instead of sinking.
     if w[Z] >= 0.0 and w[VZ] >= 0.0:
@@ -356,8 +373,8 @@ def step(ws, dt, integrator, n_steps):
     """Advance every vehicle of the batch ws (N × WIDTH) by n_steps ticks."""
     for i in range(ws.shape[0]):
         w = ws[i]
-        for _ in range(n_steps):
-            tick(w, dt, integrator)
+        for j in range(n_steps):
+            tick(w, dt, integrator, j == n_steps - 1)
 
 
 @njit(cache=True)
