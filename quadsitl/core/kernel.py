@@ -11,7 +11,9 @@ One tick of one vehicle reads and writes its record row (see record.py):
 
 Everything is a pure function of the row and dt; no clock, no I/O, no random numbers. The same code
 serves one vehicle (the SITL) and 10⁶ (batches): the loops below walk vehicles outermost so that one
-vehicle's row stays in cache for a whole horizon.
+vehicle's row stays in cache for a whole horizon. Outputs that no later tick reads (the applied
+thrust and moments, the P, I, D terms, the ideal mixer's rotor speeds) are written on the last tick
+of a call only — a third of the work of a tick in the paper's setting, and no column ends different.
 """
 
 from __future__ import annotations
@@ -131,13 +133,12 @@ def _limit_integral(w, col, ki, limit):
 
 @njit(cache=True, inline="always")
 def _controller(w, dt):
-    """Paper section 3: the four PID laws, evaluated on state k. Returns T, M1, M2, M3."""
+    """Paper section 3: the four PID laws, evaluated on state k. Returns T, M1, M2, M3 and the
+    P, I, D terms of roll, pitch, yaw and ż (outputs only: `_write_outputs`)."""
     if w[S_ARMED] == 0.0:
         for c in range(I_ROLL, E_ZVEL + 1):
             w[c] = 0.0
-        for c in range(PID_ROLL, PID_ZVEL + 3):
-            w[c] = 0.0
-        return 0.0, 0.0, 0.0, 0.0
+        return 0.0, 0.0, 0.0, 0.0, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     mode = int(w[C_MODE])
     if mode & _OUTER:
         _outer_loop(w, mode)
@@ -169,9 +170,7 @@ def _controller(w, dt):
     ti = w[G_ROLL_I] * w[I_ROLL]
     td = w[G_ROLL_D] * (w[C_P] - w[P])
     w[E_ROLL] = e
-    w[PID_ROLL] = tp
-    w[PID_ROLL + 1] = ti
-    w[PID_ROLL + 2] = td
+    roll = (tp, ti, td)
     m1 = _clamp(tp + ti + td, -mmax, mmax)
 
     # Pitch: derivative on the finite difference of the tracking error, e_{−1} = 0.
@@ -183,9 +182,7 @@ def _controller(w, dt):
     ti = w[G_PITCH_I] * w[I_PITCH]
     td = w[G_PITCH_D] * (e - w[E_PITCH]) / dt
     w[E_PITCH] = e
-    w[PID_PITCH] = tp
-    w[PID_PITCH + 1] = ti
-    w[PID_PITCH + 2] = td
+    pitch = (tp, ti, td)
     m2 = _clamp(tp + ti + td, -mmax, mmax)
 
     # Yaw: as pitch, with the error (and its change) wrapped to [−π, π).
@@ -197,9 +194,7 @@ def _controller(w, dt):
     ti = w[G_YAW_I] * w[I_YAW]
     td = w[G_YAW_D] * wrap_pi(e - w[E_YAW]) / dt
     w[E_YAW] = e
-    w[PID_YAW] = tp
-    w[PID_YAW + 1] = ti
-    w[PID_YAW + 2] = td
+    yaw = (tp, ti, td)
     m3 = _clamp(tp + ti + td, -mzmax, mzmax)
 
     # Vertical velocity: T = m·g − PID(ż_cmd − ż); NED, so less thrust descends.
@@ -208,20 +203,30 @@ def _controller(w, dt):
         thrust = w[C_THRUST]
         w[I_ZVEL] = 0.0
         w[E_ZVEL] = e
-        w[PID_ZVEL] = 0.0
-        w[PID_ZVEL + 1] = 0.0
-        w[PID_ZVEL + 2] = 0.0
+        zvel = (0.0, 0.0, 0.0)
     else:
         w[I_ZVEL] += e * dt
         tp = w[G_ZVEL_P] * e
         ti = w[G_ZVEL_I] * w[I_ZVEL]
         td = w[G_ZVEL_D] * (e - w[E_ZVEL]) / dt
         w[E_ZVEL] = e
-        w[PID_ZVEL] = tp
-        w[PID_ZVEL + 1] = ti
-        w[PID_ZVEL + 2] = td
+        zvel = (tp, ti, td)
         thrust = w[K_MASS] * w[K_G] - (tp + ti + td)
-    return thrust, m1, m2, m3
+    return thrust, m1, m2, m3, roll + pitch + yaw + zvel
+
+
+@njit(cache=True, inline="always")
+def _write_outputs(w, dt, thrust, m1, m2, m3, terms, ideal):
+    """The outputs of a tick that nothing in the next tick reads back: the thrust and moments
+    applied, the controller's P, I, D terms, and (ideal actuators) the rotor speeds."""
+    if ideal:
+        _actuators(w, dt, thrust, m1, m2, m3)
+    w[U_T] = thrust
+    w[U_M1] = m1
+    w[U_M2] = m2
+    w[U_M3] = m3
+    for j in range(12):
+        w[PID_ROLL + j] = terms[j]
 
 
 @njit(cache=True, inline="always")
@@ -286,19 +291,18 @@ def _actuators(w, dt, thrust, m1, m2, m3):
 def tick(w, dt, integrator, report=True):
     """Advance one vehicle row by one step of dt. A stopped vehicle (status ≠ ok) stays frozen.
 
-    With ideal actuators the mixer only reports rotor speeds (nothing in the tick reads them back),
-    so it runs only when `report`: a caller that steps many ticks asks for it on the last one, the
-    only one whose outputs can be seen; a tick that stops the vehicle reports them anyway."""
+    The outputs nothing in the next tick reads back (`_write_outputs`: the applied thrust and
+    moments, the P, I, D terms and, with ideal actuators, the mixer's rotor speeds) are written only
+    when `report`: a caller that steps many ticks asks for them on the last one, the only one whose
+    outputs can be seen; a tick that stops the vehicle writes them anyway."""
     if w[S_STATUS] != 0.0:
         return
-    thrust, m1, m2, m3 = _controller(w, dt)
+    thrust, m1, m2, m3, terms = _controller(w, dt)
     ideal = _ideal(w)
-    if report or not ideal:
+    if not ideal:
         thrust, m1, m2, m3 = _actuators(w, dt, thrust, m1, m2, m3)
-    w[U_T] = thrust
-    w[U_M1] = m1
-    w[U_M2] = m2
-    w[U_M3] = m3
+    if report:
+        _write_outputs(w, dt, thrust, m1, m2, m3, terms, ideal)
 
     x0 = w[0]
     x1 = w[1]
@@ -348,15 +352,15 @@ def tick(w, dt, integrator, report=True):
     for v in n:
         if not math.isfinite(v):
             w[S_STATUS] = STATUS_NONFINITE  # keep the last finite state, for diagnosis
-            if ideal and not report:  # the vehicle's last tick: its rotor speeds stay visible
-                _actuators(w, dt, thrust, m1, m2, m3)
+            if not report:  # the vehicle's last tick: its outputs stay visible
+                _write_outputs(w, dt, thrust, m1, m2, m3, terms, ideal)
             return
     for c in range(12):
         w[c] = n[c]
     if abs(w[THETA]) >= w[K_TILT_GUARD]:
         w[S_STATUS] = STATUS_SINGULAR
-        if ideal and not report:
-            _actuators(w, dt, thrust, m1, m2, m3)
+        if not report:
+            _write_outputs(w, dt, thrust, m1, m2, m3, terms, ideal)
         return
     # Ground contact: the vehicle rests on z = 0 (NED: z > 0 is below ground) instead of sinking.
     if w[Z] >= 0.0 and w[VZ] >= 0.0:
