@@ -14,6 +14,8 @@ import sys
 import time
 from pathlib import Path
 
+from quadsitl.mavlink.fastpack import frames_in
+
 ROOT = Path(__file__).resolve().parents[1]
 ATTITUDE = 30
 STARTUP_S = 20.0
@@ -76,14 +78,10 @@ def _attitudes(sock: socket.socket, until: float):
         except TimeoutError:
             continue
         now = time.monotonic()
-        at = 0  # a datagram may carry several frames, one after another
-        while at + 12 <= len(data) and data[at] == 0xFD:
-            n = data[at + 1]
-            if int.from_bytes(data[at + 7 : at + 10], "little") == ATTITUDE:
+        for sysid, msg_id, payload in frames_in(data)[0]:  # a datagram may carry several frames
+            if msg_id == ATTITUDE:
                 # MAVLink 2 drops trailing zero bytes of a payload: pad before reading time_boot_ms.
-                payload = data[at + 10 : at + 10 + n] + bytes(4)
-                yield now, data[at + 5], struct.unpack_from("<I", payload)[0]
-            at += 12 + n + (13 if data[at + 2] & 1 else 0)
+                yield now, sysid, struct.unpack_from("<I", payload + bytes(4))[0]
 
 
 def speed_max_factor(window_s: float = 3.0) -> dict:

@@ -339,6 +339,29 @@ def test_batched_ticks_are_byte_identical_to_the_pymavlink_path(n, monkeypatch):
     assert runs > 400 and sent > 20 * n * 20
 
 
+def test_frames_in_finds_what_pymavlink_parses_and_stops_at_what_it_would_reject():
+    sim = _sim(3)
+    for _ in range(30):
+        sim.step()
+    datagrams = [buf for buf, _ in sim.links[0].coalesced()]
+    assert datagrams
+    for buf in datagrams:
+        frames, bad = fastpack.frames_in(buf)
+        parsed = M.MAVLink(None).parse_buffer(buf) or []
+        assert bad == 0
+        assert [(f[0], f[1]) for f in frames] == [(m.get_srcSystem(), m.get_msgId()) for m in parsed]
+        assert [f[2] for f in frames] == [bytes(m.get_msgbuf()[10:-2]) for m in parsed]  # unsigned
+    signed = M.MAVLink(None, 1, 1)
+    signed.signing.secret_key, signed.signing.sign_outgoing, signed.signing.link_id = bytes(32), True, 0
+    frame = M.MAVLink_attitude_message(7, 0.1, 0.2, 0.3, 0, 0, 0).pack(signed)
+    assert [f[1] for f in fastpack.frames_in(frame + frame)[0]] == [30, 30]
+    corrupt = bytearray(datagrams[0])
+    corrupt[14] ^= 0xFF  # inside the first frame's payload
+    assert fastpack.frames_in(bytes(corrupt)) == ([], len(corrupt))
+    assert fastpack.frames_in(b"\xfe" + bytes(20))[1] == 21  # a MAVLink 1 start byte
+    assert fastpack.frames_in(datagrams[0] + b"junk") == (fastpack.frames_in(datagrams[0])[0], 4)
+
+
 def test_runs_of_frames_coalesce_exactly_as_their_frames_one_by_one():
     rng = np.random.default_rng(2)
     for trial in range(300):

@@ -157,7 +157,34 @@ class Packed:
         return p
 
 
-__all__ = ["Packed", "Layout", "layout", "trim", "crc16", "payload_of", "coalesce", "MAX_DATAGRAM_BYTES"]
+def frames_in(data: bytes) -> tuple[list[tuple[int, int, bytes]], int]:
+    """The MAVLink 2 frames of one datagram, for a client that only counts and peeks: each valid
+    frame as (system id, message id, payload — trimmed as sent), and the number of bytes that were
+    not a valid frame (a bad checksum, an unknown message, MAVLink 1, garbage: the walk stops
+    there). Several times cheaper per frame than pymavlink's parser, which builds a message object."""
+    out = []
+    at, n_data = 0, len(data)
+    crcs = _crc_extras
+    while at + 12 <= n_data and data[at] == 0xFD:
+        n = data[at + 1]
+        end = at + 12 + n + (13 if data[at + 2] & 1 else 0)  # signed: 13 bytes more
+        msg_id = data[at + 7] | data[at + 8] << 8 | data[at + 9] << 16
+        extra = crcs.get(msg_id)
+        if end > n_data or extra is None:
+            break
+        crc = _crc16(data[at + 1 : at + 10 + n] + _SEQ_BYTES[extra], 0xFFFF)
+        if crc != data[at + 10 + n] | data[at + 11 + n] << 8:
+            break
+        out.append((data[at + 5], msg_id, data[at + 10 : at + 10 + n]))
+        at = end
+    return out, n_data - at
+
+
+_crc_extras = {msg_id: cls.crc_extra for msg_id, cls in mavlink.mavlink_map.items()}
+
+
+__all__ = ["Packed", "Layout", "layout", "trim", "crc16", "payload_of", "coalesce", "frames_in",
+           "MAX_DATAGRAM_BYTES"]
 
 
 MAX_DATAGRAM_BYTES = 1200  # several frames share a datagram up to this size (well under a 1500-byte MTU)

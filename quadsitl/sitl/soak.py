@@ -20,6 +20,7 @@ from collections import Counter
 
 from pymavlink.dialects.v20 import ardupilotmega as M
 
+from quadsitl.mavlink.fastpack import frames_in
 from quadsitl.mavlink.protocol import Link
 from quadsitl.sitl.loopback import Loopback
 from quadsitl.core.attitude import quat_from_euler
@@ -128,21 +129,25 @@ def soak_udp(duration_s: float, out=sys.stdout) -> dict:
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
     sock.bind(("127.0.0.1", port))
     sock.settimeout(0.2)
-    parser = M.MAVLink(None)
-    parser.robust_parsing = True
     counts: Counter[str] = Counter()
     state = {"t_ms": 0, "running": True}
+    names = {msg_id: cls.msgname for msg_id, cls in M.mavlink_map.items()}
 
     def receive() -> None:
+        # Frames are checked (checksum, known message) and counted from their headers: pymavlink's
+        # parser, a message object per frame, cannot keep up with --speed max on this machine.
         while state["running"]:
             try:
                 data = sock.recv(65536)
             except TimeoutError:
                 continue
-            for m in parser.parse_buffer(data) or []:
-                counts[m.get_type()] += 1
-                if m.get_type() == "ATTITUDE":
-                    state["t_ms"] = m.time_boot_ms
+            frames, bad = frames_in(data)
+            for _, msg_id, payload in frames:
+                counts[names[msg_id]] += 1
+                if msg_id == M.MAVLINK_MSG_ID_ATTITUDE:
+                    state["t_ms"] = int.from_bytes((payload + bytes(4))[:4], "little")
+            if bad:
+                counts["BAD_DATA"] += 1
 
     reader = threading.Thread(target=receive, daemon=True)
     reader.start()
