@@ -127,10 +127,9 @@ def banner(args, endpoints, sim) -> str:
 
 
 def run(args) -> int:
-    from quadsitl.core import kernel
     from quadsitl.mavlink.tlog import TlogWriter
     from quadsitl.sitl.server import Server, serve, wall_epoch
-    from quadsitl.sitl.simulator import SimOptions, Simulator
+    from quadsitl.sitl.simulator import SimOptions, Simulator, warm_up
     from quadsitl.sitl.telemetry import Home
 
     try:
@@ -157,7 +156,7 @@ def run(args) -> int:
         except SigningKeyError as exc:
             print(f"quadsitl sim: {exc}", file=sys.stderr)
             return 2
-    kernel.warm_up()
+    warm_up()
     try:
         sim = Simulator(opts, [Link(ep.name, ep.remote, signing=Signing(key, require=args.require_signing)
                                     if key else None) for ep in endpoints])

@@ -33,6 +33,16 @@ COMPID = M.MAV_COMP_ID_AUTOPILOT1
 VEHICLE_SPACING_M = 2.0  # with --count N, vehicle i starts i·2 m east of the first
 
 
+def warm_up() -> None:
+    """Compile (or load from the on-disk cache) everything compiled a tick runs — the physics and the
+    telemetry paths — before a clock starts."""
+    from quadsitl.core import kernel
+    from quadsitl.sitl import telemetry_batch
+
+    kernel.warm_up()
+    telemetry_batch.warm_up()
+
+
 @dataclass(frozen=True)
 class SimOptions:
     personality: str = "px4"

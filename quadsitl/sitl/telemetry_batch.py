@@ -357,4 +357,19 @@ class _Tick:
 _MISSING = object()
 
 
-__all__ = ["Streamer", "pack", "state_columns", "FAST", "COLUMNS"]
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the compiled telemetry paths with the argument types the
+    streamer passes, so that the first tick needing one does not stall the clock (several seconds
+    on a fresh install)."""
+    from quadsitl.core.record import WIDTH
+
+    out, ends = np.zeros(vehicle_frames.MAX_BYTES, np.uint8), np.zeros(len(vehicle_frames.MESSAGES), np.int64)
+    ids = np.array([M.MAVLINK_MSG_ID_ATTITUDE], dtype=np.int64)
+    vehicle_frames.frames(np.zeros(WIDTH), np.ones(6), 0, 0, ids, 1, COMPID, 0, out, ends)
+    fleet_telemetry._quaternions(np.zeros(1), np.zeros(1), np.zeros(1))
+    batchpack.frames(np.zeros((1, 1, 28), np.uint8), np.array([28], np.int64), np.ones((1, 1), bool), ids,
+                     np.array([39], np.uint8), np.array([1], np.uint8), COMPID, np.zeros(1, np.uint8),
+                     np.zeros(64, np.uint8), np.zeros(1, np.int64))
+
+
+__all__ = ["Streamer", "pack", "state_columns", "warm_up", "FAST", "COLUMNS"]

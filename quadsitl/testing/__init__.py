@@ -71,9 +71,9 @@ class SimulatorThread:
 
     # --- life cycle ------------------------------------------------------------------------
     def start(self) -> SimulatorThread:
-        from quadsitl.core import kernel
+        from quadsitl.sitl.simulator import warm_up
 
-        kernel.warm_up()
+        warm_up()
         self._thread = threading.Thread(target=self._main, name="quadsitl-sim", daemon=True)
         self._thread.start()
         if not self._started.wait(self._start_timeout_s) or self._error:
