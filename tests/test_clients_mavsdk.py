@@ -31,6 +31,24 @@ HELPERS = textwrap.dedent('''
                 if cond(item):
                     return item
         return await asyncio.wait_for(scan(), timeout)
+
+    async def settle(gen, target, timeout):
+        """The first attitude sample within tolerance of target (roll, pitch, yaw in degrees), or
+        the last one seen when timeout seconds of wall clock have passed."""
+        last = None
+        def close(e):
+            dyaw = (e.yaw_deg - target[2] + 180.0) % 360.0 - 180.0
+            return abs(e.roll_deg - target[0]) <= 0.5 and abs(e.pitch_deg - target[1]) <= 0.5 and abs(dyaw) <= 1.0
+        async def scan():
+            nonlocal last
+            async for e in gen:
+                last = e
+                if close(e):
+                    return e
+        try:
+            return await asyncio.wait_for(scan(), timeout)
+        except asyncio.TimeoutError:
+            return last
 ''')
 
 CLIENT = textwrap.dedent('''
@@ -74,8 +92,8 @@ CLIENT = textwrap.dedent('''
             seen = []
             for roll, pitch, yaw in ((10.0, 0.0, 0.0), (0.0, -10.0, 0.0), (0.0, 0.0, 30.0), (0.0, 0.0, 0.0)):
                 await offboard.set_attitude(Attitude(roll, pitch, yaw, 0.52))
-                await asyncio.sleep(1.0)  # several seconds simulated at --speed 4
-                e = await first(tel.subscribe_attitude_euler(), lambda e: True, 5)
+                # tracked within 5 s of wall clock (20 s simulated at --speed 4; it settles in ≈ 2 s)
+                e = await settle(tel.subscribe_attitude_euler(), (roll, pitch, yaw), 5)
                 seen.append([roll, pitch, yaw, e.roll_deg, e.pitch_deg, e.yaw_deg])
             log("attitude", seen)
             await asyncio.wait_for(offboard.stop(), 10)
@@ -127,8 +145,7 @@ GRPC_CLIENT = textwrap.dedent('''
             seen = []
             for roll, pitch, yaw in ((10.0, 0.0, 0.0), (0.0, -10.0, 0.0), (0.0, 0.0, 30.0), (0.0, 0.0, 0.0)):
                 await drone.offboard.set_attitude(Attitude(roll, pitch, yaw, 0.52))
-                await asyncio.sleep(1.0)
-                e = await first(drone.telemetry.attitude_euler(), lambda e: True, 5)
+                e = await settle(drone.telemetry.attitude_euler(), (roll, pitch, yaw), 5)
                 seen.append([roll, pitch, yaw, e.roll_deg, e.pitch_deg, e.yaw_deg])
             log("attitude", seen)
             await asyncio.wait_for(drone.offboard.stop(), 10)
@@ -162,9 +179,9 @@ def test_mavsdk_flies_offboard_attitude(tmp_path, client):
     res = json.loads(line[7:])
     assert res["connected"] and res["health_ok"] and res["armed"] and res["offboard"]
     assert res["took_off_m"] > 2.0
-    for roll, pitch, yaw, r_deg, p_deg, y_deg in res["attitude"]:
-        assert r_deg == pytest.approx(roll, abs=0.5)
-        assert p_deg == pytest.approx(pitch, abs=0.5)
-        assert y_deg == pytest.approx(yaw, abs=1.0)
+    for roll, pitch, yaw, r_deg, p_deg, y_deg in res["attitude"]:  # each command tracked
+        assert r_deg == pytest.approx(roll, abs=0.5), res["attitude"]
+        assert p_deg == pytest.approx(pitch, abs=0.5), res["attitude"]
+        assert y_deg == pytest.approx(yaw, abs=1.0), res["attitude"]
     assert "HOLD" in res["stopped_mode"].upper()
     assert res["disarmed"] and res["in_air_at_end"] is False
