@@ -287,7 +287,10 @@ def _actuators(w, dt, thrust, m1, m2, m3):
     return kt * s0, lkt * s1, lkt * s2, kq * s3
 
 
-@njit(cache=True)
+# _nrt=False: the tick allocates nothing and owns no memory, so it needs none of numba's reference
+# counting; with it, every tick paid several atomic increments and decrements of the row's refcount
+# (≈ 15 ns of ≈ 60 per vehicle-step).
+@njit(cache=True, _nrt=False)
 def tick(w, dt, integrator, report=True):
     """Advance one vehicle row by one step of dt. A stopped vehicle (status ≠ ok) stays frozen.
 
