@@ -138,13 +138,16 @@ def scaling(sizes: list[int]) -> dict:
         for key, fn in (("ns_per_vehicle_step_1core", kernel.step),
                         ("ns_per_vehicle_step_all_cores", step_parallel)):
             best = math.inf
+            ws = base.copy()
+            fn(ws, DT, kernel.EULER, 1)
             for _ in range(3):
-                ws = base.copy()
-                fn(ws, DT, kernel.EULER, 1)
-                t0 = time.perf_counter()
-                for _ in range(reps):
+                elapsed = 0.0
+                for _ in range(reps):  # each from the scenario's start: flown on, the vehicles land
+                    ws[:] = base       # (ż = +1 m/s) and a landed vehicle's tick is cheaper
+                    t0 = time.perf_counter()
                     fn(ws, DT, kernel.EULER, n_steps)
-                best = min(best, (time.perf_counter() - t0) / (reps * n * n_steps) * 1e9)
+                    elapsed += time.perf_counter() - t0
+                best = min(best, elapsed / (reps * n * n_steps) * 1e9)
             out[key].append(best)
     return out
 
