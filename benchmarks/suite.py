@@ -50,9 +50,7 @@ HORIZON = 200
 def step_parallel(ws, dt, integrator, n_steps):
     """kernel.step with the vehicles spread over all cores (each vehicle is independent)."""
     for i in prange(ws.shape[0]):
-        w = ws[i]
-        for j in range(n_steps):
-            kernel.tick(w, dt, integrator, j == n_steps - 1)
+        kernel.advance(ws[i], dt, integrator, n_steps)
 
 
 def _stats(values: list[float], unit: str) -> dict:

@@ -184,20 +184,28 @@ def test_batch_of_n_equals_n_single_runs():
 
 @pytest.mark.parametrize("integrator", ["euler", "rk4"])
 def test_one_call_of_n_steps_leaves_every_column_as_n_single_ticks(integrator):
-    """A call of n steps skips outputs nothing reads back (the ideal mixer's rotor speeds) until its
-    last tick, or the tick that stops a vehicle: every column must still end as n single ticks leave
-    it — both airframes, moving and landed vehicles, and vehicles stopped mid-call."""
+    """A call of n steps keeps what one tick hands the next in locals and writes the outputs nothing
+    reads back (the ideal mixer's rotor speeds, the P, I, D terms) for its last tick, or the tick that
+    stops a vehicle: every column must still end as n single ticks leave it — both airframes, every
+    mode combination (outer loop, rates, collective), anti-windup, disarmed, moving and landed
+    vehicles, and vehicles stopped mid-call."""
     rng = np.random.default_rng(3)
-    configs = [paper(), realistic(), Config(gains=Gains(*([0.0] * 12)))] * 6
+    configs = [paper(), realistic(), Config(gains=Gains(*([0.0] * 12)))] * 22
     one_call, one_by_one = (Fleet(configs, integrator=integrator) for _ in range(2))
     for i in range(len(configs)):
         x0 = [0, 0, -5] + list(rng.normal(0, 0.05, 9))
         if i % 3 == 2:
             x0[7], x0[10] = math.radians(80), 2.0  # no gains: pitches into the singularity guard
-        cmd = rng.normal(0, 0.2, 4)
+        commands = rng.normal(0, 0.3, rec.C_MODE - rec.C_PHI)  # attitude, rates, ż, thrust, targets
+        commands[rec.C_THRUST - rec.C_PHI] = rng.uniform(5.0, 20.0)
+        mode = 0 if i < 18 else float(rng.integers(0, 64))  # every combination of the mode bits
+        awu = i >= 18 and rng.random() < 0.4
         for f in (one_call, one_by_one):
-            f.reset(i, x0, armed=True)
-            f.ws[i, [rec.C_PHI, rec.C_THETA, rec.C_PSI, rec.C_ZDOT]] = cmd
+            f.reset(i, x0, armed=i % 17 != 16)
+            f.ws[i, rec.C_PHI : rec.C_MODE] = commands
+            f.ws[i, rec.C_MODE] = mode
+            if awu:
+                f.ws[i, [rec.G_AWU, rec.G_M_MAX, rec.G_MZ_MAX]] = (1.0, 0.5, 0.2)
     for f in (one_call, one_by_one):
         f.ws[0, rec.C_ZDOT] = 1e308 * 1e10  # +inf: non-finite on its first tick
         f.ws[4, rec.C_ZDOT] = 8.0  # descends onto the ground
@@ -253,10 +261,11 @@ def test_output_limits_and_anti_windup():
     f.ws[0, rec.C_PHI] = math.radians(-30)
     f.step(1)
     assert f.ws[0, rec.U_M1] == pytest.approx(-0.05)  # clamped to the limit
-    f.step(300)
-    # The integral term alone never exceeds the limit: KI·Σe·dt is clamped, so no wind-up.
-    assert abs(gains.roll_i * f.ws[0, rec.I_ROLL]) <= 0.05 + 1e-12
-    assert abs(f.ws[0, rec.U_M1]) <= 0.05 + 1e-12
+    for _ in range(30):  # in calls of 10 ticks, as a batch steps
+        f.step(10)
+        # The integral term alone never exceeds the limit: KI·Σe·dt is clamped, so no wind-up.
+        assert abs(gains.roll_i * f.ws[0, rec.I_ROLL]) <= 0.05 + 1e-12
+        assert abs(f.ws[0, rec.U_M1]) <= 0.05 + 1e-12
     # Without anti-windup the same integral keeps growing past the limit.
     g2 = dataclasses.replace(gains, anti_windup=0)
     f2 = Fleet(dataclasses.replace(paper(), gains=g2))

@@ -1,6 +1,6 @@
 """The physics tick, compiled: setpoint → controller → mixer → motor model → rigid body → contact.
 
-One tick of one vehicle reads and writes its record row (see record.py):
+One tick of one vehicle, on its record row (see record.py):
 
 1. outer loop   (only if a position/velocity target is set) → attitude and ż references
 2. controller   the four PID laws of paper section 3, from state k → T, M1, M2, M3
@@ -10,10 +10,12 @@ One tick of one vehicle reads and writes its record row (see record.py):
 6. contact      ground at z = 0, the Euler-singularity guard, the non-finite guard
 
 Everything is a pure function of the row and dt; no clock, no I/O, no random numbers. The same code
-serves one vehicle (the SITL) and 10⁶ (batches): the loops below walk vehicles outermost so that one
-vehicle's row stays in cache for a whole horizon. Outputs that no later tick reads (the applied
-thrust and moments, the P, I, D terms, the ideal mixer's rotor speeds) are written on the last tick
-of a call only — a third of the work of a tick in the paper's setting, and no column ends different.
+serves one vehicle (the SITL) and 10⁶ (batches): `advance(w, dt, integrator, n)` runs n ticks of
+one row, `step` walks the vehicles of a batch outermost so that one vehicle's row stays in cache for
+a whole horizon. Within a call, what one tick hands the next (state, controller memory, the
+references it moves, rotor speeds) is kept in locals and written back once, and the outputs no
+later tick reads (the applied thrust and moments, the P, I, D terms, the ideal mixer's rotor speeds)
+are written for the last tick only: every column ends bit for bit as after n calls of one tick.
 """
 
 from __future__ import annotations
@@ -86,8 +88,9 @@ def derivatives(w, x, y, z, vx, vy, vz, phi, theta, psi, p, q, r, T, M1, M2, M3)
 
 
 @njit(cache=True, inline="always")
-def _outer_loop(w, mode):
-    """Position/velocity targets → attitude and ż references (a cascaded P–P loop, small-angle)."""
+def _outer_loop(w, mode, x, y, z, vx, vy, psi, c_phi, c_theta, c_p, c_zdot):
+    """Position/velocity targets → attitude and ż references (a cascaded P–P loop, small-angle).
+    Returns the references (c_phi, c_theta, c_p, c_zdot) as they are after this tick's update."""
     if mode & (MODE_POS_XY | MODE_VEL_XY):
         vxs = 0.0
         vys = 0.0
@@ -95,138 +98,121 @@ def _outer_loop(w, mode):
             vxs = w[C_VX]
             vys = w[C_VY]
         if mode & MODE_POS_XY:
-            vxs += w[O_XY_P] * (w[C_X] - w[X])
-            vys += w[O_XY_P] * (w[C_Y] - w[Y])
+            vxs += w[O_XY_P] * (w[C_X] - x)
+            vys += w[O_XY_P] * (w[C_Y] - y)
         speed = math.sqrt(vxs * vxs + vys * vys)
         vmax = w[O_XY_VEL_MAX]
         if speed > vmax:
             vxs *= vmax / speed
             vys *= vmax / speed
-        ax = w[O_XY_VEL_P] * (vxs - w[VX])
-        ay = w[O_XY_VEL_P] * (vys - w[VY])
+        ax = w[O_XY_VEL_P] * (vxs - vx)
+        ay = w[O_XY_VEL_P] * (vys - vy)
         # Rotate into the heading frame; ẍ ≈ −g·θ and ÿ ≈ g·φ near hover (section 2.4 linearised).
-        cps = math.cos(w[PSI])
-        sps = math.sin(w[PSI])
+        cps = math.cos(psi)
+        sps = math.sin(psi)
         a_fwd = cps * ax + sps * ay
         a_right = -sps * ax + cps * ay
         tilt = w[O_TILT_MAX]
         g = w[K_G]
-        w[C_THETA] = _clamp(-math.atan(a_fwd / g), -tilt, tilt)
-        w[C_PHI] = _clamp(math.atan(a_right / g), -tilt, tilt)
-        w[C_P] = 0.0
+        c_theta = _clamp(-math.atan(a_fwd / g), -tilt, tilt)
+        c_phi = _clamp(math.atan(a_right / g), -tilt, tilt)
+        c_p = 0.0
     if mode & MODE_POS_Z:
-        zd = w[O_Z_P] * (w[C_Z] - w[Z])
+        zd = w[O_Z_P] * (w[C_Z] - z)
         if mode & MODE_VEL_Z:
             zd += w[C_VZ]
-        w[C_ZDOT] = _clamp(zd, -w[O_ZVEL_UP], w[O_ZVEL_DN])
+        c_zdot = _clamp(zd, -w[O_ZVEL_UP], w[O_ZVEL_DN])
     elif mode & MODE_VEL_Z:
-        w[C_ZDOT] = _clamp(w[C_VZ], -w[O_ZVEL_UP], w[O_ZVEL_DN])
+        c_zdot = _clamp(w[C_VZ], -w[O_ZVEL_UP], w[O_ZVEL_DN])
+    return c_phi, c_theta, c_p, c_zdot
 
 
 @njit(cache=True, inline="always")
-def _limit_integral(w, col, ki, limit):
+def _limit_integral(value, ki, limit):
     # Anti-windup by clamping: the integral term KI·Σe·dt may not exceed the output limit on its own.
     if ki > 0.0 and math.isfinite(limit):
         lim = limit / ki
-        w[col] = _clamp(w[col], -lim, lim)
+        return _clamp(value, -lim, lim)
+    return value
 
 
 @njit(cache=True, inline="always")
-def _controller(w, dt):
-    """Paper section 3: the four PID laws, evaluated on state k. Returns T, M1, M2, M3 and the
-    P, I, D terms of roll, pitch, yaw and ż (outputs only: `_write_outputs`)."""
-    if w[S_ARMED] == 0.0:
-        for c in range(I_ROLL, E_ZVEL + 1):
-            w[c] = 0.0
-        return 0.0, 0.0, 0.0, 0.0, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    mode = int(w[C_MODE])
-    if mode & _OUTER:
-        _outer_loop(w, mode)
+def _controller(w, dt, mode, awu, mmax, mzmax, phi, theta, psi, p, vz, mem, cmd):
+    """Paper section 3: the four PID laws, evaluated on state k (armed).
+
+    mem: (Σe·dt of roll, pitch, yaw, ż; e_{k−1} of the same); cmd: (φ, θ, ψ, p references, ż
+    reference) after the outer loop. Returns T, M1, M2, M3, the P, I, D terms (outputs only) and the
+    updated mem and cmd."""
+    i_roll, i_pitch, i_yaw, i_zvel, e_roll, e_pitch, e_yaw, e_zvel = mem
+    c_phi, c_theta, c_psi, c_p, c_zdot = cmd
     if mode & MODE_RATES:
         # A body-rate setpoint moves the attitude reference along the Euler kinematics, so the
         # paper's attitude laws track it (with the rate as the roll channel's derivative reference).
-        a = w[C_PHI]
-        b = w[C_THETA]
+        a = c_phi
+        b = c_theta
         sa = math.sin(a)
         ca = math.cos(a)
         tb = math.tan(b)
         sb = 1.0 / math.cos(b)
-        pc = w[C_P]
+        pc = c_p
         qc = w[C_Q]
         rc = w[C_R]
-        w[C_PHI] = a + dt * (pc + sa * tb * qc + ca * tb * rc)
-        w[C_THETA] = b + dt * (ca * qc - sa * rc)
-        w[C_PSI] = wrap_pi(w[C_PSI] + dt * (sa * sb * qc + ca * sb * rc))
-    awu = w[G_AWU] != 0.0
-    mmax = w[G_M_MAX]
-    mzmax = w[G_MZ_MAX]
+        c_phi = a + dt * (pc + sa * tb * qc + ca * tb * rc)
+        c_theta = b + dt * (ca * qc - sa * rc)
+        c_psi = wrap_pi(c_psi + dt * (sa * sb * qc + ca * sb * rc))
 
     # Roll: derivative on the measured rate, KD·(p_cmd − p).
-    e = w[C_PHI] - w[PHI]
-    w[I_ROLL] += e * dt
+    e = c_phi - phi
+    i_roll += e * dt
     if awu:
-        _limit_integral(w, I_ROLL, w[G_ROLL_I], mmax)
-    tp = w[G_ROLL_P] * e
-    ti = w[G_ROLL_I] * w[I_ROLL]
-    td = w[G_ROLL_D] * (w[C_P] - w[P])
-    w[E_ROLL] = e
-    roll = (tp, ti, td)
-    m1 = _clamp(tp + ti + td, -mmax, mmax)
+        i_roll = _limit_integral(i_roll, w[G_ROLL_I], mmax)
+    tp_r = w[G_ROLL_P] * e
+    ti_r = w[G_ROLL_I] * i_roll
+    td_r = w[G_ROLL_D] * (c_p - p)
+    e_roll = e
+    m1 = _clamp(tp_r + ti_r + td_r, -mmax, mmax)
 
     # Pitch: derivative on the finite difference of the tracking error, e_{−1} = 0.
-    e = w[C_THETA] - w[THETA]
-    w[I_PITCH] += e * dt
+    e = c_theta - theta
+    i_pitch += e * dt
     if awu:
-        _limit_integral(w, I_PITCH, w[G_PITCH_I], mmax)
-    tp = w[G_PITCH_P] * e
-    ti = w[G_PITCH_I] * w[I_PITCH]
-    td = w[G_PITCH_D] * (e - w[E_PITCH]) / dt
-    w[E_PITCH] = e
-    pitch = (tp, ti, td)
-    m2 = _clamp(tp + ti + td, -mmax, mmax)
+        i_pitch = _limit_integral(i_pitch, w[G_PITCH_I], mmax)
+    tp_p = w[G_PITCH_P] * e
+    ti_p = w[G_PITCH_I] * i_pitch
+    td_p = w[G_PITCH_D] * (e - e_pitch) / dt
+    e_pitch = e
+    m2 = _clamp(tp_p + ti_p + td_p, -mmax, mmax)
 
     # Yaw: as pitch, with the error (and its change) wrapped to [−π, π).
-    e = wrap_pi(w[C_PSI] - w[PSI])
-    w[I_YAW] += e * dt
+    e = wrap_pi(c_psi - psi)
+    i_yaw += e * dt
     if awu:
-        _limit_integral(w, I_YAW, w[G_YAW_I], mzmax)
-    tp = w[G_YAW_P] * e
-    ti = w[G_YAW_I] * w[I_YAW]
-    td = w[G_YAW_D] * wrap_pi(e - w[E_YAW]) / dt
-    w[E_YAW] = e
-    yaw = (tp, ti, td)
-    m3 = _clamp(tp + ti + td, -mzmax, mzmax)
+        i_yaw = _limit_integral(i_yaw, w[G_YAW_I], mzmax)
+    tp_y = w[G_YAW_P] * e
+    ti_y = w[G_YAW_I] * i_yaw
+    td_y = w[G_YAW_D] * wrap_pi(e - e_yaw) / dt
+    e_yaw = e
+    m3 = _clamp(tp_y + ti_y + td_y, -mzmax, mzmax)
 
     # Vertical velocity: T = m·g − PID(ż_cmd − ż); NED, so less thrust descends.
-    e = w[C_ZDOT] - w[VZ]
+    e = c_zdot - vz
     if mode & MODE_COLLECTIVE:
         thrust = w[C_THRUST]
-        w[I_ZVEL] = 0.0
-        w[E_ZVEL] = e
-        zvel = (0.0, 0.0, 0.0)
+        i_zvel = 0.0
+        e_zvel = e
+        tp_z = 0.0
+        ti_z = 0.0
+        td_z = 0.0
     else:
-        w[I_ZVEL] += e * dt
-        tp = w[G_ZVEL_P] * e
-        ti = w[G_ZVEL_I] * w[I_ZVEL]
-        td = w[G_ZVEL_D] * (e - w[E_ZVEL]) / dt
-        w[E_ZVEL] = e
-        zvel = (tp, ti, td)
-        thrust = w[K_MASS] * w[K_G] - (tp + ti + td)
-    return thrust, m1, m2, m3, roll + pitch + yaw + zvel
-
-
-@njit(cache=True, inline="always")
-def _write_outputs(w, dt, thrust, m1, m2, m3, terms, ideal):
-    """The outputs of a tick that nothing in the next tick reads back: the thrust and moments
-    applied, the controller's P, I, D terms, and (ideal actuators) the rotor speeds."""
-    if ideal:
-        _actuators(w, dt, thrust, m1, m2, m3)
-    w[U_T] = thrust
-    w[U_M1] = m1
-    w[U_M2] = m2
-    w[U_M3] = m3
-    for j in range(12):
-        w[PID_ROLL + j] = terms[j]
+        i_zvel += e * dt
+        tp_z = w[G_ZVEL_P] * e
+        ti_z = w[G_ZVEL_I] * i_zvel
+        td_z = w[G_ZVEL_D] * (e - e_zvel) / dt
+        e_zvel = e
+        thrust = w[K_MASS] * w[K_G] - (tp_z + ti_z + td_z)
+    terms = (tp_r, ti_r, td_r, tp_p, ti_p, td_p, tp_y, ti_y, td_y, tp_z, ti_z, td_z)
+    return (thrust, m1, m2, m3, terms, (i_roll, i_pitch, i_yaw, i_zvel, e_roll, e_pitch, e_yaw, e_zvel),
+            (c_phi, c_theta, c_psi, c_p, c_zdot))
 
 
 @njit(cache=True, inline="always")
@@ -237,151 +223,224 @@ def _ideal(w):
 
 
 @njit(cache=True, inline="always")
-def _actuators(w, dt, thrust, m1, m2, m3):
-    """Mixer and motor model. Returns the thrust and moments the rotors actually produce."""
+def _omega(i, b0, b1, b2, b3):
+    w2 = (GEOMETRY_INV[i, 0] * b0 + GEOMETRY_INV[i, 1] * b1
+          + GEOMETRY_INV[i, 2] * b2 + GEOMETRY_INV[i, 3] * b3)
+    return math.sqrt(max(w2, 0.0))
+
+
+@njit(cache=True, inline="always")
+def _rotor_commands(w, thrust, m1, m2, m3):
+    """The mixer, Ω² = A⁻¹·u, as rotor speeds (negative squares clamped to 0)."""
     kt = w[K_KT]
-    kq = w[K_KQ]
     lkt = w[K_ARM] * kt
     b0 = thrust / kt
     b1 = m1 / lkt
     b2 = m2 / lkt
-    b3 = m3 / kq
+    b3 = m3 / w[K_KQ]
+    return (_omega(0, b0, b1, b2, b3), _omega(1, b0, b1, b2, b3), _omega(2, b0, b1, b2, b3),
+            _omega(3, b0, b1, b2, b3))
+
+
+@njit(cache=True, inline="always")
+def _motor(w, i, omega, speed, limit, omax, delay, idx, alpha):
+    """Rotor i: speed limit, transport delay (the ring buffer in the row), first-order lag."""
+    if limit:
+        omega = min(omega, omax)
+    if delay > 0:
+        slot = RING + 4 * idx + i
+        delayed = w[slot]
+        w[slot] = omega
+        omega = delayed
+    return speed + alpha * (omega - speed)
+
+
+@njit(cache=True, inline="always")
+def _motors(w, dt, thrust, m1, m2, m3, mot, idx):
+    """Mixer and motor model (not ideal). Returns the thrust and moments the rotors produce, the
+    rotor speeds and the ring buffer's next index."""
+    c0, c1, c2, c3 = _rotor_commands(w, thrust, m1, m2, m3)
     delay = int(w[K_DELAY_STEPS])
     tau = w[K_MOT_TAU]
     limit = w[K_OMEGA_LIM] != 0.0
-    ideal = delay == 0 and tau == 0.0 and not limit
     omax = w[K_OMEGA_MAX]
     alpha = 1.0 - math.exp(-dt / tau) if tau > 0.0 else 1.0
-    idx = int(w[RING_IDX])
-    s0 = 0.0
-    s1 = 0.0
-    s2 = 0.0
-    s3 = 0.0
-    for i in range(4):
-        w2 = (GEOMETRY_INV[i, 0] * b0 + GEOMETRY_INV[i, 1] * b1
-              + GEOMETRY_INV[i, 2] * b2 + GEOMETRY_INV[i, 3] * b3)
-        omega = math.sqrt(max(w2, 0.0))
-        if ideal:
-            w[MOT_W + i] = omega
-            w[W_1 + i] = omega
-            continue
-        if limit:
-            omega = min(omega, omax)
-        if delay > 0:
-            slot = RING + 4 * idx + i
-            delayed = w[slot]
-            w[slot] = omega
-            omega = delayed
-        w[MOT_W + i] += alpha * (omega - w[MOT_W + i])
-        wi = w[MOT_W + i]
-        w[W_1 + i] = wi
-        sq = wi * wi
-        s0 += GEOMETRY[0, i] * sq
-        s1 += GEOMETRY[1, i] * sq
-        s2 += GEOMETRY[2, i] * sq
-        s3 += GEOMETRY[3, i] * sq
-    if ideal:
-        return thrust, m1, m2, m3
+    w0 = _motor(w, 0, c0, mot[0], limit, omax, delay, idx, alpha)
+    w1 = _motor(w, 1, c1, mot[1], limit, omax, delay, idx, alpha)
+    w2 = _motor(w, 2, c2, mot[2], limit, omax, delay, idx, alpha)
+    w3 = _motor(w, 3, c3, mot[3], limit, omax, delay, idx, alpha)
+    q0, q1, q2, q3 = w0 * w0, w1 * w1, w2 * w2, w3 * w3
     if delay > 0:
-        w[RING_IDX] = (idx + 1) % delay
-    return kt * s0, lkt * s1, lkt * s2, kq * s3
+        idx = (idx + 1) % delay
+    kt = w[K_KT]
+    lkt = w[K_ARM] * kt
+    return (kt * _row_sum(0, q0, q1, q2, q3), lkt * _row_sum(1, q0, q1, q2, q3),
+            lkt * _row_sum(2, q0, q1, q2, q3), w[K_KQ] * _row_sum(3, q0, q1, q2, q3),
+            (w0, w1, w2, w3), idx)
 
 
-# _nrt=False: the tick allocates nothing and owns no memory, so it needs none of numba's reference
+@njit(cache=True, inline="always")
+def _row_sum(r, q0, q1, q2, q3):
+    """Row r of A·Ω² without kT, l, kQ, summed rotor by rotor from 0 as the mixer always has."""
+    return (((0.0 + GEOMETRY[r, 0] * q0) + GEOMETRY[r, 1] * q1) + GEOMETRY[r, 2] * q2) + GEOMETRY[r, 3] * q3
+
+
+@njit(cache=True, inline="always")
+def _euler_step(w, dt, x, u):
+    """One explicit-Euler step of the section-2.4 equations from state x with inputs u held."""
+    d = derivatives(w, x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11],
+                    u[0], u[1], u[2], u[3])
+    return (x[0] + dt * d[0], x[1] + dt * d[1], x[2] + dt * d[2], x[3] + dt * d[3],
+            x[4] + dt * d[4], x[5] + dt * d[5], x[6] + dt * d[6], x[7] + dt * d[7],
+            x[8] + dt * d[8], x[9] + dt * d[9], x[10] + dt * d[10], x[11] + dt * d[11])
+
+
+@njit(cache=True, inline="always")
+def _rk4_step(w, dt, x, u):
+    """One classic RK4 step of the section-2.4 equations from state x with inputs u held."""
+    x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11 = x
+    k1 = derivatives(w, x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11],
+                     u[0], u[1], u[2], u[3])
+    h = 0.5 * dt
+    k2 = derivatives(w, x0 + h * k1[0], x1 + h * k1[1], x2 + h * k1[2], x3 + h * k1[3],
+                     x4 + h * k1[4], x5 + h * k1[5], x6 + h * k1[6], x7 + h * k1[7],
+                     x8 + h * k1[8], x9 + h * k1[9], x10 + h * k1[10], x11 + h * k1[11], u[0], u[1], u[2], u[3])
+    k3 = derivatives(w, x0 + h * k2[0], x1 + h * k2[1], x2 + h * k2[2], x3 + h * k2[3],
+                     x4 + h * k2[4], x5 + h * k2[5], x6 + h * k2[6], x7 + h * k2[7],
+                     x8 + h * k2[8], x9 + h * k2[9], x10 + h * k2[10], x11 + h * k2[11], u[0], u[1], u[2], u[3])
+    k4 = derivatives(w, x0 + dt * k3[0], x1 + dt * k3[1], x2 + dt * k3[2], x3 + dt * k3[3],
+                     x4 + dt * k3[4], x5 + dt * k3[5], x6 + dt * k3[6], x7 + dt * k3[7],
+                     x8 + dt * k3[8], x9 + dt * k3[9], x10 + dt * k3[10], x11 + dt * k3[11], u[0], u[1], u[2], u[3])
+    s = dt / 6.0
+    return (x0 + s * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+            x1 + s * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+            x2 + s * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+            x3 + s * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+            x4 + s * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+            x5 + s * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
+            x6 + s * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
+            x7 + s * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]),
+            x8 + s * (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8]),
+            x9 + s * (k1[9] + 2.0 * k2[9] + 2.0 * k3[9] + k4[9]),
+            x10 + s * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10]),
+            x11 + s * (k1[11] + 2.0 * k2[11] + 2.0 * k3[11] + k4[11]))
+
+
+# _nrt=False: the kernel allocates nothing and owns no memory, so it needs none of numba's reference
 # counting; with it, every tick paid several atomic increments and decrements of the row's refcount
 # (≈ 15 ns of ≈ 60 per vehicle-step).
-@njit(cache=True, _nrt=False)
-def tick(w, dt, integrator, report=True):
-    """Advance one vehicle row by one step of dt. A stopped vehicle (status ≠ ok) stays frozen.
-
-    The outputs nothing in the next tick reads back (`_write_outputs`: the applied thrust and
-    moments, the P, I, D terms and, with ideal actuators, the mixer's rotor speeds) are written only
-    when `report`: a caller that steps many ticks asks for them on the last one, the only one whose
-    outputs can be seen; a tick that stops the vehicle writes them anyway."""
-    if w[S_STATUS] != 0.0:
-        return
-    thrust, m1, m2, m3, terms = _controller(w, dt)
-    ideal = _ideal(w)
-    if not ideal:
-        thrust, m1, m2, m3 = _actuators(w, dt, thrust, m1, m2, m3)
-    if report:
-        _write_outputs(w, dt, thrust, m1, m2, m3, terms, ideal)
-
-    x0 = w[0]
-    x1 = w[1]
-    x2 = w[2]
-    x3 = w[3]
-    x4 = w[4]
-    x5 = w[5]
-    x6 = w[6]
-    x7 = w[7]
-    x8 = w[8]
-    x9 = w[9]
-    x10 = w[10]
-    x11 = w[11]
-    k1 = derivatives(w, x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, thrust, m1, m2, m3)
-    if integrator == EULER:
-        n = (x0 + dt * k1[0], x1 + dt * k1[1], x2 + dt * k1[2], x3 + dt * k1[3],
-             x4 + dt * k1[4], x5 + dt * k1[5], x6 + dt * k1[6], x7 + dt * k1[7],
-             x8 + dt * k1[8], x9 + dt * k1[9], x10 + dt * k1[10], x11 + dt * k1[11])
-    else:
-        h = 0.5 * dt
-        k2 = derivatives(w, x0 + h * k1[0], x1 + h * k1[1], x2 + h * k1[2], x3 + h * k1[3],
-                         x4 + h * k1[4], x5 + h * k1[5], x6 + h * k1[6], x7 + h * k1[7],
-                         x8 + h * k1[8], x9 + h * k1[9], x10 + h * k1[10], x11 + h * k1[11],
-                         thrust, m1, m2, m3)
-        k3 = derivatives(w, x0 + h * k2[0], x1 + h * k2[1], x2 + h * k2[2], x3 + h * k2[3],
-                         x4 + h * k2[4], x5 + h * k2[5], x6 + h * k2[6], x7 + h * k2[7],
-                         x8 + h * k2[8], x9 + h * k2[9], x10 + h * k2[10], x11 + h * k2[11],
-                         thrust, m1, m2, m3)
-        k4 = derivatives(w, x0 + dt * k3[0], x1 + dt * k3[1], x2 + dt * k3[2], x3 + dt * k3[3],
-                         x4 + dt * k3[4], x5 + dt * k3[5], x6 + dt * k3[6], x7 + dt * k3[7],
-                         x8 + dt * k3[8], x9 + dt * k3[9], x10 + dt * k3[10], x11 + dt * k3[11],
-                         thrust, m1, m2, m3)
-        s = dt / 6.0
-        n = (x0 + s * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
-             x1 + s * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
-             x2 + s * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
-             x3 + s * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
-             x4 + s * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
-             x5 + s * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
-             x6 + s * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
-             x7 + s * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]),
-             x8 + s * (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8]),
-             x9 + s * (k1[9] + 2.0 * k2[9] + 2.0 * k3[9] + k4[9]),
-             x10 + s * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10]),
-             x11 + s * (k1[11] + 2.0 * k2[11] + 2.0 * k3[11] + k4[11]))
-
-    for v in n:
-        if not math.isfinite(v):
-            w[S_STATUS] = STATUS_NONFINITE  # keep the last finite state, for diagnosis
-            if not report:  # the vehicle's last tick: its outputs stay visible
-                _write_outputs(w, dt, thrust, m1, m2, m3, terms, ideal)
-            return
+@njit(cache=True, inline="always")
+def _run(w, dt, integrator, n_steps, status, armed, mode, awu, ideal):
+    """advance's loop, for the flags given (constant within a call)."""
+    x = (w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8], w[9], w[10], w[11])
+    mem = (w[I_ROLL], w[I_PITCH], w[I_YAW], w[I_ZVEL], w[E_ROLL], w[E_PITCH], w[E_YAW], w[E_ZVEL])
+    cmd = (w[C_PHI], w[C_THETA], w[C_PSI], w[C_P], w[C_ZDOT])
+    mot = (w[MOT_W], w[MOT_W + 1], w[MOT_W + 2], w[MOT_W + 3])
+    idx = int(w[RING_IDX])
+    landed = w[S_LANDED]
+    mmax = w[G_M_MAX]
+    mzmax = w[G_MZ_MAX]
+    guard = w[K_TILT_GUARD]
+    zero = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    u = (0.0, 0.0, 0.0, 0.0)  # the applied thrust and moments of the last tick
+    cu = u  # what the controller asked for (the ideal mixer's rotor speeds come from it)
+    terms = zero
+    for _ in range(n_steps):
+        if armed:
+            if mode & _OUTER:
+                c4 = _outer_loop(w, mode, x[X], x[Y], x[Z], x[VX], x[VY], x[PSI], cmd[0], cmd[1],
+                                 cmd[3], cmd[4])
+                cmd = (c4[0], c4[1], cmd[2], c4[2], c4[3])
+            thrust, m1, m2, m3, terms, mem, cmd = _controller(
+                w, dt, mode, awu, mmax, mzmax, x[PHI], x[THETA], x[PSI], x[P], x[VZ], mem, cmd)
+        else:
+            mem = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            thrust, m1, m2, m3, terms = 0.0, 0.0, 0.0, 0.0, zero
+        cu = (thrust, m1, m2, m3)
+        if ideal:
+            u = cu
+        else:
+            t_, a_, b_, c_, mot, idx = _motors(w, dt, thrust, m1, m2, m3, mot, idx)
+            u = (t_, a_, b_, c_)
+        n = _euler_step(w, dt, x, u) if integrator == EULER else _rk4_step(w, dt, x, u)
+        finite = True
+        for v in n:
+            if not math.isfinite(v):
+                finite = False
+        if not finite:
+            status = STATUS_NONFINITE  # keep the last finite state, for diagnosis
+            break
+        x = n
+        if abs(x[THETA]) >= guard:
+            status = STATUS_SINGULAR
+            break
+        # Ground contact: the vehicle rests on z = 0 (NED: z > 0 is below ground) instead of sinking.
+        if x[Z] >= 0.0 and x[VZ] >= 0.0:
+            x = (x[0], x[1], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, x[8], 0.0, 0.0, 0.0)
+            landed = 1.0
+        else:
+            landed = 0.0
     for c in range(12):
-        w[c] = n[c]
-    if abs(w[THETA]) >= w[K_TILT_GUARD]:
-        w[S_STATUS] = STATUS_SINGULAR
-        if not report:
-            _write_outputs(w, dt, thrust, m1, m2, m3, terms, ideal)
-        return
-    # Ground contact: the vehicle rests on z = 0 (NED: z > 0 is below ground) instead of sinking.
-    if w[Z] >= 0.0 and w[VZ] >= 0.0:
-        w[Z] = 0.0
-        for c in (VX, VY, VZ, PHI, THETA, P, Q, R):
-            w[c] = 0.0
-        w[S_LANDED] = 1.0
+        w[c] = x[c]
+    for j in range(8):
+        w[I_ROLL + j] = mem[j]
+    w[C_PHI] = cmd[0]
+    w[C_THETA] = cmd[1]
+    w[C_PSI] = cmd[2]
+    w[C_P] = cmd[3]
+    w[C_ZDOT] = cmd[4]
+    w[S_STATUS] = status
+    w[S_LANDED] = landed
+    if ideal:
+        mot = _rotor_commands(w, cu[0], cu[1], cu[2], cu[3])
     else:
-        w[S_LANDED] = 0.0
+        w[RING_IDX] = idx
+    for i in range(4):
+        w[MOT_W + i] = mot[i]
+        w[W_1 + i] = mot[i]
+    w[U_T] = u[0]
+    w[U_M1] = u[1]
+    w[U_M2] = u[2]
+    w[U_M3] = u[3]
+    for j in range(12):
+        w[PID_ROLL + j] = terms[j]
+
+
+@njit(cache=True, _nrt=False)
+def advance(w, dt, integrator, n_steps):
+    """Advance one vehicle row by n_steps ticks of dt. A stopped vehicle (status ≠ ok) stays frozen.
+
+    What one tick carries to the next — state, controller memory, the references the outer loop and
+    the rate integration move, rotor speeds — lives in locals for the whole call and is written back
+    once; parameters, gains and the mode are the row's and do not change within a call. The outputs
+    nothing reads back (the applied thrust and moments, the P, I, D terms, the rotor speeds) are
+    written for the last tick run: every column ends exactly as after n_steps single calls."""
+    status = w[S_STATUS]
+    if status != 0.0 or n_steps <= 0:
+        return
+    armed = w[S_ARMED] != 0.0
+    mode = int(w[C_MODE])
+    awu = w[G_AWU] != 0.0
+    ideal = _ideal(w)
+    if armed and mode == 0 and not awu and ideal and integrator == EULER:
+        # The paper's setting, the common batch: the same loop with these flags as constants, so
+        # that the compiler drops the branches they decide (measured ≈ 10 % faster).
+        _run(w, dt, EULER, n_steps, status, True, 0, False, True)
+    else:
+        _run(w, dt, integrator, n_steps, status, armed, mode, awu, ideal)
+
+
+@njit(cache=True, _nrt=False)
+def tick(w, dt, integrator):
+    """Advance one vehicle row by one step of dt (advance for one tick)."""
+    advance(w, dt, integrator, 1)
 
 
 @njit(cache=True)
 def step(ws, dt, integrator, n_steps):
     """Advance every vehicle of the batch ws (N × WIDTH) by n_steps ticks."""
     for i in range(ws.shape[0]):
-        w = ws[i]
-        for j in range(n_steps):
-            tick(w, dt, integrator, j == n_steps - 1)
+        advance(ws[i], dt, integrator, n_steps)
 
 
 @njit(cache=True)
@@ -394,7 +453,7 @@ def record(ws, dt, integrator, n_steps, cols, out):
         for j in range(nc):
             out[0, i, j] = w[cols[j]]
         for k in range(n_steps):
-            tick(w, dt, integrator)
+            advance(w, dt, integrator, 1)
             for j in range(nc):
                 out[k + 1, i, j] = w[cols[j]]
 

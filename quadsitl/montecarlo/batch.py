@@ -80,7 +80,7 @@ def fly(ws, dt, integrator, n_steps, cmd, acc, status):
             acc[i, c, 2] = -1.0
         for k in range(n_steps + 1):
             if k > 0:
-                kernel.tick(w, dt, integrator, k == n_steps)  # rotor speeds: only the last tick's
+                kernel.tick(w, dt, integrator)
             _fold(acc, i, 0, k, math.degrees(w[rec.PHI]), cmd[0], dt)
             _fold(acc, i, 1, k, math.degrees(w[rec.THETA]), cmd[1], dt)
             _fold(acc, i, 2, k, math.degrees(w[rec.PSI]), cmd[2], dt)
