@@ -111,10 +111,12 @@ def batch(sizes: list[int], runs: int, parallel: bool = False) -> dict:
     for n in sizes:
         base = build_rows(draw(0, 0, n), template)
         ws = base.copy()
-        n_steps = max(20, min(HORIZON, int(4e6 // n)))
+        # The whole scenario at every N: its later steps cost more than its first ones (the
+        # attitudes have moved), so shorter calls at large N would not measure the same work.
+        n_steps = HORIZON
         fn(ws, DT, kernel.EULER, 1)  # compile or load; touch the pages
         values = []
-        for _ in range(runs):
+        for _ in range(runs if n < 1_000_000 else min(runs, 3)):
             ws[:] = base
             t0 = time.perf_counter()
             fn(ws, DT, kernel.EULER, n_steps)
@@ -131,7 +133,7 @@ def scaling(sizes: list[int]) -> dict:
     out = {"n": sizes, "ns_per_vehicle_step_1core": [], "ns_per_vehicle_step_all_cores": []}
     for n in sizes:
         base = build_rows(draw(0, 0, n), template)
-        n_steps = max(20, min(HORIZON, int(4e6 // n)))
+        n_steps = HORIZON  # the whole scenario at every N, as in batch()
         reps = max(1, int(2e6 // (n * n_steps)))
         for key, fn in (("ns_per_vehicle_step_1core", kernel.step),
                         ("ns_per_vehicle_step_all_cores", step_parallel)):
