@@ -326,12 +326,10 @@ def _rk4_step(w, dt, x, u):
             x11 + s * (k1[11] + 2.0 * k2[11] + 2.0 * k3[11] + k4[11]))
 
 
-# _nrt=False: the kernel allocates nothing and owns no memory, so it needs none of numba's reference
-# counting; with it, every tick paid several atomic increments and decrements of the row's refcount
-# (≈ 15 ns of ≈ 60 per vehicle-step).
 @njit(cache=True, inline="always")
-def _run(w, dt, integrator, n_steps, status, armed, mode, awu, ideal):
-    """advance's loop, for the flags given (constant within a call)."""
+def _run(w, dt, integrator, n_steps, armed, mode, awu, ideal):
+    """advance's loop, for the flags given (constant within a call), on a vehicle not stopped."""
+    status = 0.0
     x = (w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8], w[9], w[10], w[11])
     mem = (w[I_ROLL], w[I_PITCH], w[I_YAW], w[I_ZVEL], w[E_ROLL], w[E_PITCH], w[E_YAW], w[E_ZVEL])
     cmd = (w[C_PHI], w[C_THETA], w[C_PSI], w[C_P], w[C_ZDOT])
@@ -406,6 +404,9 @@ def _run(w, dt, integrator, n_steps, status, armed, mode, awu, ideal):
         w[PID_ROLL + j] = terms[j]
 
 
+# _nrt=False: the kernel allocates nothing and owns no memory, so it needs none of numba's reference
+# counting; with it, every tick paid several atomic increments and decrements of the row's refcount
+# (≈ 15 ns of ≈ 60 per vehicle-step).
 @njit(cache=True, _nrt=False)
 def advance(w, dt, integrator, n_steps):
     """Advance one vehicle row by n_steps ticks of dt. A stopped vehicle (status ≠ ok) stays frozen.
@@ -415,8 +416,7 @@ def advance(w, dt, integrator, n_steps):
     once; parameters, gains and the mode are the row's and do not change within a call. The outputs
     nothing reads back (the applied thrust and moments, the P, I, D terms, the rotor speeds) are
     written for the last tick run: every column ends exactly as after n_steps single calls."""
-    status = w[S_STATUS]
-    if status != 0.0 or n_steps <= 0:
+    if w[S_STATUS] != 0.0 or n_steps <= 0:
         return
     armed = w[S_ARMED] != 0.0
     mode = int(w[C_MODE])
@@ -425,9 +425,9 @@ def advance(w, dt, integrator, n_steps):
     if armed and mode == 0 and not awu and ideal and integrator == EULER:
         # The paper's setting, the common batch: the same loop with these flags as constants, so
         # that the compiler drops the branches they decide (measured ≈ 10 % faster).
-        _run(w, dt, EULER, n_steps, status, True, 0, False, True)
+        _run(w, dt, EULER, n_steps, True, 0, False, True)
     else:
-        _run(w, dt, integrator, n_steps, status, armed, mode, awu, ideal)
+        _run(w, dt, integrator, n_steps, armed, mode, awu, ideal)
 
 
 @njit(cache=True, _nrt=False)

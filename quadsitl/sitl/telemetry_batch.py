@@ -48,7 +48,6 @@ _TARGET = layout(M.MAVLink_attitude_target_message)
 _GLOBAL = layout(M.MAVLink_global_position_int_message)
 _SERVO = layout(M.MAVLink_servo_output_raw_message)
 _HUD = layout(M.MAVLink_vfr_hud_message)
-_pack_attitude, _pack_attitude_q, _pack_local = _ATTITUDE.pack, _ATTITUDE_Q.pack, _LOCAL.pack
 
 
 def _ms(t: float) -> int:
@@ -62,23 +61,17 @@ def _us(t: float) -> int:
 # --- the fast packers: (telemetry, state columns, t) → trimmed payload -------------------------
 # Arguments in the wire order of the message class (pymavlink's `unpacker`), arrays expanded.
 
-# The three 50 Hz ones spell out _ms and trim: they run on every other tick at 100 Hz.
-
 def _attitude(tel: Telemetry, w: list, t: float) -> bytes:
-    b = _pack_attitude(int(round(t * 1e3)) & 0xFFFFFFFF, w[PHI], w[THETA], math.remainder(w[PSI], TWO_PI),
-                       w[P], w[Q], w[R])
-    return b.rstrip(b"\x00") or b[:1]
+    return trim(_ATTITUDE.pack(_ms(t), w[PHI], w[THETA], math.remainder(w[PSI], TWO_PI), w[P], w[Q], w[R]))
 
 
 def _attitude_quaternion(tel: Telemetry, w: list, t: float) -> bytes:
     q1, q2, q3, q4 = quat_from_euler(w[PHI], w[THETA], w[PSI])
-    b = _pack_attitude_q(int(round(t * 1e3)) & 0xFFFFFFFF, q1, q2, q3, q4, w[P], w[Q], w[R], 0, 0, 0, 0)
-    return b.rstrip(b"\x00") or b[:1]
+    return trim(_ATTITUDE_Q.pack(_ms(t), q1, q2, q3, q4, w[P], w[Q], w[R], 0, 0, 0, 0))
 
 
 def _local_position_ned(tel: Telemetry, w: list, t: float) -> bytes:
-    b = _pack_local(int(round(t * 1e3)) & 0xFFFFFFFF, w[X], w[Y], w[Z], w[VX], w[VY], w[VZ])
-    return b.rstrip(b"\x00") or b[:1]
+    return trim(_LOCAL.pack(_ms(t), w[X], w[Y], w[Z], w[VX], w[VY], w[VZ]))
 
 
 def _attitude_target(tel: Telemetry, w: list, t: float) -> bytes:
@@ -175,9 +168,7 @@ class Streamer:
                 continue
             group = sim.stream_groups[li]
             group_due = group.due(now_us)  # the timers of every vehicle that has not changed its own
-            found = self._members.get(li)
-            if found is None or found[0] != group.version:
-                found = self._followers(li, link, group)
+            found = self._followers(li, link, group)
             if group_due or found[4]:
                 plan.append((li, link, group_due, found))
         if not plan:

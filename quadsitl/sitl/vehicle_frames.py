@@ -26,6 +26,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from quadsitl.core import record as rec
 from quadsitl.core.attitude import quat_from_euler_compiled
 from quadsitl.mavlink.batchpack import write_frame
+from quadsitl.sitl.fleet_telemetry import RAD_TO_DEG, TWO_PI
 from quadsitl.sitl.telemetry import EARTH_RADIUS_M
 
 M = mavlink
@@ -44,8 +45,6 @@ for _cls in _CLASSES:
     _CRC_EXTRA[_cls.id] = _cls.crc_extra
 _PAYLOAD_MAX = max(cls.unpacker.size for cls in _CLASSES)
 MAX_BYTES = len(_CLASSES) * (12 + _PAYLOAD_MAX)  # what one call can write
-TWO_PI = 2 * math.pi
-RAD_TO_DEG = 180.0 / math.pi  # math.degrees multiplies by this very constant
 # The vehicle's constants the packers read (`constants`)
 THRUST_MAX, OMEGA_MAX, HOME_LAT, HOME_LON, HOME_ALT, HOME_EAST_SCALE = range(6)
 # The record columns they read: state, attitude and rate commands, thrust, rotor speeds
