@@ -45,7 +45,7 @@ def paper_run(n_steps=200, dt=0.01, m=1.25, ixx=0.0232, iyy=0.0232, izz=0.0468, 
         sph, cph = math.sin(phi), math.cos(phi)
         sth, cth = math.sin(th), math.cos(th)
         sps, cps = math.sin(psi), math.cos(psi)
-        tth = math.tan(th)
+        tth = sth / cth  # tan θ, as the kernel evaluates it
         sec = 1.0 / cth
         ax = -(1.0 / m) * (sps * sph + cps * sth * cph) * t
         ay = -(1.0 / m) * (-cps * sph + sps * sth * cph) * t

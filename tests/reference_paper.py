@@ -40,7 +40,7 @@ def paper_reference(n_steps=200, dt=0.01, m=1.25, ixx=0.0232, iyy=0.0232, izz=0.
         sph, cph = math.sin(ph), math.cos(ph)
         sth, cth = math.sin(th), math.cos(th)
         sps, cps = math.sin(ps), math.cos(ps)
-        tth = math.tan(th)
+        tth = sth / cth  # tan θ, as the kernel evaluates it
         sec = 1.0 / cth
         d = (
             vx, vy, vz,

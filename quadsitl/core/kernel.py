@@ -62,7 +62,10 @@ def _clamp(v, lo, hi):
 
 @njit(cache=True, inline="always")
 def derivatives(w, x, y, z, vx, vy, vz, phi, theta, psi, p, q, r, T, M1, M2, M3):
-    """The twelve equations of paper section 2.4, written term for term as printed there."""
+    """The twelve equations of paper section 2.4, written term for term as printed there, with
+    tan θ evaluated as sin θ / cos θ: the same equation from the sine and cosine the rotation needs
+    anyway, one libm call fewer per evaluation (within an ulp of libm's tan; the references do
+    the same, so the results stay bit for bit theirs)."""
     m = w[K_MASS]
     ixx = w[K_IXX]
     iyy = w[K_IYY]
@@ -73,7 +76,7 @@ def derivatives(w, x, y, z, vx, vy, vz, phi, theta, psi, p, q, r, T, M1, M2, M3)
     cth = math.cos(theta)
     sps = math.sin(psi)
     cps = math.cos(psi)
-    tth = math.tan(theta)
+    tth = sth / cth
     sec = 1.0 / cth
     ax = -(1.0 / m) * (sps * sph + cps * sth * cph) * T
     ay = -(1.0 / m) * (-cps * sph + sps * sth * cph) * T
@@ -152,8 +155,9 @@ def _controller(w, dt, mode, awu, mmax, mzmax, phi, theta, psi, p, vz, mem, cmd)
         b = c_theta
         sa = math.sin(a)
         ca = math.cos(a)
-        tb = math.tan(b)
-        sb = 1.0 / math.cos(b)
+        cb = math.cos(b)
+        tb = math.sin(b) / cb  # tan b, as in derivatives
+        sb = 1.0 / cb
         pc = c_p
         qc = w[C_Q]
         rc = w[C_R]
