@@ -18,6 +18,7 @@ from quadsitl.mavlink.fastpack import MAX_DATAGRAM_BYTES, Packed, coalesce, trim
 from quadsitl.mavlink.protocol import Link
 from quadsitl.mavlink.signing import Signing, Verdict
 from quadsitl.sitl import fleet_telemetry, telemetry_batch, vehicle_frames
+from quadsitl.sitl.modes import Activity
 from quadsitl.sitl.simulator import SimOptions, Simulator
 
 M = mavlink
@@ -53,6 +54,23 @@ def test_packed_frames_equal_pymavlink_for_every_sequence_number(sysid, compid):
             assert packed.frame(seq) == _pymavlink(msg, sysid, compid, seq), (msg, seq)
 
 
+def test_pack_fields_equals_pymavlink_with_extensions_given_or_left_out():
+    battery = (3, 1, 2, -2500, tuple(range(4000, 4010)), -7, 11, -13, 90, 600, 2, (1, 2, 3, 4), 1, 5)
+    sys_status = (1, 2, 3, 400, 16200, -1, 100, 5, 6, 7, 8, 9, 10, 11, 12, 13)
+    gps = (123456789012, 3, 473977420, 85455940, 488000, 80, 120, 250, 9000, 12, 488100, 500, 800, 100, 7, 18000)
+    home = (473977420, 85455940, 488000, 0.5, -1.25, 2.0, (1.0, 0.0, -0.0, 0.25), 0.0, 1e-3, -2.0, 99)
+    for cls, full in ((M.MAVLink_battery_status_message, battery), (M.MAVLink_sys_status_message, sys_status),
+                      (M.MAVLink_gps_raw_int_message, gps), (M.MAVLink_home_position_message, home),
+                      (M.MAVLink_heartbeat_message, (2, 12, 129, 393216, 4, 3)),
+                      (M.MAVLink_system_time_message, (1765000000000000, 4294967295))):
+        lay = fastpack.layout(cls)
+        required = len(cls.fieldnames) - len(lay._defaults)
+        for k in range(required, len(full) + 1):  # every number of extension fields given
+            assert trim(lay.pack_fields(full[:k])) == fastpack.payload_of(cls(*full[:k])), (cls, k)
+    with pytest.raises(TypeError, match="text field"):
+        fastpack.layout(M.MAVLink_statustext_message).pack_fields((4, "x"))
+
+
 def test_trim_keeps_one_byte_and_drops_only_trailing_zeros():
     assert trim(b"\x00\x00\x00") == b"\x00"
     assert trim(b"\x01\x00\x02\x00\x00") == b"\x01\x00\x02"
@@ -83,10 +101,18 @@ def _scramble(sim: Simulator, rng: np.random.Generator, k: int) -> None:
         values[pick < 0.08] = 0.0
         values[(pick >= 0.08) & (pick < 0.1)] = rng.choice(SPECIAL + [1e39, -1e39, 3e5, -7e4])
         sim.fleet.ws[i, cols] = values
+        # what the low-rate messages read: arming, status, ground contact, mode and activity
+        w, v = sim.fleet.ws[i], sim.vehicles[i]
+        w[rec.S_ARMED] = float(rng.random() < 0.5)
+        w[rec.S_STATUS] = rng.choice([rec.STATUS_OK] * 3 + [rec.STATUS_NONFINITE, rec.STATUS_SINGULAR])
+        w[rec.S_LANDED] = float(rng.random() < 0.3)
+        v.mode = v.p.modes[rng.integers(len(v.p.modes))]
+        v.activity = list(Activity)[rng.integers(len(Activity))]
 
 
-def test_fast_packers_equal_telemetry_builders_on_random_and_edge_states():
-    sim = _sim(3)
+@pytest.mark.parametrize("personality", ["px4", "ardupilot"])
+def test_fast_packers_equal_telemetry_builders_on_random_and_edge_states(personality):
+    sim = _sim(3, personality=personality)
     rng = np.random.default_rng(1)
     enc = M.MAVLink(None, 1, 1)
     checked = errors = 0

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import asyncio
+import gc
 import socket
 import time
 
 import pytest
 
+from quadsitl.cli import main as cli_main
 from quadsitl.mavlink.endpoints import parse_url
 from quadsitl.mavlink.protocol import Link
 from quadsitl.mavlink.udp import PortInUse
@@ -55,7 +57,26 @@ def test_slow_ticks_are_counted_and_reported(monkeypatch):
     run(server, 0.3)
     assert server.pacer.stats.overruns >= 10
     assert any("ran late" in line for line in logs)
-    assert "late ticks" in server.summary() and f"{server.pacer.stats.overruns} late ticks" in server.summary()
+    summary, st = server.summary(), server.pacer.stats
+    assert f"{st.overruns} late ticks (worst {st.worst_lateness_s * 1e3:.0f} ms)" in summary
+    assert st.worst_lateness_s >= 0.01
+
+
+def test_the_sim_command_takes_its_start_up_heap_out_of_the_collectors_view(monkeypatch):
+    """`quadsitl sim` owns its process: the objects built before the clock starts (imports, compiled
+    code, the fleet) are frozen, so a full collection during the run walks only what the run made."""
+    seen = {}
+
+    def serve(server, duration_s=None):
+        seen["frozen"], seen["tracked"] = gc.get_freeze_count(), len(gc.get_objects())
+
+    monkeypatch.setattr(server_mod, "serve", serve)
+    (port,) = free_udp_ports(1)
+    try:
+        assert cli_main(["sim", "--quiet", "--mavlink", f"udpout:127.0.0.1:{port}"]) == 0
+    finally:
+        gc.unfreeze()  # this process is pytest's
+    assert seen["frozen"] > 50_000 and seen["tracked"] < seen["frozen"] / 20
 
 
 def test_sockets_are_closed_after_the_run_and_busy_ports_refused():

@@ -14,9 +14,11 @@ Unsigned frames only: a link that signs sends the pymavlink message instead (`Pa
 
 from __future__ import annotations
 
+import inspect
 import struct
 from bisect import bisect_right
 from collections.abc import Callable
+from operator import itemgetter
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -28,6 +30,7 @@ except Exception:  # pragma: no cover - pymavlink's pure-Python checksum
     _mcrf4xx = None
 
 STX = b"\xfd"
+ERRORS = (OverflowError, struct.error, ValueError)  # what packing raises for a value MAVLink cannot carry
 _SEQ_BYTES = [bytes((s,)) for s in range(256)]
 _PRE = struct.Struct("<BBB")  # length, incompat flags, compat flags
 _HEAD = struct.Struct("<BBBB")  # the same after the start marker
@@ -70,7 +73,7 @@ def trim(payload: bytes) -> bytes:
 class Layout:
     """What packing a message type takes, read from pymavlink's message class."""
 
-    __slots__ = ("cls", "msg_id", "crc_extra", "struct", "pack")
+    __slots__ = ("cls", "msg_id", "crc_extra", "struct", "pack", "_wire", "_flat", "_defaults")
 
     def __init__(self, cls: type[mavlink.MAVLink_message]) -> None:
         self.cls = cls
@@ -78,6 +81,37 @@ class Layout:
         self.crc_extra = cls.crc_extra
         self.struct = cls.unpacker
         self.pack = cls.unpacker.pack  # arguments in wire order, arrays expanded
+        # The constructor's argument order (cls.fieldnames) against the wire order
+        # (cls.ordered_fieldnames), which arrays are expanded, and the extension fields' defaults.
+        # Text fields (char[N], one struct item packed from the encoded string) are not handled.
+        lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths))
+        text = any(kind == "char" for kind in cls.fieldtypes)
+        self._wire = None if text else [(cls.fieldnames.index(name), lengths[name])
+                                        for name in cls.ordered_fieldnames]
+        self._flat = None  # wire order as one item getter, for a message without arrays
+        if not text and not any(n for _, n in self._wire):
+            self._flat = itemgetter(*(k for k, _ in self._wire)) if len(self._wire) > 1 else None
+        params = list(inspect.signature(cls.__init__).parameters.values())[1:]
+        self._defaults = tuple(p.default for p in params if p.default is not p.empty)
+
+    def pack_fields(self, fields: tuple) -> bytes:
+        """The untrimmed payload of cls(*fields), as pymavlink packs it, without the object:
+        fields in the constructor's order; extension fields left out take the constructor's
+        defaults."""
+        if self._wire is None:
+            raise TypeError(f"{self.cls.__name__} has a text field: build the pymavlink message")
+        missing = len(self.cls.fieldnames) - len(fields)
+        if missing:
+            fields = fields + self._defaults[len(self._defaults) - missing:]
+        if self._flat is not None:
+            return self.pack(*self._flat(fields))
+        values = []
+        for k, n in self._wire:
+            if n:
+                values.extend(fields[k][:n])
+            else:
+                values.append(fields[k])
+        return self.pack(*values)
 
 
 _layouts: dict[int, Layout] = {}

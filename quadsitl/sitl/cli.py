@@ -128,7 +128,7 @@ def banner(args, endpoints, sim) -> str:
 
 def run(args) -> int:
     from quadsitl.mavlink.tlog import TlogWriter
-    from quadsitl.sitl.server import Server, serve, wall_epoch
+    from quadsitl.sitl.server import Server, freeze_heap, serve, wall_epoch
     from quadsitl.sitl.simulator import SimOptions, Simulator, warm_up
     from quadsitl.sitl.telemetry import Home
 
@@ -181,6 +181,7 @@ def run(args) -> int:
     server = Server(sim, endpoints, args.speed, tlog, lockstep=args.lockstep)
     if not args.quiet:
         print(banner(args, endpoints, sim), flush=True)
+    freeze_heap()
     try:
         serve(server, args.duration)
     except PortInUse as exc:

@@ -9,6 +9,7 @@ the current simulated time, and answered at once.
 from __future__ import annotations
 
 import asyncio
+import gc
 import math
 import signal
 import sys
@@ -116,7 +117,10 @@ class Server:
         text = (f"quadsitl sim: stopped at t = {sim.t:.2f} s simulated after {self.wall_elapsed_s:.2f} s "
                 f"wall ({rtf:.1f}× real time), {sim.counters.ticks} ticks")
         if st is not None:
-            text += f", {st.overruns} late ticks, {st.slips} clock slips"
+            text += f", {st.overruns} late ticks"
+            if st.overruns:
+                text += f" (worst {st.worst_lateness_s * 1e3:.0f} ms)"
+            text += f", {st.slips} clock slips"
             median = st.median_lateness_s()
             if median is not None:
                 text += f", median lateness {median * 1e3:.2f} ms"
@@ -142,6 +146,19 @@ def serve(server: Server, duration_s: float | None = None) -> None:
         await server.run(stop, duration_s)
 
     asyncio.run(main())
+
+
+def freeze_heap() -> int:
+    """Collect once, then take every object alive out of the cyclic collector's view (gc.freeze);
+    returns how many were frozen. For a process that is the simulator (`quadsitl sim`), just before
+    its clock starts: the ≈ 160 000 objects of the imports, the compiled code and the fleet live as
+    long as the process, yet every full collection walks them all — 30–300 ms on this machine, during
+    which no tick runs. Frozen, they are still freed by reference counting; only the objects the run
+    itself creates are scanned. Not for a process that merely hosts a simulator (a test's, a
+    notebook's): its heap is not ours to freeze."""
+    gc.collect()
+    gc.freeze()
+    return gc.get_freeze_count()
 
 
 def wall_epoch() -> float:

@@ -54,6 +54,8 @@ CAPABILITIES = (
     | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
 )
 BATTERY_MV = 16200  # a 4S pack at rest; the simulated battery does not drain
+_BATTERY_FIELDS = (0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 2500, (BATTERY_MV,) + (65535,) * 9,
+                   -1, -1, -1, 100)
 
 
 @dataclass(frozen=True)
@@ -121,20 +123,28 @@ class Telemetry:
         return int(round(math.degrees(self.v.row[rec.PSI]) * 100)) % 36000
 
     # --- builders --------------------------------------------------------------------------
-    def heartbeat(self, t: float):
+    # The low-rate messages come as their fields (the constructor's arguments, extensions left at
+    # their defaults may be left out): the builder makes the pymavlink object from them, and
+    # telemetry_batch packs them straight into a payload (fastpack.Layout.pack_fields).
+    def heartbeat_fields(self, t: float) -> tuple:
         v = self.v
         if v.fleet.status(v.i) != rec.STATUS_OK:
             status = M.MAV_STATE_CRITICAL
         else:
             status = M.MAV_STATE_ACTIVE if v.armed else M.MAV_STATE_STANDBY
-        return M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, v.p.autopilot, base_mode(v.mode, v.armed),
-                                           v.mode.custom_mode, status, 3)
+        return (M.MAV_TYPE_QUADROTOR, v.p.autopilot, base_mode(v.mode, v.armed), v.mode.custom_mode, status, 3)
+
+    def heartbeat(self, t: float):
+        return M.MAVLink_heartbeat_message(*self.heartbeat_fields(t))
 
     errors = None  # () → (drop_rate_comm, errors_comm, errors_count1..4); see sitl/health.py
 
-    def sys_status(self, t: float):
+    def sys_status_fields(self, t: float) -> tuple:
         errors = self.errors() if self.errors is not None else (0, 0, 0, 0, 0, 0)
-        return M.MAVLink_sys_status_message(_SENSORS, _SENSORS, _SENSORS, 0, BATTERY_MV, -1, 100, *errors)
+        return (_SENSORS, _SENSORS, _SENSORS, 0, BATTERY_MV, -1, 100, *errors)
+
+    def sys_status(self, t: float):
+        return M.MAVLink_sys_status_message(*self.sys_status_fields(t))
 
     def attitude(self, t: float):
         w = self.v.row
@@ -164,22 +174,29 @@ class Telemetry:
             self._ms(t), lat, lon, alt, int(round(-w[rec.Z] * 1e3)), int(round(w[rec.VX] * 100)),
             int(round(w[rec.VY] * 100)), int(round(w[rec.VZ] * 100)), self._heading_cdeg())
 
-    def gps_raw_int(self, t: float):
+    def gps_raw_int_fields(self, t: float) -> tuple:
         w = self.v.row
         lat, lon, alt = self._geo()
         vel = int(round(math.hypot(w[rec.VX], w[rec.VY]) * 100))
         cog = int(round(math.degrees(math.atan2(w[rec.VY], w[rec.VX])) * 100)) % 36000
-        return M.MAVLink_gps_raw_int_message(self._us(t), M.GPS_FIX_TYPE_3D_FIX, lat, lon, alt, 80, 120,
-                                             vel, cog, 12, alt, 500, 800, 100, 0, 0)
+        return (self._us(t), M.GPS_FIX_TYPE_3D_FIX, lat, lon, alt, 80, 120, vel, cog, 12, alt, 500, 800, 100, 0, 0)
+
+    def gps_raw_int(self, t: float):
+        return M.MAVLink_gps_raw_int_message(*self.gps_raw_int_fields(t))
+
+    def extended_sys_state_fields(self, t: float) -> tuple:
+        return (M.MAV_VTOL_STATE_UNDEFINED, self.v.landed_state())
 
     def extended_sys_state(self, t: float):
-        return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, self.v.landed_state())
+        return M.MAVLink_extended_sys_state_message(*self.extended_sys_state_fields(t))
+
+    def home_position_fields(self, t: float) -> tuple:
+        h = self.home
+        return (int(round(h.lat_deg * 1e7)), int(round(h.lon_deg * 1e7)), int(round(h.alt_m * 1e3)),
+                0.0, 0.0, 0.0, (1.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, self._us(t))
 
     def home_position(self, t: float):
-        h = self.home
-        return M.MAVLink_home_position_message(
-            int(round(h.lat_deg * 1e7)), int(round(h.lon_deg * 1e7)), int(round(h.alt_m * 1e3)),
-            0.0, 0.0, 0.0, (1.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, self._us(t))
+        return M.MAVLink_home_position_message(*self.home_position_fields(t))
 
     def servo_output_raw(self, t: float):
         """Rotor speeds as PWM: 1000 µs stopped, 2000 µs at Ω_max."""
@@ -187,12 +204,17 @@ class Telemetry:
         pwm = [int(round(1000 + 1000 * min(max(o / omega_max, 0.0), 1.0))) for o in self.v.fleet.rotor_speeds(self.v.i)]
         return M.MAVLink_servo_output_raw_message(self._us(t) & 0xFFFFFFFF, 0, *pwm, 0, 0, 0, 0)
 
+    def system_time_fields(self, t: float) -> tuple:
+        return (int((self.epoch_s + t) * 1e6), self._ms(t))
+
     def system_time(self, t: float):
-        return M.MAVLink_system_time_message(int((self.epoch_s + t) * 1e6), self._ms(t))
+        return M.MAVLink_system_time_message(*self.system_time_fields(t))
+
+    def battery_status_fields(self, t: float) -> tuple:
+        return _BATTERY_FIELDS
 
     def battery_status(self, t: float):
-        return M.MAVLink_battery_status_message(0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 2500,
-                                                [BATTERY_MV] + [65535] * 9, -1, -1, -1, 100)
+        return M.MAVLink_battery_status_message(*self.battery_status_fields(t))
 
     def vfr_hud(self, t: float):
         w = self.v.row

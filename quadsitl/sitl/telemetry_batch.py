@@ -21,7 +21,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core import record as rec
 from quadsitl.mavlink import batchpack
-from quadsitl.mavlink.fastpack import Packed, layout, trim
+from quadsitl.mavlink.fastpack import ERRORS, Packed, layout, trim
 from quadsitl.sitl import fleet_telemetry, vehicle_frames
 from quadsitl.core.attitude import quat_from_euler
 from quadsitl.sitl.telemetry import Telemetry
@@ -31,7 +31,6 @@ if TYPE_CHECKING:
 
 M = mavlink
 COMPID = M.MAV_COMP_ID_AUTOPILOT1
-ERRORS = (OverflowError, struct.error, ValueError)  # a value MAVLink cannot carry
 
 # The record columns the fast packers read, and where each lands in the per-vehicle list.
 COLUMNS = (rec.X, rec.Y, rec.Z, rec.VX, rec.VY, rec.VZ, rec.PHI, rec.THETA, rec.PSI, rec.P, rec.Q, rec.R,
@@ -102,6 +101,17 @@ def _vfr_hud(tel: Telemetry, w: list, t: float) -> bytes:
     return trim(_HUD.pack(speed, speed, tel.home.alt_m - w[Z], -w[VZ], heading // 100, max(0, min(throttle, 100))))
 
 
+def _from_fields(lay, fields: Callable[[Telemetry, float], tuple]) -> Callable[[Telemetry, list, float], bytes]:
+    """The packer of a low-rate message: the fields its Telemetry builder makes the object from,
+    packed in wire order, without the object (one Python call instead of pymavlink's several)."""
+    pack_fields = lay.pack_fields
+
+    def packer(tel: Telemetry, w: list, t: float) -> bytes:
+        return trim(pack_fields(fields(tel, t)))
+
+    return packer
+
+
 # message id → (packer, the Telemetry builder it stands for, crc_extra)
 FAST: dict[int, tuple[Callable[[Telemetry, list, float], bytes], Callable, int]] = {
     lay.msg_id: (fn, builder, lay.crc_extra) for lay, fn, builder in (
@@ -112,6 +122,16 @@ FAST: dict[int, tuple[Callable[[Telemetry, list, float], bytes], Callable, int]]
         (_GLOBAL, _global_position_int, Telemetry.global_position_int),
         (_SERVO, _servo_output_raw, Telemetry.servo_output_raw),
         (_HUD, _vfr_hud, Telemetry.vfr_hud),
+        *((layout(cls), _from_fields(layout(cls), fields), builder) for cls, fields, builder in (
+            (M.MAVLink_heartbeat_message, Telemetry.heartbeat_fields, Telemetry.heartbeat),
+            (M.MAVLink_sys_status_message, Telemetry.sys_status_fields, Telemetry.sys_status),
+            (M.MAVLink_gps_raw_int_message, Telemetry.gps_raw_int_fields, Telemetry.gps_raw_int),
+            (M.MAVLink_extended_sys_state_message, Telemetry.extended_sys_state_fields,
+             Telemetry.extended_sys_state),
+            (M.MAVLink_home_position_message, Telemetry.home_position_fields, Telemetry.home_position),
+            (M.MAVLink_system_time_message, Telemetry.system_time_fields, Telemetry.system_time),
+            (M.MAVLink_battery_status_message, Telemetry.battery_status_fields, Telemetry.battery_status),
+        )),
     )
 }
 
