@@ -32,6 +32,7 @@ from quadsitl.core import kernel
 from quadsitl.core import record as rec
 from quadsitl.montecarlo.batch import build_rows, template_row
 from quadsitl.montecarlo.sampling import draw
+from quadsitl.sitl.telemetry import DEFAULT_RATES_HZ
 
 TARGETS = {
     "single_steps_per_s": (2.0e6, "min"),
@@ -260,14 +261,17 @@ def measure(quick: bool, plot: Path | None = None) -> dict:
                 "batch_all_cores_vehicle_steps_per_s_per_core"):
         report[key]["ratio"] = {"pure_python": _ratio(report[key], py),
                                 "rotorpy_simulate": _ratio(report[key], rp)}
-    # What pymavlink alone costs for 250 vehicles' default telemetry (ATTITUDE and
-    # LOCAL_POSITION_NED at 50 Hz, HEARTBEAT at 1 Hz, on two links): the floor of that figure.
-    floor = 250 * 2 * 101 * base["pymavlink_encode_attitude_us"]["median"] * 1e-6
-    report["realtime_250_core_fraction"]["ratio"] = {
-        "pymavlink_encode_floor": (report["realtime_250_core_fraction"]["median"] / floor
-                                   if report["realtime_250_core_fraction"].get("status") == "ok"
-                                   else None),
-        "pymavlink_encode_floor_core_fraction": floor}
+    # What pymavlink's encoding alone would cost for the default telemetry (every default stream on
+    # two links, each message at the measured cost of one ATTITUDE): a floor under the CPU figure
+    # of 250 vehicles and a ceiling over one vehicle's speed-max factor, had every message gone
+    # through pymavlink.
+    encode_s = 2 * sum(DEFAULT_RATES_HZ.values()) * base["pymavlink_encode_attitude_us"]["median"] * 1e-6
+    for key, name, bound in (
+            ("realtime_250_core_fraction", "pymavlink_encode_floor", 250 * encode_s),
+            ("sitl_speed_max_realtime_factor", "pymavlink_encode_ceiling", 1 / encode_s)):
+        fig = report[key]
+        fig["ratio"] = {name: fig["median"] / bound if fig.get("status") == "ok" else None,
+                        name + "_value": bound}
     for key in TARGETS:
         _verdict(key, report[key])
     if plot is not None:
@@ -297,7 +301,8 @@ def table(report: dict) -> str:
         if "target" in f:
             target = f"{_fmt(f['target'])} {'ok' if f['meets_target'] else 'MISSED: ' + f['shortfall']}"
         ratios = ", ".join(f"{k} ×{v:.3g}" for k, v in f.get("ratio", {}).items()
-                           if v is not None and not k.endswith("core_fraction"))
+                           if v is not None and k in ("pure_python", "rotorpy_simulate",
+                                                      "pymavlink_encode_floor", "pymavlink_encode_ceiling"))
         rows.append((key, _fmt(f["median"]), f"{_fmt(f['min'])}–{_fmt(f['max'])}", target, ratios))
     f = report["realtime_250_core_fraction"]
     if "median_lateness_ms" in f:

@@ -11,6 +11,7 @@ from numba import njit
 from benchmarks import mavlink_cost, pure_python, suite
 from quadsitl.core import kernel
 from quadsitl.montecarlo.batch import template_row
+from quadsitl.sitl.telemetry import DEFAULT_RATES_HZ
 
 
 def test_plain_python_baseline_is_bit_identical_to_the_kernel():
@@ -67,6 +68,14 @@ def test_quick_style_report_has_the_required_keys(monkeypatch, tmp_path):
     assert report["batch_vehicle_steps_per_s_per_core"]["bytes_per_vehicle"] <= 1024
     assert report["sitl_speed_max_realtime_factor"]["status"].startswith("not available")
     assert "pymavlink_parse_attitude_us" in report["baselines"]
+    # the SITL figures' baselines come from the same run's pymavlink encode cost
+    encode_s = (2 * sum(DEFAULT_RATES_HZ.values())
+                * report["baselines"]["pymavlink_encode_attitude_us"]["median"] * 1e-6)
+    ceiling = report["sitl_speed_max_realtime_factor"]["ratio"]
+    floor = report["realtime_250_core_fraction"]["ratio"]
+    assert ceiling["pymavlink_encode_ceiling"] is None  # no SITL figure here to divide
+    assert math.isclose(ceiling["pymavlink_encode_ceiling_value"] * encode_s, 1.0)
+    assert math.isclose(floor["pymavlink_encode_floor_value"], 250 * encode_s)
 
 
 def _small_batch(batch):
