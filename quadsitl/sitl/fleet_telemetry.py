@@ -26,7 +26,7 @@ from quadsitl.core import record as rec
 from quadsitl.mavlink.batchpack import row_dtype
 from quadsitl.core.attitude import quat_from_euler, quat_from_euler_compiled
 from quadsitl.mavlink.fastpack import ERRORS, layout
-from quadsitl.sitl.telemetry import EARTH_RADIUS_M, Telemetry
+from quadsitl.sitl.telemetry import EARTH_RADIUS_M, FROM_FIELDS
 
 M = mavlink
 TWO_PI = 2 * math.pi
@@ -192,7 +192,7 @@ def servo_output_raw(sim, t: float):
     return out.done()
 
 
-def _from_fields(cls, fields: Callable) -> Callable:
+def _batch_from_fields(cls, fields: Callable) -> Callable:
     """The batch of a low-rate message: each vehicle's fields (Telemetry's `*_fields`, as its
     builder and scalar packer use them) packed in wire order, the rows read as one array. Per
     vehicle, but without a pymavlink object or a frame; a vehicle whose values MAVLink cannot carry
@@ -225,15 +225,7 @@ VECTOR: dict[int, Callable] = {
     M.MAVLINK_MSG_ID_ATTITUDE_TARGET: attitude_target,
     M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: global_position_int,
     M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: servo_output_raw,
-    **{cls.id: _from_fields(cls, fields) for cls, fields in (
-        (M.MAVLink_heartbeat_message, Telemetry.heartbeat_fields),
-        (M.MAVLink_sys_status_message, Telemetry.sys_status_fields),
-        (M.MAVLink_gps_raw_int_message, Telemetry.gps_raw_int_fields),
-        (M.MAVLink_extended_sys_state_message, Telemetry.extended_sys_state_fields),
-        (M.MAVLink_home_position_message, Telemetry.home_position_fields),
-        (M.MAVLink_system_time_message, Telemetry.system_time_fields),
-        (M.MAVLink_battery_status_message, Telemetry.battery_status_fields),
-    )},
+    **{cls.id: _batch_from_fields(cls, fields) for cls, fields, _ in FROM_FIELDS},
 }
 
 __all__ = ["VECTOR"]

@@ -231,6 +231,19 @@ class Telemetry:
             v.p.flight_sw_version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, v.sysid, [0] * 18)
 
 
+# The messages Telemetry builds from a tuple of fields: (message class, fields method, builder),
+# packed from the fields by telemetry_batch (one vehicle) and fleet_telemetry (a batch).
+FROM_FIELDS = (
+    (M.MAVLink_heartbeat_message, Telemetry.heartbeat_fields, Telemetry.heartbeat),
+    (M.MAVLink_sys_status_message, Telemetry.sys_status_fields, Telemetry.sys_status),
+    (M.MAVLink_gps_raw_int_message, Telemetry.gps_raw_int_fields, Telemetry.gps_raw_int),
+    (M.MAVLink_extended_sys_state_message, Telemetry.extended_sys_state_fields, Telemetry.extended_sys_state),
+    (M.MAVLink_home_position_message, Telemetry.home_position_fields, Telemetry.home_position),
+    (M.MAVLink_system_time_message, Telemetry.system_time_fields, Telemetry.system_time),
+    (M.MAVLink_battery_status_message, Telemetry.battery_status_fields, Telemetry.battery_status),
+)
+
+
 class Streams:
     """Stream timers of one vehicle on one link, in integer microseconds of simulated time.
 

@@ -12,7 +12,6 @@ Each `FAST` packer mirrors its `Telemetry` builder, and the tests hold the two b
 from __future__ import annotations
 
 import math
-import struct
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
@@ -24,7 +23,7 @@ from quadsitl.mavlink import batchpack
 from quadsitl.mavlink.fastpack import ERRORS, Packed, layout, trim
 from quadsitl.sitl import fleet_telemetry, vehicle_frames
 from quadsitl.core.attitude import quat_from_euler
-from quadsitl.sitl.telemetry import Telemetry
+from quadsitl.sitl.telemetry import FROM_FIELDS, Telemetry
 
 if TYPE_CHECKING:
     from quadsitl.sitl.simulator import Simulator
@@ -101,7 +100,7 @@ def _vfr_hud(tel: Telemetry, w: list, t: float) -> bytes:
     return trim(_HUD.pack(speed, speed, tel.home.alt_m - w[Z], -w[VZ], heading // 100, max(0, min(throttle, 100))))
 
 
-def _from_fields(lay, fields: Callable[[Telemetry, float], tuple]) -> Callable[[Telemetry, list, float], bytes]:
+def _packer_from_fields(lay, fields: Callable[[Telemetry, float], tuple]) -> Callable:
     """The packer of a low-rate message: the fields its Telemetry builder makes the object from,
     packed in wire order, without the object (one Python call instead of pymavlink's several)."""
     pack_fields = lay.pack_fields
@@ -122,16 +121,7 @@ FAST: dict[int, tuple[Callable[[Telemetry, list, float], bytes], Callable, int]]
         (_GLOBAL, _global_position_int, Telemetry.global_position_int),
         (_SERVO, _servo_output_raw, Telemetry.servo_output_raw),
         (_HUD, _vfr_hud, Telemetry.vfr_hud),
-        *((layout(cls), _from_fields(layout(cls), fields), builder) for cls, fields, builder in (
-            (M.MAVLink_heartbeat_message, Telemetry.heartbeat_fields, Telemetry.heartbeat),
-            (M.MAVLink_sys_status_message, Telemetry.sys_status_fields, Telemetry.sys_status),
-            (M.MAVLink_gps_raw_int_message, Telemetry.gps_raw_int_fields, Telemetry.gps_raw_int),
-            (M.MAVLink_extended_sys_state_message, Telemetry.extended_sys_state_fields,
-             Telemetry.extended_sys_state),
-            (M.MAVLink_home_position_message, Telemetry.home_position_fields, Telemetry.home_position),
-            (M.MAVLink_system_time_message, Telemetry.system_time_fields, Telemetry.system_time),
-            (M.MAVLink_battery_status_message, Telemetry.battery_status_fields, Telemetry.battery_status),
-        )),
+        *((layout(cls), _packer_from_fields(layout(cls), fields), builder) for cls, fields, builder in FROM_FIELDS),
     )
 }
 
