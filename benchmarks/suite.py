@@ -301,8 +301,7 @@ def table(report: dict) -> str:
         if "target" in f:
             target = f"{_fmt(f['target'])} {'ok' if f['meets_target'] else 'MISSED: ' + f['shortfall']}"
         ratios = ", ".join(f"{k} ×{v:.3g}" for k, v in f.get("ratio", {}).items()
-                           if v is not None and k in ("pure_python", "rotorpy_simulate",
-                                                      "pymavlink_encode_floor", "pymavlink_encode_ceiling"))
+                           if v is not None and not k.endswith("_value"))
         rows.append((key, _fmt(f["median"]), f"{_fmt(f['min'])}–{_fmt(f['max'])}", target, ratios))
     f = report["realtime_250_core_fraction"]
     if "median_lateness_ms" in f:

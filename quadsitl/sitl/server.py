@@ -152,8 +152,8 @@ def freeze_heap() -> int:
     """Collect once, then take every object alive out of the cyclic collector's view (gc.freeze);
     returns how many were frozen. For a process that is the simulator (`quadsitl sim`), just before
     its clock starts: the ≈ 160 000 objects of the imports, the compiled code and the fleet live as
-    long as the process, yet every full collection walks them all — 30–300 ms on this machine, during
-    which no tick runs. Frozen, they are still freed by reference counting; only the objects the run
+    long as the process, yet every full collection walks them all — 23–315 ms measured on this
+    machine, during which no tick runs. Frozen, they are still freed by reference counting; only the objects the run
     itself creates are scanned. Not for a process that merely hosts a simulator (a test's, a
     notebook's): its heap is not ours to freeze."""
     gc.collect()

@@ -100,10 +100,10 @@ def _vfr_hud(tel: Telemetry, w: list, t: float) -> bytes:
     return trim(_HUD.pack(speed, speed, tel.home.alt_m - w[Z], -w[VZ], heading // 100, max(0, min(throttle, 100))))
 
 
-def _packer_from_fields(lay, fields: Callable[[Telemetry, float], tuple]) -> Callable:
+def _packer_from_fields(cls, fields: Callable[[Telemetry, float], tuple]) -> Callable:
     """The packer of a low-rate message: the fields its Telemetry builder makes the object from,
     packed in wire order, without the object (one Python call instead of pymavlink's several)."""
-    pack_fields = lay.pack_fields
+    pack_fields = layout(cls).pack_fields
 
     def packer(tel: Telemetry, w: list, t: float) -> bytes:
         return trim(pack_fields(fields(tel, t)))
@@ -121,7 +121,7 @@ FAST: dict[int, tuple[Callable[[Telemetry, list, float], bytes], Callable, int]]
         (_GLOBAL, _global_position_int, Telemetry.global_position_int),
         (_SERVO, _servo_output_raw, Telemetry.servo_output_raw),
         (_HUD, _vfr_hud, Telemetry.vfr_hud),
-        *((layout(cls), _packer_from_fields(layout(cls), fields), builder) for cls, fields, builder in FROM_FIELDS),
+        *((layout(cls), _packer_from_fields(cls, fields), builder) for cls, fields, builder in FROM_FIELDS),
     )
 }
 
