@@ -1,8 +1,10 @@
 """The paper's scenario as a plain-Python scalar loop (floats and `math`), the speed baseline.
 
 The same equations in the same operation order as quadsitl/core/kernel.py for the paper's setting
-(ideal actuators, no outer loop, explicit Euler), so the final state is bit-identical to the
-compiled kernel's; the bench checks that before it times anything. Not used by the product.
+(ideal actuators, no outer loop, explicit Euler), with libm's sine and cosine (`math`), as a
+plain-Python user would write it; the kernel's own (quadsitl/core/trig.py) agree with libm's to
+within an ulp, so the final state agrees with the compiled kernel's to within 1e-12, which the
+bench checks before it times anything. Not used by the product.
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ Figures (targets from the performance issue):
   the headline is the slowest N; the same on both cores (prange) is reported per core too;
 - sitl_speed_max_realtime_factor: `quadsitl sim --speed max`, one vehicle (≥ 500);
 - realtime_250_core_fraction: `quadsitl sim --count 250` at real time (≤ 0.25 of one core).
-Baselines: the paper's equations as a plain-Python loop (bit-identical results, checked first),
+Baselines: the paper's equations as a plain-Python loop (the same results to 1e-12, checked first),
 RotorPy's simulate() on a comparable 2-s hover-and-step scenario, pymavlink's encode/parse cost.
 """
 
@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from numba import njit, prange
+from numba import get_num_threads, njit, prange
 
 from benchmarks import mavlink_cost, pure_python, rotorpy_baseline, sitl
 from quadsitl.core import kernel
@@ -49,9 +49,19 @@ HORIZON = 200
 # running the old tick from its cache.
 @njit(cache=False, parallel=True)
 def step_parallel(ws, dt, integrator, n_steps):
-    """kernel.step with the vehicles spread over all cores (each vehicle is independent)."""
-    for i in prange(ws.shape[0]):
-        kernel.advance(ws[i], dt, integrator, n_steps)
+    """kernel.step with the vehicles spread over all cores in contiguous chunks (each vehicle is
+    independent; a chunk of at least kernel.LANES keeps the vector path's blocks full)."""
+    n = ws.shape[0]
+    chunks = max(1, min(4 * get_num_threads(), n // kernel.LANES))
+    for c in prange(chunks):
+        kernel.step(ws[c * n // chunks:(c + 1) * n // chunks], dt, integrator, n_steps)
+
+
+def baseline_agrees(baseline_state, kernel_state) -> bool:
+    """The plain-Python loop computes what the kernel computes: the same equations in the same
+    order, its sines and cosines libm's instead of the kernel's (within an ulp of each other), so the
+    final states agree to far below any modelling difference (measured: a few 1e-15)."""
+    return bool(np.allclose(baseline_state, kernel_state, rtol=1e-12, atol=1e-12))
 
 
 def _stats(values: list[float], unit: str) -> dict:
@@ -78,8 +88,8 @@ def single(runs: int, reps: int) -> dict:
     ws = template_row()[None, :].copy()
     w0 = ws.copy()
     kernel.step(ws, DT, kernel.EULER, HORIZON)
-    if not np.array_equal(np.array(pure_python.paper_run(HORIZON)), ws[0, :12]):
-        raise SystemExit("bench: the plain-Python baseline no longer matches the kernel bit for bit")
+    if not baseline_agrees(np.array(pure_python.paper_run(HORIZON)), ws[0, :12]):
+        raise SystemExit("bench: the plain-Python baseline no longer agrees with the kernel")
     values = []
     for _ in range(runs):
         t0 = time.perf_counter()

@@ -14,12 +14,16 @@ from quadsitl.montecarlo.batch import template_row
 from quadsitl.sitl.telemetry import DEFAULT_RATES_HZ
 
 
-def test_plain_python_baseline_is_bit_identical_to_the_kernel():
+def test_plain_python_baseline_computes_what_the_kernel_computes():
     ws = template_row()[None, :].copy()
     kernel.step(ws, 0.01, kernel.EULER, 200)
-    assert np.array_equal(np.array(pure_python.paper_run()), ws[0, :12])
+    baseline = np.array(pure_python.paper_run())
+    assert suite.baseline_agrees(baseline, ws[0, :12])
     # Paper section 5: X ≈ −2.7 m, Y ≈ −2.2 m at t = 2 s.
     assert ws[0, 0] == pytest.approx(-2.7, abs=0.05) and ws[0, 1] == pytest.approx(-2.2, abs=0.05)
+    # The check can fail: a yaw gain 1 % off moves the final state far outside its tolerance.
+    gains = (0.2, 0.0, 0.15, 0.2, 0.0, 0.15, 0.808, 0.0, 0.3, 10.0, 0.2, 0.0)
+    assert not suite.baseline_agrees(np.array(pure_python.paper_run(gains=gains)), ws[0, :12])
 
 
 def test_wrap_pi_equals_the_plain_expression():

@@ -11,11 +11,12 @@ One tick of one vehicle, on its record row (see record.py):
 
 Everything is a pure function of the row and dt; no clock, no I/O, no random numbers. The same code
 serves one vehicle (the SITL) and 10⁶ (batches): `advance(w, dt, integrator, n)` runs n ticks of
-one row, `step` walks the vehicles of a batch outermost so that one vehicle's row stays in cache for
-a whole horizon. Within a call, what one tick hands the next (state, controller memory, the
-references it moves, rotor speeds) is kept in locals and written back once, and the outputs no
-later tick reads (the applied thrust and moments, the P, I, D terms, the ideal mixer's rotor speeds)
-are written for the last tick only: every column ends bit for bit as after n calls of one tick.
+one row. Within a call, what one tick hands the next (state, controller memory, the references it
+moves, rotor speeds) is kept in locals and written back once, and the outputs no later tick reads
+(the applied thrust and moments, the P, I, D terms, the ideal mixer's rotor speeds) are written for
+the last tick only: every column ends bit for bit as after n calls of one tick. `step` flies a
+batch: the vehicles in the paper's setting on the vector path below (64 at a time, four per
+instruction), the others by advance, every row bit for bit as advance would leave it.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import numpy as np
 from numba import njit
 
 from quadsitl.core.airframe import GEOMETRY, GEOMETRY_INV
+from quadsitl.core.trig import sincos, sincos_inline
 from quadsitl.core.record import (
     C_MODE, C_P, C_PHI, C_PSI, C_Q, C_R, C_THETA, C_THRUST, C_VX, C_VY, C_VZ, C_X, C_Y, C_Z,
     C_ZDOT, E_PITCH, E_ROLL, E_YAW, E_ZVEL, G_AWU, G_M_MAX, G_MZ_MAX, G_PITCH_D, G_PITCH_I,
@@ -35,7 +37,7 @@ from quadsitl.core.record import (
     MODE_POS_XY, MODE_POS_Z, MODE_RATES, MODE_VEL_XY, MODE_VEL_Z, MOT_W, O_TILT_MAX, O_XY_P,
     O_XY_VEL_MAX, O_XY_VEL_P, O_Z_P, O_ZVEL_DN, O_ZVEL_UP, P, PHI, PID_ROLL, PSI, RING, RING_IDX,
     S_ARMED, S_LANDED, S_STATUS, STATUS_NONFINITE, STATUS_SINGULAR, THETA, U_M1, U_M2, U_M3, U_T,
-    VX, VY, VZ, W_1, X, Y, Z,
+    VX, VY, VZ, W_1, WIDTH, X, Y, Z,
 )
 
 EULER, RK4 = 0, 1
@@ -46,13 +48,25 @@ _TWO_PI = 2.0 * math.pi
 
 
 @njit(cache=True, inline="always")
-def wrap_pi(a):
-    """Wrap an angle to [−π, π)."""
+def wrap_near(a):
+    """wrap_pi for a in [−3π, 3π), branch-free, and whether a was in that range.
+
+    There a + π lies in [−2π, 4π), where the modulo 2π is one addition or subtraction of 2π: below 0
+    Python's modulo adds 2π to fmod's x, which is x itself; from 2π, fmod's exact x − 2π is what
+    the subtraction gives (Sterbenz: x is within a factor 2 of 2π). Same bits as wrap_pi, no fmod."""
     x = a + math.pi
-    # In range, Python's float modulo returns x itself: skip the fmod, same result bit for bit.
-    if 0.0 <= x < _TWO_PI:
-        return x - math.pi
-    return x % _TWO_PI - math.pi
+    ok = (x >= -_TWO_PI) & (x < 2.0 * _TWO_PI)
+    y = x + _TWO_PI if x < 0.0 else (x - _TWO_PI if x >= _TWO_PI else x)
+    return y - math.pi, ok
+
+
+@njit(cache=True, inline="always")
+def wrap_pi(a):
+    """Wrap an angle to [−π, π) as Python's (a + π) % 2π − π."""
+    y, ok = wrap_near(a)
+    if ok:
+        return y
+    return (a + math.pi) % _TWO_PI - math.pi
 
 
 @njit(cache=True, inline="always")
@@ -61,33 +75,68 @@ def _clamp(v, lo, hi):
 
 
 @njit(cache=True, inline="always")
-def derivatives(w, x, y, z, vx, vy, vz, phi, theta, psi, p, q, r, T, M1, M2, M3):
-    """The twelve equations of paper section 2.4, written term for term as printed there, with
-    tan θ evaluated as sin θ / cos θ: the same equation from the sine and cosine the rotation needs
-    anyway, one libm call fewer per evaluation (within an ulp of libm's tan; the references do
-    the same, so the results stay bit for bit theirs)."""
+def _body(w):
+    """The rigid body's constants, (1/m, (Iyy − Izz)/Ixx, (Izz − Ixx)/Iyy, (Ixx − Iyy)/Izz, Ixx, Iyy,
+    Izz, g): the quotients of parameters alone, computed once per call rather than per tick."""
     m = w[K_MASS]
     ixx = w[K_IXX]
     iyy = w[K_IYY]
     izz = w[K_IZZ]
-    sph = math.sin(phi)
-    cph = math.cos(phi)
-    sth = math.sin(theta)
-    cth = math.cos(theta)
-    sps = math.sin(psi)
-    cps = math.cos(psi)
-    tth = sth / cth
-    sec = 1.0 / cth
-    ax = -(1.0 / m) * (sps * sph + cps * sth * cph) * T
-    ay = -(1.0 / m) * (-cps * sph + sps * sth * cph) * T
-    az = -(1.0 / m) * cth * cph * T + w[K_G]
-    dphi = p + sph * tth * q + cph * tth * r
-    dtheta = cph * q - sph * r
-    dpsi = sph * sec * q + cph * sec * r
-    dp = ((iyy - izz) / ixx) * q * r + M1 / ixx
-    dq = ((izz - ixx) / iyy) * r * p + M2 / iyy
-    dr = ((ixx - iyy) / izz) * p * q + M3 / izz
-    return vx, vy, vz, ax, ay, az, dphi, dtheta, dpsi, dp, dq, dr
+    return 1.0 / m, (iyy - izz) / ixx, (izz - ixx) / iyy, (ixx - iyy) / izz, ixx, iyy, izz, w[K_G]
+
+
+def _rigid_body(sincos):
+    """The section-2.4 derivatives and one explicit-Euler step of them, with the sincos given.
+
+    Two copies: one calling trig.sincos, for advance, and one with trig.sincos_inline, for the
+    vector path, whose loop a call would keep from vectorising. The two give the same bits. The
+    call is also what keeps advance fast (its branch skips the reduction for small angles) and
+    quick to compile: inlined everywhere (numba inlines at its own IR level), the twelve sines and
+    cosines of an RK4 step made advance compile in 48 s instead of 12.
+    """
+
+    @njit(inline="always")
+    def derivatives(body, x, y, z, vx, vy, vz, phi, theta, psi, p, q, r, T, M1, M2, M3):
+        """The twelve equations of paper section 2.4, written term for term as printed there, with
+        tan θ evaluated as sin θ / cos θ (the sine and cosine the rotation needs anyway) and the
+        trigonometry of trig.py; the references do the same, so the results stay bit for bit theirs."""
+        inv_m, j1, j2, j3, ixx, iyy, izz, g = body
+        sph, cph = sincos(phi)
+        sth, cth = sincos(theta)
+        sps, cps = sincos(psi)
+        tth = sth / cth
+        sec = 1.0 / cth
+        ax = -inv_m * (sps * sph + cps * sth * cph) * T
+        ay = -inv_m * (-cps * sph + sps * sth * cph) * T
+        az = -inv_m * cth * cph * T + g
+        dphi = p + sph * tth * q + cph * tth * r
+        dtheta = cph * q - sph * r
+        dpsi = sph * sec * q + cph * sec * r
+        dp = j1 * q * r + M1 / ixx
+        dq = j2 * r * p + M2 / iyy
+        dr = j3 * p * q + M3 / izz
+        return vx, vy, vz, ax, ay, az, dphi, dtheta, dpsi, dp, dq, dr
+
+    @njit(inline="always")
+    def euler_step(body, dt, x, u):
+        """One explicit-Euler step of the section-2.4 equations from state x with inputs u held."""
+        d = derivatives(body, x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11],
+                        u[0], u[1], u[2], u[3])
+        return (x[0] + dt * d[0], x[1] + dt * d[1], x[2] + dt * d[2], x[3] + dt * d[3],
+                x[4] + dt * d[4], x[5] + dt * d[5], x[6] + dt * d[6], x[7] + dt * d[7],
+                x[8] + dt * d[8], x[9] + dt * d[9], x[10] + dt * d[10], x[11] + dt * d[11])
+
+    return derivatives, euler_step
+
+
+_derivatives, _euler_step = _rigid_body(sincos)
+_, _lane_euler_step = _rigid_body(sincos_inline)
+
+
+@njit(cache=True, inline="always")
+def derivatives(w, x, y, z, vx, vy, vz, phi, theta, psi, p, q, r, T, M1, M2, M3):
+    """The state's time derivative for vehicle row w (paper section 2.4)."""
+    return _derivatives(_body(w), x, y, z, vx, vy, vz, phi, theta, psi, p, q, r, T, M1, M2, M3)
 
 
 @njit(cache=True, inline="always")
@@ -111,8 +160,7 @@ def _outer_loop(w, mode, x, y, z, vx, vy, psi, c_phi, c_theta, c_p, c_zdot):
         ax = w[O_XY_VEL_P] * (vxs - vx)
         ay = w[O_XY_VEL_P] * (vys - vy)
         # Rotate into the heading frame; ẍ ≈ −g·θ and ÿ ≈ g·φ near hover (section 2.4 linearised).
-        cps = math.cos(psi)
-        sps = math.sin(psi)
+        sps, cps = sincos(psi)
         a_fwd = cps * ax + sps * ay
         a_right = -sps * ax + cps * ay
         tilt = w[O_TILT_MAX]
@@ -140,39 +188,33 @@ def _limit_integral(value, ki, limit):
 
 
 @njit(cache=True, inline="always")
-def _controller(w, dt, mode, awu, mmax, mzmax, phi, theta, psi, p, vz, mem, cmd):
+def _gains(w):
+    """The twelve PID gains (KP, KI, KD of roll, pitch, yaw, ż), in the row's order."""
+    return (w[G_ROLL_P], w[G_ROLL_I], w[G_ROLL_D], w[G_PITCH_P], w[G_PITCH_I], w[G_PITCH_D],
+            w[G_YAW_P], w[G_YAW_I], w[G_YAW_D], w[G_ZVEL_P], w[G_ZVEL_I], w[G_ZVEL_D])
+
+
+@njit(cache=True, inline="always")
+def _pid(gains, dt, awu, mmax, mzmax, mg, collective, thrust_cmd, phi, theta, vz, psi, p, mem,
+         cmd, exact):
     """Paper section 3: the four PID laws, evaluated on state k (armed).
 
     mem: (Σe·dt of roll, pitch, yaw, ż; e_{k−1} of the same); cmd: (φ, θ, ψ, p references, ż
-    reference) after the outer loop. Returns T, M1, M2, M3, the P, I, D terms (outputs only) and the
-    updated mem and cmd."""
+    reference); mg: m·g. Returns T, M1, M2, M3, the P, I, D terms (outputs only), the updated mem,
+    and whether the yaw errors were wrapped exactly: always with exact (wrap_pi), and with exact
+    False (wrap_near, no fmod, so the vector path can use it) whenever they were within ±3π."""
+    kp_r, ki_r, kd_r, kp_p, ki_p, kd_p, kp_y, ki_y, kd_y, kp_z, ki_z, kd_z = gains
     i_roll, i_pitch, i_yaw, i_zvel, e_roll, e_pitch, e_yaw, e_zvel = mem
     c_phi, c_theta, c_psi, c_p, c_zdot = cmd
-    if mode & MODE_RATES:
-        # A body-rate setpoint moves the attitude reference along the Euler kinematics, so the
-        # paper's attitude laws track it (with the rate as the roll channel's derivative reference).
-        a = c_phi
-        b = c_theta
-        sa = math.sin(a)
-        ca = math.cos(a)
-        cb = math.cos(b)
-        tb = math.sin(b) / cb  # tan b, as in derivatives
-        sb = 1.0 / cb
-        pc = c_p
-        qc = w[C_Q]
-        rc = w[C_R]
-        c_phi = a + dt * (pc + sa * tb * qc + ca * tb * rc)
-        c_theta = b + dt * (ca * qc - sa * rc)
-        c_psi = wrap_pi(c_psi + dt * (sa * sb * qc + ca * sb * rc))
 
     # Roll: derivative on the measured rate, KD·(p_cmd − p).
     e = c_phi - phi
     i_roll += e * dt
     if awu:
-        i_roll = _limit_integral(i_roll, w[G_ROLL_I], mmax)
-    tp_r = w[G_ROLL_P] * e
-    ti_r = w[G_ROLL_I] * i_roll
-    td_r = w[G_ROLL_D] * (c_p - p)
+        i_roll = _limit_integral(i_roll, ki_r, mmax)
+    tp_r = kp_r * e
+    ti_r = ki_r * i_roll
+    td_r = kd_r * (c_p - p)
     e_roll = e
     m1 = _clamp(tp_r + ti_r + td_r, -mmax, mmax)
 
@@ -180,28 +222,35 @@ def _controller(w, dt, mode, awu, mmax, mzmax, phi, theta, psi, p, vz, mem, cmd)
     e = c_theta - theta
     i_pitch += e * dt
     if awu:
-        i_pitch = _limit_integral(i_pitch, w[G_PITCH_I], mmax)
-    tp_p = w[G_PITCH_P] * e
-    ti_p = w[G_PITCH_I] * i_pitch
-    td_p = w[G_PITCH_D] * (e - e_pitch) / dt
+        i_pitch = _limit_integral(i_pitch, ki_p, mmax)
+    tp_p = kp_p * e
+    ti_p = ki_p * i_pitch
+    td_p = kd_p * (e - e_pitch) / dt
     e_pitch = e
     m2 = _clamp(tp_p + ti_p + td_p, -mmax, mmax)
 
     # Yaw: as pitch, with the error (and its change) wrapped to [−π, π).
-    e = wrap_pi(c_psi - psi)
+    if exact:
+        e = wrap_pi(c_psi - psi)
+        de = wrap_pi(e - e_yaw)
+        ok = True
+    else:
+        e, ok_e = wrap_near(c_psi - psi)
+        de, ok_de = wrap_near(e - e_yaw)
+        ok = ok_e & ok_de
     i_yaw += e * dt
     if awu:
-        i_yaw = _limit_integral(i_yaw, w[G_YAW_I], mzmax)
-    tp_y = w[G_YAW_P] * e
-    ti_y = w[G_YAW_I] * i_yaw
-    td_y = w[G_YAW_D] * wrap_pi(e - e_yaw) / dt
+        i_yaw = _limit_integral(i_yaw, ki_y, mzmax)
+    tp_y = kp_y * e
+    ti_y = ki_y * i_yaw
+    td_y = kd_y * de / dt
     e_yaw = e
     m3 = _clamp(tp_y + ti_y + td_y, -mzmax, mzmax)
 
     # Vertical velocity: T = m·g − PID(ż_cmd − ż); NED, so less thrust descends.
     e = c_zdot - vz
-    if mode & MODE_COLLECTIVE:
-        thrust = w[C_THRUST]
+    if collective:
+        thrust = thrust_cmd
         i_zvel = 0.0
         e_zvel = e
         tp_z = 0.0
@@ -209,14 +258,42 @@ def _controller(w, dt, mode, awu, mmax, mzmax, phi, theta, psi, p, vz, mem, cmd)
         td_z = 0.0
     else:
         i_zvel += e * dt
-        tp_z = w[G_ZVEL_P] * e
-        ti_z = w[G_ZVEL_I] * i_zvel
-        td_z = w[G_ZVEL_D] * (e - e_zvel) / dt
+        tp_z = kp_z * e
+        ti_z = ki_z * i_zvel
+        td_z = kd_z * (e - e_zvel) / dt
         e_zvel = e
-        thrust = w[K_MASS] * w[K_G] - (tp_z + ti_z + td_z)
+        thrust = mg - (tp_z + ti_z + td_z)
     terms = (tp_r, ti_r, td_r, tp_p, ti_p, td_p, tp_y, ti_y, td_y, tp_z, ti_z, td_z)
     return (thrust, m1, m2, m3, terms, (i_roll, i_pitch, i_yaw, i_zvel, e_roll, e_pitch, e_yaw, e_zvel),
-            (c_phi, c_theta, c_psi, c_p, c_zdot))
+            ok)
+
+
+@njit(cache=True, inline="always")
+def _controller(w, dt, mode, awu, mmax, mzmax, gains, mg, phi, theta, psi, p, vz, mem, cmd):
+    """The PID laws for row w in its mode: a body-rate setpoint first moves the attitude
+    reference; collective thrust replaces the ż loop. Returns T, M1, M2, M3, the P, I, D terms and
+    the updated mem and cmd."""
+    c_phi, c_theta, c_psi, c_p, c_zdot = cmd
+    if mode & MODE_RATES:
+        # A body-rate setpoint moves the attitude reference along the Euler kinematics, so the
+        # paper's attitude laws track it (with the rate as the roll channel's derivative reference).
+        a = c_phi
+        b = c_theta
+        sa, ca = sincos(a)
+        sb_, cb = sincos(b)
+        tb = sb_ / cb  # tan b, as in derivatives
+        sb = 1.0 / cb
+        pc = c_p
+        qc = w[C_Q]
+        rc = w[C_R]
+        c_phi = a + dt * (pc + sa * tb * qc + ca * tb * rc)
+        c_theta = b + dt * (ca * qc - sa * rc)
+        c_psi = wrap_pi(c_psi + dt * (sa * sb * qc + ca * sb * rc))
+        cmd = (c_phi, c_theta, c_psi, c_p, c_zdot)
+    thrust, m1, m2, m3, terms, mem, _ = _pid(
+        gains, dt, awu, mmax, mzmax, mg, mode & MODE_COLLECTIVE, w[C_THRUST], phi, theta, vz, psi,
+        p, mem, cmd, True)
+    return thrust, m1, m2, m3, terms, mem, cmd
 
 
 @njit(cache=True, inline="always")
@@ -290,29 +367,19 @@ def _row_sum(r, q0, q1, q2, q3):
 
 
 @njit(cache=True, inline="always")
-def _euler_step(w, dt, x, u):
-    """One explicit-Euler step of the section-2.4 equations from state x with inputs u held."""
-    d = derivatives(w, x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11],
-                    u[0], u[1], u[2], u[3])
-    return (x[0] + dt * d[0], x[1] + dt * d[1], x[2] + dt * d[2], x[3] + dt * d[3],
-            x[4] + dt * d[4], x[5] + dt * d[5], x[6] + dt * d[6], x[7] + dt * d[7],
-            x[8] + dt * d[8], x[9] + dt * d[9], x[10] + dt * d[10], x[11] + dt * d[11])
-
-
-@njit(cache=True, inline="always")
-def _rk4_step(w, dt, x, u):
+def _rk4_step(body, dt, x, u):
     """One classic RK4 step of the section-2.4 equations from state x with inputs u held."""
     x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11 = x
-    k1 = derivatives(w, x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11],
+    k1 = _derivatives(body, x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11],
                      u[0], u[1], u[2], u[3])
     h = 0.5 * dt
-    k2 = derivatives(w, x0 + h * k1[0], x1 + h * k1[1], x2 + h * k1[2], x3 + h * k1[3],
+    k2 = _derivatives(body, x0 + h * k1[0], x1 + h * k1[1], x2 + h * k1[2], x3 + h * k1[3],
                      x4 + h * k1[4], x5 + h * k1[5], x6 + h * k1[6], x7 + h * k1[7],
                      x8 + h * k1[8], x9 + h * k1[9], x10 + h * k1[10], x11 + h * k1[11], u[0], u[1], u[2], u[3])
-    k3 = derivatives(w, x0 + h * k2[0], x1 + h * k2[1], x2 + h * k2[2], x3 + h * k2[3],
+    k3 = _derivatives(body, x0 + h * k2[0], x1 + h * k2[1], x2 + h * k2[2], x3 + h * k2[3],
                      x4 + h * k2[4], x5 + h * k2[5], x6 + h * k2[6], x7 + h * k2[7],
                      x8 + h * k2[8], x9 + h * k2[9], x10 + h * k2[10], x11 + h * k2[11], u[0], u[1], u[2], u[3])
-    k4 = derivatives(w, x0 + dt * k3[0], x1 + dt * k3[1], x2 + dt * k3[2], x3 + dt * k3[3],
+    k4 = _derivatives(body, x0 + dt * k3[0], x1 + dt * k3[1], x2 + dt * k3[2], x3 + dt * k3[3],
                      x4 + dt * k3[4], x5 + dt * k3[5], x6 + dt * k3[6], x7 + dt * k3[7],
                      x8 + dt * k3[8], x9 + dt * k3[9], x10 + dt * k3[10], x11 + dt * k3[11], u[0], u[1], u[2], u[3])
     s = dt / 6.0
@@ -331,6 +398,23 @@ def _rk4_step(w, dt, x, u):
 
 
 @njit(cache=True, inline="always")
+def _finite(x):
+    """Whether all twelve states are finite (one expression, no early exit: it vectorises)."""
+    return (math.isfinite(x[0]) & math.isfinite(x[1]) & math.isfinite(x[2]) & math.isfinite(x[3])
+            & math.isfinite(x[4]) & math.isfinite(x[5]) & math.isfinite(x[6]) & math.isfinite(x[7])
+            & math.isfinite(x[8]) & math.isfinite(x[9]) & math.isfinite(x[10]) & math.isfinite(x[11]))
+
+
+@njit(cache=True, inline="always")
+def _contact(x):
+    """Ground contact: the vehicle rests on z = 0 (NED: z > 0 is below ground) instead of sinking.
+    Returns the state after contact and whether the vehicle is landed (1.0) or not (0.0)."""
+    if x[Z] >= 0.0 and x[VZ] >= 0.0:
+        return (x[0], x[1], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, x[8], 0.0, 0.0, 0.0), 1.0
+    return x, 0.0
+
+
+@njit(cache=True, inline="always")
 def _run(w, dt, integrator, n_steps, armed, mode, awu, ideal):
     """advance's loop, for the flags given (constant within a call), on a vehicle not stopped."""
     status = 0.0
@@ -343,6 +427,9 @@ def _run(w, dt, integrator, n_steps, armed, mode, awu, ideal):
     mmax = w[G_M_MAX]
     mzmax = w[G_MZ_MAX]
     guard = w[K_TILT_GUARD]
+    body = _body(w)
+    gains = _gains(w)
+    mg = w[K_MASS] * w[K_G]
     zero = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     u = (0.0, 0.0, 0.0, 0.0)  # the applied thrust and moments of the last tick
     cu = u  # what the controller asked for (the ideal mixer's rotor speeds come from it)
@@ -354,7 +441,8 @@ def _run(w, dt, integrator, n_steps, armed, mode, awu, ideal):
                                  cmd[3], cmd[4])
                 cmd = (c4[0], c4[1], cmd[2], c4[2], c4[3])
             thrust, m1, m2, m3, terms, mem, cmd = _controller(
-                w, dt, mode, awu, mmax, mzmax, x[PHI], x[THETA], x[PSI], x[P], x[VZ], mem, cmd)
+                w, dt, mode, awu, mmax, mzmax, gains, mg, x[PHI], x[THETA], x[PSI], x[P], x[VZ],
+                mem, cmd)
         else:
             mem = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
             thrust, m1, m2, m3, terms = 0.0, 0.0, 0.0, 0.0, zero
@@ -364,24 +452,15 @@ def _run(w, dt, integrator, n_steps, armed, mode, awu, ideal):
         else:
             t_, a_, b_, c_, mot, idx = _motors(w, dt, thrust, m1, m2, m3, mot, idx)
             u = (t_, a_, b_, c_)
-        n = _euler_step(w, dt, x, u) if integrator == EULER else _rk4_step(w, dt, x, u)
-        finite = True
-        for v in n:
-            if not math.isfinite(v):
-                finite = False
-        if not finite:
+        n = _euler_step(body, dt, x, u) if integrator == EULER else _rk4_step(body, dt, x, u)
+        if not _finite(n):
             status = STATUS_NONFINITE  # keep the last finite state, for diagnosis
             break
-        x = n
-        if abs(x[THETA]) >= guard:
+        if abs(n[THETA]) >= guard:
+            x = n
             status = STATUS_SINGULAR
             break
-        # Ground contact: the vehicle rests on z = 0 (NED: z > 0 is below ground) instead of sinking.
-        if x[Z] >= 0.0 and x[VZ] >= 0.0:
-            x = (x[0], x[1], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, x[8], 0.0, 0.0, 0.0)
-            landed = 1.0
-        else:
-            landed = 0.0
+        x, landed = _contact(n)
     for c in range(12):
         w[c] = x[c]
     for j in range(8):
@@ -408,6 +487,13 @@ def _run(w, dt, integrator, n_steps, armed, mode, awu, ideal):
         w[PID_ROLL + j] = terms[j]
 
 
+@njit(cache=True, inline="always")
+def _paper_setting(w):
+    """The paper's setting, with explicit Euler the vector path's: armed, attitude and ż references
+    only (no outer loop, rates or collective), no anti-windup, ideal actuators."""
+    return (w[S_ARMED] != 0.0 and int(w[C_MODE]) == 0 and w[G_AWU] == 0.0 and _ideal(w))
+
+
 # _nrt=False: the kernel allocates nothing and owns no memory, so it needs none of numba's reference
 # counting; with it, every tick paid several atomic increments and decrements of the row's refcount
 # (≈ 15 ns of ≈ 60 per vehicle-step).
@@ -422,16 +508,13 @@ def advance(w, dt, integrator, n_steps):
     written for the last tick run: every column ends exactly as after n_steps single calls."""
     if w[S_STATUS] != 0.0 or n_steps <= 0:
         return
-    armed = w[S_ARMED] != 0.0
-    mode = int(w[C_MODE])
-    awu = w[G_AWU] != 0.0
-    ideal = _ideal(w)
-    if armed and mode == 0 and not awu and ideal and integrator == EULER:
-        # The paper's setting, the common batch: the same loop with these flags as constants, so
-        # that the compiler drops the branches they decide (measured ≈ 10 % faster).
+    if integrator == EULER and _paper_setting(w):
+        # The common batch: the same loop with these flags as constants, so that the compiler
+        # drops the branches they decide (measured ≈ 10 % faster).
         _run(w, dt, EULER, n_steps, True, 0, False, True)
     else:
-        _run(w, dt, integrator, n_steps, armed, mode, awu, ideal)
+        _run(w, dt, integrator, n_steps, w[S_ARMED] != 0.0, int(w[C_MODE]), w[G_AWU] != 0.0,
+             _ideal(w))
 
 
 @njit(cache=True, _nrt=False)
@@ -440,11 +523,175 @@ def tick(w, dt, integrator):
     advance(w, dt, integrator, 1)
 
 
+# --- the vector path: many vehicles in the paper's setting, LANES at a time ---------------------
+#
+# A block of up to LANES rows is copied transposed into a scratch array, column c of lane j at
+# c·LANES + j, and flown tick by tick with the innermost loop over the lanes. LANES is a constant,
+# so the compiler sees that no two columns overlap and runs four lanes per instruction (AVX2).
+# Every function a lane's tick calls is inlined arithmetic (trig.sincos_inline, wrap_near, the
+# selects of the guards): one call that cannot be vectorised would serialise the whole loop. Each
+# lane computes exactly what advance computes for its row, in the same order, so the results are
+# the same bits. What the scalar loop does by leaving it early — a vehicle that becomes non-finite
+# or reaches the singularity guard, or a yaw error beyond ±3π (where wrap_near would differ from
+# the modulo) — the lane only flags; its row is then flown again by advance, from the untouched row.
+
+LANES = 64
+_INV_M, _J1, _J2, _J3, _MG, _REDO = range(WIDTH, WIDTH + 6)  # the block's columns past the row's
+_BLOCK_WIDTH = WIDTH + 6
+_CMD = (C_PHI, C_THETA, C_PSI, C_P, C_ZDOT)
+_READS = np.array(list(range(12)) + list(range(I_ROLL, E_ZVEL + 1)) + list(_CMD)
+                  + list(range(G_ROLL_P, G_ZVEL_D + 1))
+                  + [G_M_MAX, G_MZ_MAX, K_IXX, K_IYY, K_IZZ, K_G, K_TILT_GUARD], dtype=np.int64)
+_WRITES = np.array(list(range(12)) + list(range(I_ROLL, E_ZVEL + 1)) + [S_LANDED]
+                   + list(range(U_T, U_M3 + 1)) + list(range(PID_ROLL, PID_ROLL + 12)),
+                   dtype=np.int64)
+MIN_VECTOR = 4
+"""Fewer vehicles in the paper's setting than this take advance row by row."""
+
+
+@njit(cache=True, inline="always")
+def _lane(s, c, j):
+    return s[c * LANES + j]
+
+
+@njit(cache=True, inline="always")
+def _lane12(s, c, j):
+    return (_lane(s, c, j), _lane(s, c + 1, j), _lane(s, c + 2, j), _lane(s, c + 3, j),
+            _lane(s, c + 4, j), _lane(s, c + 5, j), _lane(s, c + 6, j), _lane(s, c + 7, j),
+            _lane(s, c + 8, j), _lane(s, c + 9, j), _lane(s, c + 10, j), _lane(s, c + 11, j))
+
+
+# Stores written out one by one: a loop over a tuple's items (a runtime index) keeps the compiler
+# from vectorising the loop over the lanes around it.
+@njit(cache=True, inline="always")
+def _put4(s, c, j, v):
+    s[c * LANES + j] = v[0]
+    s[(c + 1) * LANES + j] = v[1]
+    s[(c + 2) * LANES + j] = v[2]
+    s[(c + 3) * LANES + j] = v[3]
+
+
+@njit(cache=True, inline="always")
+def _put8(s, c, j, v):
+    _put4(s, c, j, (v[0], v[1], v[2], v[3]))
+    _put4(s, c + 4, j, (v[4], v[5], v[6], v[7]))
+
+
+@njit(cache=True, inline="always")
+def _put12(s, c, j, v):
+    _put8(s, c, j, (v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7]))
+    _put4(s, c + 8, j, (v[8], v[9], v[10], v[11]))
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _lane_tick(s, j, dt):
+    """One tick of lane j, as _run's in the paper's setting. The outputs are stored on every tick:
+    storing them on the last only measured within noise (≈ 3 %) and doubled the compile time."""
+    x = _lane12(s, 0, j)
+    mem = (_lane(s, I_ROLL, j), _lane(s, I_PITCH, j), _lane(s, I_YAW, j), _lane(s, I_ZVEL, j),
+           _lane(s, E_ROLL, j), _lane(s, E_PITCH, j), _lane(s, E_YAW, j), _lane(s, E_ZVEL, j))
+    cmd = (_lane(s, C_PHI, j), _lane(s, C_THETA, j), _lane(s, C_PSI, j), _lane(s, C_P, j),
+           _lane(s, C_ZDOT, j))
+    body = (_lane(s, _INV_M, j), _lane(s, _J1, j), _lane(s, _J2, j), _lane(s, _J3, j),
+            _lane(s, K_IXX, j), _lane(s, K_IYY, j), _lane(s, K_IZZ, j), _lane(s, K_G, j))
+    thrust, m1, m2, m3, terms, mem, ok = _pid(
+        _lane12(s, G_ROLL_P, j), dt, False, _lane(s, G_M_MAX, j), _lane(s, G_MZ_MAX, j),
+        _lane(s, _MG, j), False, 0.0, x[PHI], x[THETA], x[VZ], x[PSI], x[P], mem, cmd, False)
+    u = (thrust, m1, m2, m3)
+    n = _lane_euler_step(body, dt, x, u)
+    good = _finite(n) & ok & (abs(n[THETA]) < _lane(s, K_TILT_GUARD, j))
+    x, landed = _contact(n)
+    _put12(s, 0, j, x)
+    _put8(s, I_ROLL, j, mem)
+    s[S_LANDED * LANES + j] = landed
+    s[_REDO * LANES + j] += 0.0 if good else 1.0
+    _put4(s, U_T, j, u)
+    _put12(s, PID_ROLL, j, terms)
+
+
+@njit(cache=True, _nrt=False, error_model="numpy")
+def _fly_block(s, dt, n_steps, lanes):
+    """n_steps ≥ 1 ticks of the block's first `lanes` lanes."""
+    for _ in range(n_steps):
+        for j in range(lanes):
+            _lane_tick(s, j, dt)
+
+
+@njit(cache=True)
+def _vector_path(ws, rows, dt, n_steps, again):
+    """Fly the rows `rows` of ws (all in the paper's setting) n_steps Euler ticks on the vector
+    path. The rows a lane flagged are left untouched and listed in again; returns their count."""
+    s = np.empty(_BLOCK_WIDTH * LANES)
+    n_again = 0
+    for b0 in range(0, rows.shape[0], LANES):
+        lanes = min(LANES, rows.shape[0] - b0)
+        for j in range(lanes):
+            w = ws[rows[b0 + j]]
+            for c in _READS:
+                s[c * LANES + j] = w[c]
+            inv_m, j1, j2, j3, _, _, _, _ = _body(w)
+            s[_INV_M * LANES + j] = inv_m
+            s[_J1 * LANES + j] = j1
+            s[_J2 * LANES + j] = j2
+            s[_J3 * LANES + j] = j3
+            s[_MG * LANES + j] = w[K_MASS] * w[K_G]
+            s[_REDO * LANES + j] = 0.0
+        _fly_block(s, dt, n_steps, lanes)
+        for j in range(lanes):
+            w = ws[rows[b0 + j]]
+            if s[_REDO * LANES + j] != 0.0:
+                again[n_again] = rows[b0 + j]
+                n_again += 1
+                continue
+            for c in _WRITES:
+                w[c] = s[c * LANES + j]
+            mot = _rotor_commands(w, w[U_T], w[U_M1], w[U_M2], w[U_M3])
+            for i in range(4):
+                w[MOT_W + i] = mot[i]
+                w[W_1 + i] = mot[i]
+    return n_again
+
+
 @njit(cache=True)
 def step(ws, dt, integrator, n_steps):
-    """Advance every vehicle of the batch ws (N × WIDTH) by n_steps ticks."""
-    for i in range(ws.shape[0]):
-        advance(ws[i], dt, integrator, n_steps)
+    """Advance every vehicle of the batch ws (N × WIDTH) by n_steps ticks, bit for bit as advance
+    row by row. With explicit Euler, the vehicles in the paper's setting take the vector path when
+    there are at least MIN_VECTOR of them. Returns (vehicles flown on the vector path, of those
+    flown again by advance)."""
+    if ws.shape[0] < MIN_VECTOR or integrator != EULER:
+        # No vector path possible: no sorting, no allocation (the SITL's one vehicle, every tick).
+        for i in range(ws.shape[0]):
+            advance(ws[i], dt, integrator, n_steps)
+        return 0, 0
+    return _sorted_step(ws, dt, integrator, n_steps)
+
+
+@njit(cache=True)
+def _sorted_step(ws, dt, integrator, n_steps):
+    """step for a batch with explicit Euler: the rows sorted into the two paths."""
+    n = ws.shape[0]
+    vector = np.empty(n, dtype=np.int64)  # rows for the vector path
+    scalar = np.empty(n, dtype=np.int64)  # rows for advance, one call site (each compiles it anew)
+    m = 0
+    k = 0
+    for i in range(n):
+        if n_steps > 0 and ws[i, S_STATUS] == 0.0 and _paper_setting(ws[i]):
+            vector[m] = i
+            m += 1
+        else:
+            scalar[k] = i
+            k += 1
+    n_again = 0
+    if m < MIN_VECTOR:
+        scalar[k:k + m] = vector[:m]
+        k += m
+        m = 0
+    else:
+        n_again = _vector_path(ws, vector[:m], dt, n_steps, scalar[k:])
+        k += n_again
+    for i in range(k):
+        advance(ws[scalar[i]], dt, integrator, n_steps)
+    return m, n_again
 
 
 @njit(cache=True)
@@ -466,6 +713,6 @@ def warm_up() -> None:
     """Compile (or load from the on-disk cache) every kernel once, so the first real tick is fast."""
     from quadsitl.core.record import WIDTH
 
-    ws = np.zeros((1, WIDTH))
+    ws = np.zeros((MIN_VECTOR, WIDTH))  # enough rows for step to compile its vector path too
     step(ws, 0.01, EULER, 0)
-    record(ws, 0.01, EULER, 0, np.zeros(1, dtype=np.int64), np.zeros((1, 1, 1)))
+    record(ws, 0.01, EULER, 0, np.zeros(1, dtype=np.int64), np.zeros((1, MIN_VECTOR, 1)))
