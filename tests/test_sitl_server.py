@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import gc
 import socket
+import threading
 import time
 
 import pytest
@@ -77,6 +78,24 @@ def test_the_sim_command_takes_its_start_up_heap_out_of_the_collectors_view(monk
     finally:
         gc.unfreeze()  # this process is pytest's
     assert seen["frozen"] > 50_000 and seen["tracked"] < seen["frozen"] / 20
+
+
+def test_a_slow_warm_up_says_it_is_compiling_and_how_long_it_took():
+    from quadsitl.sitl.cli import COMPILING, compile_with_notice
+
+    said, told = [], threading.Event()
+
+    def say(text):
+        said.append(text)
+        told.set()
+
+    # still compiling when the notice is due: the work waits (bounded) until it has been said
+    compile_with_notice(lambda: told.wait(10.0), say, after_s=0.0)
+    assert said[0] == COMPILING and said[1].startswith("quadsitl sim: compiled in ")
+    # a warm cache: done long before the notice, so nothing is said
+    said.clear()
+    compile_with_notice(lambda: None, say, after_s=60.0)
+    assert said == []
 
 
 def test_sockets_are_closed_after_the_run_and_busy_ports_refused():

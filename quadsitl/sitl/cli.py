@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import threading
+import time
 
 from quadsitl.core.params import airframe
 from quadsitl.mavlink.endpoints import EndpointError, endpoints_from_args
@@ -126,6 +128,31 @@ def banner(args, endpoints, sim) -> str:
     return "\n".join(lines)
 
 
+COMPILING = ("quadsitl sim: compiling the physics and telemetry kernels (after an install or an "
+             "update; numba caches them for the next start) …")
+
+
+def compile_with_notice(work, say, after_s: float = 2.0) -> None:
+    """Run work (the warm-up); if it is still running after after_s, say so and, once done, how
+    long it took: a cold compile takes up to a minute, with nothing else on the screen."""
+    noticed = threading.Event()
+
+    def notice() -> None:
+        noticed.set()
+        say(COMPILING)
+
+    timer = threading.Timer(after_s, notice)
+    timer.daemon = True
+    t0 = time.perf_counter()
+    timer.start()
+    try:
+        work()
+    finally:
+        timer.cancel()
+    if noticed.is_set():
+        say(f"quadsitl sim: compiled in {time.perf_counter() - t0:.0f} s")
+
+
 def run(args) -> int:
     from quadsitl.mavlink.tlog import TlogWriter
     from quadsitl.sitl.server import Server, freeze_heap, serve, wall_epoch
@@ -156,7 +183,7 @@ def run(args) -> int:
         except SigningKeyError as exc:
             print(f"quadsitl sim: {exc}", file=sys.stderr)
             return 2
-    warm_up()
+    compile_with_notice(warm_up, lambda text: print(text, file=sys.stderr, flush=True))
     try:
         sim = Simulator(opts, [Link(ep.name, ep.remote, signing=Signing(key, require=args.require_signing)
                                     if key else None) for ep in endpoints])
