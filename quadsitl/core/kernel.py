@@ -710,9 +710,9 @@ def record(ws, dt, integrator, n_steps, cols, out):
 
 
 def warm_up() -> None:
-    """Compile (or load from the on-disk cache) every kernel once, so the first real tick is fast."""
+    """Compile (or load from the on-disk cache) what a tick runs — step, with advance and the vector
+    path — so that the first real tick is fast. record, the offline runner's, compiles on its first
+    call (≈ 15 s cold) and is left out: the SITL never calls it."""
     from quadsitl.core.record import WIDTH
 
-    ws = np.zeros((MIN_VECTOR, WIDTH))  # enough rows for step to compile its vector path too
-    step(ws, 0.01, EULER, 0)
-    record(ws, 0.01, EULER, 0, np.zeros(1, dtype=np.int64), np.zeros((1, MIN_VECTOR, 1)))
+    step(np.zeros((MIN_VECTOR, WIDTH)), 0.01, EULER, 0)  # enough rows to reach the vector path
