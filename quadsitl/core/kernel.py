@@ -415,6 +415,14 @@ def _contact(x):
 
 
 @njit(cache=True, inline="always")
+def _write_rotors(w, mot):
+    """The rotor speeds: the motor model's lag state and the reported output (the same values)."""
+    for i in range(4):
+        w[MOT_W + i] = mot[i]
+        w[W_1 + i] = mot[i]
+
+
+@njit(cache=True, inline="always")
 def _run(w, dt, integrator, n_steps, armed, mode, awu, ideal):
     """advance's loop, for the flags given (constant within a call), on a vehicle not stopped."""
     status = 0.0
@@ -476,9 +484,7 @@ def _run(w, dt, integrator, n_steps, armed, mode, awu, ideal):
         mot = _rotor_commands(w, cu[0], cu[1], cu[2], cu[3])
     else:
         w[RING_IDX] = idx
-    for i in range(4):
-        w[MOT_W + i] = mot[i]
-        w[W_1 + i] = mot[i]
+    _write_rotors(w, mot)
     w[U_T] = u[0]
     w[U_M1] = u[1]
     w[U_M2] = u[2]
@@ -645,10 +651,7 @@ def _vector_path(ws, rows, dt, n_steps, again):
                 continue
             for c in _WRITES:
                 w[c] = s[c * LANES + j]
-            mot = _rotor_commands(w, w[U_T], w[U_M1], w[U_M2], w[U_M3])
-            for i in range(4):
-                w[MOT_W + i] = mot[i]
-                w[W_1 + i] = mot[i]
+            _write_rotors(w, _rotor_commands(w, w[U_T], w[U_M1], w[U_M2], w[U_M3]))
     return n_again
 
 
@@ -658,7 +661,7 @@ def step(ws, dt, integrator, n_steps):
     row by row. With explicit Euler, the vehicles in the paper's setting take the vector path when
     there are at least MIN_VECTOR of them. Returns (vehicles flown on the vector path, of those
     flown again by advance)."""
-    if ws.shape[0] < MIN_VECTOR or integrator != EULER:
+    if ws.shape[0] < MIN_VECTOR or integrator != EULER or n_steps <= 0:
         # No vector path possible: no sorting, no allocation (the SITL's one vehicle, every tick).
         for i in range(ws.shape[0]):
             advance(ws[i], dt, integrator, n_steps)
@@ -668,14 +671,14 @@ def step(ws, dt, integrator, n_steps):
 
 @njit(cache=True)
 def _sorted_step(ws, dt, integrator, n_steps):
-    """step for a batch with explicit Euler: the rows sorted into the two paths."""
+    """step for a batch with explicit Euler and n_steps ≥ 1: the rows sorted into the two paths."""
     n = ws.shape[0]
     vector = np.empty(n, dtype=np.int64)  # rows for the vector path
     scalar = np.empty(n, dtype=np.int64)  # rows for advance, one call site (each compiles it anew)
     m = 0
     k = 0
     for i in range(n):
-        if n_steps > 0 and ws[i, S_STATUS] == 0.0 and _paper_setting(ws[i]):
+        if ws[i, S_STATUS] == 0.0 and _paper_setting(ws[i]):
             vector[m] = i
             m += 1
         else:
@@ -713,6 +716,4 @@ def warm_up() -> None:
     """Compile (or load from the on-disk cache) what a tick runs — step, with advance and the vector
     path — so that the first real tick is fast. record, the offline runner's, compiles on its first
     call (≈ 15 s cold) and is left out: the SITL never calls it."""
-    from quadsitl.core.record import WIDTH
-
-    step(np.zeros((MIN_VECTOR, WIDTH)), 0.01, EULER, 0)  # enough rows to reach the vector path
+    step(np.zeros((MIN_VECTOR, WIDTH)), 0.01, EULER, 0)  # compiles all step can call; runs nothing
