@@ -196,11 +196,15 @@ def _gains(w):
 
 @njit(cache=True, inline="always")
 def _pid(gains, dt, awu, mmax, mzmax, mg, collective, thrust_cmd, phi, theta, vz, psi, p, mem,
-         cmd, exact):
+         cmd, exact, grounded):
     """Paper section 3: the four PID laws, evaluated on state k (armed).
 
     mem: (Σe·dt of roll, pitch, yaw, ż; e_{k−1} of the same); cmd: (φ, θ, ψ, p references, ż
-    reference); mg: m·g. Returns T, M1, M2, M3, the P, I, D terms (outputs only), the updated mem,
+    reference); mg: m·g. grounded: the vehicle rests on the ground (state k came out of contact).
+    There the errors measure the ground, not the flight: integrating them would wind the
+    controller up for the next takeoff, so the integrals are held at zero, as PX4 resets its
+    integrators while landed. In flight (the paper's setting) the laws are exactly section 3's.
+    Returns T, M1, M2, M3, the P, I, D terms (outputs only), the updated mem,
     and whether the yaw errors were wrapped exactly: always with exact (wrap_pi), and with exact
     False (wrap_near, no fmod, so the vector path can use it) whenever they were within ±3π."""
     kp_r, ki_r, kd_r, kp_p, ki_p, kd_p, kp_y, ki_y, kd_y, kp_z, ki_z, kd_z = gains
@@ -209,7 +213,7 @@ def _pid(gains, dt, awu, mmax, mzmax, mg, collective, thrust_cmd, phi, theta, vz
 
     # Roll: derivative on the measured rate, KD·(p_cmd − p).
     e = c_phi - phi
-    i_roll += e * dt
+    i_roll = 0.0 if grounded else i_roll + e * dt
     if awu:
         i_roll = _limit_integral(i_roll, ki_r, mmax)
     tp_r = kp_r * e
@@ -220,7 +224,7 @@ def _pid(gains, dt, awu, mmax, mzmax, mg, collective, thrust_cmd, phi, theta, vz
 
     # Pitch: derivative on the finite difference of the tracking error, e_{−1} = 0.
     e = c_theta - theta
-    i_pitch += e * dt
+    i_pitch = 0.0 if grounded else i_pitch + e * dt
     if awu:
         i_pitch = _limit_integral(i_pitch, ki_p, mmax)
     tp_p = kp_p * e
@@ -238,7 +242,7 @@ def _pid(gains, dt, awu, mmax, mzmax, mg, collective, thrust_cmd, phi, theta, vz
         e, ok_e = wrap_near(c_psi - psi)
         de, ok_de = wrap_near(e - e_yaw)
         ok = ok_e & ok_de
-    i_yaw += e * dt
+    i_yaw = 0.0 if grounded else i_yaw + e * dt
     if awu:
         i_yaw = _limit_integral(i_yaw, ki_y, mzmax)
     tp_y = kp_y * e
@@ -257,7 +261,7 @@ def _pid(gains, dt, awu, mmax, mzmax, mg, collective, thrust_cmd, phi, theta, vz
         ti_z = 0.0
         td_z = 0.0
     else:
-        i_zvel += e * dt
+        i_zvel = 0.0 if grounded else i_zvel + e * dt
         tp_z = kp_z * e
         ti_z = ki_z * i_zvel
         td_z = kd_z * (e - e_zvel) / dt
@@ -269,7 +273,7 @@ def _pid(gains, dt, awu, mmax, mzmax, mg, collective, thrust_cmd, phi, theta, vz
 
 
 @njit(cache=True, inline="always")
-def _controller(w, dt, mode, awu, mmax, mzmax, gains, mg, phi, theta, psi, p, vz, mem, cmd):
+def _controller(w, dt, mode, awu, mmax, mzmax, gains, mg, phi, theta, psi, p, vz, mem, cmd, grounded):
     """The PID laws for row w in its mode: a body-rate setpoint first moves the attitude
     reference; collective thrust replaces the ż loop. Returns T, M1, M2, M3, the P, I, D terms and
     the updated mem and cmd."""
@@ -292,7 +296,7 @@ def _controller(w, dt, mode, awu, mmax, mzmax, gains, mg, phi, theta, psi, p, vz
         cmd = (c_phi, c_theta, c_psi, c_p, c_zdot)
     thrust, m1, m2, m3, terms, mem, _ = _pid(
         gains, dt, awu, mmax, mzmax, mg, mode & MODE_COLLECTIVE, w[C_THRUST], phi, theta, vz, psi,
-        p, mem, cmd, True)
+        p, mem, cmd, True, grounded)
     return thrust, m1, m2, m3, terms, mem, cmd
 
 
@@ -450,7 +454,7 @@ def _run(w, dt, integrator, n_steps, armed, mode, awu, ideal):
                 cmd = (c4[0], c4[1], cmd[2], c4[2], c4[3])
             thrust, m1, m2, m3, terms, mem, cmd = _controller(
                 w, dt, mode, awu, mmax, mzmax, gains, mg, x[PHI], x[THETA], x[PSI], x[P], x[VZ],
-                mem, cmd)
+                mem, cmd, landed != 0.0)
         else:
             mem = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
             thrust, m1, m2, m3, terms = 0.0, 0.0, 0.0, 0.0, zero
@@ -547,7 +551,7 @@ _BLOCK_WIDTH = WIDTH + 6
 _CMD = (C_PHI, C_THETA, C_PSI, C_P, C_ZDOT)
 _READS = np.array(list(range(12)) + list(range(I_ROLL, E_ZVEL + 1)) + list(_CMD)
                   + list(range(G_ROLL_P, G_ZVEL_D + 1))
-                  + [G_M_MAX, G_MZ_MAX, K_IXX, K_IYY, K_IZZ, K_G, K_TILT_GUARD], dtype=np.int64)
+                  + [G_M_MAX, G_MZ_MAX, K_IXX, K_IYY, K_IZZ, K_G, K_TILT_GUARD, S_LANDED], dtype=np.int64)
 _WRITES = np.array(list(range(12)) + list(range(I_ROLL, E_ZVEL + 1)) + [S_LANDED]
                    + list(range(U_T, U_M3 + 1)) + list(range(PID_ROLL, PID_ROLL + 12)),
                    dtype=np.int64)
@@ -602,7 +606,8 @@ def _lane_tick(s, j, dt):
             _lane(s, K_IXX, j), _lane(s, K_IYY, j), _lane(s, K_IZZ, j), _lane(s, K_G, j))
     thrust, m1, m2, m3, terms, mem, ok = _pid(
         _lane12(s, G_ROLL_P, j), dt, False, _lane(s, G_M_MAX, j), _lane(s, G_MZ_MAX, j),
-        _lane(s, _MG, j), False, 0.0, x[PHI], x[THETA], x[VZ], x[PSI], x[P], mem, cmd, False)
+        _lane(s, _MG, j), False, 0.0, x[PHI], x[THETA], x[VZ], x[PSI], x[P], mem, cmd, False,
+        _lane(s, S_LANDED, j) != 0.0)
     u = (thrust, m1, m2, m3)
     n = _lane_euler_step(body, dt, x, u)
     good = _finite(n) & ok & (abs(n[THETA]) < _lane(s, K_TILT_GUARD, j))

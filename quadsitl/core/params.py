@@ -154,6 +154,34 @@ class Setpoints:
 
 
 @dataclass(frozen=True)
+class Landing:
+    """Land detection, automatic disarming and the touchdown report (docs/sitl.md, "Landing").
+
+    PX4 names and defaults (v1.15) for PX4's quantities; ArduCopter's land detector has fixed
+    thresholds in its code, and its DISARM_DELAY is declared beside them. SIM_HARD_LAND is the
+    simulator's own: neither autopilot has an impact detector.
+    """
+
+    disarm_land_s: float = _p("COM_DISARM_LAND", 2.0, "s",
+                              "px4: disarm this long after landing is detected (<= 0: never)",
+                              -1.0, 20.0)
+    disarm_preflight_s: float = _p("COM_DISARM_PRFLT", 10.0, "s",
+                                   "px4: disarm if armed this long without taking off (<= 0: never)",
+                                   -1.0, 60.0)
+    disarm_delay_s: float = _p("DISARM_DELAY", 10.0, "s",
+                               "ardupilot: disarm this long after landed with low throttle (0: never); "
+                               "LAND mode disarms at touchdown", 0.0, 127.0)
+    z_vel_max: float = _p("LNDMC_Z_VEL_MAX", 0.25, "m/s",
+                          "px4 land detector: |vertical speed| below this counts as not moving", 0.0,
+                          10.0, lo_open=True)
+    trigger_s: float = _p("LNDMC_TRIG_TIME", 1.0, "s",
+                          "px4 land detector: how long the landed conditions must hold", 0.1, 10.0)
+    hard_landing_m_s: float = _p("SIM_HARD_LAND", 1.5, "m/s",
+                                 "touchdown speed above which a hard landing is reported", 0.0,
+                                 50.0, lo_open=True)
+
+
+@dataclass(frozen=True)
 class Config:
     """Everything that defines one vehicle's physics and control."""
 
@@ -161,6 +189,7 @@ class Config:
     gains: Gains = field(default_factory=Gains)
     outer: OuterLoop = field(default_factory=OuterLoop)
     setpoints: Setpoints = field(default_factory=Setpoints)
+    landing: Landing = field(default_factory=Landing)
 
     def replace_param(self, name: str, value: float) -> Config:
         """A copy with one MAVLink-named parameter changed; raises ConfigError if invalid."""
@@ -218,7 +247,8 @@ class ParamSpec:
         return value
 
 
-_GROUPS = {"plant": Plant, "gains": Gains, "outer": OuterLoop, "setpoints": Setpoints}
+_GROUPS = {"plant": Plant, "gains": Gains, "outer": OuterLoop, "setpoints": Setpoints,
+           "landing": Landing}
 
 
 def _build_registry() -> dict[str, ParamSpec]:

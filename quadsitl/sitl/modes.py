@@ -50,7 +50,7 @@ class Personality:
     offboard_needs_fresh_setpoint: bool
     params_bytewise: bool  # INT32 parameters copied bytewise into the float (PX4) or cast (ArduPilot)
     default_thrust_mode: int  # ATT_THR_MODE at start: 0 collective, 1 climb rate
-    disarm_after_landing_s: float
+    crash_check: bool  # ArduCopter's: disarm when leaning, far off target and still for 2 s
     flight_sw_version: int
 
     def mode(self, name: str) -> Mode:
@@ -98,7 +98,7 @@ PX4 = Personality(
     offboard_needs_fresh_setpoint=True,
     params_bytewise=True,
     default_thrust_mode=0,
-    disarm_after_landing_s=2.0,  # COM_DISARM_LAND
+    crash_check=False,
     flight_sw_version=0x010F00FF,  # 1.15.0 official
 )
 
@@ -128,7 +128,7 @@ ARDUPILOT = Personality(
     offboard_needs_fresh_setpoint=False,
     params_bytewise=False,
     default_thrust_mode=1,
-    disarm_after_landing_s=1.0,
+    crash_check=True,
     flight_sw_version=0x040500FF,  # 4.5.0 official
 )
 

@@ -13,6 +13,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from quadsitl.core import record as rec
 from quadsitl.core.fleet import Fleet
 from quadsitl.core.params import Config
+from quadsitl.sitl import land_detector as ld
 from quadsitl.sitl import setpoints as sp
 from quadsitl.sitl.modes import Activity, Mode, Personality
 
@@ -51,8 +52,15 @@ class Vehicle:
         self._reject_pending = 0
         self._stale = False
         self._takeoff_z = 0.0
-        self._landed_since: float | None = None
         self._rtl_phase = ""
+        # The ground, as the autopilot infers it (land_detector.py), and as the physics has it.
+        self.detector = ld.LandDetector(landed=fleet.landed(index))
+        self._crash = ld.CrashCheck()
+        self._in_contact = fleet.landed(index)
+        self._descent_m_s = 0.0  # vertical speed on the last tick before touchdown
+        # Airborne since arming (until then PX4's preflight auto-disarm applies).
+        self._taken_off = fleet.armed(index) and not fleet.landed(index)
+        self._landed_t: float | None = None  # when landing was detected, armed
         self._hold()
 
     # --- views ---------------------------------------------------------------------------
@@ -70,7 +78,8 @@ class Vehicle:
 
     @property
     def landed(self) -> bool:
-        return self.fleet.landed(self.i)
+        """What the land detector says (and what EXTENDED_SYS_STATE reports)."""
+        return self.detector.landed
 
     def landed_state(self) -> int:
         if self.landed:
@@ -96,6 +105,8 @@ class Vehicle:
                 self.emit(mavlink.MAV_SEVERITY_WARNING, f"Arming denied: not armable in {self.mode.name}")
                 return TEMP_REJECTED
             self.fleet.arm(self.i, True)
+            self._taken_off = not self.landed
+            self._landed_t = t if self.landed else None
             if self.activity is Activity.HOLD:
                 self._hold()
             self.emit(mavlink.MAV_SEVERITY_INFO, "Armed")
@@ -131,7 +142,6 @@ class Vehicle:
     def _enter(self, mode: Mode, t: float, activity: Activity | None = None) -> None:
         self.mode = mode
         self.activity = activity or mode.activity
-        self._landed_since = None
         w = self.row
         if self.activity is Activity.OFFBOARD:
             fresh = self.setpoint is not None and self._fresh(t)
@@ -236,6 +246,7 @@ class Vehicle:
     def update(self, t: float, dt: float) -> None:
         """Advance the mode logic to time t, before the physics step from t to t + dt."""
         w = self.row
+        self._watch_ground(w, t, dt)
         act = self.activity
         if act is Activity.OFFBOARD:
             if self.setpoint is not None and not self._stale and not self._fresh(t):
@@ -251,6 +262,7 @@ class Vehicle:
                 self.emit(mavlink.MAV_SEVERITY_INFO, "Takeoff complete")
                 if self.p.takeoff_mode is not None:
                     self._enter(self.p.mode(self.p.hold_mode), t)
+                    sp.hold_here(w, z=self._takeoff_z)  # loiter at the target, not where it was
                 else:
                     self.activity = Activity.OFFBOARD
                     self.setpoint = None
@@ -272,15 +284,87 @@ class Vehicle:
             self._hold()
 
     def _land_step(self, t: float) -> None:
-        if not self.landed or not self.armed:
-            self._landed_since = None
+        """Landing goes on until the land detector and auto-disarm (_watch_ground) end it."""
+
+    # --- the ground ------------------------------------------------------------------------
+    def _ground_limits(self) -> tuple[ld.Limits, float]:
+        """The land detector's limits for this personality, and the low-thrust level (N)."""
+        cfg = self.config
+        if self.p.name == "px4":
+            limits = ld.Limits(cfg.landing.z_vel_max, ld.PX4_XY_VEL_MAX, cfg.landing.trigger_s)
+        else:
+            limits = ld.Limits(ld.ARDUCOPTER_Z_VEL_MAX, math.inf, ld.ARDUCOPTER_TRIGGER_S)
+        plant = cfg.plant
+        return limits, ld.low_thrust_n(plant.thrust_max_n, plant.mass_kg * plant.gravity_m_s2)
+
+    def _watch_ground(self, w, t: float, dt: float) -> None:
+        """Touchdown reports, the land detector, auto-disarm and (ArduCopter) the crash check."""
+        contact = bool(w[rec.S_LANDED])  # the physics: resting on the ground
+        if contact and not self._in_contact:
+            limit = self.config.landing.hard_landing_m_s
+            if self._descent_m_s > limit:
+                self.emit(mavlink.MAV_SEVERITY_CRITICAL,
+                          f"Hard landing: touched down at {self._descent_m_s:.1f} m/s "
+                          f"(limit {limit:g} m/s)")
+        elif not contact:
+            self._descent_m_s = float(w[rec.VZ])
+        self._in_contact = contact
+        if not self.armed:
+            self.detector.force(contact)
             return
-        if self._landed_since is None:
-            self._landed_since = t
-            self.emit(mavlink.MAV_SEVERITY_INFO, "Landing detected")
-        elif t - self._landed_since >= self.p.disarm_after_landing_s:
+        limits, low = self._ground_limits()
+        quiet = ld.quiet(limits, w[rec.VZ], math.hypot(w[rec.VX], w[rec.VY]), w[rec.U_T], low)
+        if self.detector.update(t, quiet, limits.trigger_s):
+            if self.detector.landed:
+                self._landed_t = t
+                self.emit(mavlink.MAV_SEVERITY_INFO, "Landing detected")
+                if self.activity is Activity.HOLD:
+                    sp.ground_idle(w)  # landed: idle thrust, as PX4's position controller
+            else:
+                self._taken_off = True
+                self._landed_t = None
+        if self.detector.landed:
+            self._auto_disarm(t)
+        elif self.p.crash_check:
+            self._check_crash(w, t, dt)
+
+    def _auto_disarm(self, t: float) -> None:
+        """PX4: COM_DISARM_LAND after a landing, COM_DISARM_PRFLT if it never took off since
+        arming (≤ 0: never). ArduCopter: at once in LAND, else DISARM_DELAY (0: never)."""
+        if self._landed_t is None:  # landed without a detection, e.g. armed on the ground
+            self._landed_t = t
+        landing = self.config.landing
+        in_land = self.activity is Activity.LAND
+        if self.p.name == "px4":
+            delay = landing.disarm_land_s if self._taken_off else landing.disarm_preflight_s
+            if delay <= 0.0:
+                return
+        else:
+            delay = 0.0 if in_land else landing.disarm_delay_s
+            if delay <= 0.0 and not in_land:
+                return
+        if t - self._landed_t < delay - 1e-9:
+            return
+        if self._taken_off:
             self._disarm("Landed: disarmed")
+        else:
+            self._disarm(f"Disarmed: no takeoff within {delay:g} s of arming")
+        if in_land:
             self._enter(self.p.mode(self.p.after_landing_mode), t)
+
+    def _check_crash(self, w, t: float, dt: float) -> None:
+        lean = ld.lean_deg(w[rec.PHI], w[rec.THETA])
+        if lean < ld.CRASH_LEAN_MIN_DEG or self.mode.name == "ACRO":
+            self._crash.reset()
+            return
+        error = ld.attitude_error_deg((w[rec.C_PHI], w[rec.C_THETA], w[rec.C_PSI]),
+                                      (w[rec.PHI], w[rec.THETA], w[rec.PSI]))
+        if self._crash.update(t, dt, (w[rec.VX], w[rec.VY], w[rec.VZ]), lean, error, True):
+            self.emit(mavlink.MAV_SEVERITY_EMERGENCY,
+                      f"Crash: Disarming: AngErr={error:.0f}>{ld.CRASH_ANGLE_ERROR_DEG:.0f}, "
+                      f"Accel={self._crash.accel:.1f}<{ld.CRASH_ACCEL_MAX:.1f}")
+            self._crash.reset()
+            self.fleet.arm(self.i, False)
 
     def _rtl_step(self, t: float) -> None:
         w = self.row
