@@ -98,3 +98,34 @@ def test_mavproxy_detects_downloads_params_changes_mode_arms_disarms(tmp_path, p
             mp.expect(r"^DISARMED", 15)
         finally:
             mp.close()
+
+
+def test_mavproxy_ardupilot_takeoff_land_and_auto_disarm(tmp_path):
+    """ArduCopter habits: GUIDED, arm, takeoff, `mode land` lands and disarms at touchdown (landing
+    detected); armed again in GUIDED and left on the ground, DISARM_DELAY (10 s) disarms it."""
+    (port,) = free_udp_ports(1)
+    with SimProcess("--speed", "4", "--personality", "ardupilot", "--mavlink", f"udpout:127.0.0.1:{port}") as sim:
+        sim.wait_banner()
+        mp = Console(port, tmp_path)
+        try:
+            mp.expect(r"Detected vehicle 1:1|online system 1", 30)
+            mp.expect(r"Received \d+ parameters", 20)
+            mp.send("mode GUIDED")
+            mp.expect(r"Mode GUIDED|GUIDED>", 15)
+            mp.send("arm throttle")
+            mp.expect(r"^ARMED", 15)
+            mp.send("takeoff 3")
+            mp.expect(r"Taking off to 3\.0 m", 10)
+            time.sleep(8 / 4)  # 8 s of simulated time: up and holding
+            mp.send("mode LAND")
+            mp.expect(r"Landing detected", 30)
+            mp.expect(r"Landed: disarmed|^DISARMED", 10)
+            mp.send("mode GUIDED")
+            mp.expect(r"Mode GUIDED|GUIDED>", 15)
+            mp.send("arm throttle")
+            mp.expect(r"^ARMED", 15)
+            t0 = time.monotonic()
+            mp.expect(r"no takeoff within 10 s", 30)
+            assert time.monotonic() - t0 >= 9.5 / 4  # not before DISARM_DELAY of simulated time
+        finally:
+            mp.close()
