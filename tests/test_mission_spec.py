@@ -10,6 +10,10 @@ from quadsitl.mission import builtin, spec
 EXAMPLES = Path(__file__).parent.parent / "examples" / "missions"
 
 
+LAND = '[[action]]\ndo = "land"\nlabel = "down"\n'  # lines 1-3
+EXPECT = '[[expect]]\nwhat = "landed"\nequals = true\n'  # lines 4-6 (the key after it: line 7)
+
+
 def write(tmp_path, text):
     p = tmp_path / "m.toml"
     p.write_text(text)
@@ -36,9 +40,41 @@ def test_example_and_builtins_load():
     ("[[expect]]\nwhat = \"speed\"\nabove = 1\nby = 3\n", "expect[0].what", 1),
     ("[[expect]]\nwhat = \"roll_deg\"\nnear = 1\nby = 3\n", "expect[0]", 1),
     ("colour = 1\n", "colour", 1),
+    # windows of by / reaches_by
+    (LAND + EXPECT + "by = 30\nreaches_by = 20\n", "expect[0]", 4),
+    (LAND + EXPECT, "expect[0]", 4),
+    (LAND + EXPECT + "by = 30\nto = 40\n", "expect[0]", 4),
+    (LAND + EXPECT + "by = 30\nafter = \"dwon\"\n", "expect[0].after", 8),
+    (LAND + EXPECT + "by = 30\nafter = 1\n", "expect[0].after", 8),
+    (LAND + EXPECT + "by = 30\nafter = -1\n", "expect[0].after", 8),
+    (LAND + EXPECT + "by = 30\nafter = true\n", "expect[0].after", 8),
+    (LAND + EXPECT + "by = 30\nafter = \"down\"\nfrom = 2\n", "expect[0]", 4),
+    (LAND + EXPECT + "from = 1\nto = 30\nafter = \"down\"\n", "expect[0].after", 9),
+    (LAND + EXPECT + "reaches_by = 10\nfrom = 20\n", "expect[0]", 4),
+    (LAND + EXPECT + "reaches_by = 100\n", "expect[0]", 4),
+    (LAND + EXPECT + "reaches_by = \"soon\"\n", "expect[0].reaches_by", 7),
+    ("[[action]]\ndo = \"arm\"\nlabel = \"a\"\n[[action]]\ndo = \"land\"\nlabel = \"a\"\n",
+     "action[1].label", 6),
+    ("[[action]]\ndo = \"arm\"\nlabel = 3\n", "action[0].label", 3),
+    ("[[action]]\ndo = \"arm\"\nlabel = \"\"\n", "action[0].label", 3),
 ])
 def test_errors_name_the_key_and_line(tmp_path, text, where, line):
     with pytest.raises(ConfigError) as err:
         spec.load(write(tmp_path, text))
     msg = str(err.value)
     assert f"m.toml:{line}: {where}" in msg, msg
+
+
+def test_after_names_an_action_by_label_or_index(tmp_path):
+    text = ('[[action]]\ndo = "arm"\n[[action]]\ndo = "land"\nlabel = "down"\n'
+            '[[expect]]\nwhat = "landed"\nequals = true\nby = 30\nafter = "down"\n'
+            '[[expect]]\nwhat = "armed"\nequals = true\nreaches_by = 5\nafter = 0\n'
+            '[[expect]]\nwhat = "landed"\nequals = true\nby = 30\nfrom = 2\n')
+    m = spec.load(write(tmp_path, text))
+    assert m.actions[1].label == "down" and "label" not in m.actions[1].args
+    by, reaches, since = m.expectations
+    assert (by.after, by.by, by.reaches_by) == (1, 30.0, None)
+    assert (reaches.after, reaches.reaches_by) == (0, 5.0)
+    assert (since.after, since.t_from) == (None, 2.0)
+    assert "after action 'down'" in by.describe() and "after action[0] (arm)" in reaches.describe()
+    assert by.location == "line 6"

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from quadsitl.mission.spec import Action, Expectation, Mission
+from quadsitl.mission.spec import Action, Expectation, Mission, find_action
 
 
 def _hover_then(segments, start_altitude, settle_s=1.0, rate_hz=50.0):
@@ -38,17 +38,20 @@ def paper() -> Mission:
 
 
 def takeoff_land() -> Mission:
+    """Take off to 5 m, hover 5 s, land. The landing checks open their window when `land` starts,
+    with the vehicle in the air, so they pass only if it comes down."""
     actions = (
         Action("wait_vehicle"),
         Action("arm"),
         Action("takeoff", args={"altitude": 5.0}),
         Action("wait", args={"duration": 5.0}),
-        Action("land"),
+        Action("land", label="land"),
     )
+    land, name = find_action(actions, "land")
     e = (
-        Expectation("altitude_m", above=4.5, by=25.0),
-        Expectation("landed", equals=True, by=60.0),
-        Expectation("altitude_m", below=0.2, by=60.0),
+        Expectation("altitude_m", above=4.5, reaches_by=25.0),
+        Expectation("landed", equals=True, by=60.0, after=land, after_name=name),
+        Expectation("altitude_m", below=0.2, by=60.0, after=land, after_name=name),
     )
     return Mission("takeoff-land", actions, e, timeout_s=60.0)
 

@@ -138,6 +138,7 @@ def run(args: argparse.Namespace) -> int:
         print(evaluate.table(verdicts))
     doc = {"mission": mission.name, "error": client.error,
            "expectations": [{"what": v.expectation.describe(), "line": v.expectation.line,
+                             "location": v.expectation.location,
                              "passed": v.passed, "detail": v.detail} for v in verdicts]}
     if mission.paper_metrics and client.error is None:
         text, metrics = paper_report(client, mission)

@@ -62,11 +62,13 @@ class MissionClient:
         self.acks: dict[int, int] = {}  # command → last result
         self.params: dict[str, float] = {}
         self.heartbeat: Any = None
+        self.landed_now: bool | None = None  # from the last EXTENDED_SYS_STATE
         self.home_alt_m: float | None = None  # AMSL, from HOME_POSITION
         self.autopilot: int | None = None
         self.rx_messages = 0
         self.setpoints_sent = 0
         self.stream_starts: list[float] = []  # mission time at which each stream action began
+        self.action_starts: list[float] = []  # mission time at which action[i] began, in order
         self.error: str | None = None
         self.done = False
         self._waiting: Wait | None = None
@@ -127,10 +129,11 @@ class MissionClient:
             self.heartbeat = msg
             self.autopilot = msg.autopilot
             if self.t0 is not None:
-                self.series["armed"].add(mt, bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED))
-                self.series["mode"].add(mt, self.mode_name())
-        elif kind == "EXTENDED_SYS_STATE" and self.t0 is not None:
-            self.series["landed"].add(mt, msg.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND)
+                self._record_status(mt)
+        elif kind == "EXTENDED_SYS_STATE":
+            self.landed_now = msg.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
+            if self.t0 is not None:
+                self.series["landed"].add(mt, self.landed_now)
         elif kind == "HOME_POSITION":
             self.home_alt_m = msg.altitude / 1000.0
         elif kind == "COMMAND_ACK":
@@ -144,6 +147,11 @@ class MissionClient:
             self.params[msg.param_id] = value
         elif kind == "STATUSTEXT":
             self.events.append((mt, f"vehicle: {msg.text}"))
+
+    def _record_status(self, mt: float) -> None:
+        """The armed and mode samples at mission time mt, from the last HEARTBEAT."""
+        self.series["armed"].add(mt, self._is_armed())
+        self.series["mode"].add(mt, self.mode_name())
 
     def mode_name(self) -> str:
         hb = self.heartbeat
@@ -173,16 +181,22 @@ class MissionClient:
     def _timeline(self) -> Generator[Wait, None, None]:
         yield lambda: self.heartbeat is not None and self.vehicle_t is not None
         self.t0 = self.vehicle_t
+        # What the vehicle said before the mission started is its state at t = 0: an expectation
+        # whose window opens then compares against it, not against a sample up to 1 s later.
+        self._record_status(0.0)
+        if self.landed_now is not None:
+            self.series["landed"].add(0.0, self.landed_now)
         self.events.append((0.0, f"vehicle {self.target} found, mode {self.mode_name()}"))
         for action in self.mission.actions:
             if action.at is not None:
                 at = action.at
                 yield lambda: self.mission_time >= at
+            self.action_starts.append(self.mission_time)
             self.events.append((self.mission_time, f"action {action.do} {action.args or ''}".rstrip()))
             yield from getattr(self, f"_do_{action.do}")(action)
             self._check_timeout()
         end = self.mission.timeout_s
-        last = max([e.t_to or e.by or 0.0 for e in self.mission.expectations] + [self.mission_time])
+        last = max([e.end for e in self.mission.expectations] + [self.mission_time])
         stop_at = min(end, last)
         yield lambda: self.mission_time >= stop_at
 

@@ -12,12 +12,19 @@ altitude = 5.0
 [[action]]
 at = 20.0                       # mission time (s); default: as soon as the previous action is done
 do = "land"
+label = "land"                  # a name for `after`
 
-[[expect]]
+[[expect]]                      # every sample from 12 s to 18 s
 what = "altitude_m"
 above = 4.0
 from = 12.0
 to = 18.0
+
+[[expect]]                      # false when "land" starts, becomes true, and still true at 50 s
+what = "landed"
+equals = true
+after = "land"
+by = 50.0
 ```
 
 Every key is checked; an error names the table, its index and its line in the file.
@@ -78,11 +85,40 @@ class Action:
     at: float | None = None  # mission time; None: right after the previous action
     args: dict[str, Any] = field(default_factory=dict)
     line: int = 0
+    label: str | None = None  # what an expectation's `after` may call it
+
+    def ref(self, index: int) -> str:
+        """How verdicts name this action."""
+        return f"action '{self.label}'" if self.label else f"action[{index}] ({self.do})"
+
+
+def find_action(actions: tuple[Action, ...] | list[Action], ref: Any) -> tuple[int, str]:
+    """The index and display name of the action `ref` names: its label, or its index."""
+    if isinstance(ref, str):
+        for i, a in enumerate(actions):
+            if a.label == ref:
+                return i, a.ref(i)
+        labels = [a.label for a in actions if a.label]
+        raise ValueError(f"no action has label {ref!r} (labels: {', '.join(labels) or 'none'})")
+    if isinstance(ref, int) and not isinstance(ref, bool):
+        if 0 <= ref < len(actions):
+            return ref, actions[ref].ref(ref)
+        raise ValueError(f"no action[{ref}]: the mission has {len(actions)} actions (0 … {len(actions) - 1})")
+    raise ValueError(f"expected an action's label or index, got {ref!r}")
 
 
 @dataclass(frozen=True)
 class Expectation:
-    """`what` must satisfy the condition at every sample in [t_from, t_to], or at some sample by `by`."""
+    """What `what` must do in a window (docs/missions.md, "Expectations").
+
+    - `t_from` and `t_to`: every sample in [t_from, t_to] satisfies the condition.
+    - `by`: the condition becomes true (a false sample, then a true one) in the window, and the last
+      sample at or before `by` satisfies it.
+    - `reaches_by`: the condition becomes true in the window at or before `reaches_by`.
+    The window of `by` / `reaches_by` starts at `t_from`, or when action `after` starts, or at the
+    mission's start; it ends at the deadline. Starting true is not becoming true, so a vehicle
+    already in the expected state cannot pass for an event that never happens.
+    """
 
     what: str
     near: float | None = None
@@ -93,7 +129,27 @@ class Expectation:
     t_from: float | None = None
     t_to: float | None = None
     by: float | None = None
-    line: int = 0
+    line: int = 0  # in the mission file; 0 for a built-in mission
+    reaches_by: float | None = None
+    after: int | None = None  # index of the action whose start opens the window
+    after_name: str = ""  # how to name that action (Action.ref)
+
+    @property
+    def deadline(self) -> float | None:
+        return self.by if self.by is not None else self.reaches_by
+
+    @property
+    def end(self) -> float:
+        """The last mission time this expectation looks at."""
+        return self.t_to if self.deadline is None else self.deadline
+
+    @property
+    def after_ref(self) -> str:
+        return self.after_name or f"action[{self.after}]"
+
+    @property
+    def location(self) -> str:
+        return f"line {self.line}" if self.line else "built-in"
 
     def describe(self) -> str:
         if self.near is not None:
@@ -107,8 +163,13 @@ class Expectation:
             if self.below is not None:
                 parts.append(f"< {self.below:g}")
             cond = " and ".join(parts)
-        when = (f"by t = {self.by:g} s" if self.by is not None
-                else f"from t = {self.t_from:g} s to {self.t_to:g} s")
+        if self.deadline is None:
+            return f"{self.what} {cond} from t = {self.t_from:g} s to {self.t_to:g} s"
+        when = f"by t = {self.by:g} s" if self.by is not None else f"reached by t = {self.reaches_by:g} s"
+        if self.after is not None:
+            when += f", after {self.after_ref}"
+        elif self.t_from is not None:
+            when += f", from t = {self.t_from:g} s"
         return f"{self.what} {cond} {when}"
 
     def holds(self, value: Any) -> bool:
@@ -196,7 +257,7 @@ def from_table(doc: dict[str, Any], text: str = "", path: str = "<mission>") -> 
         spec = ACTIONS[do]
         args = {}
         for key, value in a.items():
-            if key in ("do", "at"):
+            if key in ("do", "at", "label"):
                 continue
             if key not in spec:
                 raise _err(path, lines.of("action", i, key), f"{where}.{key}",
@@ -239,13 +300,22 @@ def from_table(doc: dict[str, Any], text: str = "", path: str = "<mission>") -> 
                            f"must be in [0, 1], got {thrust!r}")
         if do == "wait" and args["duration"] <= 0:
             raise _err(path, lines.of("action", i, "duration"), f"{where}.duration", "must be > 0 s")
-        actions.append(Action(do, at, args, line))
+        label = a.get("label")
+        if label is not None:
+            if not isinstance(label, str) or not label:
+                raise _err(path, lines.of("action", i, "label"), f"{where}.label",
+                           f"expected a non-empty string, got {label!r}")
+            if any(b.label == label for b in actions):
+                raise _err(path, lines.of("action", i, "label"), f"{where}.label",
+                           f"{label!r} already labels an earlier action")
+        actions.append(Action(do, at, args, line, label))
 
     expectations = []
     for i, e in enumerate(doc.get("expect", [])):
         where = f"expect[{i}]"
         line = lines.of("expect", i)
-        known = {"what", "near", "within", "above", "below", "equals", "from", "to", "by"}
+        known = {"what", "near", "within", "above", "below", "equals", "from", "to", "by", "reaches_by",
+                 "after"}
         for key in e:
             if key not in known:
                 raise _err(path, lines.of("expect", i, key), f"{where}.{key}",
@@ -253,26 +323,19 @@ def from_table(doc: dict[str, Any], text: str = "", path: str = "<mission>") -> 
         what = e.get("what")
         if what not in QUANTITIES:
             raise _err(path, line, f"{where}.what", f"expected one of {', '.join(QUANTITIES)}, got {what!r}")
-        for key in ("near", "within", "above", "below", "from", "to", "by"):
+        for key in ("near", "within", "above", "below", "from", "to", "by", "reaches_by"):
             if key in e and not _num(e[key]):
                 raise _err(path, lines.of("expect", i, key), f"{where}.{key}",
                            f"expected a finite number, got {e[key]!r}")
-        has_window = "from" in e or "to" in e
-        if has_window == ("by" in e):
-            raise _err(path, line, where, "give either a window (from, to) or a deadline (by)")
-        if has_window and not ("from" in e and "to" in e and e["from"] <= e["to"]):
-            raise _err(path, line, where, "a window needs from ≤ to")
         if ("near" in e) != ("within" in e):
             raise _err(path, line, where, "'near' and 'within' go together")
         conds = sum(k in e for k in ("near", "equals")) + (1 if ("above" in e or "below" in e) else 0)
         if conds != 1:
             raise _err(path, line, where, "give exactly one condition: near/within, above/below, or equals")
-        end = e.get("to", e.get("by"))
-        if end is not None and end > timeout:
-            raise _err(path, line, where, f"ends at {end} s, after the mission timeout {timeout} s")
+        after, after_name = _window(e, i, actions, timeout, lines, path)
         expectations.append(Expectation(
             what, e.get("near"), e.get("within"), e.get("above"), e.get("below"), e.get("equals"),
-            e.get("from"), e.get("to"), e.get("by"), line))
+            e.get("from"), e.get("to"), e.get("by"), line, e.get("reaches_by"), after, after_name))
 
     personality = doc.get("personality", "px4")
     if personality not in ("px4", "ardupilot"):
@@ -280,6 +343,37 @@ def from_table(doc: dict[str, Any], text: str = "", path: str = "<mission>") -> 
                    f"expected px4 or ardupilot, got {personality!r}")
     return Mission(str(doc.get("name", Path(path).stem)), tuple(actions), tuple(expectations),
                    float(timeout), start_alt, personality)
+
+
+def _window(e: dict[str, Any], i: int, actions: list[Action], timeout: float, lines: _Lines,
+            path: str) -> tuple[int | None, str]:
+    """Check the keys that say when expect[i] is judged; return its `after` action (index, name)."""
+    where, line = f"expect[{i}]", lines.of("expect", i)
+    ends = [k for k in ("to", "by", "reaches_by") if k in e]
+    if len(ends) != 1:
+        raise _err(path, line, where,
+                   "give one of: a window (from, to: every sample holds), a deadline (by: becomes true "
+                   "and still holds then) or reaches_by (becomes true by then)"
+                   + (f"; got {', '.join(ends)}" if ends else ""))
+    end = e[ends[0]]
+    if "to" in e and "after" in e:
+        raise _err(path, lines.of("expect", i, "after"), f"{where}.after",
+                   "'after' starts a by / reaches_by window; a from/to window is in mission times")
+    if "to" in e and not ("from" in e and e["from"] <= e["to"]):
+        raise _err(path, line, where, "a window needs from ≤ to")
+    if "from" in e and "after" in e:
+        raise _err(path, line, where, "give the window's start as 'from' (a mission time) or 'after' "
+                                      "(an action), not both")
+    if "from" in e and e["from"] > end:
+        raise _err(path, line, where, f"the window starts at {e['from']} s, after its deadline {end} s")
+    if end > timeout:
+        raise _err(path, line, where, f"ends at {end} s, after the mission timeout {timeout} s")
+    if "after" not in e:
+        return None, ""
+    try:
+        return find_action(actions, e["after"])
+    except ValueError as exc:
+        raise _err(path, lines.of("expect", i, "after"), f"{where}.after", str(exc)) from None
 
 
 def load(path: str | Path) -> Mission:
