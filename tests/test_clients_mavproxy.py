@@ -54,6 +54,12 @@ class Console:
                 return line
         raise TimeoutError(f"MAVProxy never printed /{pattern}/; output:\n{''.join(self.seen[-60:])}")
 
+    def output(self) -> str:
+        """Everything MAVProxy has printed so far."""
+        while not self.lines.empty():
+            self.seen.append(self.lines.get())
+        return "".join(self.seen)
+
     def close(self) -> None:
         """EOF on stdin ends MAVProxy (it ignores SIGTERM for a long while); kill it if it lingers."""
         try:
@@ -98,3 +104,56 @@ def test_mavproxy_detects_downloads_params_changes_mode_arms_disarms(tmp_path, p
             mp.expect(r"^DISARMED", 15)
         finally:
             mp.close()
+
+
+def _wait_position(m, cond, timeout: float):
+    """The first GLOBAL_POSITION_INT from the pymavlink client m that satisfies cond, within timeout s."""
+    deadline = time.monotonic() + timeout
+    last = None
+    while time.monotonic() < deadline:
+        msg = m.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=0.2)
+        if msg is not None:
+            last = msg
+            if cond(msg):
+                return msg
+    raise TimeoutError(f"the vehicle never got there; last {last}")
+
+
+def test_mavproxy_arducopter_guided_flight(tmp_path):
+    """ArduCopter habits in MAVProxy: `mode guided`, `arm throttle`, `takeoff 10`, then `guided LAT LON
+    15` (COMMAND_INT DO_REPOSITION in GLOBAL_RELATIVE_ALT) climbs to 15 m above home, and `velocity
+    2 0 0` (type_mask 4039, FORCE_SET) flies; positions are read by pymavlink on a second link."""
+    from pymavlink import mavutil
+
+    mp_port, api_port = free_udp_ports(2)
+    with SimProcess("--speed", "4", "--personality", "ardupilot", "--mavlink", f"udpout:127.0.0.1:{mp_port}",
+                    "--mavlink", f"udpout:127.0.0.1:{api_port}") as sim:
+        sim.wait_banner()
+        api = mavutil.mavlink_connection(f"udpin:127.0.0.1:{api_port}", source_system=254, source_component=190)
+        mp = Console(mp_port, tmp_path)
+        try:
+            assert api.wait_heartbeat(timeout=10) is not None
+            api.mav.command_long_send(1, 1, 512, 0, 242, 0, 0, 0, 0, 0, 0)
+            home = api.recv_match(type="HOME_POSITION", blocking=True, timeout=5)
+            mp.expect(r"Detected vehicle 1:1|online system 1", 30)
+            mp.expect(r"Received \d+ parameters", 20)
+            mp.send("mode guided")
+            mp.expect(r"Mode GUIDED|GUIDED>", 15)
+            mp.send("arm throttle")
+            mp.expect(r"^ARMED", 15)
+            mp.send("takeoff 10")
+            _wait_position(api, lambda g: g.relative_alt > 9800, 20)
+            lat, lon = (home.latitude + 450) / 1e7, (home.longitude + 300) / 1e7  # 5 m N, 2.3 m E
+            mp.send(f"guided {lat:.7f} {lon:.7f} 15")
+            try:
+                there = _wait_position(api, lambda g: abs(g.relative_alt - 15000) < 200
+                                       and abs(g.lat - lat * 1e7) < 30 and abs(g.lon - lon * 1e7) < 30, 30)
+            except TimeoutError as exc:
+                raise TimeoutError(f"{exc}; MAVProxy said:\n{mp.output()[-3000:]}") from None
+            assert there.alt == pytest.approx(home.altitude + 15000, abs=200)
+            mp.send("velocity 2 0 0")
+            _wait_position(api, lambda g: g.vx > 100, 10)  # cm/s: forward is north here
+            assert "rejected" not in mp.output()
+        finally:
+            mp.close()
+            api.close()

@@ -177,8 +177,8 @@ def test_offboard_loss_holds_within_timeout_plus_one_step(speed):
                                                    ("ardupilot", "GUIDED", "Setpoints timed out")])
 @pytest.mark.parametrize("last_at", [0.5, 0.99])
 def test_setpoint_loss_timing_in_memory(personality, mode, text, last_at):
-    """The loss reaction comes more than COM_OF_LOSS_T and at most one step after the last setpoint
-    (PX4: Hold; ArduCopter: stays in GUIDED and holds position)."""
+    """The loss reaction comes more than COM_OF_LOSS_T (PX4: Hold) or GUID_TIMEOUT (ArduCopter: stays
+    in GUIDED, levels and holds altitude) and at most one step after the last setpoint."""
     sim = Simulator(SimOptions(start_altitude_m=5, personality=personality), [Link("api")])
     net = Loopback(sim)
     peer = net.peer(0)
@@ -188,9 +188,10 @@ def test_setpoint_loss_timing_in_memory(personality, mode, text, last_at):
     net.run(last_at)
     peer.send(M.MAVLink_set_attitude_target_message(0, 1, 1, 0b111, (1, 0, 0, 0), 0, 0, 0, 0.5))
     arrived = v.setpoint_t
-    net.run(3.0)
+    cfg = v.config.setpoints
+    loss = cfg.offboard_loss_s if personality == "px4" else cfg.guided_timeout_s
+    net.run(loss + 1.0)
     (t_lost,) = [t for t, _, s in sim.events if s.startswith(text)]
-    loss = v.config.setpoints.offboard_loss_s
     assert loss < t_lost - arrived <= loss + sim.dt + 1e-9
     if personality == "px4":
         assert v.mode.name == "AUTO_LOITER"

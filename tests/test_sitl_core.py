@@ -541,14 +541,14 @@ def test_ardupilot_guided_takeoff_and_climb_rate_attitude_default():
     assert v.row[rec.C_ZDOT] == pytest.approx(1.0)
 
 
-def test_ardupilot_setpoint_timeout_holds_in_guided():
+def test_ardupilot_setpoint_timeout_levels_in_guided():
     sim, net, c = make("ardupilot", start_altitude_m=5)
     v = sim.vehicles[0]
     assert cmd(c, 176, 1, 20) == 0  # GUIDED_NOGPS
     c.send(att_target(quat_from_euler(math.radians(5), 0, 0), 0.5))
-    net.run(1.2)
+    net.run(3.2)  # GUID_TIMEOUT = 3 s
     assert v.mode.name == "GUIDED_NOGPS" and any("timed out" in m.text for m in c.take("STATUSTEXT"))
-    assert int(v.row[rec.C_MODE]) == rec.MODE_POS_XY | rec.MODE_POS_Z  # holding, level
+    assert int(v.row[rec.C_MODE]) == rec.MODE_POS_Z and v.row[rec.C_PHI] == 0.0  # level, holding altitude
     c.send(att_target(quat_from_euler(math.radians(5), 0, 0), 0.5))  # a new setpoint resumes
     assert v.row[rec.C_PHI] == pytest.approx(math.radians(5))
 
@@ -650,7 +650,7 @@ def test_a_stopped_vehicle_is_reported_and_not_armable():
 def test_guided_entered_with_an_old_setpoint_just_holds():
     sim, net, c = make("ardupilot", start_altitude_m=5)
     c.send(att_target(quat_from_euler(math.radians(5), 0, 0), 0.5))
-    net.run(3.0)
+    net.run(3.5)  # older than GUID_TIMEOUT
     c.take()
     assert cmd(c, 176, 1, 4) == 0
     net.run(0.5)

@@ -347,3 +347,24 @@ def test_timers_run_on_simulated_time_at_50x():
     regular = [b for b in beats if b > t_sp + 1500]  # skip the extra beats at the mode changes
     gaps = np.diff(regular)
     assert len(regular) >= 4 and np.all(np.abs(gaps - 1000) <= 20), regular
+
+
+@pytest.mark.parametrize("personality", ["px4", "ardupilot"])
+def test_do_reposition_in_relative_alt_frame_over_udp(personality):
+    """MAVProxy's `guided LAT LON 15`, as pymavlink sends it: COMMAND_INT DO_REPOSITION in
+    GLOBAL_RELATIVE_ALT with the CHANGE_MODE flag reaches 15 m above home (not 15 m AMSL)."""
+    (port,) = free_udp_ports(1)
+    with SimProcess("--personality", personality, "--start-altitude", "5", "--speed", "10",
+                    "--mavlink", f"udpout:127.0.0.1:{port}") as sim:
+        sim.wait_banner()
+        m = connect(port)
+        m.mav.command_long_send(1, 1, 512, 0, 242, 0, 0, 0, 0, 0, 0)
+        home = wait(m, "HOME_POSITION")
+        lat, lon = home.latitude + 500, home.longitude - 400  # about 5.6 m north, 3 m west
+        m.mav.command_int_send(1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_CMD_DO_REPOSITION, 0, 0,
+                               -1, M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, 0, 0, lat, lon, 15.0)
+        assert wait(m, "COMMAND_ACK", 3, lambda a: a.command == M.MAV_CMD_DO_REPOSITION).result == 0
+        there = wait(m, "GLOBAL_POSITION_INT", 10, lambda g: abs(g.relative_alt - 15000) < 200
+                     and abs(g.lat - lat) < 30 and abs(g.lon - lon) < 30)
+        assert there.alt == pytest.approx(home.altitude + 15000, abs=200)
+        m.close()

@@ -149,8 +149,11 @@ class Setpoints:
     zvel_max_up: float = _p("ZVEL_MAX_UP", 2.0, "m/s", "climb rate at thrust 1 (climb-rate mode)",
                             0.0, 20.0, lo_open=True)
     offboard_loss_s: float = _p("COM_OF_LOSS_T", 1.0, "s",
-                                "setpoint silence after which OFFBOARD/GUIDED falls back to Hold",
+                                "PX4 OFFBOARD: setpoint silence after which the vehicle falls back to Hold",
                                 0.0, 60.0, lo_open=True)
+    guided_timeout_s: float = _p("GUID_TIMEOUT", 3.0, "s",
+                                 "ArduCopter GUIDED: a velocity or attitude target older than this stops "
+                                 "the vehicle (position targets are held until replaced)", 0.1, 5.0)
 
 
 @dataclass(frozen=True)

@@ -14,9 +14,9 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core import record as rec
-from quadsitl.sitl import setpoints as sp
 from quadsitl.sitl.setpoints import MAX_POSITION
-from quadsitl.sitl.telemetry import Streams, Telemetry
+from quadsitl.sitl.modes import Activity
+from quadsitl.sitl.telemetry import ALT_ABOVE_HOME, GLOBAL_FRAMES, Streams, Telemetry
 from quadsitl.sitl.vehicle import ACCEPTED, DENIED, FORCE_MAGIC, TEMP_REJECTED, Vehicle
 
 M = mavlink
@@ -32,7 +32,7 @@ class CommandContext:
     streams: Streams
     t: float
     now_us: int
-    scaled_latlon: bool = False  # COMMAND_INT: params 5, 6 are degrees · 1e7
+    frame: int | None = None  # COMMAND_INT's MAV_FRAME (params 5, 6 are then degrees · 1e7); None: COMMAND_LONG
     reboot_requested: bool = False  # done by the simulator after the ACK has gone out
     followups: list = field(default_factory=list)  # messages to send after the ACK
 
@@ -52,34 +52,98 @@ def _set_mode(c: CommandContext, p: list[float]) -> int:
     return c.vehicle.set_mode(mode, c.t)
 
 
+def _frame_ok(c: CommandContext, what: str, frame: int, allowed: tuple[int, ...]) -> bool:
+    """False, with a STATUSTEXT saying why, when a position comes in a frame the command cannot use."""
+    if frame in allowed:
+        return True
+    c.vehicle.emit(M.MAV_SEVERITY_WARNING,
+                   f"{what}: frame {frame} refused (use {','.join(map(str, sorted(allowed)))})")
+    return False
+
+
+def _point(c: CommandContext, what: str, frame: int, lat: float, lon: float, alt: float):
+    """The local NED point of a global position in frame (NaN keeps the vehicle's own coordinate),
+    or None, with a STATUSTEXT, if it lies beyond MAX_POSITION."""
+    w = c.vehicle.row
+    goal = c.telemetry.to_ned(frame, lat, lon, alt)
+    point = tuple(g if math.isfinite(g) else float(w[col]) for g, col in zip(goal, (rec.X, rec.Y, rec.Z)))
+    if any(abs(x) > MAX_POSITION for x in point):
+        c.vehicle.emit(M.MAV_SEVERITY_WARNING, f"{what}: point beyond {MAX_POSITION / 1000:g} km refused")
+        return None
+    return point
+
+
+def _params_point(c: CommandContext, p: list[float], what: str):
+    """Params 5-7 as a local NED point, in the COMMAND_INT's frame (a COMMAND_LONG's altitude is
+    AMSL, as both autopilots read it); None if the frame is refused or the point out of range."""
+    frame = M.MAV_FRAME_GLOBAL if c.frame is None else c.frame
+    if not _frame_ok(c, what, frame, GLOBAL_FRAMES):
+        return None
+    scale = 1.0 if c.frame is None else 1e-7
+    return _point(c, what, frame, p[4] * scale, p[5] * scale, p[6])
+
+
 def _takeoff(c: CommandContext, p: list[float]) -> int:
+    """NAV_TAKEOFF to param 7. PX4 reads it AMSL whatever the frame (as PX4 does); ArduCopter reads
+    it above home and takes a COMMAND_INT takeoff only in GLOBAL_RELATIVE_ALT(_INT). Vehicle.takeoff
+    gets metres above the ground (the local origin)."""
     v = c.vehicle
     alt = p[6]
-    if math.isfinite(alt) and v.p.name == "px4":
-        alt -= c.telemetry.home.alt_m  # PX4: param 7 is AMSL
+    if v.p.name == "px4":
+        alt -= c.telemetry.origin.alt_m
+    else:
+        if c.frame is not None and not _frame_ok(c, "NAV_TAKEOFF", c.frame, ALT_ABOVE_HOME):
+            return DENIED
+        alt -= v.home_ned[2]
     return v.takeoff(alt if math.isfinite(alt) else None, c.t)
 
 
+def _land(c: CommandContext, p: list[float]) -> int:
+    """NAV_LAND lands where the vehicle is, as PX4 and ArduCopter do: its position is not used, but a
+    COMMAND_INT in a frame that is not global is refused like any other positional command."""
+    if c.frame is not None and not _frame_ok(c, "NAV_LAND", c.frame, GLOBAL_FRAMES):
+        return DENIED
+    return c.vehicle.land(c.t)
+
+
 def _reposition(c: CommandContext, p: list[float]) -> int:
-    """DO_REPOSITION (QGC "go to location", MAVSDK goto_location): hold at lat/lon/alt AMSL, in Hold.
-    Unset (NaN) fields keep the current value."""
+    """DO_REPOSITION (QGC "go to location", MAVSDK goto_location, MAVProxy `guided`): fly to params
+    5-7 in the command's frame; NaN keeps the current value. PX4: Hold there, p4 the yaw (deg).
+    ArduCopter: a GUIDED position target (p4 ignored), refused outside GUIDED unless p2 has the
+    CHANGE_MODE flag (GCS_MAVLINK_Copter::handle_command_int_do_reposition)."""
     v = c.vehicle
+    target = _params_point(c, p, "DO_REPOSITION")
+    if target is None:
+        return DENIED
     if not v.armed or v.landed:
         return TEMP_REJECTED
-    scale = 1e-7 if c.scaled_latlon else 1.0
-    w = v.row
-    north, east, down = c.telemetry.home.ned(
-        p[4] * scale if math.isfinite(p[4]) else math.nan, p[5] * scale if math.isfinite(p[5]) else math.nan,
-        p[6] if math.isfinite(p[6]) else math.nan)
-    target = (north if math.isfinite(north) else float(w[rec.X]), east if math.isfinite(east) else float(w[rec.Y]),
-              down if math.isfinite(down) else float(w[rec.Z]))
-    if any(abs(x) > MAX_POSITION for x in target):
+    goto = v.p.mode(v.p.goto_mode)
+    guided = goto.activity is Activity.OFFBOARD
+    if guided and v.mode != goto and not _int(p[1]) & M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE:
+        v.emit(M.MAV_SEVERITY_WARNING, f"DO_REPOSITION: not in {goto.name}, no CHANGE_MODE flag")
         return DENIED
-    result = v.hold(c.t)
-    if result == ACCEPTED:
-        yaw = p[3] if math.isfinite(p[3]) else None
-        sp.hold_here(w, *target, psi=yaw)
-    return result
+    yaw = None if guided or not math.isfinite(p[3]) else math.remainder(math.radians(p[3]), 2 * math.pi)
+    return v.goto(target, yaw, c.t)
+
+
+def _set_home(c: CommandContext, p: list[float]) -> int:
+    """DO_SET_HOME: p1 = 1 takes the current position, else params 5-7 in the frame (all three
+    needed, as PX4). It moves the home that HOME_POSITION reports, RTL returns to and relative
+    altitudes refer to; the local NED origin stays where it is, as in PX4 and ArduPilot."""
+    v = c.vehicle
+    if math.isfinite(p[0]) and p[0] > 0.5:
+        w = v.row
+        v.home_ned = (float(w[rec.X]), float(w[rec.Y]), float(w[rec.Z]))
+    else:
+        if not all(math.isfinite(x) for x in p[4:7]):
+            v.emit(M.MAV_SEVERITY_WARNING, "DO_SET_HOME: lat, lon and alt needed")
+            return DENIED
+        home = _params_point(c, p, "DO_SET_HOME")
+        if home is None:
+            return DENIED
+        v.home_ned = home
+    c.followups.append(c.telemetry.build(M.MAVLINK_MSG_ID_HOME_POSITION, c.t))
+    return ACCEPTED
 
 
 def _reboot(c: CommandContext, p: list[float]) -> int:
@@ -128,10 +192,11 @@ HANDLERS: dict[int, Callable[[CommandContext, list[float]], int]] = {
     M.MAV_CMD_COMPONENT_ARM_DISARM: _arm,
     M.MAV_CMD_DO_SET_MODE: _set_mode,
     M.MAV_CMD_NAV_TAKEOFF: _takeoff,
-    M.MAV_CMD_NAV_LAND: lambda c, p: c.vehicle.land(c.t),
+    M.MAV_CMD_NAV_LAND: _land,
     M.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda c, p: c.vehicle.return_to_launch(c.t),
     M.MAV_CMD_NAV_LOITER_UNLIM: lambda c, p: c.vehicle.hold(c.t),
     M.MAV_CMD_DO_REPOSITION: _reposition,
+    M.MAV_CMD_DO_SET_HOME: _set_home,
     M.MAV_CMD_REQUEST_MESSAGE: _request_message,
     M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: _send(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION),
     M.MAV_CMD_GET_HOME_POSITION: _send(M.MAVLINK_MSG_ID_HOME_POSITION),
@@ -157,4 +222,35 @@ def execute(c: CommandContext, msg) -> int:
     return handler(c, command_params(msg))
 
 
-__all__ = ["CommandContext", "execute", "command_params", "HANDLERS"]
+def mission_item(c: CommandContext, msg) -> int:
+    """A MISSION_ITEM(_INT) outside an upload (uploads are refused at MISSION_COUNT), read as
+    ArduCopter's GCS_MAVLINK::handle_mission_item does: current = 2 is a guided goto (MAVProxy
+    `guided` with guided_use_reposition 0), flown as a GUIDED position target and only in GUIDED
+    (ModeAuto::do_guided); current = 3 (MAVProxy `changealt`) is accepted and, as in ArduCopter 4.5,
+    not acted on. Returns the MAV_MISSION_RESULT for the MISSION_ACK."""
+    v = c.vehicle
+    goto = v.p.mode(v.p.goto_mode)
+    if goto.activity is not Activity.OFFBOARD or msg.current not in (2, 3) \
+            or msg.mission_type != M.MAV_MISSION_TYPE_MISSION:
+        v.emit(M.MAV_SEVERITY_WARNING, "MISSION_ITEM refused: no upload in progress")
+        return M.MAV_MISSION_UNSUPPORTED
+    if msg.current == 3:
+        v.emit(M.MAV_SEVERITY_WARNING, "changealt (current 3) ignored, as ArduCopter")
+        return M.MAV_MISSION_ACCEPTED
+    if msg.command != M.MAV_CMD_NAV_WAYPOINT:
+        v.emit(M.MAV_SEVERITY_WARNING, "Guided goto: only NAV_WAYPOINT is flown")
+        return M.MAV_MISSION_ERROR
+    if not _frame_ok(c, "Guided goto", msg.frame, GLOBAL_FRAMES):
+        return M.MAV_MISSION_UNSUPPORTED_FRAME
+    if v.mode != goto or not v.armed or v.landed:
+        v.emit(M.MAV_SEVERITY_WARNING, f"Guided goto refused: not flying in {goto.name}")
+        return M.MAV_MISSION_ERROR
+    scale = 1e-7 if msg.get_type() == "MISSION_ITEM_INT" else 1.0
+    target = _point(c, "Guided goto", msg.frame, msg.x * scale, msg.y * scale, msg.z)
+    if target is None:
+        return M.MAV_MISSION_ERROR
+    v.goto(target, None, c.t)
+    return M.MAV_MISSION_ACCEPTED
+
+
+__all__ = ["CommandContext", "execute", "command_params", "mission_item", "HANDLERS"]

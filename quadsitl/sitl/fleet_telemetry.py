@@ -158,11 +158,12 @@ def attitude_target(sim, t: float):
 
 def global_position_int(sim, t: float):
     ws = sim.fleet.ws
-    homes = [tel.home for tel in sim.telemetry]
-    lat0 = np.array([h.lat_deg for h in homes])
-    lon0 = np.array([h.lon_deg for h in homes])
-    alt0 = np.array([h.alt_m for h in homes])
-    east_scale = np.array([EARTH_RADIUS_M * math.cos(math.radians(h.lat_deg)) for h in homes])
+    origins = [tel.origin for tel in sim.telemetry]
+    lat0 = np.array([o.lat_deg for o in origins])
+    lon0 = np.array([o.lon_deg for o in origins])
+    alt0 = np.array([o.alt_m for o in origins])
+    east_scale = np.array([EARTH_RADIUS_M * math.cos(math.radians(o.lat_deg)) for o in origins])
+    home_down = np.array([tel.v.home_ned[2] for tel in sim.telemetry])
     x, y, z = ws[:, rec.X], ws[:, rec.Y], ws[:, rec.Z]
     out = _Rows(M.MAVLink_global_position_int_message, len(ws))
     out.const(_ms(t))
@@ -170,7 +171,7 @@ def global_position_int(sim, t: float):
         out.integer((lat0 + (x / EARTH_RADIUS_M) * RAD_TO_DEG) * 1e7)  # Home.offset
         out.integer((lon0 + (y / east_scale) * RAD_TO_DEG) * 1e7)
         out.integer((alt0 - z) * 1e3)
-        out.integer(-z * 1e3)
+        out.integer((home_down - z) * 1e3)  # relative_alt: above home
         for col in (rec.VX, rec.VY, rec.VZ):
             out.integer(ws[:, col] * 100)
         heading = np.rint(ws[:, rec.PSI] * RAD_TO_DEG * 100)

@@ -44,6 +44,8 @@ class Personality:
     start_mode: str
     takeoff_mode: str | None  # the mode NAV_TAKEOFF switches to (None: stay in the current mode)
     hold_mode: str  # where takeoff ends and the setpoint-loss failsafe goes
+    goto_mode: str  # where DO_REPOSITION flies (PX4: Hold; ArduCopter: GUIDED, which also takes
+    #                 MISSION_ITEM gotos and holds position targets until replaced)
     land_mode: str
     rtl_mode: str
     after_landing_mode: str  # the mode after touchdown and disarm
@@ -92,6 +94,7 @@ PX4 = Personality(
     start_mode="AUTO_LOITER",
     takeoff_mode="AUTO_TAKEOFF",
     hold_mode="AUTO_LOITER",
+    goto_mode="AUTO_LOITER",
     land_mode="AUTO_LAND",
     rtl_mode="AUTO_RTL",
     after_landing_mode="AUTO_LOITER",
@@ -122,6 +125,7 @@ ARDUPILOT = Personality(
     start_mode="LOITER",
     takeoff_mode=None,  # ArduCopter takes off in GUIDED and stays in GUIDED
     hold_mode="LOITER",
+    goto_mode="GUIDED",
     land_mode="LAND",
     rtl_mode="RTL",
     after_landing_mode="LAND",

@@ -42,11 +42,16 @@ def mission_reply(msg):
     if kind == "MISSION_REQUEST_LIST":
         return M.MAVLink_mission_count_message(src, comp, 0, mtype)
     if kind == "MISSION_CLEAR_ALL":
-        return M.MAVLink_mission_ack_message(src, comp, M.MAV_MISSION_ACCEPTED, mtype)
+        return mission_ack(msg, M.MAV_MISSION_ACCEPTED)
     if kind == "MISSION_COUNT":  # uploads: only the empty mission is stored
-        result = M.MAV_MISSION_ACCEPTED if msg.count == 0 else M.MAV_MISSION_UNSUPPORTED
-        return M.MAVLink_mission_ack_message(src, comp, result, mtype)
+        return mission_ack(msg, M.MAV_MISSION_ACCEPTED if msg.count == 0 else M.MAV_MISSION_UNSUPPORTED)
     return None
+
+
+def mission_ack(msg, result: int):
+    """The MISSION_ACK answering msg (same mission_type), to its sender."""
+    return M.MAVLink_mission_ack_message(msg.get_srcSystem(), msg.get_srcComponent(), result,
+                                         getattr(msg, "mission_type", 0))
 
 
 def ping_reply(msg):

@@ -25,6 +25,7 @@ ROLL_RATE_IGNORE, PITCH_RATE_IGNORE, YAW_RATE_IGNORE = 1, 2, 4
 THRUST_BODY_SET, THROTTLE_IGNORE, ATTITUDE_IGNORE = 32, 64, 128
 # SET_POSITION_TARGET_*: POSITION_TARGET_TYPEMASK
 PX_IGN, PY_IGN, PZ_IGN, VX_IGN, VY_IGN, VZ_IGN = 1, 2, 4, 8, 16, 32
+ACC_IGN = 64 | 128 | 256  # AX, AY, AZ
 FORCE_SET, YAW_IGN, YAW_RATE_IGN = 512, 1024, 2048
 FRAME_LOCAL_NED, FRAME_LOCAL_OFFSET_NED, FRAME_BODY_NED, FRAME_BODY_OFFSET_NED = 1, 7, 8, 9
 
@@ -122,7 +123,9 @@ def decode_position_target(msg, here: np.ndarray) -> PositionSetpoint:
     frame = int(msg.coordinate_frame)
     if frame not in (FRAME_LOCAL_NED, FRAME_LOCAL_OFFSET_NED, FRAME_BODY_NED, FRAME_BODY_OFFSET_NED):
         raise SetpointRejected(f"coordinate_frame {frame} is not supported (1, 7, 8 or 9)")
-    if mask & FORCE_SET:
+    if mask & FORCE_SET and mask & ACC_IGN != ACC_IGN:
+        # With every acceleration ignored the bit selects nothing (MAVProxy's `velocity` sets it):
+        # ArduCopter refuses force only when accelerations are used, and PX4 never tests it.
         raise SetpointRejected("force setpoints are not supported")
     psi = float(here[rec.PSI])
     c, s = math.cos(psi), math.sin(psi)
@@ -165,8 +168,9 @@ FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT, FRAME_GLOBAL_TERRAIN_ALT_INT = 
 
 
 def decode_global_position_target(msg, here: np.ndarray, to_ned) -> PositionSetpoint:
-    """SET_POSITION_TARGET_GLOBAL_INT: lat/lon (degE7) and altitude (AMSL for frame 5, above home
-    for 6 and 11, the ground being flat) become a LOCAL_NED target; to_ned(lat, lon, alt_amsl)."""
+    """SET_POSITION_TARGET_GLOBAL_INT: lat/lon (degE7) and altitude in the message's frame (AMSL for
+    5, above home for 6, above the flat ground for 11) become a LOCAL_NED target;
+    to_ned(frame, lat, lon, alt) is Telemetry.to_ned."""
     frame = int(msg.coordinate_frame)
     if frame not in (FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT, FRAME_GLOBAL_TERRAIN_ALT_INT):
         raise SetpointRejected(f"coordinate_frame {frame} is not supported (5, 6 or 11)")
@@ -176,9 +180,7 @@ def decode_global_position_target(msg, here: np.ndarray, to_ned) -> PositionSetp
         raise SetpointRejected(f"lat/lon {lat:g}, {lon:g} out of range")
     if not mask & PZ_IGN:
         _finite("alt", alt)
-    north, east, down = to_ned(lat, lon, 0.0)
-    down = -alt if frame != FRAME_GLOBAL_INT else to_ned(lat, lon, alt)[2]
-
+    north, east, down = to_ned(frame, lat, lon, alt)
     local = SimpleNamespace(coordinate_frame=FRAME_LOCAL_NED, type_mask=mask, x=north, y=east, z=down,
                             vx=msg.vx, vy=msg.vy, vz=msg.vz, yaw=msg.yaw, yaw_rate=msg.yaw_rate)
     return decode_position_target(local, here)
@@ -247,6 +249,32 @@ def apply_position(w: np.ndarray, sp: PositionSetpoint) -> None:
         w[rec.C_PSI] = math.remainder(sp.yaw, 2 * math.pi)
     w[rec.C_P] = w[rec.C_Q] = w[rec.C_R] = 0.0
     w[rec.C_MODE] = new
+
+
+def expires(sp: AttitudeSetpoint | PositionSetpoint) -> bool:
+    """Whether ArduCopter's GUIDED lets sp time out (GUID_TIMEOUT): attitude, velocity and yaw-rate
+    targets do; a position-only target is held until replaced."""
+    if isinstance(sp, AttitudeSetpoint):
+        return True
+    return sp.vel_xy is not None or sp.vel_z is not None or bool(sp.yaw_rate)
+
+
+def stopped(sp: PositionSetpoint) -> PositionSetpoint:
+    """sp after ArduCopter's GUIDED timeout: its velocities become zero and its yaw rate goes, so the
+    vehicle brakes and stays where it stops (mode_guided.cpp zeroes the velocity target); its
+    positions are kept."""
+    return PositionSetpoint(sp.pos_xy, sp.pos_z, None if sp.vel_xy is None else (0.0, 0.0),
+                            None if sp.vel_z is None else 0.0, sp.yaw, None)
+
+
+def level_holding_altitude(w: np.ndarray) -> None:
+    """ArduCopter's GUIDED attitude timeout: level at the current heading reference, no body rates,
+    and climb rate zero, i.e. hold the altitude it has now (on the climb-rate loop, not thrust)."""
+    w[rec.C_PHI] = w[rec.C_THETA] = 0.0
+    w[rec.C_P] = w[rec.C_Q] = w[rec.C_R] = 0.0
+    w[rec.C_Z] = w[rec.Z]
+    w[rec.C_VZ] = 0.0
+    w[rec.C_MODE] = rec.MODE_POS_Z
 
 
 def hold_here(w: np.ndarray, x: float | None = None, y: float | None = None,

@@ -105,12 +105,13 @@ class Simulator:
             "SET_ATTITUDE_TARGET": lambda li, rx, v: v.on_attitude_target(rx.msg, self.t),
             "SET_POSITION_TARGET_LOCAL_NED": lambda li, rx, v: v.on_position_target(rx.msg, self.t),
             "SET_POSITION_TARGET_GLOBAL_INT": lambda li, rx, v: v.on_global_position_target(
-                rx.msg, self.t, self.telemetry[v.i].home.ned),
+                rx.msg, self.t, self.telemetry[v.i].to_ned),
             "PARAM_REQUEST_LIST": self._on_param_list, "PARAM_REQUEST_READ": self._on_param_read,
             "PARAM_SET": self._on_param_set,
             "FILE_TRANSFER_PROTOCOL": lambda li, rx, v: self._reply(li, rx, v, services.ftp_reply(rx.msg)),
             "MISSION_REQUEST_LIST": self._on_mission, "MISSION_CLEAR_ALL": self._on_mission,
             "MISSION_COUNT": self._on_mission,
+            "MISSION_ITEM": self._on_mission_item, "MISSION_ITEM_INT": self._on_mission_item,
             "SETUP_SIGNING": self._on_setup_signing,
         }
         self._reported = [(v.mode, v.armed) for v in self.vehicles]
@@ -283,8 +284,7 @@ class Simulator:
     # --- handlers --------------------------------------------------------------------------
     def _on_command(self, li: int, rx: Received, v: Vehicle) -> None:
         msg = rx.msg
-        ctx = commands.CommandContext(v, self.telemetry[v.i], self.streams[li][v.i], self.t, self.now_us,
-                                      scaled_latlon=msg.get_type() == "COMMAND_INT")
+        ctx = self._context(li, v, frame=msg.frame if msg.get_type() == "COMMAND_INT" else None)
         result = commands.execute(ctx, msg)
         if result not in (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_IN_PROGRESS):
             self.counters.commands_rejected += 1
@@ -294,6 +294,17 @@ class Simulator:
             self._reply(li, rx, v, follow)
         if ctx.reboot_requested:
             self.reboot(v.i)
+
+    def _context(self, li: int, v: Vehicle, frame: int | None = None) -> commands.CommandContext:
+        return commands.CommandContext(v, self.telemetry[v.i], self.streams[li][v.i], self.t, self.now_us,
+                                       frame=frame)
+
+    def _on_mission_item(self, li: int, rx: Received, v: Vehicle) -> None:
+        """MISSION_ITEM(_INT) outside an upload: ArduCopter's guided goto (commands.mission_item)."""
+        result = commands.mission_item(self._context(li, v), rx.msg)
+        if result != M.MAV_MISSION_ACCEPTED:
+            self.counters.commands_rejected += 1
+        self._reply(li, rx, v, services.mission_ack(rx.msg, result))
 
     def _on_set_mode(self, li: int, rx: Received, v: Vehicle) -> None:
         msg = rx.msg

@@ -19,6 +19,12 @@ from quadsitl.sitl.vehicle import Vehicle
 M = mavlink
 EARTH_RADIUS_M = 6378137.0
 
+# How a global frame's altitude reads (COMMAND_INT, MISSION_ITEM, SET_POSITION_TARGET_GLOBAL_INT)
+ALT_AMSL = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT)
+ALT_ABOVE_HOME = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+ALT_ABOVE_GROUND = (M.MAV_FRAME_GLOBAL_TERRAIN_ALT, M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT)
+GLOBAL_FRAMES = ALT_AMSL + ALT_ABOVE_HOME + ALT_ABOVE_GROUND
+
 # Default stream rates (Hz), the same on every link; MAV_CMD_SET_MESSAGE_INTERVAL changes them per link.
 DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
@@ -64,11 +70,11 @@ class Home:
     lon_deg: float = 8.545594
     alt_m: float = 488.0  # AMSL
 
-    def offset(self, north_m: float, east_m: float) -> Home:
-        """The geodetic point north_m/east_m from here (flat earth, fine over a few km)."""
+    def offset(self, north_m: float, east_m: float, up_m: float = 0.0) -> Home:
+        """The geodetic point north_m/east_m (and up_m) from here (flat earth, fine over a few km)."""
         dlat = math.degrees(north_m / EARTH_RADIUS_M)
         dlon = math.degrees(east_m / (EARTH_RADIUS_M * math.cos(math.radians(self.lat_deg))))
-        return Home(self.lat_deg + dlat, self.lon_deg + dlon, self.alt_m)
+        return Home(self.lat_deg + dlat, self.lon_deg + dlon, self.alt_m + up_m)
 
     def ned(self, lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:
         """The inverse of offset: local NED (m) of a geodetic point, altitude AMSL."""
@@ -78,11 +84,13 @@ class Home:
 
 
 class Telemetry:
-    """Builds the messages of one vehicle. `epoch_s` is the Unix time of simulated t = 0."""
+    """Builds the messages of one vehicle. `origin` is the geodetic point of the local NED origin
+    (the home at start: the vehicle's `home_ned` moves the home, never the origin); `epoch_s` is the
+    Unix time of simulated t = 0."""
 
-    def __init__(self, vehicle: Vehicle, home: Home, epoch_s: float) -> None:
+    def __init__(self, vehicle: Vehicle, origin: Home, epoch_s: float) -> None:
         self.v = vehicle
-        self.home = home
+        self.origin = origin
         self.epoch_s = epoch_s
         self.builders = {
             M.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
@@ -105,6 +113,22 @@ class Telemetry:
     def build(self, msg_id: int, t: float):
         return self.builders[msg_id](t)
 
+    @property
+    def home(self) -> Home:
+        """The current home: where HOME_POSITION says it is, RTL returns and relative altitudes start."""
+        north, east, down = self.v.home_ned
+        return self.origin.offset(north, east, -down)
+
+    def to_ned(self, frame: int, lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:
+        """Local NED of a global point whose altitude is in `frame` (one of GLOBAL_FRAMES): AMSL, above
+        home, or above the terrain, which is flat at the origin's altitude. NaN stays NaN."""
+        north, east, down = self.origin.ned(lat_deg, lon_deg, alt_m)
+        if frame in ALT_ABOVE_HOME:
+            down = self.v.home_ned[2] - alt_m
+        elif frame in ALT_ABOVE_GROUND:
+            down = -alt_m
+        return north, east, down
+
     # --- helpers ---------------------------------------------------------------------------
     @staticmethod
     def _ms(t: float) -> int:
@@ -116,8 +140,8 @@ class Telemetry:
 
     def _geo(self) -> tuple[int, int, int]:
         w = self.v.row
-        g = self.home.offset(float(w[rec.X]), float(w[rec.Y]))
-        return int(round(g.lat_deg * 1e7)), int(round(g.lon_deg * 1e7)), int(round((self.home.alt_m - w[rec.Z]) * 1e3))
+        g = self.origin.offset(float(w[rec.X]), float(w[rec.Y]))
+        return int(round(g.lat_deg * 1e7)), int(round(g.lon_deg * 1e7)), int(round((self.origin.alt_m - w[rec.Z]) * 1e3))
 
     def _heading_cdeg(self) -> int:
         return int(round(math.degrees(self.v.row[rec.PSI]) * 100)) % 36000
@@ -171,8 +195,8 @@ class Telemetry:
         w = self.v.row
         lat, lon, alt = self._geo()
         return M.MAVLink_global_position_int_message(
-            self._ms(t), lat, lon, alt, int(round(-w[rec.Z] * 1e3)), int(round(w[rec.VX] * 100)),
-            int(round(w[rec.VY] * 100)), int(round(w[rec.VZ] * 100)), self._heading_cdeg())
+            self._ms(t), lat, lon, alt, int(round((self.v.home_ned[2] - w[rec.Z]) * 1e3)),  # above home
+            int(round(w[rec.VX] * 100)), int(round(w[rec.VY] * 100)), int(round(w[rec.VZ] * 100)), self._heading_cdeg())
 
     def gps_raw_int_fields(self, t: float) -> tuple:
         w = self.v.row
@@ -193,7 +217,7 @@ class Telemetry:
     def home_position_fields(self, t: float) -> tuple:
         h = self.home
         return (int(round(h.lat_deg * 1e7)), int(round(h.lon_deg * 1e7)), int(round(h.alt_m * 1e3)),
-                0.0, 0.0, 0.0, (1.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, self._us(t))
+                *self.v.home_ned, (1.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, self._us(t))
 
     def home_position(self, t: float):
         return M.MAVLink_home_position_message(*self.home_position_fields(t))
@@ -221,7 +245,7 @@ class Telemetry:
         speed = math.hypot(w[rec.VX], w[rec.VY])
         throttle = int(round(100 * w[rec.U_T] / self.v.config.plant.thrust_max_n))
         return M.MAVLink_vfr_hud_message(speed, speed, self._heading_cdeg() // 100, max(0, min(throttle, 100)),
-                                         self.home.alt_m - w[rec.Z], -w[rec.VZ])
+                                         self.origin.alt_m - w[rec.Z], -w[rec.VZ])
 
     def autopilot_version(self, t: float):
         v = self.v

@@ -79,11 +79,12 @@ def _attitude_target(tel: Telemetry, w: list, t: float) -> bytes:
 
 
 def _global_position_int(tel: Telemetry, w: list, t: float) -> bytes:
-    home = tel.home
-    g = home.offset(w[X], w[Y])
+    origin = tel.origin
+    g = origin.offset(w[X], w[Y])
     return trim(_GLOBAL.pack(
-        _ms(t), int(round(g.lat_deg * 1e7)), int(round(g.lon_deg * 1e7)), int(round((home.alt_m - w[Z]) * 1e3)),
-        int(round(-w[Z] * 1e3)), int(round(w[VX] * 100)), int(round(w[VY] * 100)), int(round(w[VZ] * 100)),
+        _ms(t), int(round(g.lat_deg * 1e7)), int(round(g.lon_deg * 1e7)), int(round((origin.alt_m - w[Z]) * 1e3)),
+        int(round((tel.v.home_ned[2] - w[Z]) * 1e3)),  # relative_alt: above home
+        int(round(w[VX] * 100)), int(round(w[VY] * 100)), int(round(w[VZ] * 100)),
         int(round(math.degrees(w[PSI]) * 100)) % 36000))
 
 
@@ -97,7 +98,7 @@ def _vfr_hud(tel: Telemetry, w: list, t: float) -> bytes:
     speed = math.hypot(w[VX], w[VY])
     throttle = int(round(100 * w[U_T] / tel.v.config.plant.thrust_max_n))
     heading = int(round(math.degrees(w[PSI]) * 100)) % 36000
-    return trim(_HUD.pack(speed, speed, tel.home.alt_m - w[Z], -w[VZ], heading // 100, max(0, min(throttle, 100))))
+    return trim(_HUD.pack(speed, speed, tel.origin.alt_m - w[Z], -w[VZ], heading // 100, max(0, min(throttle, 100))))
 
 
 def _packer_from_fields(cls, fields: Callable[[Telemetry, float], tuple]) -> Callable:
@@ -366,7 +367,7 @@ def warm_up() -> None:
 
     out, ends = np.zeros(vehicle_frames.MAX_BYTES, np.uint8), np.zeros(len(vehicle_frames.MESSAGES), np.int64)
     ids = np.array([M.MAVLINK_MSG_ID_ATTITUDE], dtype=np.int64)
-    vehicle_frames.frames(np.zeros(WIDTH), np.ones(6), 0, 0, ids, 1, COMPID, 0, out, ends)
+    vehicle_frames.frames(np.zeros(WIDTH), np.ones(vehicle_frames.N_CONSTANTS), 0, 0, ids, 1, COMPID, 0, out, ends)
     fleet_telemetry._quaternions(np.zeros(1), np.zeros(1), np.zeros(1))
     batchpack.frames(np.zeros((1, 1, 28), np.uint8), np.array([28], np.int64), np.ones((1, 1), bool), ids,
                      np.array([39], np.uint8), np.array([1], np.uint8), COMPID, np.zeros(1, np.uint8),

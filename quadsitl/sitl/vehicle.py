@@ -53,6 +53,7 @@ class Vehicle:
         self._takeoff_z = 0.0
         self._landed_since: float | None = None
         self._rtl_phase = ""
+        self.home_ned = (0.0, 0.0, 0.0)  # where home is in the local frame (DO_SET_HOME moves it)
         self._hold()
 
     # --- views ---------------------------------------------------------------------------
@@ -82,7 +83,20 @@ class Vehicle:
         return mavlink.MAV_LANDED_STATE_IN_AIR
 
     def _fresh(self, t: float) -> bool:
-        return t - self.setpoint_t <= self.config.setpoints.offboard_loss_s
+        """Recent enough to be flown on entering OFFBOARD/GUIDED: newer than COM_OF_LOSS_T (PX4) or
+        GUID_TIMEOUT (ArduCopter, for every kind of target: an old position target is not flown)."""
+        return t - self.setpoint_t <= self._timeout_s()
+
+    def _timeout_s(self) -> float:
+        s = self.config.setpoints
+        return s.offboard_loss_s if self.p.offboard_needs_fresh_setpoint else s.guided_timeout_s
+
+    def _expired(self, t: float) -> bool:
+        """PX4 OFFBOARD: every setpoint expires after COM_OF_LOSS_T. ArduCopter GUIDED: velocity,
+        yaw-rate and attitude targets after GUID_TIMEOUT; a position target is held until replaced."""
+        if not (self.p.offboard_needs_fresh_setpoint or sp.expires(self.setpoint)):
+            return False
+        return t - self.setpoint_t > self._timeout_s()
 
     # --- arming ----------------------------------------------------------------------------
     def arm(self, arm: bool, force: bool, t: float) -> int:
@@ -215,8 +229,29 @@ class Vehicle:
                 self._reject_pending = 0
             return
         self.setpoints_accepted += 1
+        self._use(setpoint, t)
+
+    def goto(self, target: tuple[float, float, float], yaw: float | None, t: float) -> int:
+        """Fly to a local NED point in the personality's goto mode (DO_REPOSITION, a MISSION_ITEM
+        goto): PX4 holds there in Hold; ArduCopter flies there in GUIDED, the point becoming its
+        position target (held until replaced)."""
+        mode = self.p.mode(self.p.goto_mode)
+        result = self.set_mode(mode, t)
+        if result != ACCEPTED:
+            return result
+        if mode.activity is Activity.OFFBOARD:
+            self._use(sp.PositionSetpoint(target[:2], target[2], None, None, yaw, None), t)
+        else:
+            sp.hold_here(self.row, *target, psi=yaw)
+        return result
+
+    def _use(self, setpoint: sp.AttitudeSetpoint | sp.PositionSetpoint, t: float) -> None:
         self.setpoint = setpoint
         self.setpoint_t = t
+        if self.activity is Activity.TAKEOFF and self.mode.activity is Activity.OFFBOARD:
+            # An ArduCopter GUIDED takeoff: a new target replaces it (ModeGuided::set_destination
+            # and set_velaccel switch the submode), so it is flown at once, never lost at the end
+            self._enter(self.mode, t)
         if self.activity is Activity.OFFBOARD:
             self._stale = False
             self._apply_setpoint()
@@ -238,7 +273,7 @@ class Vehicle:
         w = self.row
         act = self.activity
         if act is Activity.OFFBOARD:
-            if self.setpoint is not None and not self._stale and not self._fresh(t):
+            if self.setpoint is not None and not self._stale and self._expired(t):
                 self._setpoint_lost(t)
             elif isinstance(self.setpoint, sp.PositionSetpoint) and self.setpoint.yaw_rate \
                     and not self._stale:
@@ -261,15 +296,22 @@ class Vehicle:
             self._land_step(t)
 
     def _setpoint_lost(self, t: float) -> None:
-        loss = self.config.setpoints.offboard_loss_s
+        loss = self._timeout_s()
         if self.p.offboard_needs_fresh_setpoint:
             self.emit(mavlink.MAV_SEVERITY_WARNING,
                       f"Failsafe: no setpoint for {loss:g} s, switching to Hold")
             self._enter(self.p.mode(self.p.hold_mode), t)
-        else:  # ArduCopter stays in GUIDED and holds when its targets time out
-            self.emit(mavlink.MAV_SEVERITY_WARNING, f"Setpoints timed out ({loss:g} s): holding")
-            self._stale = True
-            self._hold()
+            return
+        # ArduCopter stays in GUIDED (mode_guided.cpp): a velocity target brakes to zero, an
+        # attitude target levels and holds the altitude; the next target takes over again.
+        self._stale = True
+        if isinstance(self.setpoint, sp.AttitudeSetpoint):
+            sp.level_holding_altitude(self.row)
+            what = "level, hold altitude"
+        else:
+            sp.apply_position(self.row, sp.stopped(self.setpoint))
+            what = "stopping"
+        self.emit(mavlink.MAV_SEVERITY_WARNING, f"Setpoints timed out ({loss:g} s): {what}")
 
     def _land_step(self, t: float) -> None:
         if not self.landed or not self.armed:
@@ -284,14 +326,15 @@ class Vehicle:
 
     def _rtl_step(self, t: float) -> None:
         w = self.row
+        home_x, home_y, _ = self.home_ned
         if self._rtl_phase == "climb" and abs(w[rec.Z] - w[rec.C_Z]) < TAKEOFF_DONE_M:
             self._rtl_phase = "return"
-            sp.hold_here(w, x=0.0, y=0.0, z=float(w[rec.C_Z]))
-        elif self._rtl_phase == "return" and math.hypot(w[rec.X], w[rec.Y]) < RTL_ARRIVED_M \
+            sp.hold_here(w, x=home_x, y=home_y, z=float(w[rec.C_Z]))
+        elif self._rtl_phase == "return" and math.hypot(w[rec.X] - home_x, w[rec.Y] - home_y) < RTL_ARRIVED_M \
                 and math.hypot(w[rec.VX], w[rec.VY]) < 0.3:
             self._rtl_phase = "land"
             self.activity = Activity.LAND
-            sp.hold_here(w, x=0.0, y=0.0)
+            sp.hold_here(w, x=home_x, y=home_y)
             w[rec.C_VZ] = self.config.outer.land_speed
             w[rec.C_MODE] = rec.MODE_POS_XY | rec.MODE_VEL_Z
             self.emit(mavlink.MAV_SEVERITY_INFO, "RTL: landing at home")

@@ -45,8 +45,10 @@ for _cls in _CLASSES:
     _CRC_EXTRA[_cls.id] = _cls.crc_extra
 _PAYLOAD_MAX = max(cls.unpacker.size for cls in _CLASSES)
 MAX_BYTES = len(_CLASSES) * (12 + _PAYLOAD_MAX)  # what one call can write
-# The vehicle's constants the packers read (`constants`)
-THRUST_MAX, OMEGA_MAX, HOME_LAT, HOME_LON, HOME_ALT, HOME_EAST_SCALE = range(6)
+# The vehicle's constants the packers read (`constants`): the local origin's geodetic point, and
+# the home's NED down coordinate (relative_alt is above home)
+THRUST_MAX, OMEGA_MAX, ORIGIN_LAT, ORIGIN_LON, ORIGIN_ALT, ORIGIN_EAST_SCALE, HOME_DOWN = range(7)
+N_CONSTANTS = 7
 # The record columns they read: state, attitude and rate commands, thrust, rotor speeds
 _READ = np.array([*range(rec.X, rec.R + 1), *range(rec.C_PHI, rec.C_R + 1), rec.U_T,
                   *range(rec.W_1, rec.W_4 + 1)], dtype=np.int64)
@@ -146,12 +148,12 @@ def _payload(w, k, t_ms, t_us, msg_id, buf):
         size = 37
     elif msg_id == GLOBAL_POSITION_INT:
         _u32(buf, 0, t_ms)
-        lat = k[HOME_LAT] + (w[rec.X] / EARTH_RADIUS_M) * RAD_TO_DEG  # Home.offset
-        lon = k[HOME_LON] + (w[rec.Y] / k[HOME_EAST_SCALE]) * RAD_TO_DEG
+        lat = k[ORIGIN_LAT] + (w[rec.X] / EARTH_RADIUS_M) * RAD_TO_DEG  # Home.offset
+        lon = k[ORIGIN_LON] + (w[rec.Y] / k[ORIGIN_EAST_SCALE]) * RAD_TO_DEG
         ok &= _int(buf, 4, lat * 1e7, 32)
         ok &= _int(buf, 8, lon * 1e7, 32)
-        ok &= _int(buf, 12, (k[HOME_ALT] - w[rec.Z]) * 1e3, 32)
-        ok &= _int(buf, 16, -w[rec.Z] * 1e3, 32)
+        ok &= _int(buf, 12, (k[ORIGIN_ALT] - w[rec.Z]) * 1e3, 32)
+        ok &= _int(buf, 16, (k[HOME_DOWN] - w[rec.Z]) * 1e3, 32)
         for j in range(3):
             ok &= _int(buf, 20 + 2 * j, w[rec.VX + j] * 100, 16)
         heading = np.rint(w[rec.PSI] * RAD_TO_DEG * 100)
@@ -195,12 +197,12 @@ def constants(tel, due: tuple[int, ...]) -> np.ndarray:
     (only the messages that read them need them)."""
     if _TEN_HZ.isdisjoint(due):
         return _NO_CONSTANTS
-    plant, home = tel.v.config.plant, tel.home
-    return np.array([plant.thrust_max_n, plant.omega_max_rad_s, home.lat_deg, home.lon_deg, home.alt_m,
-                     EARTH_RADIUS_M * math.cos(math.radians(home.lat_deg))])
+    plant, origin = tel.v.config.plant, tel.origin
+    return np.array([plant.thrust_max_n, plant.omega_max_rad_s, origin.lat_deg, origin.lon_deg, origin.alt_m,
+                     EARTH_RADIUS_M * math.cos(math.radians(origin.lat_deg)), tel.v.home_ned[2]])
 
 
-_NO_CONSTANTS = np.zeros(6)
+_NO_CONSTANTS = np.zeros(N_CONSTANTS)
 _TEN_HZ = frozenset((ATTITUDE_TARGET, GLOBAL_POSITION_INT, SERVO_OUTPUT_RAW))
 _due_arrays: dict[tuple[int, ...], np.ndarray | None] = {}
 
