@@ -317,3 +317,13 @@ def test_ardupilot_target_during_a_guided_takeoff_replaces_it():
     net.run(25.0)
     assert position(sim) == pytest.approx((4.0, 0.0, -15.0), abs=0.2)
     assert sim.vehicles[0].mode.name == "GUIDED"
+
+
+def test_px4_do_reposition_yaw_is_in_degrees():
+    """PX4's navigator takes DO_REPOSITION p4 in degrees (math::radians(cmd.param4))."""
+    sim, net, c = make("px4", start_altitude_m=5)
+    home = sim.telemetry[0].home
+    assert command_int(c, M.MAV_CMD_DO_REPOSITION, M.MAV_FRAME_GLOBAL, -1, CHANGE_MODE, 0, 90.0,
+                       home.lat_deg, home.lon_deg, home.alt_m + 5.0) == 0
+    net.run(15.0)
+    assert sim.vehicles[0].row[rec.PSI] == pytest.approx(math.pi / 2, abs=0.02)
