@@ -84,9 +84,10 @@ def test_a_position_in_a_frame_that_is_not_global_is_refused_with_a_reason(perso
     assert sim.counters.commands_rejected == 1
 
 
-def test_nav_land_command_int_in_a_global_frame_lands_in_place():
+@pytest.mark.parametrize("frame", [M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_MISSION])
+def test_nav_land_command_int_in_a_global_frame_lands_in_place(frame):
     sim, net, c = make("ardupilot", start_altitude_m=3)
-    assert command_int(c, M.MAV_CMD_NAV_LAND, M.MAV_FRAME_GLOBAL_RELATIVE_ALT) == M.MAV_RESULT_ACCEPTED
+    assert command_int(c, M.MAV_CMD_NAV_LAND, frame) == M.MAV_RESULT_ACCEPTED
     assert sim.vehicles[0].mode.name == "LAND"
 
 

@@ -100,8 +100,9 @@ def _takeoff(c: CommandContext, p: list[float]) -> int:
 
 def _land(c: CommandContext, p: list[float]) -> int:
     """NAV_LAND lands where the vehicle is, as PX4 and ArduCopter do: its position is not used, but a
-    COMMAND_INT in a frame that is not global is refused like any other positional command."""
-    if c.frame is not None and not _frame_ok(c, "NAV_LAND", c.frame, GLOBAL_FRAMES):
+    COMMAND_INT in a local frame is refused like any other positional command (MAV_FRAME_MISSION,
+    "no position", is taken: a landing is not refused for want of a frame)."""
+    if c.frame is not None and not _frame_ok(c, "NAV_LAND", c.frame, GLOBAL_FRAMES + (M.MAV_FRAME_MISSION,)):
         return DENIED
     return c.vehicle.land(c.t)
 

@@ -260,8 +260,8 @@ def expires(sp: AttitudeSetpoint | PositionSetpoint) -> bool:
 
 
 def stopped(sp: PositionSetpoint) -> PositionSetpoint:
-    """sp after ArduCopter's GUIDED timeout: its velocities become zero and its yaw rate goes, so the
-    vehicle brakes and stays where it stops (mode_guided.cpp zeroes the velocity target); its
+    """sp after ArduCopter's GUIDED timeout: its velocities become zero and its yaw rate goes, so
+    the vehicle brakes and stays where it stops (mode_guided.cpp zeroes the velocity target); its
     positions are kept."""
     return PositionSetpoint(sp.pos_xy, sp.pos_z, None if sp.vel_xy is None else (0.0, 0.0),
                             None if sp.vel_z is None else 0.0, sp.yaw, None)

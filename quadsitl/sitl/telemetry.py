@@ -71,7 +71,7 @@ class Home:
     alt_m: float = 488.0  # AMSL
 
     def offset(self, north_m: float, east_m: float, up_m: float = 0.0) -> Home:
-        """The geodetic point north_m/east_m (and up_m) from here (flat earth, fine over a few km)."""
+        """The geodetic point north_m, east_m (and up_m) from here (flat earth, fine over km)."""
         dlat = math.degrees(north_m / EARTH_RADIUS_M)
         dlon = math.degrees(east_m / (EARTH_RADIUS_M * math.cos(math.radians(self.lat_deg))))
         return Home(self.lat_deg + dlat, self.lon_deg + dlon, self.alt_m + up_m)
@@ -115,13 +115,15 @@ class Telemetry:
 
     @property
     def home(self) -> Home:
-        """The current home: where HOME_POSITION says it is, RTL returns and relative altitudes start."""
+        """The current home: what HOME_POSITION reports, where RTL returns and relative altitudes
+        start."""
         north, east, down = self.v.home_ned
         return self.origin.offset(north, east, -down)
 
-    def to_ned(self, frame: int, lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:
-        """Local NED of a global point whose altitude is in `frame` (one of GLOBAL_FRAMES): AMSL, above
-        home, or above the terrain, which is flat at the origin's altitude. NaN stays NaN."""
+    def to_ned(self, frame: int, lat_deg: float, lon_deg: float,
+               alt_m: float) -> tuple[float, float, float]:
+        """Local NED of a global point whose altitude is in `frame` (one of GLOBAL_FRAMES): AMSL,
+        above home, or above the terrain, which is flat at the origin's altitude. NaN stays NaN."""
         north, east, down = self.origin.ned(lat_deg, lon_deg, alt_m)
         if frame in ALT_ABOVE_HOME:
             down = self.v.home_ned[2] - alt_m
@@ -141,7 +143,8 @@ class Telemetry:
     def _geo(self) -> tuple[int, int, int]:
         w = self.v.row
         g = self.origin.offset(float(w[rec.X]), float(w[rec.Y]))
-        return int(round(g.lat_deg * 1e7)), int(round(g.lon_deg * 1e7)), int(round((self.origin.alt_m - w[rec.Z]) * 1e3))
+        return (int(round(g.lat_deg * 1e7)), int(round(g.lon_deg * 1e7)),
+                int(round((self.origin.alt_m - w[rec.Z]) * 1e3)))
 
     def _heading_cdeg(self) -> int:
         return int(round(math.degrees(self.v.row[rec.PSI]) * 100)) % 36000
@@ -196,7 +199,8 @@ class Telemetry:
         lat, lon, alt = self._geo()
         return M.MAVLink_global_position_int_message(
             self._ms(t), lat, lon, alt, int(round((self.v.home_ned[2] - w[rec.Z]) * 1e3)),  # above home
-            int(round(w[rec.VX] * 100)), int(round(w[rec.VY] * 100)), int(round(w[rec.VZ] * 100)), self._heading_cdeg())
+            int(round(w[rec.VX] * 100)), int(round(w[rec.VY] * 100)), int(round(w[rec.VZ] * 100)),
+            self._heading_cdeg())
 
     def gps_raw_int_fields(self, t: float) -> tuple:
         w = self.v.row

@@ -330,8 +330,8 @@ class Vehicle:
         if self._rtl_phase == "climb" and abs(w[rec.Z] - w[rec.C_Z]) < TAKEOFF_DONE_M:
             self._rtl_phase = "return"
             sp.hold_here(w, x=home_x, y=home_y, z=float(w[rec.C_Z]))
-        elif self._rtl_phase == "return" and math.hypot(w[rec.X] - home_x, w[rec.Y] - home_y) < RTL_ARRIVED_M \
-                and math.hypot(w[rec.VX], w[rec.VY]) < 0.3:
+        elif self._rtl_phase == "return" and math.hypot(w[rec.X] - home_x, w[rec.Y] - home_y) \
+                < RTL_ARRIVED_M and math.hypot(w[rec.VX], w[rec.VY]) < 0.3:
             self._rtl_phase = "land"
             self.activity = Activity.LAND
             sp.hold_here(w, x=home_x, y=home_y)
