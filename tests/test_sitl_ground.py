@@ -180,12 +180,12 @@ def test_ardupilot_land_disarms_at_touchdown_and_loiter_after_disarm_delay():
     run_until(net, lambda: sim.vehicles[0].landed, 20)
     net.run(0.02)
     assert not sim.vehicles[0].armed and sim.vehicles[0].mode.name == "LAND"
-    # In LOITER pressed into the ground it is landed too, and DISARM_DELAY (10 s) disarms it.
+    # In GUIDED pressed into the ground by a target below it, it is landed too, and DISARM_DELAY
+    # (10 s) disarms it.
     sim, net, c = arm_and_take_off("ardupilot", 3.0)
     run_until(net, lambda: altitude(sim) > 2.95, 20)
     home = sim.telemetry[0].home
-    assert cmd(c, SET_MODE, 1, 5, 0) == 0  # LOITER
-    assert cmd(c, REPOSITION, -1, 0, 0, NAN, home.lat_deg, home.lon_deg, home.alt_m - 20) == 0
+    assert cmd(c, REPOSITION, -1, 1, 0, NAN, home.lat_deg, home.lon_deg, home.alt_m - 20) == 0
     run_until(net, lambda: sim.vehicles[0].landed, 20)
     net.run(9.9)
     assert sim.vehicles[0].armed
