@@ -43,24 +43,26 @@ TARGETS = {
 LATENESS_TARGET_MS = 1.5  # median tick lateness of realtime_250 (the server's own histogram)
 DT = 0.01
 HORIZON = 200
+NO_RING = np.zeros((1, 0))  # the paper's vehicle has no motor delay: its buffer is empty
 
 
 # Not cached: numba does not notice when kernel.tick (another file) changes, and would keep
 # running the old tick from its cache.
 @njit(cache=False, parallel=True)
-def step_parallel(ws, dt, integrator, n_steps):
+def step_parallel(ws, rings, dt, integrator, n_steps):
     """kernel.step with the vehicles spread over all cores in contiguous chunks (each vehicle is
-    independent; a chunk of at least kernel.LANES keeps the vector path's blocks full)."""
+    independent)."""
     n = ws.shape[0]
-    chunks = max(1, min(4 * get_num_threads(), n // kernel.LANES))
+    chunks = max(1, min(4 * get_num_threads(), n))
     for c in prange(chunks):
-        kernel.step(ws[c * n // chunks:(c + 1) * n // chunks], dt, integrator, n_steps)
+        lo, hi = c * n // chunks, (c + 1) * n // chunks
+        kernel.step(ws[lo:hi], rings[lo:hi], dt, integrator, n_steps)
 
 
 def baseline_agrees(baseline_state, kernel_state) -> bool:
     """The plain-Python loop computes what the kernel computes: the same equations in the same
-    order, its sines and cosines libm's instead of the kernel's (within an ulp of each other), so the
-    final states agree to far below any modelling difference (measured: a few 1e-15)."""
+    order with the same libm, so the final states agree (bit for bit on one machine; the tolerance
+    allows another libm's last bits)."""
     return bool(np.allclose(baseline_state, kernel_state, rtol=1e-12, atol=1e-12))
 
 
@@ -87,7 +89,7 @@ def _verdict(name: str, fig: dict) -> None:
 def single(runs: int, reps: int) -> dict:
     ws = template_row()[None, :].copy()
     w0 = ws.copy()
-    kernel.step(ws, DT, kernel.EULER, HORIZON)
+    kernel.step(ws, NO_RING, DT, kernel.EULER, HORIZON)
     if not baseline_agrees(np.array(pure_python.paper_run(HORIZON)), ws[0, :12]):
         raise SystemExit("bench: the plain-Python baseline no longer agrees with the kernel")
     values = []
@@ -95,7 +97,7 @@ def single(runs: int, reps: int) -> dict:
         t0 = time.perf_counter()
         for _ in range(reps):
             ws[:] = w0
-            kernel.step(ws, DT, kernel.EULER, HORIZON)
+            kernel.step(ws, NO_RING, DT, kernel.EULER, HORIZON)
         values.append(reps * HORIZON / (time.perf_counter() - t0))
     return _stats(values, "steps/s")
 
@@ -109,7 +111,7 @@ def single_per_tick(runs: int, reps: int) -> dict:
         for _ in range(reps):
             ws[:] = w0
             for _ in range(HORIZON):
-                kernel.step(ws, DT, kernel.EULER, 1)
+                kernel.step(ws, NO_RING, DT, kernel.EULER, 1)
         values.append(reps * HORIZON / (time.perf_counter() - t0))
     return _stats(values, "steps/s")
 
@@ -122,15 +124,16 @@ def batch(sizes: list[int], runs: int, parallel: bool = False) -> dict:
     for n in sizes:
         base = build_rows(draw(0, 0, n), template)
         ws = base.copy()
+        rings = np.zeros((n, 0))
         # The whole scenario at every N: its later steps cost more than its first ones (the
         # attitudes have moved), so shorter calls at large N would not measure the same work.
         n_steps = HORIZON
-        fn(ws, DT, kernel.EULER, 1)  # compile or load; touch the pages
+        fn(ws, rings, DT, kernel.EULER, 1)  # compile or load; touch the pages
         values = []
         for _ in range(runs if n < 1_000_000 else min(runs, 3)):
             ws[:] = base
             t0 = time.perf_counter()
-            fn(ws, DT, kernel.EULER, n_steps)
+            fn(ws, rings, DT, kernel.EULER, n_steps)
             values.append(n * n_steps / (time.perf_counter() - t0) / cores)
         per_n[str(n)] = _stats(values, "vehicle-steps/s per core") | {"steps_per_call": n_steps}
     worst = min(per_n.values(), key=lambda f: f["median"])
@@ -144,19 +147,20 @@ def scaling(sizes: list[int]) -> dict:
     out = {"n": sizes, "ns_per_vehicle_step_1core": [], "ns_per_vehicle_step_all_cores": []}
     for n in sizes:
         base = build_rows(draw(0, 0, n), template)
+        rings = np.zeros((n, 0))
         n_steps = HORIZON  # the whole scenario at every N, as in batch()
         reps = max(1, int(2e6 // (n * n_steps)))
         for key, fn in (("ns_per_vehicle_step_1core", kernel.step),
                         ("ns_per_vehicle_step_all_cores", step_parallel)):
             best = math.inf
             ws = base.copy()
-            fn(ws, DT, kernel.EULER, 1)
+            fn(ws, rings, DT, kernel.EULER, 1)
             for _ in range(3):
                 elapsed = 0.0
                 for _ in range(reps):  # each from the scenario's start: flown on, the vehicles land
                     ws[:] = base       # (ż = +1 m/s) and a landed vehicle's tick is cheaper
                     t0 = time.perf_counter()
-                    fn(ws, DT, kernel.EULER, n_steps)
+                    fn(ws, rings, DT, kernel.EULER, n_steps)
                     elapsed += time.perf_counter() - t0
                 best = min(best, elapsed / (reps * n * n_steps) * 1e9)
             out[key].append(best)

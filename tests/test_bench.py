@@ -16,7 +16,7 @@ from quadsitl.sitl.telemetry import DEFAULT_RATES_HZ
 
 def test_plain_python_baseline_computes_what_the_kernel_computes():
     ws = template_row()[None, :].copy()
-    kernel.step(ws, 0.01, kernel.EULER, 200)
+    kernel.step(ws, np.zeros((1, 0)), 0.01, kernel.EULER, 200)
     baseline = np.array(pure_python.paper_run())
     assert suite.baseline_agrees(baseline, ws[0, :12])
     # Paper section 5: X ≈ −2.7 m, Y ≈ −2.2 m at t = 2 s.
@@ -41,8 +41,9 @@ def test_parallel_batch_step_is_the_serial_one():
 
     base = build_rows(draw(1, 0, 300), template_row())
     a, b = base.copy(), base.copy()
-    kernel.step(a, 0.01, kernel.RK4, 50)
-    suite.step_parallel(b, 0.01, kernel.RK4, 50)
+    rings = np.zeros((len(base), 0))
+    kernel.step(a, rings, 0.01, kernel.RK4, 50)
+    suite.step_parallel(b, rings, 0.01, kernel.RK4, 50)
     assert np.array_equal(a, b)
 
 

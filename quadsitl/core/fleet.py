@@ -14,45 +14,28 @@ import numpy as np
 
 from quadsitl.core import kernel
 from quadsitl.core import record as rec
-from quadsitl.core.params import Config, ConfigError
+from quadsitl.core.params import STATE_PARAMS, Config, ConfigError
+
+
+_STATE_COLUMNS = tuple((rec.LAYOUT.index[spec.state], spec) for spec in STATE_PARAMS)
 
 
 def write_params(row: np.ndarray, config: Config, dt: float) -> None:
-    """Copy a Config into the parameter columns of one record row (SI units, radians)."""
-    p, g, o, s = config.plant, config.gains, config.outer, config.setpoints
-    delay_steps = round(p.motor_delay_s / dt)
+    """Copy a Config into the parameter columns of one record row, as each parameter's declaration
+    says (its column, and its conversion to SI units, radians or whole ticks)."""
+    delay_steps = round(config.plant.motor_delay_s / dt)
     if delay_steps > rec.RING_LEN:
         raise ConfigError(
-            f"SIM_MOT_DELAY: {p.motor_delay_s} s is {delay_steps} steps of {dt} s; "
+            f"SIM_MOT_DELAY: {config.plant.motor_delay_s} s is {delay_steps} steps of {dt} s; "
             f"at most {rec.RING_LEN} steps are modelled"
         )
-    row[rec.K_MASS] = p.mass_kg
-    row[rec.K_ARM] = p.arm_length_m
-    row[rec.K_IXX] = p.ixx_kgm2
-    row[rec.K_IYY] = p.iyy_kgm2
-    row[rec.K_IZZ] = p.izz_kgm2
-    row[rec.K_KT] = p.kt
-    row[rec.K_KQ] = p.kq
-    row[rec.K_OMEGA_MAX] = p.omega_max_rad_s
-    row[rec.K_OMEGA_LIM] = p.omega_limit
-    row[rec.K_MOT_TAU] = p.motor_tau_s
-    row[rec.K_DELAY_STEPS] = delay_steps
-    row[rec.K_G] = p.gravity_m_s2
-    row[rec.K_TILT_GUARD] = math.radians(p.tilt_guard_deg)
-    row[rec.G_ROLL_P : rec.G_ZVEL_D + 1] = (
-        g.roll_p, g.roll_i, g.roll_d, g.pitch_p, g.pitch_i, g.pitch_d,
-        g.yaw_p, g.yaw_i, g.yaw_d, g.zvel_p, g.zvel_i, g.zvel_d,
-    )
-    row[rec.G_M_MAX] = g.moment_max_nm
-    row[rec.G_MZ_MAX] = g.yaw_moment_max_nm
-    row[rec.G_AWU] = g.anti_windup
-    row[rec.O_XY_P] = o.xy_p
-    row[rec.O_XY_VEL_P] = o.xy_vel_p
-    row[rec.O_XY_VEL_MAX] = o.xy_vel_max
-    row[rec.O_Z_P] = o.z_p
-    row[rec.O_TILT_MAX] = math.radians(o.tilt_max_deg)
-    row[rec.O_ZVEL_UP] = s.zvel_max_up
-    row[rec.O_ZVEL_DN] = s.zvel_max_dn
+    for col, spec in _STATE_COLUMNS:
+        row[col] = spec.state_value(getattr(getattr(config, spec.group), spec.field), dt)
+
+
+def _ring_width(configs: Sequence[Config]) -> int:
+    """The motor-delay buffer's width: RING_WIDTH if any vehicle has a delay, else none at all."""
+    return rec.RING_WIDTH if any(c.plant.motor_delay_s > 0.0 for c in configs) else 0
 
 
 class Fleet:
@@ -82,6 +65,7 @@ class Fleet:
         self.integrator = integrator
         self._integrator_id = kernel.INTEGRATORS[integrator]
         self.ws = np.zeros((n, rec.WIDTH))
+        self.rings = np.zeros((n, _ring_width(configs)))  # the motors' delay buffers, if any
         self.configs: list[Config] = []
         for i, c in enumerate(configs):
             write_params(self.ws[i], c, self.dt)
@@ -113,6 +97,11 @@ class Fleet:
         """Replace vehicle i's parameters; they take effect at the next tick."""
         write_params(self.ws[i], config, self.dt)
         self.configs[i] = config
+        if self.rings.shape[1] < _ring_width([config]):
+            # A first delay: every vehicle gets a ring, primed with the rotor speeds it has now
+            # (slot 4·k + rotor), so that switching the delay on does not drop the motors.
+            self.rings = np.zeros((len(self), rec.RING_WIDTH))
+            self.rings[:, : rec.RING_IDX] = np.tile(self.ws[:, rec.MOTOR], (1, rec.RING_LEN))
 
     def set_param(self, i: int, name: str, value: float) -> Config:
         """Change one MAVLink-named parameter of vehicle i (validated; ConfigError if refused)."""
@@ -130,6 +119,8 @@ class Fleet:
         w[rec.COMMANDS] = 0.0
         w[rec.OUTPUTS] = 0.0
         w[rec.MOTOR] = 0.0
+        ring = self.rings[i]
+        ring[:] = 0.0
         w[rec.S_STATUS] = rec.STATUS_OK
         w[rec.S_ARMED] = keep_armed
         w[rec.S_LANDED] = 1.0 if (w[rec.Z] >= 0.0 and w[rec.VZ] >= 0.0) else 0.0
@@ -140,20 +131,20 @@ class Fleet:
         if keep_armed and not w[rec.S_LANDED]:
             hover = math.sqrt(self.configs[i].plant.mass_kg * self.configs[i].plant.gravity_m_s2
                               / (4 * self.configs[i].plant.kt))
-            w[rec.MOT_W : rec.MOT_W + 4] = hover
-            w[rec.RING : rec.RING_IDX] = hover
+            w[rec.MOTOR] = hover
+            ring[: rec.RING_IDX] = hover
 
     def arm(self, i: int, armed: bool = True) -> None:
         self.ws[i, rec.S_ARMED] = 1.0 if armed else 0.0
 
     # --- stepping --------------------------------------------------------------------------
     def step(self, n_steps: int = 1) -> None:
-        kernel.step(self.ws, self.dt, self._integrator_id, n_steps)
+        kernel.step(self.ws, self.rings, self.dt, self._integrator_id, n_steps)
 
     def record(self, n_steps: int, cols: Sequence[int]) -> np.ndarray:
         """Step n_steps, returning (n_steps + 1, N, len(cols)): the columns before the first tick,
         then after each tick."""
         cols_arr = np.asarray(cols, dtype=np.int64)
         out = np.empty((n_steps + 1, len(self), len(cols_arr)))
-        kernel.record(self.ws, self.dt, self._integrator_id, n_steps, cols_arr, out)
+        kernel.record(self.ws, self.rings, self.dt, self._integrator_id, n_steps, cols_arr, out)
         return out

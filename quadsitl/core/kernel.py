@@ -9,14 +9,13 @@ One tick of one vehicle, on its record row (see record.py):
 5. rigid body   one explicit-Euler or RK4 step of the section-2.4 equations, inputs held over the step
 6. contact      ground at z = 0, the Euler-singularity guard, the non-finite guard
 
-Everything is a pure function of the row and dt; no clock, no I/O, no random numbers. The same code
-serves one vehicle (the SITL) and 10⁶ (batches): `advance(w, dt, integrator, n)` runs n ticks of
-one row. Within a call, what one tick hands the next (state, controller memory, the references it
-moves, rotor speeds) is kept in locals and written back once, and the outputs no later tick reads
-(the applied thrust and moments, the P, I, D terms, the ideal mixer's rotor speeds) are written for
-the last tick only: every column ends bit for bit as after n calls of one tick. `step` flies a
-batch: the vehicles in the paper's setting on the vector path below (64 at a time, four per
-instruction), the others by advance, every row bit for bit as advance would leave it.
+Everything is a pure function of the row (and the motors' delay ring, when a vehicle has one) and
+dt; no clock, no I/O, no random numbers. One implementation serves one vehicle (the SITL) and 10⁶
+(batches): `advance(w, ring, dt, integrator, n)` runs n ticks of one row, and `step` runs it over
+every row of a batch. Within a call, what one tick hands the next (state, controller memory, the
+references it moves, rotor speeds) is kept in locals and written back once, and the outputs no later
+tick reads (the applied thrust and moments, the P, I, D terms, the ideal mixer's rotor speeds) are
+written for the last tick only: every column ends bit for bit as after n calls of one tick.
 """
 
 from __future__ import annotations
@@ -27,7 +26,6 @@ import numpy as np
 from numba import njit
 
 from quadsitl.core.airframe import GEOMETRY, GEOMETRY_INV
-from quadsitl.core.trig import sincos, sincos_inline
 from quadsitl.core.record import (
     C_MODE, C_P, C_PHI, C_PSI, C_Q, C_R, C_THETA, C_THRUST, C_VX, C_VY, C_VZ, C_X, C_Y, C_Z,
     C_ZDOT, E_PITCH, E_ROLL, E_YAW, E_ZVEL, G_AWU, G_M_MAX, G_MZ_MAX, G_PITCH_D, G_PITCH_I,
@@ -35,9 +33,9 @@ from quadsitl.core.record import (
     G_ZVEL_P, I_PITCH, I_ROLL, I_YAW, I_ZVEL, K_ARM, K_DELAY_STEPS, K_G, K_IXX, K_IYY, K_IZZ,
     K_KQ, K_KT, K_MASS, K_MOT_TAU, K_OMEGA_LIM, K_OMEGA_MAX, K_TILT_GUARD, MODE_COLLECTIVE,
     MODE_POS_XY, MODE_POS_Z, MODE_RATES, MODE_VEL_XY, MODE_VEL_Z, MOT_W, O_TILT_MAX, O_XY_P,
-    O_XY_VEL_MAX, O_XY_VEL_P, O_Z_P, O_ZVEL_DN, O_ZVEL_UP, P, PHI, PID_ROLL, PSI, RING, RING_IDX,
-    S_ARMED, S_LANDED, S_STATUS, STATUS_NONFINITE, STATUS_SINGULAR, THETA, U_M1, U_M2, U_M3, U_T,
-    VX, VY, VZ, W_1, WIDTH, X, Y, Z,
+    O_XY_VEL_MAX, O_XY_VEL_P, O_Z_P, O_ZVEL_DN, O_ZVEL_UP, P, PHI, PID_ROLL, PSI, RING_IDX,
+    RING_WIDTH, S_ARMED, S_LANDED, S_STATUS, STATUS_NONFINITE, STATUS_SINGULAR, THETA, U_M1,
+    U_M2, U_M3, U_T, VX, VY, VZ, W_1, WIDTH, X, Y, Z,
 )
 
 EULER, RK4 = 0, 1
@@ -48,24 +46,8 @@ _TWO_PI = 2.0 * math.pi
 
 
 @njit(cache=True, inline="always")
-def wrap_near(a):
-    """wrap_pi for a in [−3π, 3π), branch-free, and whether a was in that range.
-
-    There a + π lies in [−2π, 4π), where the modulo 2π is one addition or subtraction of 2π: below 0
-    Python's modulo adds 2π to fmod's x, which is x itself; from 2π, fmod's exact x − 2π is what
-    the subtraction gives (Sterbenz: x is within a factor 2 of 2π). Same bits as wrap_pi, no fmod."""
-    x = a + math.pi
-    ok = (x >= -_TWO_PI) & (x < 2.0 * _TWO_PI)
-    y = x + _TWO_PI if x < 0.0 else (x - _TWO_PI if x >= _TWO_PI else x)
-    return y - math.pi, ok
-
-
-@njit(cache=True, inline="always")
 def wrap_pi(a):
     """Wrap an angle to [−π, π) as Python's (a + π) % 2π − π."""
-    y, ok = wrap_near(a)
-    if ok:
-        return y
     return (a + math.pi) % _TWO_PI - math.pi
 
 
@@ -85,52 +67,37 @@ def _body(w):
     return 1.0 / m, (iyy - izz) / ixx, (izz - ixx) / iyy, (ixx - iyy) / izz, ixx, iyy, izz, w[K_G]
 
 
-def _rigid_body(sincos):
-    """The section-2.4 derivatives and one explicit-Euler step of them, with the sincos given.
-
-    Two copies: one calling trig.sincos, for advance, and one with trig.sincos_inline, for the
-    vector path, whose loop a call would keep from vectorising. The two give the same bits. The
-    call is also what keeps advance fast (its branch skips the reduction for small angles) and
-    quick to compile: inlined everywhere (numba inlines at its own IR level), the twelve sines and
-    cosines of an RK4 step made advance compile in 48 s instead of 12.
-    """
-
-    @njit(inline="always")
-    def derivatives(body, x, y, z, vx, vy, vz, phi, theta, psi, p, q, r, T, M1, M2, M3):
-        """The twelve equations of paper section 2.4, written term for term as printed there, with
-        tan θ evaluated as sin θ / cos θ (the sine and cosine the rotation needs anyway) and the
-        trigonometry of trig.py; the references do the same, so the results stay bit for bit theirs."""
-        inv_m, j1, j2, j3, ixx, iyy, izz, g = body
-        sph, cph = sincos(phi)
-        sth, cth = sincos(theta)
-        sps, cps = sincos(psi)
-        tth = sth / cth
-        sec = 1.0 / cth
-        ax = -inv_m * (sps * sph + cps * sth * cph) * T
-        ay = -inv_m * (-cps * sph + sps * sth * cph) * T
-        az = -inv_m * cth * cph * T + g
-        dphi = p + sph * tth * q + cph * tth * r
-        dtheta = cph * q - sph * r
-        dpsi = sph * sec * q + cph * sec * r
-        dp = j1 * q * r + M1 / ixx
-        dq = j2 * r * p + M2 / iyy
-        dr = j3 * p * q + M3 / izz
-        return vx, vy, vz, ax, ay, az, dphi, dtheta, dpsi, dp, dq, dr
-
-    @njit(inline="always")
-    def euler_step(body, dt, x, u):
-        """One explicit-Euler step of the section-2.4 equations from state x with inputs u held."""
-        d = derivatives(body, x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11],
-                        u[0], u[1], u[2], u[3])
-        return (x[0] + dt * d[0], x[1] + dt * d[1], x[2] + dt * d[2], x[3] + dt * d[3],
-                x[4] + dt * d[4], x[5] + dt * d[5], x[6] + dt * d[6], x[7] + dt * d[7],
-                x[8] + dt * d[8], x[9] + dt * d[9], x[10] + dt * d[10], x[11] + dt * d[11])
-
-    return derivatives, euler_step
+@njit(cache=True, inline="always")
+def _derivatives(body, x, y, z, vx, vy, vz, phi, theta, psi, p, q, r, T, M1, M2, M3):
+    """The twelve equations of paper section 2.4, written term for term as printed there, with
+    tan θ evaluated as sin θ / cos θ (the sine and cosine the rotation needs anyway); the test
+    reference does the same, so the results stay bit for bit its."""
+    inv_m, j1, j2, j3, ixx, iyy, izz, g = body
+    sph, cph = math.sin(phi), math.cos(phi)
+    sth, cth = math.sin(theta), math.cos(theta)
+    sps, cps = math.sin(psi), math.cos(psi)
+    tth = sth / cth
+    sec = 1.0 / cth
+    ax = -inv_m * (sps * sph + cps * sth * cph) * T
+    ay = -inv_m * (-cps * sph + sps * sth * cph) * T
+    az = -inv_m * cth * cph * T + g
+    dphi = p + sph * tth * q + cph * tth * r
+    dtheta = cph * q - sph * r
+    dpsi = sph * sec * q + cph * sec * r
+    dp = j1 * q * r + M1 / ixx
+    dq = j2 * r * p + M2 / iyy
+    dr = j3 * p * q + M3 / izz
+    return vx, vy, vz, ax, ay, az, dphi, dtheta, dpsi, dp, dq, dr
 
 
-_derivatives, _euler_step = _rigid_body(sincos)
-_, _lane_euler_step = _rigid_body(sincos_inline)
+@njit(cache=True, inline="always")
+def _euler_step(body, dt, x, u):
+    """One explicit-Euler step of the section-2.4 equations from state x with inputs u held."""
+    d = _derivatives(body, x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11],
+                     u[0], u[1], u[2], u[3])
+    return (x[0] + dt * d[0], x[1] + dt * d[1], x[2] + dt * d[2], x[3] + dt * d[3],
+            x[4] + dt * d[4], x[5] + dt * d[5], x[6] + dt * d[6], x[7] + dt * d[7],
+            x[8] + dt * d[8], x[9] + dt * d[9], x[10] + dt * d[10], x[11] + dt * d[11])
 
 
 @njit(cache=True, inline="always")
@@ -160,7 +127,7 @@ def _outer_loop(w, mode, x, y, z, vx, vy, psi, c_phi, c_theta, c_p, c_zdot):
         ax = w[O_XY_VEL_P] * (vxs - vx)
         ay = w[O_XY_VEL_P] * (vys - vy)
         # Rotate into the heading frame; ẍ ≈ −g·θ and ÿ ≈ g·φ near hover (section 2.4 linearised).
-        sps, cps = sincos(psi)
+        sps, cps = math.sin(psi), math.cos(psi)
         a_fwd = cps * ax + sps * ay
         a_right = -sps * ax + cps * ay
         tilt = w[O_TILT_MAX]
@@ -196,7 +163,7 @@ def _gains(w):
 
 @njit(cache=True, inline="always")
 def _pid(gains, dt, awu, mmax, mzmax, mg, collective, thrust_cmd, phi, theta, vz, psi, p, mem,
-         cmd, exact, grounded):
+         cmd, grounded):
     """Paper section 3: the four PID laws, evaluated on state k (armed).
 
     mem: (Σe·dt of roll, pitch, yaw, ż; e_{k−1} of the same); cmd: (φ, θ, ψ, p references, ż
@@ -204,9 +171,7 @@ def _pid(gains, dt, awu, mmax, mzmax, mg, collective, thrust_cmd, phi, theta, vz
     There the errors measure the ground, not the flight: integrating them would wind the
     controller up for the next takeoff, so the integrals are held at zero, as PX4 resets its
     integrators while landed. In flight (the paper's setting) the laws are exactly section 3's.
-    Returns T, M1, M2, M3, the P, I, D terms (outputs only), the updated mem,
-    and whether the yaw errors were wrapped exactly: always with exact (wrap_pi), and with exact
-    False (wrap_near, no fmod, so the vector path can use it) whenever they were within ±3π."""
+    Returns T, M1, M2, M3, the P, I, D terms (outputs only) and the updated mem."""
     kp_r, ki_r, kd_r, kp_p, ki_p, kd_p, kp_y, ki_y, kd_y, kp_z, ki_z, kd_z = gains
     i_roll, i_pitch, i_yaw, i_zvel, e_roll, e_pitch, e_yaw, e_zvel = mem
     c_phi, c_theta, c_psi, c_p, c_zdot = cmd
@@ -234,14 +199,8 @@ def _pid(gains, dt, awu, mmax, mzmax, mg, collective, thrust_cmd, phi, theta, vz
     m2 = _clamp(tp_p + ti_p + td_p, -mmax, mmax)
 
     # Yaw: as pitch, with the error (and its change) wrapped to [−π, π).
-    if exact:
-        e = wrap_pi(c_psi - psi)
-        de = wrap_pi(e - e_yaw)
-        ok = True
-    else:
-        e, ok_e = wrap_near(c_psi - psi)
-        de, ok_de = wrap_near(e - e_yaw)
-        ok = ok_e & ok_de
+    e = wrap_pi(c_psi - psi)
+    de = wrap_pi(e - e_yaw)
     i_yaw = 0.0 if grounded else i_yaw + e * dt
     if awu:
         i_yaw = _limit_integral(i_yaw, ki_y, mzmax)
@@ -268,8 +227,7 @@ def _pid(gains, dt, awu, mmax, mzmax, mg, collective, thrust_cmd, phi, theta, vz
         e_zvel = e
         thrust = mg - (tp_z + ti_z + td_z)
     terms = (tp_r, ti_r, td_r, tp_p, ti_p, td_p, tp_y, ti_y, td_y, tp_z, ti_z, td_z)
-    return (thrust, m1, m2, m3, terms, (i_roll, i_pitch, i_yaw, i_zvel, e_roll, e_pitch, e_yaw, e_zvel),
-            ok)
+    return thrust, m1, m2, m3, terms, (i_roll, i_pitch, i_yaw, i_zvel, e_roll, e_pitch, e_yaw, e_zvel)
 
 
 @njit(cache=True, inline="always")
@@ -283,9 +241,9 @@ def _controller(w, dt, mode, awu, mmax, mzmax, gains, mg, phi, theta, psi, p, vz
         # paper's attitude laws track it (with the rate as the roll channel's derivative reference).
         a = c_phi
         b = c_theta
-        sa, ca = sincos(a)
-        sb_, cb = sincos(b)
-        tb = sb_ / cb  # tan b, as in derivatives
+        sa, ca = math.sin(a), math.cos(a)
+        sin_b, cb = math.sin(b), math.cos(b)
+        tb = sin_b / cb  # tan b, as in derivatives
         sb = 1.0 / cb
         pc = c_p
         qc = w[C_Q]
@@ -294,9 +252,9 @@ def _controller(w, dt, mode, awu, mmax, mzmax, gains, mg, phi, theta, psi, p, vz
         c_theta = b + dt * (ca * qc - sa * rc)
         c_psi = wrap_pi(c_psi + dt * (sa * sb * qc + ca * sb * rc))
         cmd = (c_phi, c_theta, c_psi, c_p, c_zdot)
-    thrust, m1, m2, m3, terms, mem, _ = _pid(
+    thrust, m1, m2, m3, terms, mem = _pid(
         gains, dt, awu, mmax, mzmax, mg, mode & MODE_COLLECTIVE, w[C_THRUST], phi, theta, vz, psi,
-        p, mem, cmd, True, grounded)
+        p, mem, cmd, grounded)
     return thrust, m1, m2, m3, terms, mem, cmd
 
 
@@ -328,32 +286,33 @@ def _rotor_commands(w, thrust, m1, m2, m3):
 
 
 @njit(cache=True, inline="always")
-def _motor(w, i, omega, speed, limit, omax, delay, idx, alpha):
-    """Rotor i: speed limit, transport delay (the ring buffer in the row), first-order lag."""
+def _motor(ring, i, omega, speed, limit, omax, delay, idx, alpha):
+    """Rotor i: speed limit, transport delay (the vehicle's ring buffer), first-order lag."""
     if limit:
         omega = min(omega, omax)
     if delay > 0:
-        slot = RING + 4 * idx + i
-        delayed = w[slot]
-        w[slot] = omega
+        slot = 4 * idx + i
+        delayed = ring[slot]
+        ring[slot] = omega
         omega = delayed
     return speed + alpha * (omega - speed)
 
 
 @njit(cache=True, inline="always")
-def _motors(w, dt, thrust, m1, m2, m3, mot, idx):
+def _motors(w, ring, dt, thrust, m1, m2, m3, mot, idx):
     """Mixer and motor model (not ideal). Returns the thrust and moments the rotors produce, the
     rotor speeds and the ring buffer's next index."""
     c0, c1, c2, c3 = _rotor_commands(w, thrust, m1, m2, m3)
-    delay = int(w[K_DELAY_STEPS])
+    # A vehicle without a ring has no delay (Fleet gives every vehicle one when any has a delay).
+    delay = int(w[K_DELAY_STEPS]) if ring.shape[0] == RING_WIDTH else 0
     tau = w[K_MOT_TAU]
     limit = w[K_OMEGA_LIM] != 0.0
     omax = w[K_OMEGA_MAX]
     alpha = 1.0 - math.exp(-dt / tau) if tau > 0.0 else 1.0
-    w0 = _motor(w, 0, c0, mot[0], limit, omax, delay, idx, alpha)
-    w1 = _motor(w, 1, c1, mot[1], limit, omax, delay, idx, alpha)
-    w2 = _motor(w, 2, c2, mot[2], limit, omax, delay, idx, alpha)
-    w3 = _motor(w, 3, c3, mot[3], limit, omax, delay, idx, alpha)
+    w0 = _motor(ring, 0, c0, mot[0], limit, omax, delay, idx, alpha)
+    w1 = _motor(ring, 1, c1, mot[1], limit, omax, delay, idx, alpha)
+    w2 = _motor(ring, 2, c2, mot[2], limit, omax, delay, idx, alpha)
+    w3 = _motor(ring, 3, c3, mot[3], limit, omax, delay, idx, alpha)
     q0, q1, q2, q3 = w0 * w0, w1 * w1, w2 * w2, w3 * w3
     if delay > 0:
         idx = (idx + 1) % delay
@@ -427,14 +386,14 @@ def _write_rotors(w, mot):
 
 
 @njit(cache=True, inline="always")
-def _run(w, dt, integrator, n_steps, armed, mode, awu, ideal):
+def _run(w, ring, dt, integrator, n_steps, armed, mode, awu, ideal):
     """advance's loop, for the flags given (constant within a call), on a vehicle not stopped."""
     status = 0.0
     x = (w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8], w[9], w[10], w[11])
     mem = (w[I_ROLL], w[I_PITCH], w[I_YAW], w[I_ZVEL], w[E_ROLL], w[E_PITCH], w[E_YAW], w[E_ZVEL])
     cmd = (w[C_PHI], w[C_THETA], w[C_PSI], w[C_P], w[C_ZDOT])
     mot = (w[MOT_W], w[MOT_W + 1], w[MOT_W + 2], w[MOT_W + 3])
-    idx = int(w[RING_IDX])
+    idx = int(ring[RING_IDX]) if ring.shape[0] == RING_WIDTH else 0
     landed = w[S_LANDED]
     mmax = w[G_M_MAX]
     mzmax = w[G_MZ_MAX]
@@ -462,7 +421,7 @@ def _run(w, dt, integrator, n_steps, armed, mode, awu, ideal):
         if ideal:
             u = cu
         else:
-            t_, a_, b_, c_, mot, idx = _motors(w, dt, thrust, m1, m2, m3, mot, idx)
+            t_, a_, b_, c_, mot, idx = _motors(w, ring, dt, thrust, m1, m2, m3, mot, idx)
             u = (t_, a_, b_, c_)
         n = _euler_step(body, dt, x, u) if integrator == EULER else _rk4_step(body, dt, x, u)
         if not _finite(n):
@@ -486,8 +445,8 @@ def _run(w, dt, integrator, n_steps, armed, mode, awu, ideal):
     w[S_LANDED] = landed
     if ideal:
         mot = _rotor_commands(w, cu[0], cu[1], cu[2], cu[3])
-    else:
-        w[RING_IDX] = idx
+    elif ring.shape[0] == RING_WIDTH:
+        ring[RING_IDX] = idx
     _write_rotors(w, mot)
     w[U_T] = u[0]
     w[U_M1] = u[1]
@@ -497,19 +456,13 @@ def _run(w, dt, integrator, n_steps, armed, mode, awu, ideal):
         w[PID_ROLL + j] = terms[j]
 
 
-@njit(cache=True, inline="always")
-def _paper_setting(w):
-    """The paper's setting, with explicit Euler the vector path's: armed, attitude and ż references
-    only (no outer loop, rates or collective), no anti-windup, ideal actuators."""
-    return (w[S_ARMED] != 0.0 and int(w[C_MODE]) == 0 and w[G_AWU] == 0.0 and _ideal(w))
-
-
 # _nrt=False: the kernel allocates nothing and owns no memory, so it needs none of numba's reference
 # counting; with it, every tick paid several atomic increments and decrements of the row's refcount
 # (≈ 15 ns of ≈ 60 per vehicle-step).
 @njit(cache=True, _nrt=False)
-def advance(w, dt, integrator, n_steps):
+def advance(w, ring, dt, integrator, n_steps):
     """Advance one vehicle row by n_steps ticks of dt. A stopped vehicle (status ≠ ok) stays frozen.
+    ring: the vehicle's motor-delay buffer (RING_WIDTH floats; empty when it has no delay).
 
     What one tick carries to the next — state, controller memory, the references the outer loop and
     the rate integration move, rotor speeds — lives in locals for the whole call and is written back
@@ -518,192 +471,32 @@ def advance(w, dt, integrator, n_steps):
     written for the last tick run: every column ends exactly as after n_steps single calls."""
     if w[S_STATUS] != 0.0 or n_steps <= 0:
         return
-    if integrator == EULER and _paper_setting(w):
-        # The common batch: the same loop with these flags as constants, so that the compiler
+    ideal = _ideal(w)
+    if integrator == EULER and ideal and w[S_ARMED] != 0.0 and int(w[C_MODE]) == 0 and w[G_AWU] == 0.0:
+        # The paper's setting: the same loop with these flags as constants, so that the compiler
         # drops the branches they decide (measured ≈ 10 % faster).
-        _run(w, dt, EULER, n_steps, True, 0, False, True)
+        _run(w, ring, dt, EULER, n_steps, True, 0, False, True)
     else:
-        _run(w, dt, integrator, n_steps, w[S_ARMED] != 0.0, int(w[C_MODE]), w[G_AWU] != 0.0,
-             _ideal(w))
+        _run(w, ring, dt, integrator, n_steps, w[S_ARMED] != 0.0, int(w[C_MODE]), w[G_AWU] != 0.0,
+             ideal)
 
 
 @njit(cache=True, _nrt=False)
-def tick(w, dt, integrator):
+def tick(w, ring, dt, integrator):
     """Advance one vehicle row by one step of dt (advance for one tick)."""
-    advance(w, dt, integrator, 1)
-
-
-# --- the vector path: many vehicles in the paper's setting, LANES at a time ---------------------
-#
-# A block of up to LANES rows is copied transposed into a scratch array, column c of lane j at
-# c·LANES + j, and flown tick by tick with the innermost loop over the lanes. LANES is a constant,
-# so the compiler sees that no two columns overlap and runs four lanes per instruction (AVX2).
-# Every function a lane's tick calls is inlined arithmetic (trig.sincos_inline, wrap_near, the
-# selects of the guards): one call that cannot be vectorised would serialise the whole loop. Each
-# lane computes exactly what advance computes for its row, in the same order, so the results are
-# the same bits. What the scalar loop does by leaving it early — a vehicle that becomes non-finite
-# or reaches the singularity guard, or a yaw error beyond ±3π (where wrap_near would differ from
-# the modulo) — the lane only flags; its row is then flown again by advance, from the untouched row.
-
-LANES = 64
-_INV_M, _J1, _J2, _J3, _MG, _REDO = range(WIDTH, WIDTH + 6)  # the block's columns past the row's
-_BLOCK_WIDTH = WIDTH + 6
-_CMD = (C_PHI, C_THETA, C_PSI, C_P, C_ZDOT)
-_READS = np.array(list(range(12)) + list(range(I_ROLL, E_ZVEL + 1)) + list(_CMD)
-                  + list(range(G_ROLL_P, G_ZVEL_D + 1))
-                  + [G_M_MAX, G_MZ_MAX, K_IXX, K_IYY, K_IZZ, K_G, K_TILT_GUARD, S_LANDED], dtype=np.int64)
-_WRITES = np.array(list(range(12)) + list(range(I_ROLL, E_ZVEL + 1)) + [S_LANDED]
-                   + list(range(U_T, U_M3 + 1)) + list(range(PID_ROLL, PID_ROLL + 12)),
-                   dtype=np.int64)
-MIN_VECTOR = 4
-"""Fewer vehicles in the paper's setting than this take advance row by row."""
-
-
-@njit(cache=True, inline="always")
-def _lane(s, c, j):
-    return s[c * LANES + j]
-
-
-@njit(cache=True, inline="always")
-def _lane12(s, c, j):
-    return (_lane(s, c, j), _lane(s, c + 1, j), _lane(s, c + 2, j), _lane(s, c + 3, j),
-            _lane(s, c + 4, j), _lane(s, c + 5, j), _lane(s, c + 6, j), _lane(s, c + 7, j),
-            _lane(s, c + 8, j), _lane(s, c + 9, j), _lane(s, c + 10, j), _lane(s, c + 11, j))
-
-
-# Stores written out one by one: a loop over a tuple's items (a runtime index) keeps the compiler
-# from vectorising the loop over the lanes around it.
-@njit(cache=True, inline="always")
-def _put4(s, c, j, v):
-    s[c * LANES + j] = v[0]
-    s[(c + 1) * LANES + j] = v[1]
-    s[(c + 2) * LANES + j] = v[2]
-    s[(c + 3) * LANES + j] = v[3]
-
-
-@njit(cache=True, inline="always")
-def _put8(s, c, j, v):
-    _put4(s, c, j, (v[0], v[1], v[2], v[3]))
-    _put4(s, c + 4, j, (v[4], v[5], v[6], v[7]))
-
-
-@njit(cache=True, inline="always")
-def _put12(s, c, j, v):
-    _put8(s, c, j, (v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7]))
-    _put4(s, c + 8, j, (v[8], v[9], v[10], v[11]))
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _lane_tick(s, j, dt):
-    """One tick of lane j, as _run's in the paper's setting. The outputs are stored on every tick:
-    storing them on the last only measured within noise (≈ 3 %) and doubled the compile time."""
-    x = _lane12(s, 0, j)
-    mem = (_lane(s, I_ROLL, j), _lane(s, I_PITCH, j), _lane(s, I_YAW, j), _lane(s, I_ZVEL, j),
-           _lane(s, E_ROLL, j), _lane(s, E_PITCH, j), _lane(s, E_YAW, j), _lane(s, E_ZVEL, j))
-    cmd = (_lane(s, C_PHI, j), _lane(s, C_THETA, j), _lane(s, C_PSI, j), _lane(s, C_P, j),
-           _lane(s, C_ZDOT, j))
-    body = (_lane(s, _INV_M, j), _lane(s, _J1, j), _lane(s, _J2, j), _lane(s, _J3, j),
-            _lane(s, K_IXX, j), _lane(s, K_IYY, j), _lane(s, K_IZZ, j), _lane(s, K_G, j))
-    thrust, m1, m2, m3, terms, mem, ok = _pid(
-        _lane12(s, G_ROLL_P, j), dt, False, _lane(s, G_M_MAX, j), _lane(s, G_MZ_MAX, j),
-        _lane(s, _MG, j), False, 0.0, x[PHI], x[THETA], x[VZ], x[PSI], x[P], mem, cmd, False,
-        _lane(s, S_LANDED, j) != 0.0)
-    u = (thrust, m1, m2, m3)
-    n = _lane_euler_step(body, dt, x, u)
-    good = _finite(n) & ok & (abs(n[THETA]) < _lane(s, K_TILT_GUARD, j))
-    x, landed = _contact(n)
-    _put12(s, 0, j, x)
-    _put8(s, I_ROLL, j, mem)
-    s[S_LANDED * LANES + j] = landed
-    s[_REDO * LANES + j] += 0.0 if good else 1.0
-    _put4(s, U_T, j, u)
-    _put12(s, PID_ROLL, j, terms)
-
-
-@njit(cache=True, _nrt=False, error_model="numpy")
-def _fly_block(s, dt, n_steps, lanes):
-    """n_steps ≥ 1 ticks of the block's first `lanes` lanes."""
-    for _ in range(n_steps):
-        for j in range(lanes):
-            _lane_tick(s, j, dt)
+    advance(w, ring, dt, integrator, 1)
 
 
 @njit(cache=True)
-def _vector_path(ws, rows, dt, n_steps, again):
-    """Fly the rows `rows` of ws (all in the paper's setting) n_steps Euler ticks on the vector
-    path. The rows a lane flagged are left untouched and listed in again; returns their count."""
-    s = np.empty(_BLOCK_WIDTH * LANES)
-    n_again = 0
-    for b0 in range(0, rows.shape[0], LANES):
-        lanes = min(LANES, rows.shape[0] - b0)
-        for j in range(lanes):
-            w = ws[rows[b0 + j]]
-            for c in _READS:
-                s[c * LANES + j] = w[c]
-            inv_m, j1, j2, j3, _, _, _, _ = _body(w)
-            s[_INV_M * LANES + j] = inv_m
-            s[_J1 * LANES + j] = j1
-            s[_J2 * LANES + j] = j2
-            s[_J3 * LANES + j] = j3
-            s[_MG * LANES + j] = w[K_MASS] * w[K_G]
-            s[_REDO * LANES + j] = 0.0
-        _fly_block(s, dt, n_steps, lanes)
-        for j in range(lanes):
-            w = ws[rows[b0 + j]]
-            if s[_REDO * LANES + j] != 0.0:
-                again[n_again] = rows[b0 + j]
-                n_again += 1
-                continue
-            for c in _WRITES:
-                w[c] = s[c * LANES + j]
-            _write_rotors(w, _rotor_commands(w, w[U_T], w[U_M1], w[U_M2], w[U_M3]))
-    return n_again
+def step(ws, rings, dt, integrator, n_steps):
+    """Advance every vehicle of the batch ws (N × WIDTH, with rings N × RING_WIDTH or N × 0) by
+    n_steps ticks."""
+    for i in range(ws.shape[0]):
+        advance(ws[i], rings[i], dt, integrator, n_steps)
 
 
 @njit(cache=True)
-def step(ws, dt, integrator, n_steps):
-    """Advance every vehicle of the batch ws (N × WIDTH) by n_steps ticks, bit for bit as advance
-    row by row. With explicit Euler, the vehicles in the paper's setting take the vector path when
-    there are at least MIN_VECTOR of them. Returns (vehicles flown on the vector path, of those
-    flown again by advance)."""
-    if ws.shape[0] < MIN_VECTOR or integrator != EULER or n_steps <= 0:
-        # No vector path possible: no sorting, no allocation (the SITL's one vehicle, every tick).
-        for i in range(ws.shape[0]):
-            advance(ws[i], dt, integrator, n_steps)
-        return 0, 0
-    return _sorted_step(ws, dt, integrator, n_steps)
-
-
-@njit(cache=True)
-def _sorted_step(ws, dt, integrator, n_steps):
-    """step for a batch with explicit Euler and n_steps ≥ 1: the rows sorted into the two paths."""
-    n = ws.shape[0]
-    vector = np.empty(n, dtype=np.int64)  # rows for the vector path
-    scalar = np.empty(n, dtype=np.int64)  # rows for advance, one call site (each compiles it anew)
-    m = 0
-    k = 0
-    for i in range(n):
-        if ws[i, S_STATUS] == 0.0 and _paper_setting(ws[i]):
-            vector[m] = i
-            m += 1
-        else:
-            scalar[k] = i
-            k += 1
-    n_again = 0
-    if m < MIN_VECTOR:
-        scalar[k:k + m] = vector[:m]
-        k += m
-        m = 0
-    else:
-        n_again = _vector_path(ws, vector[:m], dt, n_steps, scalar[k:])
-        k += n_again
-    for i in range(k):
-        advance(ws[scalar[i]], dt, integrator, n_steps)
-    return m, n_again
-
-
-@njit(cache=True)
-def record(ws, dt, integrator, n_steps, cols, out):
+def record(ws, rings, dt, integrator, n_steps, cols, out):
     """As step, recording the columns cols of every vehicle: out[0] before the first tick and
     out[k + 1] after tick k (out has shape (n_steps + 1, N, len(cols)))."""
     nc = cols.shape[0]
@@ -712,13 +505,13 @@ def record(ws, dt, integrator, n_steps, cols, out):
         for j in range(nc):
             out[0, i, j] = w[cols[j]]
         for k in range(n_steps):
-            advance(w, dt, integrator, 1)
+            advance(w, rings[i], dt, integrator, 1)
             for j in range(nc):
                 out[k + 1, i, j] = w[cols[j]]
 
 
 def warm_up() -> None:
-    """Compile (or load from the on-disk cache) what a tick runs — step, with advance and the vector
-    path — so that the first real tick is fast. record, the offline runner's, compiles on its first
-    call (≈ 15 s cold) and is left out: the SITL never calls it."""
-    step(np.zeros((MIN_VECTOR, WIDTH)), 0.01, EULER, 0)  # compiles all step can call; runs nothing
+    """Compile (or load from the on-disk cache) what a tick runs, so that the first real tick is
+    fast. record, the offline runner's, compiles on its first call and is left out: the SITL never
+    calls it."""
+    step(np.zeros((1, WIDTH)), np.zeros((1, 0)), 0.01, EULER, 0)  # compiles; runs nothing

@@ -33,8 +33,14 @@ def _p(
     lo_open: bool = False,
     kind: type = float,
     uncertainty: tuple[str, float] | None = None,
+    state: str | None = None,
+    to_state: str = "",
 ) -> Any:
-    """Declare one parameter: MAVLink name, default, unit, doc and the closed/open valid range."""
+    """Declare one parameter: MAVLink name, default, unit, doc and the closed/open valid range.
+
+    state: the record column (quadsitl.core.record) the physics reads it from, if it does;
+    to_state: how the value is converted on the way there ("" as it is, "rad" from degrees,
+    "steps" from seconds to whole ticks)."""
     return field(
         default=default,
         metadata={
@@ -46,6 +52,8 @@ def _p(
             "lo_open": lo_open,
             "kind": kind,
             "uncertainty": uncertainty,
+            "state": state,
+            "to_state": to_state,
         },
     )
 
@@ -55,32 +63,35 @@ class Plant:
     """Rigid body and actuators (paper Table 2 and section 2.3). SI units."""
 
     mass_kg: float = _p("SIM_MASS", 1.25, "kg", "vehicle mass m", 0.0, lo_open=True,
-                        uncertainty=("relative", 0.10))
+                        uncertainty=("relative", 0.10), state="K_MASS")
     arm_length_m: float = _p("SIM_ARM_L", 0.265, "m", "arm length l, centre to rotor", 0.0,
-                             lo_open=True, uncertainty=("absolute", 0.01))
+                             lo_open=True, uncertainty=("absolute", 0.01), state="K_ARM")
     ixx_kgm2: float = _p("SIM_IXX", 0.0232, "kg·m²", "moment of inertia about body x", 0.0,
-                         lo_open=True, uncertainty=("absolute", 0.01))
+                         lo_open=True, uncertainty=("absolute", 0.01), state="K_IXX")
     iyy_kgm2: float = _p("SIM_IYY", 0.0232, "kg·m²", "moment of inertia about body y", 0.0,
-                         lo_open=True, uncertainty=("absolute", 0.01))
+                         lo_open=True, uncertainty=("absolute", 0.01), state="K_IYY")
     izz_kgm2: float = _p("SIM_IZZ", 0.0468, "kg·m²", "moment of inertia about body z", 0.0,
-                         lo_open=True, uncertainty=("absolute", 0.01))
+                         lo_open=True, uncertainty=("absolute", 0.01), state="K_IZZ")
     kt: float = _p("SIM_KT", 6.0e-6, "N/(rad/s)²", "rotor thrust coefficient kT (T_i = kT·Ω_i²)",
-                   0.0, lo_open=True)
+                   0.0, lo_open=True, state="K_KT")
     kq: float = _p("SIM_KQ", 1.0e-7, "N·m/(rad/s)²", "rotor reaction-torque coefficient kQ", 0.0,
-                   lo_open=True)
+                   lo_open=True, state="K_KQ")
     omega_max_rad_s: float = _p("SIM_OMEGA_MAX", 1000.0, "rad/s",
-                                "maximum rotor speed Ω_max; T_max = 4·kT·Ω_max²", 0.0, lo_open=True)
+                                "maximum rotor speed Ω_max; T_max = 4·kT·Ω_max²", 0.0, lo_open=True,
+                                state="K_OMEGA_MAX")
     omega_limit: int = _p("SIM_OMEGA_LIM", 0, "bool",
-                          "1: clamp rotor speeds to [0, Ω_max]; 0: ideal (the paper)", 0, 1, kind=int)
+                          "1: clamp rotor speeds to [0, Ω_max]; 0: ideal (the paper)", 0, 1, kind=int,
+                          state="K_OMEGA_LIM")
     motor_tau_s: float = _p("SIM_MOT_TAU", 0.0, "s", "motor first-order lag time constant (0: none)",
-                            0.0, 1.0)
+                            0.0, 1.0, state="K_MOT_TAU")
     motor_delay_s: float = _p("SIM_MOT_DELAY", 0.0, "s",
-                              "motor transport delay, rounded to whole steps (0: none)", 0.0, 0.05)
+                              "motor transport delay, rounded to whole steps (0: none)", 0.0, 0.05,
+                              state="K_DELAY_STEPS", to_state="steps")
     gravity_m_s2: float = _p("SIM_GRAVITY", 9.81, "m/s²", "gravitational acceleration g", 0.0,
-                             lo_open=True)
+                             lo_open=True, state="K_G")
     tilt_guard_deg: float = _p("SIM_TILT_GUARD", 89.0, "deg",
                                "|pitch| at which the Euler-angle model stops (singularity at 90°)",
-                               1.0, 89.9)
+                               1.0, 89.9, state="K_TILT_GUARD", to_state="rad")
 
     @property
     def thrust_max_n(self) -> float:
@@ -96,25 +107,38 @@ class Plant:
 class Gains:
     """The four PID laws of paper section 3 (Table 3), and optional output limits / anti-windup."""
 
-    roll_p: float = _p("ATT_ROLL_P", 0.20, "N·m/rad", "roll proportional gain", 0.0, 100.0)
-    roll_i: float = _p("ATT_ROLL_I", 0.0, "N·m/(rad·s)", "roll integral gain", 0.0, 100.0)
-    roll_d: float = _p("ATT_ROLL_D", 0.15, "N·m·s/rad", "roll derivative gain (on −p)", 0.0, 100.0)
-    pitch_p: float = _p("ATT_PITCH_P", 0.20, "N·m/rad", "pitch proportional gain", 0.0, 100.0)
-    pitch_i: float = _p("ATT_PITCH_I", 0.0, "N·m/(rad·s)", "pitch integral gain", 0.0, 100.0)
+    roll_p: float = _p("ATT_ROLL_P", 0.20, "N·m/rad", "roll proportional gain", 0.0, 100.0,
+                       state="G_ROLL_P")
+    roll_i: float = _p("ATT_ROLL_I", 0.0, "N·m/(rad·s)", "roll integral gain", 0.0, 100.0,
+                       state="G_ROLL_I")
+    roll_d: float = _p("ATT_ROLL_D", 0.15, "N·m·s/rad", "roll derivative gain (on −p)", 0.0, 100.0,
+                       state="G_ROLL_D")
+    pitch_p: float = _p("ATT_PITCH_P", 0.20, "N·m/rad", "pitch proportional gain", 0.0, 100.0,
+                        state="G_PITCH_P")
+    pitch_i: float = _p("ATT_PITCH_I", 0.0, "N·m/(rad·s)", "pitch integral gain", 0.0, 100.0,
+                        state="G_PITCH_I")
     pitch_d: float = _p("ATT_PITCH_D", 0.15, "N·m·s/rad", "pitch derivative gain (on Δe/dt)", 0.0,
-                        100.0)
-    yaw_p: float = _p("ATT_YAW_P", 0.80, "N·m/rad", "yaw proportional gain", 0.0, 100.0)
-    yaw_i: float = _p("ATT_YAW_I", 0.0, "N·m/(rad·s)", "yaw integral gain", 0.0, 100.0)
-    yaw_d: float = _p("ATT_YAW_D", 0.30, "N·m·s/rad", "yaw derivative gain (on Δe/dt)", 0.0, 100.0)
-    zvel_p: float = _p("ZVEL_P", 10.0, "N·s/m", "vertical-velocity proportional gain", 0.0, 1000.0)
-    zvel_i: float = _p("ZVEL_I", 0.2, "N/m", "vertical-velocity integral gain", 0.0, 1000.0)
-    zvel_d: float = _p("ZVEL_D", 0.0, "N·s²/m", "vertical-velocity derivative gain", 0.0, 1000.0)
+                        100.0, state="G_PITCH_D")
+    yaw_p: float = _p("ATT_YAW_P", 0.80, "N·m/rad", "yaw proportional gain", 0.0, 100.0,
+                      state="G_YAW_P")
+    yaw_i: float = _p("ATT_YAW_I", 0.0, "N·m/(rad·s)", "yaw integral gain", 0.0, 100.0,
+                      state="G_YAW_I")
+    yaw_d: float = _p("ATT_YAW_D", 0.30, "N·m·s/rad", "yaw derivative gain (on Δe/dt)", 0.0, 100.0,
+                      state="G_YAW_D")
+    zvel_p: float = _p("ZVEL_P", 10.0, "N·s/m", "vertical-velocity proportional gain", 0.0, 1000.0,
+                       state="G_ZVEL_P")
+    zvel_i: float = _p("ZVEL_I", 0.2, "N/m", "vertical-velocity integral gain", 0.0, 1000.0,
+                       state="G_ZVEL_I")
+    zvel_d: float = _p("ZVEL_D", 0.0, "N·s²/m", "vertical-velocity derivative gain", 0.0, 1000.0,
+                       state="G_ZVEL_D")
     moment_max_nm: float = _p("ATT_M_MAX", math.inf, "N·m",
-                              "limit on |M1|, |M2| (inf: none, the paper)", 0.0, lo_open=True)
+                              "limit on |M1|, |M2| (inf: none, the paper)", 0.0, lo_open=True,
+                              state="G_M_MAX")
     yaw_moment_max_nm: float = _p("ATT_MZ_MAX", math.inf, "N·m", "limit on |M3| (inf: none)", 0.0,
-                                  lo_open=True)
+                                  lo_open=True, state="G_MZ_MAX")
     anti_windup: int = _p("ATT_AWU", 0, "bool",
-                          "1: clamp each integral term to its output limit", 0, 1, kind=int)
+                          "1: clamp each integral term to its output limit", 0, 1, kind=int,
+                          state="G_AWU")
 
 
 @dataclass(frozen=True)
@@ -125,14 +149,16 @@ class OuterLoop:
     several times slower than the paper's sluggish attitude loop.
     """
 
-    xy_p: float = _p("MPC_XY_P", 0.5, "1/s", "horizontal position error → velocity", 0.0, 10.0)
+    xy_p: float = _p("MPC_XY_P", 0.5, "1/s", "horizontal position error → velocity", 0.0, 10.0,
+                     state="O_XY_P")
     xy_vel_p: float = _p("MPC_XY_VEL_P", 0.8, "1/s", "horizontal velocity error → acceleration",
-                         0.0, 10.0)
+                         0.0, 10.0, state="O_XY_VEL_P")
     xy_vel_max: float = _p("MPC_XY_VEL_MAX", 5.0, "m/s", "horizontal speed limit", 0.0, 50.0,
-                           lo_open=True)
-    z_p: float = _p("MPC_Z_P", 1.0, "1/s", "vertical position error → climb rate", 0.0, 10.0)
+                           lo_open=True, state="O_XY_VEL_MAX")
+    z_p: float = _p("MPC_Z_P", 1.0, "1/s", "vertical position error → climb rate", 0.0, 10.0,
+                    state="O_Z_P")
     tilt_max_deg: float = _p("MPC_TILTMAX_AIR", 20.0, "deg", "tilt limit of the outer loop", 1.0,
-                             60.0)
+                             60.0, state="O_TILT_MAX", to_state="rad")
     land_speed: float = _p("MPC_LAND_SPEED", 0.7, "m/s", "descent rate when landing", 0.05, 5.0)
     takeoff_speed: float = _p("MPC_TKO_SPEED", 1.5, "m/s", "climb rate during takeoff", 0.05, 5.0)
 
@@ -145,9 +171,9 @@ class Setpoints:
                           "SET_ATTITUDE_TARGET thrust: 0 collective (·T_max), 1 climb rate", 0, 1,
                           kind=int)
     zvel_max_dn: float = _p("ZVEL_MAX_DN", 2.0, "m/s", "descent rate at thrust 0 (climb-rate mode)",
-                            0.0, 20.0, lo_open=True)
+                            0.0, 20.0, lo_open=True, state="O_ZVEL_DN")
     zvel_max_up: float = _p("ZVEL_MAX_UP", 2.0, "m/s", "climb rate at thrust 1 (climb-rate mode)",
-                            0.0, 20.0, lo_open=True)
+                            0.0, 20.0, lo_open=True, state="O_ZVEL_UP")
     offboard_loss_s: float = _p("COM_OF_LOSS_T", 1.0, "s",
                                 "setpoint silence after which OFFBOARD/GUIDED falls back to Hold",
                                 0.0, 60.0, lo_open=True)
@@ -222,6 +248,16 @@ class ParamSpec:
     kind: type
     default: float
     uncertainty: tuple[str, float] | None
+    state: str | None  # the record column the physics reads it from
+    to_state: str  # "", "rad" or "steps": the conversion on the way there
+
+    def state_value(self, value: float, dt: float) -> float:
+        """The value as the physics reads it (SI, radians, whole ticks)."""
+        if self.to_state == "rad":
+            return math.radians(value)
+        if self.to_state == "steps":
+            return round(value / dt)
+        return value
 
     def check(self, value: Any, key: str | None = None) -> float:
         """Return the value as the right type, or raise ConfigError naming the key and the reason."""
@@ -258,13 +294,16 @@ def _build_registry() -> dict[str, ParamSpec]:
             m = f.metadata
             specs[m["param"]] = ParamSpec(
                 m["param"], group, f.name, m["unit"], m["doc"], m["lo"], m["hi"], m["lo_open"],
-                m["kind"], f.default, m["uncertainty"],
+                m["kind"], f.default, m["uncertainty"], m["state"], m["to_state"],
             )
     return specs
 
 
 PARAMS: dict[str, ParamSpec] = _build_registry()
 """Every parameter, by MAVLink name, in declaration order (that order is the PARAM index)."""
+
+STATE_PARAMS: tuple[ParamSpec, ...] = tuple(s for s in PARAMS.values() if s.state is not None)
+"""The parameters the physics reads, in declaration order: the record's PARAMS section."""
 
 
 def iter_params(config: Config) -> Iterator[tuple[ParamSpec, float]]:

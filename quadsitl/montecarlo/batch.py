@@ -3,7 +3,8 @@
 No trajectory is kept: the compiled loop walks each vehicle through the horizon and folds every
 sample into its Table 4 metrics as it goes (peak, time of peak, last time outside the ±5 % band,
 final value), with the same definitions as quadsitl/scenario/metrics.py. Memory is one record row
-(976 B) plus 4 × len(METRICS) floats per vehicle.
+(record.WIDTH floats) plus 4 × len(METRICS) floats per vehicle: the paper's vehicle has no motor
+delay, so no delay buffer.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from numba import njit, prange
 from quadsitl.core import kernel
 from quadsitl.core import record as rec
 from quadsitl.core.fleet import Fleet
-from quadsitl.core.params import paper
+from quadsitl.core.params import PARAMS, paper
 from quadsitl.montecarlo.sampling import UNCERTAIN, draw
 
 # The paper's scenario (section 4, CONVENTIONS.md): hover at 5 m, step commands at t = 0.
@@ -29,9 +30,8 @@ CHANNELS = tuple(COMMANDS)
 METRICS = ("overshoot_pct", "settling_time_s", "final_error", "peak", "t_peak_s")
 SETTLING_BAND = 0.05
 
-_COLUMNS = {"SIM_MASS": rec.K_MASS, "SIM_ARM_L": rec.K_ARM, "SIM_IXX": rec.K_IXX,
-            "SIM_IYY": rec.K_IYY, "SIM_IZZ": rec.K_IZZ}
-_PARAM_COLS = np.array([_COLUMNS[n] for n in UNCERTAIN], dtype=np.int64)
+# Where each sampled parameter lands in the row: its declared state column.
+_PARAM_COLS = np.array(rec.LAYOUT.cols(*(PARAMS[n].state for n in UNCERTAIN)), dtype=np.int64)
 
 
 def template_row(integrator: str = "euler") -> np.ndarray:
@@ -53,8 +53,7 @@ def build_rows(params: np.ndarray, template: np.ndarray) -> np.ndarray:
     ws[:] = template
     ws[:, _PARAM_COLS] = params
     hover = np.sqrt(ws[:, rec.K_MASS] * ws[:, rec.K_G] / (4 * ws[:, rec.K_KT]))
-    ws[:, rec.MOT_W : rec.MOT_W + 4] = hover[:, None]
-    ws[:, rec.RING : rec.RING_IDX] = hover[:, None]
+    ws[:, rec.MOTOR] = hover[:, None]
     return ws
 
 
@@ -74,13 +73,14 @@ def _fold(out, i, c, k, y, cmd, dt):
 @njit(cache=False, parallel=True)
 def fly(ws, dt, integrator, n_steps, cmd, acc, status):
     """Fly every row of ws for n_steps ticks, folding roll/pitch/yaw (deg) and ż into acc (N, 4, 4)."""
+    no_ring = np.zeros(0)
     for i in prange(ws.shape[0]):
         w = ws[i]
         for c in range(4):
             acc[i, c, 2] = -1.0
         for k in range(n_steps + 1):
             if k > 0:
-                kernel.tick(w, dt, integrator)
+                kernel.tick(w, no_ring, dt, integrator)
             _fold(acc, i, 0, k, math.degrees(w[rec.PHI]), cmd[0], dt)
             _fold(acc, i, 1, k, math.degrees(w[rec.THETA]), cmd[1], dt)
             _fold(acc, i, 2, k, math.degrees(w[rec.PSI]), cmd[2], dt)

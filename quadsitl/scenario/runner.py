@@ -39,7 +39,8 @@ def _apply_step(row: np.ndarray, step) -> None:
 
 
 def run(scenario: Scenario, initial_row: np.ndarray | None = None) -> RunResult:
-    """Fly the scenario. `initial_row`, a whole vehicle record (state, controller and motor memory),
+    """Fly the scenario. `initial_row`, a whole vehicle record (state, controller and motor memory;
+    a motor-delay buffer is not carried over),
     replaces the scenario's initial state: it continues a vehicle exactly where another run left it."""
     fleet = Fleet(scenario.config, dt=scenario.dt, integrator=scenario.integrator)
     fleet.reset(0, scenario.initial_state, armed=scenario.armed)
