@@ -2,7 +2,8 @@
 
 The same equations in the same operation order as quadsitl/core/kernel.py for the paper's setting
 (ideal actuators, no outer loop, explicit Euler), with libm's sine and cosine (`math`), as a
-plain-Python user would write it, so the final state agrees with the compiled kernel's, which the
+plain-Python user would write it; the kernel's own (quadsitl/core/trig.py) agree with libm's to
+within an ulp, so the final state agrees with the compiled kernel's to within 1e-12, which the
 bench checks before it times anything. Not used by the product.
 """
 

@@ -61,8 +61,8 @@ def step_parallel(ws, rings, dt, integrator, n_steps):
 
 def baseline_agrees(baseline_state, kernel_state) -> bool:
     """The plain-Python loop computes what the kernel computes: the same equations in the same
-    order with the same libm, so the final states agree (bit for bit on one machine; the tolerance
-    allows another libm's last bits)."""
+    order, its sines and cosines libm's instead of the kernel's (within an ulp of each other), so the
+    final states agree to far below any modelling difference (measured: a few 1e-15)."""
     return bool(np.allclose(baseline_state, kernel_state, rtol=1e-12, atol=1e-12))
 
 

@@ -1,11 +1,14 @@
 """An independent plain-Python implementation of the paper's scenario, written from the paper's
-section 2.4 equations and section 3 laws (docs/conventions.md), sharing no code with quadsitl.
+section 2.4 equations and section 3 laws (docs/conventions.md), sharing no code with quadsitl but its
+sine and cosine (quadsitl/core/trig.py, which tests/test_trig.py checks against libm).
 
 The product's compiled kernel must agree with it; if both were written from the paper correctly they
 agree bit for bit, because both evaluate the same expressions in the same order.
 """
 
 import math
+
+from quadsitl.core.trig import sincos
 
 
 def paper_reference(n_steps=200, dt=0.01, m=1.25, ixx=0.0232, iyy=0.0232, izz=0.0468, g=9.81,
@@ -37,9 +40,9 @@ def paper_reference(n_steps=200, dt=0.01, m=1.25, ixx=0.0232, iyy=0.0232, izz=0.
         T = m * g - (zp * e + zi * i_z + zd * (e - ez_prev) / dt)
         ez_prev = e
         # plant derivatives at state k
-        sph, cph = math.sin(ph), math.cos(ph)
-        sth, cth = math.sin(th), math.cos(th)
-        sps, cps = math.sin(ps), math.cos(ps)
+        sph, cph = sincos(ph)
+        sth, cth = sincos(th)
+        sps, cps = sincos(ps)
         tth = sth / cth  # tan θ, as the kernel evaluates it
         sec = 1.0 / cth
         d = (

@@ -26,6 +26,7 @@ import numpy as np
 from numba import njit
 
 from quadsitl.core.airframe import GEOMETRY, GEOMETRY_INV
+from quadsitl.core.trig import sincos
 from quadsitl.core.record import (
     C_MODE, C_P, C_PHI, C_PSI, C_Q, C_R, C_THETA, C_THRUST, C_VX, C_VY, C_VZ, C_X, C_Y, C_Z,
     C_ZDOT, E_PITCH, E_ROLL, E_YAW, E_ZVEL, G_AWU, G_M_MAX, G_MZ_MAX, G_PITCH_D, G_PITCH_I,
@@ -70,12 +71,12 @@ def _body(w):
 @njit(cache=True, inline="always")
 def _derivatives(body, x, y, z, vx, vy, vz, phi, theta, psi, p, q, r, T, M1, M2, M3):
     """The twelve equations of paper section 2.4, written term for term as printed there, with
-    tan θ evaluated as sin θ / cos θ (the sine and cosine the rotation needs anyway); the test
-    reference does the same, so the results stay bit for bit its."""
+    tan θ evaluated as sin θ / cos θ (the sine and cosine the rotation needs anyway) and the
+    trigonometry of trig.py; the test reference does the same, so the results stay bit for bit its."""
     inv_m, j1, j2, j3, ixx, iyy, izz, g = body
-    sph, cph = math.sin(phi), math.cos(phi)
-    sth, cth = math.sin(theta), math.cos(theta)
-    sps, cps = math.sin(psi), math.cos(psi)
+    sph, cph = sincos(phi)
+    sth, cth = sincos(theta)
+    sps, cps = sincos(psi)
     tth = sth / cth
     sec = 1.0 / cth
     ax = -inv_m * (sps * sph + cps * sth * cph) * T
@@ -127,7 +128,7 @@ def _outer_loop(w, mode, x, y, z, vx, vy, psi, c_phi, c_theta, c_p, c_zdot):
         ax = w[O_XY_VEL_P] * (vxs - vx)
         ay = w[O_XY_VEL_P] * (vys - vy)
         # Rotate into the heading frame; ẍ ≈ −g·θ and ÿ ≈ g·φ near hover (section 2.4 linearised).
-        sps, cps = math.sin(psi), math.cos(psi)
+        sps, cps = sincos(psi)
         a_fwd = cps * ax + sps * ay
         a_right = -sps * ax + cps * ay
         tilt = w[O_TILT_MAX]
@@ -241,8 +242,8 @@ def _controller(w, dt, mode, awu, mmax, mzmax, gains, mg, phi, theta, psi, p, vz
         # paper's attitude laws track it (with the rate as the roll channel's derivative reference).
         a = c_phi
         b = c_theta
-        sa, ca = math.sin(a), math.cos(a)
-        sin_b, cb = math.sin(b), math.cos(b)
+        sa, ca = sincos(a)
+        sin_b, cb = sincos(b)
         tb = sin_b / cb  # tan b, as in derivatives
         sb = 1.0 / cb
         pc = c_p
