@@ -1,5 +1,5 @@
 """An independent plain-Python implementation of the paper's scenario, written from the paper's
-section 2.4 equations and section 3 laws (CONVENTIONS.md), sharing no code with quadsitl but its
+section 2.4 equations and section 3 laws (docs/conventions.md), sharing no code with quadsitl but its
 sine and cosine (quadsitl/core/trig.py, which tests/test_trig.py checks against libm).
 
 The product's compiled kernel must agree with it; if both were written from the paper correctly they

@@ -1,5 +1,5 @@
 """The kernel's sine and cosine (quadsitl/core/trig.py): within 1 ulp of libm, the same bits compiled
-scalar, compiled vectorised and interpreted."""
+and interpreted."""
 
 import math
 from types import FunctionType
@@ -8,14 +8,13 @@ import numpy as np
 from numba import njit
 
 from quadsitl.core import trig
-from quadsitl.core.trig import sincos, sincos_inline
+from quadsitl.core.trig import sincos
 
 
 @njit(error_model="numpy")
 def _over(xs, s, c):
-    # sincos_inline in a plain loop over an array: the compiler vectorises it (four lanes at once)
     for i in range(xs.shape[0]):
-        s[i], c[i] = sincos_inline(xs[i])
+        s[i], c[i] = sincos(xs[i])
 
 
 def _ulps(got, want):
@@ -43,26 +42,23 @@ def test_within_one_ulp_of_libm_up_to_a_million_radians():
 
 
 def _interpreted():
-    """trig's sincos and sincos_inline run by the interpreter throughout (their helpers too)."""
+    """trig's sincos run by the interpreter throughout (its helpers too)."""
     ns = dict(vars(trig))
-    for name in ("_polynomials", "_reduced", "sincos_inline", "sincos"):
+    for name in ("_polynomials", "_reduced", "sincos"):
         ns[name] = FunctionType(getattr(trig, name).py_func.__code__, ns)
-    return ns["sincos"], ns["sincos_inline"]
+    return ns["sincos"]
 
 
-def test_interpreted_compiled_and_vectorised_give_the_same_bits():
+def test_interpreted_and_compiled_give_the_same_bits():
     quarter = math.pi / 4
     xs = np.concatenate([np.random.default_rng(1).uniform(-10.0, 10.0, 3000),
                          [quarter, -quarter, np.nextafter(quarter, 0.0), np.nextafter(-quarter, 0.0),
                           np.nextafter(quarter, 1.0), 0.0, -0.0, 1e-300, 3 * quarter]])
     s, c = np.empty_like(xs), np.empty_like(xs)
     _over(xs, s, c)
-    vectorised = np.stack([s, c], axis=1)
-    called = np.array([sincos(x) for x in xs.tolist()])  # the branch that skips the reduction
-    py_called, py_inline = _interpreted()
-    assert np.array_equal(_bits(called), _bits(vectorised))
-    assert np.array_equal(_bits([py_called(x) for x in xs.tolist()]), _bits(vectorised))
-    assert np.array_equal(_bits([py_inline(x) for x in xs.tolist()]), _bits(vectorised))
+    compiled = np.stack([s, c], axis=1)
+    interpreted = _interpreted()
+    assert np.array_equal(_bits([interpreted(x) for x in xs.tolist()]), _bits(compiled))
 
 
 def test_special_values():

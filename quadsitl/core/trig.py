@@ -1,22 +1,19 @@
-"""The kernel's sine and cosine: the same bits scalar, vectorised and interpreted.
+"""The kernel's sine and cosine: within 1 ulp of libm, and faster where the tick needs them.
 
-Why not libm's: a libm call cannot be vectorised, so a loop over vehicles that calls it runs one
-vehicle at a time (and saves and restores every live register around each call); the three of a
-tick took half of it. These are straight-line arithmetic — a Cody–Waite reduction by π/2 and the
-classic fdlibm minimax polynomials on [−π/4, π/4] — so the compiler can run them on four vehicles
-at once, and they round identically wherever they run: compiled scalar, compiled SIMD (each lane
-is an IEEE double) and interpreted, because every step is one IEEE operation in a fixed order,
-with no fused multiply-add (numba does not contract without fastmath).
+Why not libm's: every tick evaluates three sines and cosines (rotation, kinematics), and for the
+attitudes a multicopter flies, |x| < π/4, this needs no argument reduction at all — just the two
+classic fdlibm minimax polynomials, evaluated together. Measured in `advance` on the paper's
+scenario: ≈ 1.6× the vehicle-steps per second of the same loop with libm's sin and cos (two calls
+with their own range checks each). Larger angles take a Cody–Waite reduction by π/2.
 
-Two entries, one arithmetic: `sincos_inline` is branch-free and expanded where it is called (the
-vector path's loop), `sincos` is a call that skips the reduction for |x| < π/4, where it is exact
-(advance, the SITL's loop, the references).
+The arithmetic is a fixed sequence of IEEE operations with no fused multiply-add (numba does not
+contract without fastmath), so it gives the same bits compiled and interpreted: the test
+reference (tests/reference_paper.py) calls it too and agrees with the kernel bit for bit.
 
 Accuracy, measured against libm (tests/test_trig.py): within 1 ulp of libm's sin and cos (the two
 give the very same double for ≈ 97 % of arguments), measured up to |x| = 10⁶ rad and next to
-multiples of π/2; past |x| ≈ 1.6 × 10⁶ the reduction is no longer exact. For |x| < π/4 — every
-attitude of the paper's scenario — no reduction happens: the polynomials see x itself. NaN and ±inf
-give NaN, as libm.
+multiples of π/2; past |x| ≈ 1.6 × 10⁶ the reduction is no longer exact. NaN and ±inf give NaN,
+as libm.
 
 numba's on-disk cache of kernel.py does not notice edits to this file: clear
 quadsitl/core/__pycache__ after changing it.
@@ -82,19 +79,11 @@ def _reduced(x, k):
     return sin_x, cos_x
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def sincos_inline(x):
-    """(sin x, cos x), branch-free and expanded where it is called: for loops that vectorise."""
-    return _reduced(x, np.floor(x * _INV_PIO2 + 0.5))
-
-
 @njit(cache=True, error_model="numpy")
 def sincos(x):
-    """(sin x, cos x), within 1 ulp of libm: the same bits as sincos_inline, a call with a branch.
-
-    For |x| < π/4 (k = 0) it skips the reduction and the quadrant, which are exact there: a
-    scalar loop (advance) runs as fast as with libm's sincos, where the branch-free form cost it
-    25 %. Expanded inline, the compiler would evaluate both sides and select, so it is called."""
+    """(sin x, cos x), within 1 ulp of libm. For |x| < π/4 (k = 0) it skips the reduction and the
+    quadrant, which are exact there. A call, not inlined: inlined, the compiler would evaluate both
+    sides of the branch and select, and the twelve of an RK4 step would slow compilation."""
     k = np.floor(x * _INV_PIO2 + 0.5)
     if k == 0.0:
         return _polynomials(x, 0.0)
