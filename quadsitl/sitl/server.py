@@ -44,8 +44,8 @@ class Server:
         self.wall_elapsed_s = 0.0
         self.ready = asyncio.Event()
         if tlog is not None:
-            for link in sim.links:
-                link.on_bytes = tlog.write
+            for li, link in enumerate(sim.links):
+                link.on_bytes = tlog.tap(li)
 
     def _flush(self) -> None:
         for tr in self.transports:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import struct
+import unicodedata
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -31,6 +32,16 @@ from quadsitl.sitl.vehicle import Vehicle
 M = mavlink
 COMPID = M.MAV_COMP_ID_AUTOPILOT1
 VEHICLE_SPACING_M = 2.0  # with --count N, vehicle i starts i·2 m east of the first
+# STATUSTEXT is ASCII on the wire: ground stations (MAVProxy among them) garble anything else.
+_ASCII = str.maketrans({"≥": ">=", "≤": "<=", "·": "*", "°": " deg", "²": "^2", "³": "^3", "±": "+/-",
+                        "−": "-", "→": "->", "×": "x", "…": "...", "–": "-", "—": "-"})
+
+
+def ascii_text(text: str) -> str:
+    """text in plain ASCII: the units and relations the simulator writes spelled out (≥ → >=,
+    · → *, ° → " deg", ² → ^2, …), accents dropped (é → e), anything else '?'."""
+    text = unicodedata.normalize("NFKD", text.translate(_ASCII))
+    return "".join(ch for ch in text if not unicodedata.combining(ch)).encode("ascii", "replace").decode()
 
 
 def warm_up() -> None:
@@ -166,8 +177,9 @@ class Simulator:
 
     def _statustext(self, severity: int, text: str) -> list:
         """STATUSTEXT, in 50-byte chunks sharing an id when longer (MAVLink 2 chunking; a chunk
-        shorter than 50 bytes ends the text, so a text of exactly 50·k bytes gets an empty tail)."""
-        data = text.encode()
+        shorter than 50 bytes ends the text, so a text of exactly 50·k bytes gets an empty tail).
+        The one place a STATUSTEXT is made, so nothing but ASCII reaches the wire."""
+        data = ascii_text(text).encode("ascii")
         if len(data) <= 50:
             return [M.MAVLink_statustext_message(severity, data)]
         self._text_id = self._text_id % 65535 + 1
