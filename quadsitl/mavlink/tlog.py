@@ -20,6 +20,21 @@ def message_identity(frame: bytes) -> bytes:
     return frame[1:2] + frame[3 : 6 + frame[1]]  # MAVLink 1: len, seq at 2, sysid compid msgid payload
 
 
+def not_a_tlog(path: str | Path) -> str | None:
+    """Why the file at path is not a .tlog (None if it starts like one): the first record must be a
+    time stamp, then the first byte of a MAVLink 1 or 2 frame."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(_STAMP.size + 1)
+    except OSError as exc:
+        return f"cannot read it: {exc.strerror}"
+    if not head:
+        return "empty file, not a MAVLink .tlog"
+    if len(head) <= _STAMP.size or head[-1] not in (0xFD, 0xFE):
+        return "not a MAVLink .tlog (each record is an 8-byte time stamp, then a MAVLink frame)"
+    return None
+
+
 class TlogWriter:
     """Appends messages to a .tlog. Times are `epoch_s + t` for simulated time t, so a recording
     replays at simulated speed whatever --speed it was made at.

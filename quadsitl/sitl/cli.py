@@ -36,11 +36,22 @@ def _speed(text: str) -> float:
     return value
 
 
-def _positive(text: str) -> float:
-    value = float(text)
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError("must be > 0")
-    return value
+def _bounded(kind: type, low: float, strict: bool = False):
+    """An argparse type: a finite number of this kind, ≥ low (> low when strict); each error names
+    the value it refuses."""
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            what = "a whole number" if kind is int else "a number"
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if not (math.isfinite(value) and (value > low if strict else value >= low)):
+            raise argparse.ArgumentTypeError(f"must be {'>' if strict else '≥'} {low:g}, got {text}")
+        return value
+    return parse
+
+
+_positive = _bounded(float, 0, strict=True)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -55,21 +66,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="physics and control rate in Hz of simulated time (default 100, the paper's)")
     p.add_argument("--speed", type=_speed, default=1.0, metavar="X|max",
                    help="simulated seconds per wall second (default 1); 'max' runs as fast as the CPU allows")
-    p.add_argument("--count", type=int, default=1, metavar="N",
+    p.add_argument("--count", type=_bounded(int, 1), default=1, metavar="N",
                    help="number of vehicles, system ids 1..N on the same links, 2 m apart east (default 1)")
-    p.add_argument("--instance", type=int, default=0, metavar="N",
+    p.add_argument("--instance", type=_bounded(int, 0), default=0, metavar="N",
                    help="add N to every default port and to the system id, as PX4 SITL does (default 0)")
     p.add_argument("--mavlink", action="append", metavar="URL",
                    help="udpout:HOST:PORT (send there) or udpin:HOST:PORT (listen); repeatable; replaces "
                         "the default GCS 18570→14550 and API 14580→14540 links")
-    p.add_argument("--start-altitude", type=float, default=0.0, metavar="M",
+    p.add_argument("--start-altitude", type=_bounded(float, 0), default=0.0, metavar="M",
                    help="start armed, hovering at M metres in Hold (default 0: landed, disarmed); "
                         "the paper's initial condition is 5")
     p.add_argument("--home", nargs=3, type=float, metavar=("LAT", "LON", "ALT"),
                    default=(47.397742, 8.545594, 488.0),
                    help="home position: latitude, longitude (deg) and altitude AMSL (m) "
                         "(default PX4 SITL's 47.397742 8.545594 488)")
-    p.add_argument("--tlog", metavar="PATH", help="record every MAVLink message, both directions, as a .tlog")
+    p.add_argument("--tlog", metavar="PATH",
+                   help="record every MAVLink message, both directions, as a .tlog (a message sent on "
+                        "several links is recorded once)")
     p.add_argument("--duration", type=_positive, metavar="S",
                    help="stop after S seconds of simulated time (default: run until Ctrl-C / SIGTERM)")
     p.add_argument("--integrator", choices=("euler", "rk4"), default="euler",
@@ -83,7 +96,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lockstep", action="store_true",
                    help="hold each tick until a lockstep client (quadsitl mission) has acted on the "
                         "telemetry already sent: closed-loop results then do not depend on --speed")
-    p.add_argument("--quiet", action="store_true", help="no start-up banner")
+    p.add_argument("--quiet", action="store_true",
+                   help="no start-up banner and no flight-event lines (reports and errors still go to stderr)")
     from quadsitl.viz.rerun_log import add_rerun_option
 
     add_rerun_option(p)
@@ -155,7 +169,7 @@ def compile_with_notice(work, say, after_s: float = 2.0) -> None:
 
 def run(args) -> int:
     from quadsitl.mavlink.tlog import TlogWriter
-    from quadsitl.sitl.server import Server, freeze_heap, serve, wall_epoch
+    from quadsitl.sitl.server import Console, Server, freeze_heap, serve, wall_epoch
     from quadsitl.sitl.simulator import SimOptions, Simulator, warm_up
     from quadsitl.sitl.telemetry import Home
 
@@ -163,9 +177,6 @@ def run(args) -> int:
         endpoints = endpoints_from_args(args.mavlink, args.instance)
     except EndpointError as exc:
         print(f"quadsitl sim: {exc}", file=sys.stderr)
-        return 2
-    if args.count < 1 or args.instance < 0 or args.start_altitude < 0:
-        print("quadsitl sim: --count must be ≥ 1, --instance and --start-altitude ≥ 0", file=sys.stderr)
         return 2
     epoch = wall_epoch()
     opts = SimOptions(
@@ -205,9 +216,13 @@ def run(args) -> int:
     except OSError as exc:
         print(f"quadsitl sim: --tlog {args.tlog}: {exc.strerror}", file=sys.stderr)
         return 2
-    server = Server(sim, endpoints, args.speed, tlog, lockstep=args.lockstep)
-    if not args.quiet:
-        print(banner(args, endpoints, sim), flush=True)
+
+    def say(text: str) -> None:  # stdout: the banner, then the flight events
+        print(text, flush=True)
+
+    server = Server(sim, endpoints, args.speed, tlog, lockstep=args.lockstep,
+                    console=None if args.quiet else Console(say),
+                    on_ready=None if args.quiet else lambda: say(banner(args, endpoints, sim)))
     freeze_heap()
     try:
         serve(server, args.duration)

@@ -27,11 +27,66 @@ LOCKSTEP_WAIT_S = 1.0  # wall seconds a lockstep tick waits for its client
 MAX_BURST_S = 0.0002  # --speed max (without lockstep): wall seconds of ticks run back to back
 
 
+CONSOLE_LINES = 10  # flight-event lines the console prints per CONSOLE_PERIOD_S, all vehicles together
+CONSOLE_PERIOD_S = 1.0  # wall seconds
+
+
+class Console:
+    """The simulator's flight events (arming, modes, takeoff, landing, failsafes, refusals: every
+    STATUSTEXT and mode change) on the terminal, one line each, "[sysid] text". A sink: it only
+    prints. At most `lines` per `period_s` of wall time in total, so a swarm (--count 250 arming at
+    once) stays readable; the rest are counted, and the count is printed once at the end of the
+    period (when the server next polls, or at close)."""
+
+    def __init__(self, write: Callable[[str], None], lines: int = CONSOLE_LINES,
+                 period_s: float = CONSOLE_PERIOD_S, clock: Callable[[], float] = time.monotonic) -> None:
+        self.write = write
+        self.lines = lines
+        self.period_s = period_s
+        self.clock = clock
+        self._period_start = -math.inf
+        self._shown = 0
+        self.suppressed = 0  # in the current period
+        self.suppressed_total = 0
+
+    def on_event(self, t: float, text: str, level: str = "INFO") -> None:
+        self.poll()
+        if self._shown < self.lines:
+            self._shown += 1
+            self.write(text)
+        else:
+            self.suppressed += 1
+            self.suppressed_total += 1
+
+    def poll(self) -> None:
+        """End the period if it is over: report what it did not show, start counting afresh."""
+        now = self.clock()
+        if now - self._period_start >= self.period_s:
+            self._report()
+            self._period_start, self._shown = now, 0
+
+    def close(self) -> None:
+        self._report()
+
+    def _report(self) -> None:
+        if self.suppressed:
+            self.write(f"quadsitl sim: {self.suppressed} more flight events not shown (at most "
+                       f"{self.lines} lines per {self.period_s:g} s)")
+            self.suppressed = 0
+
+
 class Server:
     def __init__(self, sim: Simulator, endpoints: list[Endpoint], speed: float,
                  tlog: TlogWriter | None = None, log: Callable[[str], None] | None = None,
-                 lockstep: bool = False) -> None:
+                 lockstep: bool = False, console: Console | None = None,
+                 on_ready: Callable[[], None] | None = None) -> None:
+        """console: where flight events are printed (None: nowhere); on_ready: called once every
+        socket is bound, before the vehicles' first heartbeat (the CLI prints its banner there)."""
         self.sim = sim
+        self.console = console
+        self.on_ready = on_ready
+        if console is not None:
+            sim.sinks.append(console)
         self.lockstep = lockstep
         self.lockstep_timeouts = 0
         self._lockstep_released_at = -2.0
@@ -60,6 +115,8 @@ class Server:
                     sim.receive(li, data, addr)
                     self.transports[li].flush()
                 self.transports.append(await open_endpoint(loop, ep, link, on_datagram))
+            if self.on_ready is not None:
+                self.on_ready()
             pacer = self.pacer = Pacer(sim.dt, self.speed, loop.time)
             started = loop.time()
             sim.announce()
@@ -80,6 +137,8 @@ class Server:
                     while sim.counters.ticks < end_ticks and loop.time() < until and not stop.is_set():
                         sim.step()
                 self._flush()
+                if self.console is not None:
+                    self.console.poll()
                 if pacer.stats.overruns != reported_overruns and loop.time() >= next_report:
                     st = pacer.stats
                     self.log(f"quadsitl sim: {st.overruns} ticks ran late so far (worst "
@@ -91,6 +150,8 @@ class Server:
                 tr.close()
             if self.tlog is not None:
                 self.tlog.close()
+            if self.console is not None:
+                self.console.close()
 
     async def _wait_for_client(self, loop, stop: asyncio.Event) -> None:
         """Lockstep: before the next tick, wait until a client that acknowledges vehicle time

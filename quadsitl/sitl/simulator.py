@@ -4,7 +4,8 @@
 `Simulator.step()` runs one fixed tick (mode logic, one kernel call for all vehicles, telemetry due);
 each `Link.datagrams_to_send()` gives the bytes to put on its socket. Time is the tick counter, so a
 wall-clock pacer (server.py), a virtual-clock runner or a test drive it the same way, and sinks with
-`on_tick(t, fleet)` / `on_event(t, text)` observe it without driving it.
+`on_tick(t, fleet)` / `on_event(t, text)` (every STATUSTEXT and mode change, as "[sysid] text")
+observe it without driving it.
 """
 
 from __future__ import annotations
@@ -171,9 +172,13 @@ class Simulator:
         for msg in self._statustext(severity, text):
             for link in self.links:
                 link.send(msg, sysid, t, compid=COMPID)
+        self._tell_sinks(sysid, text)
+
+    def _tell_sinks(self, sysid: int, text: str) -> None:
+        """An event line, "[sysid] text", for the sinks' on_event (a console, a rerun log)."""
         for s in self.sinks:
             if hasattr(s, "on_event"):
-                s.on_event(t, f"[{sysid}] {text}")
+                s.on_event(self.t, f"[{sysid}] {text}")
 
     def _statustext(self, severity: int, text: str) -> list:
         """STATUSTEXT, in 50-byte chunks sharing an id when longer (MAVLink 2 chunking; a chunk
@@ -231,6 +236,8 @@ class Simulator:
                 self.event(M.MAV_SEVERITY_CRITICAL, "Vehicle " + rec.STATUS_TEXT[status], i)
             now = (v.mode, v.armed)
             if now != self._reported[i]:
+                if v.mode != self._reported[i][0]:  # no STATUSTEXT: clients read modes from heartbeats
+                    self._tell_sinks(v.sysid, f"Mode: {v.mode.name}")
                 self._reported[i] = now
                 for link in self.links:
                     self._send_safely(link, lambda: self.telemetry[i].heartbeat(self.t), v.sysid)

@@ -34,8 +34,9 @@ def free_udp_ports(n: int) -> list[int]:
 class SimProcess:
     """`quadsitl sim ARGS` in a subprocess; use as a context manager.
 
-    `wait_banner()` returns once the start-up banner has been printed (the sockets are then bound
-    a few milliseconds later), or raises after `timeout` seconds.
+    `wait_banner()` returns once the start-up banner has been printed (it is printed once the
+    sockets are bound), or raises after `timeout` seconds; `read_until(text)` then reads on to a
+    later line of stdout (the flight events) containing text.
     """
 
     def __init__(self, *args: str, cwd: str | Path | None = None) -> None:
@@ -44,6 +45,7 @@ class SimProcess:
         self.proc: subprocess.Popen | None = None
         self.banner = ""
         self.stderr = ""
+        self._lines: queue.Queue[str] | None = None
 
     def __enter__(self) -> SimProcess:
         env = dict(os.environ, PYTHONUNBUFFERED="1")
@@ -51,25 +53,29 @@ class SimProcess:
                                      text=True, cwd=self.cwd, env=env)
         return self
 
-    def wait_banner(self, timeout: float = 30.0) -> str:
+    def read_until(self, text: str, timeout: float = 10.0) -> list[str]:
+        """The stdout lines read from here up to and including the next one containing text."""
         assert self.proc is not None and self.proc.stdout is not None
-        lines: queue.Queue[str] = queue.Queue()
-        threading.Thread(target=lambda: [lines.put(x) for x in self.proc.stdout], daemon=True).start()
+        if self._lines is None:  # one reader for the process's life: the pipe never fills up
+            self._lines = queue.Queue()
+            threading.Thread(target=lambda: [self._lines.put(x) for x in self.proc.stdout], daemon=True).start()
         deadline = time.monotonic() + timeout
         got = []
         while time.monotonic() < deadline:
             try:
-                line = lines.get(timeout=0.1)
+                line = self._lines.get(timeout=0.1)
             except queue.Empty:
-                if self.proc.poll() is not None:
+                if self.proc.poll() is not None and self._lines.empty():
                     raise RuntimeError(f"sim exited early: {self.proc.stderr.read()}") from None
                 continue
             got.append(line)
-            if "Ctrl-C stops" in line:
-                time.sleep(0.2)  # let the sockets bind
-                self.banner = "".join(got)
-                return self.banner
-        raise TimeoutError("no start-up banner from quadsitl sim")
+            if text in line:
+                return got
+        raise TimeoutError(f"no line with {text!r} from quadsitl sim within {timeout:g} s")
+
+    def wait_banner(self, timeout: float = 30.0) -> str:
+        self.banner = "".join(self.read_until("Ctrl-C stops", timeout))
+        return self.banner
 
     def stop(self, sig: int = signal.SIGTERM, timeout: float = 10.0) -> int:
         """Signal the process, wait for it (killing it after timeout s) and collect its stderr."""

@@ -20,10 +20,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from quadsitl.mavlink.tlog import not_a_tlog
     from quadsitl.viz.tlog import replay
 
     if not args.tlog.is_file():
         print(f"quadsitl view: {args.tlog}: no such file", file=sys.stderr)
+        return 2
+    why = not_a_tlog(args.tlog)
+    if why is not None:
+        print(f"quadsitl view: {args.tlog}: {why}", file=sys.stderr)
         return 2
     out = args.out
     if out is None and not args.spawn and not args.connect:
