@@ -8,6 +8,7 @@ import pytest
 
 import quadsitl
 from quadsitl.cli import main
+from quadsitl.sitl.testing import free_udp_ports
 
 
 def fails(argv, capsys) -> str:
@@ -46,7 +47,10 @@ def test_a_misspelt_sim_option_gets_the_sim_usage_and_a_suggestion(capsys):
 
 
 def test_abbreviated_options_are_not_accepted(capsys):
-    err = fails(["sim", "--persona", "ardupilot"], capsys)
+    # bounded, in case the abbreviation were taken: a short run on a free port, not a hang
+    port = free_udp_ports(1)[0]
+    err = fails(["sim", "--persona", "ardupilot", "--quiet", "--duration", "0.01",
+                 "--mavlink", f"udpout:127.0.0.1:{port}"], capsys)
     assert "unrecognized arguments: --persona ardupilot (did you mean --personality?)" in err
 
 

@@ -47,7 +47,6 @@ class Console:
         self._period_start = -math.inf
         self._shown = 0
         self.suppressed = 0  # in the current period
-        self.suppressed_total = 0
 
     def on_event(self, t: float, text: str, level: str = "INFO") -> None:
         self.poll()
@@ -56,7 +55,6 @@ class Console:
             self.write(text)
         else:
             self.suppressed += 1
-            self.suppressed_total += 1
 
     def poll(self) -> None:
         """End the period if it is over: report what it did not show, start counting afresh."""
