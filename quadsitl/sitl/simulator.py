@@ -4,13 +4,15 @@
 `Simulator.step()` runs one fixed tick (mode logic, one kernel call for all vehicles, telemetry due);
 each `Link.datagrams_to_send()` gives the bytes to put on its socket. Time is the tick counter, so a
 wall-clock pacer (server.py), a virtual-clock runner or a test drive it the same way, and sinks with
-`on_tick(t, fleet)` / `on_event(t, text)` observe it without driving it.
+`on_tick(t, fleet)` / `on_event(t, text)` (every STATUSTEXT and mode change, as "[sysid] text")
+observe it without driving it.
 """
 
 from __future__ import annotations
 
 import math
 import struct
+import unicodedata
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -31,6 +33,16 @@ from quadsitl.sitl.vehicle import Vehicle
 M = mavlink
 COMPID = M.MAV_COMP_ID_AUTOPILOT1
 VEHICLE_SPACING_M = 2.0  # with --count N, vehicle i starts i·2 m east of the first
+# STATUSTEXT is ASCII on the wire: ground stations (MAVProxy among them) garble anything else.
+_ASCII = str.maketrans({"≥": ">=", "≤": "<=", "·": "*", "°": " deg", "²": "^2", "³": "^3", "±": "+/-",
+                        "−": "-", "→": "->", "×": "x", "…": "...", "–": "-", "—": "-"})
+
+
+def ascii_text(text: str) -> str:
+    """text in plain ASCII: the units and relations the simulator writes spelled out (≥ → >=,
+    · → *, ° → " deg", ² → ^2, …), accents dropped (é → e), anything else '?'."""
+    text = unicodedata.normalize("NFKD", text.translate(_ASCII))
+    return "".join(ch for ch in text if not unicodedata.combining(ch)).encode("ascii", "replace").decode()
 
 
 def warm_up() -> None:
@@ -161,14 +173,19 @@ class Simulator:
         for msg in self._statustext(severity, text):
             for link in self.links:
                 link.send(msg, sysid, t, compid=COMPID)
+        self._tell_sinks(sysid, text)
+
+    def _tell_sinks(self, sysid: int, text: str) -> None:
+        """An event line, "[sysid] text", for the sinks' on_event (a console, a rerun log)."""
         for s in self.sinks:
             if hasattr(s, "on_event"):
-                s.on_event(t, f"[{sysid}] {text}")
+                s.on_event(self.t, f"[{sysid}] {text}")
 
     def _statustext(self, severity: int, text: str) -> list:
         """STATUSTEXT, in 50-byte chunks sharing an id when longer (MAVLink 2 chunking; a chunk
-        shorter than 50 bytes ends the text, so a text of exactly 50·k bytes gets an empty tail)."""
-        data = text.encode()
+        shorter than 50 bytes ends the text, so a text of exactly 50·k bytes gets an empty tail).
+        The one place a STATUSTEXT is made, so nothing but ASCII reaches the wire."""
+        data = ascii_text(text).encode("ascii")
         if len(data) <= 50:
             return [M.MAVLink_statustext_message(severity, data)]
         self._text_id = self._text_id % 65535 + 1
@@ -220,6 +237,8 @@ class Simulator:
                 self.event(M.MAV_SEVERITY_CRITICAL, "Vehicle " + rec.STATUS_TEXT[status], i)
             now = (v.mode, v.armed)
             if now != self._reported[i]:
+                if v.mode != self._reported[i][0]:  # no STATUSTEXT: clients read modes from heartbeats
+                    self._tell_sinks(v.sysid, f"Mode: {v.mode.name}")
                 self._reported[i] = now
                 for link in self.links:
                     self._send_safely(link, lambda: self.telemetry[i].heartbeat(self.t), v.sysid)
