@@ -9,7 +9,7 @@ import pytest
 from numba import njit
 
 from benchmarks import mavlink_cost, pure_python, suite
-from quadsitl.core import kernel
+from quadsitl.core import kernel, scalar
 from quadsitl.montecarlo.batch import template_row
 from quadsitl.sitl.telemetry import DEFAULT_RATES_HZ
 
@@ -27,7 +27,7 @@ def test_plain_python_baseline_computes_what_the_kernel_computes():
 
 
 def test_wrap_pi_equals_the_plain_expression():
-    wrap = njit(lambda a: kernel.wrap_pi(a))
+    wrap = njit(lambda a: scalar.wrap_pi(a))
     values = np.concatenate([np.random.default_rng(0).uniform(-20, 20, 5000),
                              [-math.pi, math.pi, 0.0, -0.0, 2 * math.pi, 1e300, math.inf, math.nan]])
     got = np.array([wrap(v) for v in values])

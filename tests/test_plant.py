@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from quadsitl.core import kernel
+from quadsitl.model import rigid_body
 from quadsitl.core import record as rec
 from quadsitl.core.airframe import QUAD_PLUS, allocation_matrix, mixing_matrix
 from quadsitl.core.fleet import Fleet
@@ -37,14 +38,14 @@ def test_pure_moment_gives_hand_derived_angular_acceleration():
 
     write_params(w, paper(), 0.01)
     state = [0.0] * 12
-    d = kernel.derivatives(w, *state, 1.25 * G, 0.1, -0.2, 0.05)
+    d = rigid_body.derivatives_for(w, *state, 1.25 * G, 0.1, -0.2, 0.05)
     assert d[9] == pytest.approx(0.1 / 0.0232)
     assert d[10] == pytest.approx(-0.2 / 0.0232)
     assert d[11] == pytest.approx(0.05 / 0.0468)
     assert abs(d[5]) < 1e-14  # hover thrust cancels gravity (to rounding of m·g/m)
     # Gyroscopic coupling, no moment: ṗ = (Iyy − Izz)/Ixx · q·r.
     state[10], state[11] = 1.0, 2.0
-    d = kernel.derivatives(w, *state, 0.0, 0.0, 0.0, 0.0)
+    d = rigid_body.derivatives_for(w, *state, 0.0, 0.0, 0.0, 0.0)
     assert d[9] == pytest.approx((0.0232 - 0.0468) / 0.0232 * 2.0)
     assert d[5] == pytest.approx(G)
 
@@ -55,7 +56,7 @@ def test_tilted_thrust_accelerates_as_section_2_4():
 
     write_params(w, paper(), 0.01)
     phi, theta, psi, T, m = 0.1, -0.2, 0.3, 15.0, 1.25
-    d = kernel.derivatives(w, 0, 0, 0, 0, 0, 0, phi, theta, psi, 0, 0, 0, T, 0, 0, 0)
+    d = rigid_body.derivatives_for(w, 0, 0, 0, 0, 0, 0, phi, theta, psi, 0, 0, 0, T, 0, 0, 0)
     # The same acceleration from the rotation matrix: a = g·e3 + R·(−T e3)/m, R = Rz(ψ)Ry(θ)Rx(φ).
     cz, sz, cy, sy, cx, sx = (math.cos(psi), math.sin(psi), math.cos(theta), math.sin(theta),
                               math.cos(phi), math.sin(phi))

@@ -68,9 +68,8 @@ def _fold(out, i, c, k, y, cmd, dt):
     out[i, c, 3] = y
 
 
-# Not cached: numba does not notice when kernel.tick (another file) changes, and would keep
-# running the old tick from its cache. Compiling takes ≈ 1.5 s once per process.
-@njit(cache=False, parallel=True)
+# Cached: core/jit_cache.py drops the cache when kernel.tick or any stage it inlines changes.
+@njit(cache=True, parallel=True)
 def fly(ws, dt, integrator, n_steps, cmd, acc, status):
     """Fly every row of ws for n_steps ticks, folding roll/pitch/yaw (deg) and ż into acc (N, 4, 4)."""
     no_ring = np.zeros(0)

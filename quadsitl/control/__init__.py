@@ -1,0 +1,1 @@
+"""Controllers: from the estimated state and the references to thrust and moments."""

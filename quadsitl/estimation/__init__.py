@@ -1,0 +1,1 @@
+"""State estimation: what the controller and the autopilot believe the state is."""

@@ -1,0 +1,1 @@
+"""The physics of one vehicle, a stage per module: actuators, rigid body, ground contact."""

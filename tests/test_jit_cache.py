@@ -1,0 +1,62 @@
+"""Changing a stage and running again never runs stale compiled code (core/jit_cache.py)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import quadsitl
+from quadsitl.core import jit_cache
+
+PACKAGE = Path(quadsitl.__file__).parent
+# One tick of free fall from rest, disarmed: the vertical speed after it is g·dt.
+FALL = ("from quadsitl.core.fleet import Fleet; f = Fleet(); f.reset(0, [0, 0, -10] + [0] * 9); "
+        "f.step(1); print(repr(float(f.ws[0, 5])))")
+
+
+def _copy(tmp_path: Path) -> Path:
+    shutil.copytree(PACKAGE, tmp_path / "quadsitl", ignore=shutil.ignore_patterns("__pycache__"))
+    return tmp_path / "quadsitl"
+
+
+def test_the_fingerprint_covers_every_stage_and_the_record():
+    names = {p.relative_to(PACKAGE).as_posix() for p in jit_cache.compiled_sources()}
+    for module in ("core/kernel.py", "core/record.py", "core/params.py", "core/trig.py",
+                   "model/rigid_body.py", "model/actuators.py", "model/contact.py",
+                   "control/paper_pid.py", "control/outer_loop.py", "estimation/truth.py"):
+        assert module in names, module
+    assert "sitl/cli.py" not in names  # a module the tick does not compile from
+
+
+def test_the_fingerprint_changes_with_a_stage(tmp_path):
+    copy = _copy(tmp_path)
+    before = jit_cache.fingerprint(copy)
+    body = copy / "model" / "rigid_body.py"
+    body.write_text(body.read_text() + "\n# an edit\n")
+    assert jit_cache.fingerprint(copy) != before
+    (copy / "sitl" / "cli.py").write_text((copy / "sitl" / "cli.py").read_text() + "\n# an edit\n")
+    assert jit_cache.fingerprint(copy) == jit_cache.fingerprint(copy)
+
+
+def test_an_edited_stage_runs_in_the_next_process_not_its_cached_predecessor(tmp_path):
+    """Run a tick in a copy of the package (compiling and caching it), double gravity in the
+    rigid body, run again: the new tick runs, though kernel.py itself did not change."""
+    copy = _copy(tmp_path)
+    env = dict(os.environ, PYTHONPATH=str(tmp_path))
+    env.pop("NUMBA_CACHE_DIR", None)
+
+    def fall() -> float:
+        out = subprocess.run([sys.executable, "-c", FALL], env=env, cwd=tmp_path, capture_output=True,
+                             text=True, timeout=300, check=True)
+        return float(out.stdout.strip())
+
+    assert fall() == 9.81 * 0.01
+    assert any((copy / "core" / "__pycache__").glob("kernel.*.nbi"))  # it was cached
+    body = copy / "model" / "rigid_body.py"
+    text = body.read_text()
+    assert "* T + g\n" in text
+    body.write_text(text.replace("* T + g\n", "* T + 2.0 * g\n"))
+    assert fall() == 2 * 9.81 * 0.01
