@@ -163,20 +163,25 @@ GRPC_CLIENT = textwrap.dedent('''
 ''')
 
 
-@pytest.mark.parametrize("client", ["native", "grpc"])
-def test_mavsdk_flies_offboard_attitude(tmp_path, client):
-    if client == "grpc":
-        pytest.importorskip("mavsdk_grpc")
+def run_client(tmp_path, source: str) -> dict:
+    """Run a client script (its port as argv[1]) against `quadsitl sim --speed 4`; its RESULT line."""
     (port,) = free_udp_ports(1)
     script = tmp_path / "mavsdk_client.py"
-    script.write_text(CLIENT if client == "native" else GRPC_CLIENT)
+    script.write_text(source)
     with SimProcess("--speed", "4", "--mavlink", f"udpout:127.0.0.1:{port}") as sim:
         sim.wait_banner()
         r = subprocess.run([sys.executable, str(script), str(port)], capture_output=True, text=True, timeout=120)
         sim.stop()
     line = next((x for x in r.stdout.splitlines() if x.startswith("RESULT ")), None)
     assert line is not None, f"MAVSDK client failed:\n{r.stdout}\n{r.stderr[-3000:]}\nsim:\n{sim.stderr}"
-    res = json.loads(line[7:])
+    return json.loads(line[7:])
+
+
+@pytest.mark.parametrize("client", ["native", "grpc"])
+def test_mavsdk_flies_offboard_attitude(tmp_path, client):
+    if client == "grpc":
+        pytest.importorskip("mavsdk_grpc")
+    res = run_client(tmp_path, CLIENT if client == "native" else GRPC_CLIENT)
     assert res["connected"] and res["health_ok"] and res["armed"] and res["offboard"]
     assert res["took_off_m"] > 2.0
     for roll, pitch, yaw, r_deg, p_deg, y_deg in res["attitude"]:  # each command tracked

@@ -6,6 +6,9 @@ garbage becomes a counted bad-data event instead of an exception), remembers the
 and returns the messages. Messages to send are encoded with the sender's system id into datagrams
 that the transport collects with `datagrams_to_send()`. The same object therefore runs under the
 asyncio UDP adapter, under an in-memory test harness and under a virtual-clock runner.
+
+A link speaks one MAVLink dialect (`mavlink/dialects.py`): the Simulator gives each of its links its
+personality's with `use_dialect`; a message id outside it is counted (`rx_unknown`) and not acted on.
 """
 
 from __future__ import annotations
@@ -13,9 +16,11 @@ from __future__ import annotations
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from types import ModuleType
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from quadsitl.mavlink import dialects
 from quadsitl.mavlink.batchpack import Frames
 from quadsitl.mavlink.fastpack import MAX_DATAGRAM_BYTES, Packed, coalesce
 from quadsitl.mavlink.signing import Signing, Verdict
@@ -47,8 +52,8 @@ class LinkStats:
     tx_bytes: int = 0
 
 
-def _parser() -> mavlink.MAVLink:
-    p = mavlink.MAVLink(None)
+def _parser(dialect: ModuleType) -> mavlink.MAVLink:
+    p = dialect.MAVLink(None)
     p.robust_parsing = True
     return p
 
@@ -62,14 +67,21 @@ class Link:
     stats: LinkStats = field(default_factory=LinkStats)
     on_bytes: Callable[[bytes, str, float], None] | None = None  # tap: (message bytes, "rx"/"tx", t)
     signing: Signing | None = None  # sign everything sent; with require, check everything received
+    dialect: ModuleType = dialects.DEFAULT  # the pymavlink dialect module it parses and encodes with
 
     def __post_init__(self) -> None:
-        self._parser = _parser()
+        self._parser = _parser(self.dialect)
         self._encoders: dict[tuple[int, int], mavlink.MAVLink] = {}
         self._peers: OrderedDict[Addr, float] = OrderedDict()  # addr → last heard (sim s)
         self._out: list[tuple[bytes, Addr]] = []
         if self.remote is not None:
             self._peers[self.remote] = -1.0
+
+    def use_dialect(self, dialect: ModuleType) -> None:
+        """Speak `dialect` from now on (before any traffic: the parser and the encoders start afresh)."""
+        self.dialect = dialect
+        self._parser = _parser(dialect)
+        self._encoders.clear()
 
     # --- in ------------------------------------------------------------------------------
     def receive(self, datagram: bytes, addr: Addr, now: float) -> list[Received]:
@@ -80,11 +92,11 @@ class Link:
         except Exception:  # pymavlink raises a few odd errors even with robust parsing
             msgs = []
             self.stats.rx_bad += 1
-            self._parser = _parser()
+            self._parser = _parser(self.dialect)
         if self._parser.buf_len() > 0:  # a datagram is whole: leftover bytes are a truncated frame
             self.stats.rx_bad += 1
             self.stats.rx_truncated += 1
-            self._parser = _parser()
+            self._parser = _parser(self.dialect)
         out: list[Received] = []
         learn = False
         for m in msgs:
@@ -94,7 +106,7 @@ class Link:
                     self.stats.rx_bad_crc += 1
                 continue
             frame = bytes(m.get_msgbuf())
-            if m.get_msgId() < 0:  # pymavlink's MAVLink_unknown
+            if dialects.name(m) is None:  # pymavlink's MAVLink_unknown: an id outside the dialect
                 self.stats.rx_unknown += 1
             if frame[:1] == b"\xfe":
                 self.stats.rx_mavlink1 += 1
@@ -180,7 +192,7 @@ class Link:
         """The encoder of one sender on this link (its `seq`: the sender's next sequence number)."""
         enc = self._encoders.get((sysid, compid))
         if enc is None:
-            enc = self._encoders[(sysid, compid)] = mavlink.MAVLink(None, sysid, compid)
+            enc = self._encoders[(sysid, compid)] = self.dialect.MAVLink(None, sysid, compid)
         return enc
 
     def encoders(self, sysids: list[int], compid: int) -> list[mavlink.MAVLink]:

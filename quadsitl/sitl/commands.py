@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -35,6 +36,8 @@ class CommandContext:
     frame: int | None = None  # COMMAND_INT's MAV_FRAME (params 5, 6 are then degrees · 1e7); None: COMMAND_LONG
     reboot_requested: bool = False  # done by the simulator after the ACK has gone out
     followups: list = field(default_factory=list)  # messages to send after the ACK
+    calibration: Any = None  # the vehicle's calibration.Px4Calibration / ArduCopterCalibration
+    link: int = 0  # index of the link the command came in on
 
 
 def _int(p: float, default: int = 0) -> int:
@@ -158,12 +161,49 @@ def _reboot(c: CommandContext, p: list[float]) -> int:
     return ACCEPTED
 
 
+def _gps_global_origin(c: CommandContext):
+    """GPS_GLOBAL_ORIGIN: the local NED origin (the start home), altitude AMSL in mm. time_usec is
+    when the origin was set for PX4 (vehicle_local_position.ref_timestamp: the start, 0) and the
+    current time for ArduPilot (send_gps_global_origin stamps it with micros64)."""
+    o = c.telemetry.origin
+    stamp = 0 if c.vehicle.p.name == "px4" else c.now_us
+    return M.MAVLink_gps_global_origin_message(int(round(o.lat_deg * 1e7)), int(round(o.lon_deg * 1e7)),
+                                               int(round(o.alt_m * 1e3)), stamp)
+
+
+# Messages sent on request only (REQUEST_MESSAGE), beyond the telemetry builders.
+ON_REQUEST: dict[int, Callable[[CommandContext], Any]] = {
+    M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: _gps_global_origin,
+}
+
+
 def _request_message(c: CommandContext, p: list[float]) -> int:
     msg_id = _int(p[0], -1)
+    if msg_id in ON_REQUEST:
+        c.followups.append(ON_REQUEST[msg_id](c))
+        return ACCEPTED
     if msg_id not in c.telemetry.builders:
         return UNSUPPORTED
     c.followups.append(c.telemetry.build(msg_id, c.t))
     return ACCEPTED
+
+
+def _get_home_position(c: CommandContext, p: list[float]) -> int:
+    """HOME_POSITION; ArduCopter also sends GPS_GLOBAL_ORIGIN (handle_command_get_home_position)."""
+    c.followups.append(c.telemetry.build(M.MAVLINK_MSG_ID_HOME_POSITION, c.t))
+    if c.vehicle.p.name == "ardupilot":
+        c.followups.append(_gps_global_origin(c))
+    return ACCEPTED
+
+
+def _calibrate(c: CommandContext, p: list[float]) -> int:
+    """PREFLIGHT_CALIBRATION in the personality's way (sitl/calibration.py); unset (NaN) is 0."""
+    return c.calibration.command([_int(x) for x in p], c.t, c.vehicle.armed, c.link)
+
+
+def _accelcal_vehicle_pos(c: CommandContext, p: list[float]) -> int:
+    """ArduPilot's MAV_CMD_ACCELCAL_VEHICLE_POS: the station says the vehicle is in position p1."""
+    return c.calibration.vehicle_position(p[0], c.t)
 
 
 def _send(msg_id: int) -> Callable[[CommandContext, list[float]], int]:
@@ -200,11 +240,13 @@ HANDLERS: dict[int, Callable[[CommandContext, list[float]], int]] = {
     M.MAV_CMD_DO_SET_HOME: _set_home,
     M.MAV_CMD_REQUEST_MESSAGE: _request_message,
     M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: _send(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION),
-    M.MAV_CMD_GET_HOME_POSITION: _send(M.MAVLINK_MSG_ID_HOME_POSITION),
+    M.MAV_CMD_GET_HOME_POSITION: _get_home_position,
     M.MAV_CMD_SET_MESSAGE_INTERVAL: _set_message_interval,
     M.MAV_CMD_GET_MESSAGE_INTERVAL: _get_message_interval,
     M.MAV_CMD_RUN_PREARM_CHECKS: lambda c, p: ACCEPTED,
     M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: _reboot,
+    M.MAV_CMD_PREFLIGHT_CALIBRATION: _calibrate,
+    M.MAV_CMD_ACCELCAL_VEHICLE_POS: _accelcal_vehicle_pos,
 }
 
 

@@ -57,6 +57,17 @@ def _name(param_id) -> str:
     return param_id.split("\x00", 1)[0].strip().upper()
 
 
+def unknown_name_reply(personality, param_id) -> str | None:
+    """How the autopilot answers a PARAM_SET of a name it does not have: the STATUSTEXT, "" for a
+    refusal without a word, None for no refusal at all. PX4 (mavlink_parameters.cpp) says "[pm]
+    unknown param: NAME", except to _HASH_CHECK (QGroundControl's parameter-cache handshake, which it
+    takes in silence); ArduCopter 4.5 (GCS_Param.cpp handle_param_set) returns without an answer."""
+    name = _name(param_id)
+    if personality.name != "px4":
+        return ""
+    return None if name == "_HASH_CHECK" else f"[pm] unknown param: {name}"
+
+
 class ParamTable:
     """The parameters of one vehicle as the protocol sees them."""
 

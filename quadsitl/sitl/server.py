@@ -188,7 +188,14 @@ class Server:
         return (text + f", {bad} bad datagrams, {rejected} setpoints rejected\n"
                 + "quadsitl sim: " + sim.health.summary()
                 + f"\nquadsitl sim: {sum(link.stats.rx_messages for link in sim.links)} messages accepted, "
-                + f"{sum(link.stats.tx_messages for link in sim.links)} sent")
+                + f"{sum(link.stats.tx_messages for link in sim.links)} sent"
+                + f"\nquadsitl sim: dropped on purpose (not implemented): {_by_name(sim.counters.dropped)}; "
+                + f"not handled: {_by_name(sim.counters.unhandled)}")
+
+
+def _by_name(counts) -> str:
+    """"MANUAL_CONTROL 318, RC_CHANNELS_OVERRIDE 12", most first, or "none"."""
+    return ", ".join(f"{name} {n}" for name, n in counts.most_common()) or "none"
 
 
 def serve(server: Server, duration_s: float | None = None) -> None:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import struct
 import unicodedata
+from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -21,8 +22,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from quadsitl.core import record as rec
 from quadsitl.core.fleet import Fleet
 from quadsitl.core.params import Config, paper
+from quadsitl.mavlink import dialects
 from quadsitl.mavlink.protocol import Link, Received
-from quadsitl.sitl import commands, services
+from quadsitl.sitl import calibration, commands, params_protocol, services
 from quadsitl.sitl.health import Health
 from quadsitl.sitl.modes import PERSONALITIES
 from quadsitl.sitl.params_protocol import ParamTable
@@ -71,7 +73,8 @@ class SimOptions:
 @dataclass
 class Counters:
     ticks: int = 0
-    unhandled: int = 0  # messages of types the simulator does not act on
+    dropped: Counter = field(default_factory=Counter)  # by name: asking for what is not implemented
+    unhandled: Counter = field(default_factory=Counter)  # by name: types in no list (services.ignored)
     handler_errors: int = 0  # messages whose handling raised (reported, never fatal)
     telemetry_errors: int = 0  # messages that could not be encoded (e.g. a value beyond float32)
     wrong_target: int = 0  # messages addressed to a system or component that is not ours
@@ -89,6 +92,8 @@ class Simulator:
         self.opts = opts
         self.personality = PERSONALITIES[opts.personality]
         self.links = links
+        for link in links:  # each personality speaks its autopilot's dialect (mavlink/dialects.py)
+            link.use_dialect(dialects.of(opts.personality))
         self.dt = 1.0 / opts.rate_hz
         self._dt_us = round(1e6 / opts.rate_hz)
         config = opts.config.replace_param("ATT_THR_MODE", self.personality.default_thrust_mode)
@@ -102,11 +107,13 @@ class Simulator:
         self.vehicles: list[Vehicle] = []
         self.telemetry: list[Telemetry] = []
         self.params: list[ParamTable] = []
+        self.calibrations: list = []
         self.health = Health(self)
         for i in range(opts.count):
             self.vehicles.append(None)
             self.telemetry.append(None)
             self.params.append(None)
+            self.calibrations.append(None)
             self._start_vehicle(i)
         self.stream_groups = [StreamGroup(len(self.vehicles)) for _ in links]
         self.streams = [g.streams for g in self.stream_groups]  # [link][vehicle]
@@ -125,11 +132,13 @@ class Simulator:
             "MISSION_COUNT": self._on_mission,
             "MISSION_ITEM": self._on_mission_item, "MISSION_ITEM_INT": self._on_mission_item,
             "SETUP_SIGNING": self._on_setup_signing,
+            "LOG_REQUEST_LIST": lambda li, rx, v: self._reply(li, rx, v, services.log_entry_reply(rx.msg)),
+            "COMMAND_ACK": lambda li, rx, v: self.calibrations[v.i].on_command_ack(rx.msg, self.t),
         }
         self._reported = [(v.mode, v.armed) for v in self.vehicles]
         self._seen = None  # (status column, armed column, modes) when last compared
         self._status = [rec.STATUS_OK] * len(self.vehicles)
-        self._silent = {"HEARTBEAT", "MISSION_ACK", "REQUEST_DATA_STREAM", "COMMAND_ACK", "RADIO_STATUS"}
+        self._consumed, self._not_implemented = services.ignored(opts.personality)
 
     def _start_vehicle(self, i: int) -> None:
         """Vehicle i in its start condition (landed and disarmed, or hovering at --start-altitude),
@@ -141,6 +150,9 @@ class Simulator:
         self.telemetry[i] = Telemetry(v, opts.home.offset(0.0, VEHICLE_SPACING_M * i), opts.epoch_s)
         self.telemetry[i].errors = self.health.sys_status_fields
         self.params[i] = ParamTable(v)
+        self.calibrations[i] = calibration.for_personality(
+            self.personality.name, lambda sev, text, console: self.event(sev, text, i, console),
+            lambda li, msg: self._send_safely(self.links[li], lambda: msg, v.sysid))
 
     def reboot(self, i: int) -> None:
         """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: back to the start condition; parameters are kept
@@ -164,8 +176,9 @@ class Simulator:
             self.event(severity, text, i)
         return emit
 
-    def event(self, severity: int, text: str, vehicle: int = 0) -> None:
-        """STATUSTEXT to every peer of every link, and to the sinks' on_event."""
+    def event(self, severity: int, text: str, vehicle: int = 0, console: bool = True) -> None:
+        """STATUSTEXT to every peer of every link, and (unless console is False: a calibration's
+        progress lines) to the sinks' on_event."""
         t = self.t
         sysid = self.vehicles[vehicle].sysid if self.vehicles else self.opts.sysid
         self.events.append((t, sysid, text))
@@ -173,7 +186,8 @@ class Simulator:
         for msg in self._statustext(severity, text):
             for link in self.links:
                 link.send(msg, sysid, t, compid=COMPID)
-        self._tell_sinks(sysid, text)
+        if console:
+            self._tell_sinks(sysid, text)
 
     def _tell_sinks(self, sysid: int, text: str) -> None:
         """An event line, "[sysid] text", for the sinks' on_event (a console, a rerun log)."""
@@ -198,8 +212,9 @@ class Simulator:
     def step(self) -> None:
         """One tick: mode logic at t, one kernel call for every vehicle, then telemetry at t + dt."""
         t = self.t
-        for v in self.vehicles:
+        for v, cal in zip(self.vehicles, self.calibrations):
             v.update(t, self.dt)
+            cal.update(t)
         self.fleet.step(1)
         self.counters.ticks += 1
         self._announce_changes()
@@ -264,7 +279,9 @@ class Simulator:
 
     def dispatch(self, li: int, rx: Received) -> None:
         msg = rx.msg
-        kind = msg.get_type()
+        kind = dialects.name(msg)
+        if kind is None:  # an id outside the dialect: counted by the link (rx_unknown), not acted on
+            return
         if kind == "PING":
             self._reply_any(li, rx, services.ping_reply(msg))
             return
@@ -277,8 +294,10 @@ class Simulator:
             return
         handler = self._handlers.get(kind)
         if handler is None:
-            if kind not in self._silent:
-                self.counters.unhandled += 1
+            if kind in self._not_implemented:
+                self.counters.dropped[kind] += 1
+            elif kind not in self._consumed:
+                self.counters.unhandled[kind] += 1
             return
         targets = self._targets(msg)
         if not targets:
@@ -316,7 +335,7 @@ class Simulator:
 
     def _context(self, li: int, v: Vehicle, frame: int | None = None) -> commands.CommandContext:
         return commands.CommandContext(v, self.telemetry[v.i], self.streams[li][v.i], self.t, self.now_us,
-                                       frame=frame)
+                                       frame=frame, calibration=self.calibrations[v.i], link=li)
 
     def _on_mission_item(self, li: int, rx: Received, v: Vehicle) -> None:
         """MISSION_ITEM(_INT) outside an upload: ArduCopter's guided goto (commands.mission_item)."""
@@ -348,7 +367,13 @@ class Simulator:
         table = self.params[v.i]
         msg = rx.msg
         name, error = table.set(msg.param_id, msg.param_value, msg.param_type, self.t)
-        if error:
+        if name is None:  # a name the vehicle does not have: the autopilot's own answer
+            reply = params_protocol.unknown_name_reply(v.p, msg.param_id)
+            if reply is not None:
+                self.counters.params_rejected += 1
+                if reply:
+                    self.event(M.MAV_SEVERITY_INFO, reply, v.i)
+        elif error:
             self.counters.params_rejected += 1
             self.event(M.MAV_SEVERITY_WARNING, f"Param refused: {error}", v.i)
         if name is not None:  # echo the value now in force: the ack for every client

@@ -43,21 +43,26 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
 }
 
-# SYS_STATUS sensor bits: what the simulated vehicle has, all healthy.
+# SYS_STATUS sensor bits: what the simulated vehicle has (present, enabled, and healthy). There is no
+# geofence: its bit is only set in the health word, meaning "no fault", because MAVProxy's fence module
+# announces "fence breach" when the health bit is clear, present or not.
 _SENSORS = (
     M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG
     | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | M.MAV_SYS_STATUS_SENSOR_GPS
     | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
     | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
     | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-    | M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_SENSOR_BATTERY | M.MAV_SYS_STATUS_GEOFENCE
-    | M.MAV_SYS_STATUS_PREARM_CHECK
+    | M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_SENSOR_BATTERY | M.MAV_SYS_STATUS_PREARM_CHECK
 )
+_HEALTH = _SENSORS | M.MAV_SYS_STATUS_GEOFENCE
+# AUTOPILOT_VERSION capabilities: what the vehicle serves. Not MISSION_INT / MISSION_FLOAT (no mission
+# is stored: MAVSDK then refuses mission transfers at once instead of uploading into a refusal), not
+# FTP (every file operation is answered NAK), no fence, rally, terrain or flight termination.
 CAPABILITIES = (
-    M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-    | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-    | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
     | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
 )
 BATTERY_MV = 16200  # a 4S pack at rest; the simulated battery does not drain
 _BATTERY_FIELDS = (0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 2500, (BATTERY_MV,) + (65535,) * 9,
@@ -168,7 +173,7 @@ class Telemetry:
 
     def sys_status_fields(self, t: float) -> tuple:
         errors = self.errors() if self.errors is not None else (0, 0, 0, 0, 0, 0)
-        return (_SENSORS, _SENSORS, _SENSORS, 0, BATTERY_MV, -1, 100, *errors)
+        return (_SENSORS, _SENSORS, _HEALTH, 0, BATTERY_MV, -1, 100, *errors)
 
     def sys_status(self, t: float):
         return M.MAVLink_sys_status_message(*self.sys_status_fields(t))
