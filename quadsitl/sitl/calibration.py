@@ -168,9 +168,6 @@ class Px4Calibration:
             _, severity, text, console = self._lines.pop(0)
             self.say(severity, text, console)
 
-    def on_command_ack(self, msg, t: float) -> None:
-        pass
-
     def vehicle_position(self, position: float, t: float) -> int:
         return UNSUPPORTED
 

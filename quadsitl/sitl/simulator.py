@@ -133,8 +133,9 @@ class Simulator:
             "MISSION_ITEM": self._on_mission_item, "MISSION_ITEM_INT": self._on_mission_item,
             "SETUP_SIGNING": self._on_setup_signing,
             "LOG_REQUEST_LIST": lambda li, rx, v: self._reply(li, rx, v, services.log_entry_reply(rx.msg)),
-            "COMMAND_ACK": lambda li, rx, v: self.calibrations[v.i].on_command_ack(rx.msg, self.t),
         }
+        if self.personality.name == "ardupilot":  # ArduCopter's accel calibration reads a GCS's ACKs
+            self._handlers["COMMAND_ACK"] = lambda li, rx, v: self.calibrations[v.i].on_command_ack(rx.msg, self.t)
         self._reported = [(v.mode, v.armed) for v in self.vehicles]
         self._seen = None  # (status column, armed column, modes) when last compared
         self._status = [rec.STATUS_OK] * len(self.vehicles)
