@@ -27,7 +27,9 @@ def quat_from_euler(phi: float, theta: float, psi: float) -> tuple[float, float,
             cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
 
 
-# The same function compiled, for compiled telemetry loops: the same libm calls and the same
-# operation order, so the same bits for finite angles (with NaN operands the sign of a NaN result
-# may differ: the compiler may swap the operands of a product or sum).
+# The same functions compiled, for compiled loops (telemetry, the quaternion body's Euler angles):
+# the same libm calls and the same operation order, so the same bits for finite values (with NaN
+# operands the sign of a NaN result may differ: the compiler may swap the operands of a product or
+# sum).
 quat_from_euler_compiled = njit(cache=True, inline="always")(quat_from_euler)
+euler_from_quat_compiled = njit(cache=True, inline="always")(euler_from_quat)

@@ -14,6 +14,7 @@ import numpy as np
 
 from quadsitl.core import kernel
 from quadsitl.core import record as rec
+from quadsitl.core.attitude import quat_from_euler
 from quadsitl.core.params import STATE_PARAMS, Config, ConfigError
 
 
@@ -31,6 +32,12 @@ def write_params(row: np.ndarray, config: Config, dt: float) -> None:
         )
     for col, spec in _STATE_COLUMNS:
         row[col] = spec.state_value(getattr(getattr(config, spec.group), spec.field), dt)
+
+
+def attitude_from_euler(row: np.ndarray) -> None:
+    """Set a row's quaternion (the quaternion body's attitude) from its Euler angles: what Python
+    code that writes PHI, THETA, PSI does next, so that either body flies on from that attitude."""
+    row[rec.ATTITUDE_Q] = quat_from_euler(row[rec.PHI], row[rec.THETA], row[rec.PSI])
 
 
 def _ring_width(configs: Sequence[Config]) -> int:
@@ -69,6 +76,7 @@ class Fleet:
         self.configs: list[Config] = []
         for i, c in enumerate(configs):
             write_params(self.ws[i], c, self.dt)
+            attitude_from_euler(self.ws[i])
             self.configs.append(c)
 
     def __len__(self) -> int:
@@ -95,6 +103,8 @@ class Fleet:
     # --- set-up ----------------------------------------------------------------------------
     def set_config(self, i: int, config: Config) -> None:
         """Replace vehicle i's parameters; they take effect at the next tick."""
+        if config.plant.body and not self.configs[i].plant.body:
+            attitude_from_euler(self.ws[i])  # the Euler body left the quaternion behind
         write_params(self.ws[i], config, self.dt)
         self.configs[i] = config
         if self.rings.shape[1] < _ring_width([config]):
@@ -115,6 +125,7 @@ class Fleet:
         w = self.ws[i]
         keep_armed = w[rec.S_ARMED] if armed is None else float(armed)
         w[rec.STATE] = 0.0 if state is None else np.asarray(state, dtype=float)
+        attitude_from_euler(w)
         w[rec.MEMORY] = 0.0
         w[rec.COMMANDS] = 0.0
         w[rec.OUTPUTS] = 0.0

@@ -8,8 +8,11 @@ One tick of one vehicle, on its record row (core/record.py), in this order:
 3. controller  control/paper_pid.py: the four PID laws of paper section 3 → T, M1, M2, M3
 4. actuators   model/actuators.py: mixer A⁻¹ → rotor speeds, motor model (limits, delay, lag)
                → the thrust and moments applied (ideal actuators: A·A⁻¹ is the identity)
-5. rigid body  model/rigid_body.py: one explicit-Euler or RK4 step of section 2.4, inputs held
-6. contact     model/contact.py: the non-finite guard, the Euler-singularity guard, the ground
+5. rigid body  one explicit-Euler or RK4 step of section 2.4, inputs held, by the row's SIM_BODY:
+               model/rigid_body.py (0: Euler angles, the paper's) or model/rigid_body_quat.py
+               (1: a unit quaternion, every attitude)
+6. contact     model/contact.py: the non-finite guard, the Euler-singularity guard (Euler body
+               only), the ground
 
 Everything is a pure function of the row (and the motors' delay ring, when a vehicle has one) and
 dt; no clock, no I/O, no random numbers. One implementation serves one vehicle (the SITL) and 10⁶
@@ -33,13 +36,13 @@ from quadsitl.control import outer_loop, paper_pid
 from quadsitl.core import jit_cache
 from quadsitl.core.record import (
     C_MODE, C_P, C_PHI, C_PSI, C_THETA, C_ZDOT, E_PITCH, E_ROLL, E_YAW, E_ZVEL, G_AWU, G_M_MAX,
-    G_MZ_MAX, I_PITCH, I_ROLL, I_YAW, I_ZVEL, K_G, K_MASS, K_TILT_GUARD, MODE_POS_XY, MODE_POS_Z,
-    MODE_VEL_XY, MODE_VEL_Z, MOT_W, P, PHI, PID_ROLL, PSI, RING_IDX, RING_WIDTH, S_ARMED, S_LANDED,
-    S_STATUS, STATUS_NONFINITE, STATUS_SINGULAR, THETA, U_M1, U_M2, U_M3, U_T, VX, VY, VZ, WIDTH, X,
-    Y, Z,
+    G_MZ_MAX, I_PITCH, I_ROLL, I_YAW, I_ZVEL, K_BODY, K_G, K_MASS, K_TILT_GUARD, MODE_POS_XY,
+    MODE_POS_Z, MODE_VEL_XY, MODE_VEL_Z, MOT_W, P, PHI, PID_ROLL, PSI, Q_W, Q_X, Q_Y, Q_Z, RING_IDX,
+    RING_WIDTH, S_ARMED, S_LANDED, S_STATUS, STATUS_NONFINITE, STATUS_SINGULAR, THETA, U_M1, U_M2,
+    U_M3, U_T, VX, VY, VZ, WIDTH, X, Y, Z,
 )
 from quadsitl.estimation import truth
-from quadsitl.model import actuators, contact, rigid_body
+from quadsitl.model import actuators, contact, rigid_body, rigid_body_quat
 
 jit_cache.drop_if_stale()
 
@@ -50,14 +53,16 @@ _OUTER = MODE_POS_XY | MODE_VEL_XY | MODE_POS_Z | MODE_VEL_Z
 
 
 @njit(cache=True, inline="always")
-def _run(w, ring, dt, integrator, n_steps, armed, mode, awu, ideal):
+def _run(w, ring, dt, integrator, n_steps, armed, mode, awu, ideal, quat):
     """advance's loop, for the flags given (constant within a call), on a vehicle not stopped: the
-    chain of stages once per tick, in the order of the module docstring."""
+    chain of stages once per tick, in the order of the module docstring. quat: the quaternion
+    body, whose attitude qa is carried beside the twelve states."""
     status = 0.0
     x = (w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8], w[9], w[10], w[11])
     mem = (w[I_ROLL], w[I_PITCH], w[I_YAW], w[I_ZVEL], w[E_ROLL], w[E_PITCH], w[E_YAW], w[E_ZVEL])
     cmd = (w[C_PHI], w[C_THETA], w[C_PSI], w[C_P], w[C_ZDOT])
     mot = (w[MOT_W], w[MOT_W + 1], w[MOT_W + 2], w[MOT_W + 3])
+    qa = (w[Q_W], w[Q_X], w[Q_Y], w[Q_Z])
     idx = int(ring[RING_IDX]) if ring.shape[0] == RING_WIDTH else 0
     landed = w[S_LANDED]
     mmax = w[G_M_MAX]
@@ -89,20 +94,34 @@ def _run(w, ring, dt, integrator, n_steps, armed, mode, awu, ideal):
         else:
             t_, a_, b_, c_, mot, idx = actuators.motors(w, ring, dt, thrust, m1, m2, m3, mot, idx)
             u = (t_, a_, b_, c_)
-        if integrator == EULER:
-            n = rigid_body.euler_step(body, dt, x, u)
+        if quat:
+            if integrator == EULER:
+                n, qn = rigid_body_quat.euler_step(body, dt, x, qa, u)
+            else:
+                n, qn = rigid_body_quat.rk4_step(body, dt, x, qa, u)
         else:
-            n = rigid_body.rk4_step(body, dt, x, u)
-        if not contact.finite(n):
+            qn = qa
+            if integrator == EULER:
+                n = rigid_body.euler_step(body, dt, x, u)
+            else:
+                n = rigid_body.rk4_step(body, dt, x, u)
+        if not contact.finite(n):  # (a non-finite quaternion gives non-finite angles)
             status = STATUS_NONFINITE  # keep the last finite state, for diagnosis
             break
-        if abs(n[THETA]) >= guard:
+        if not quat and abs(n[THETA]) >= guard:
             x = n
             status = STATUS_SINGULAR
             break
         x, landed = contact.ground(n)
+        if quat:
+            qa = rigid_body_quat.after_contact(x, landed, qn)
     for c in range(12):
         w[c] = x[c]
+    if quat:
+        w[Q_W] = qa[0]
+        w[Q_X] = qa[1]
+        w[Q_Y] = qa[2]
+        w[Q_Z] = qa[3]
     for j in range(8):
         w[I_ROLL + j] = mem[j]
     w[C_PHI] = cmd[0]
@@ -141,13 +160,15 @@ def advance(w, ring, dt, integrator, n_steps):
     if w[S_STATUS] != 0.0 or n_steps <= 0:
         return
     ideal = actuators.ideal(w)
-    if integrator == EULER and ideal and w[S_ARMED] != 0.0 and int(w[C_MODE]) == 0 and w[G_AWU] == 0.0:
+    quat = w[K_BODY] != 0.0
+    if (integrator == EULER and ideal and not quat and w[S_ARMED] != 0.0 and int(w[C_MODE]) == 0
+            and w[G_AWU] == 0.0):
         # The paper's setting: the same loop with these flags as constants, so that the compiler
         # drops the branches they decide (measured ≈ 10 % faster).
-        _run(w, ring, dt, EULER, n_steps, True, 0, False, True)
+        _run(w, ring, dt, EULER, n_steps, True, 0, False, True, False)
     else:
         _run(w, ring, dt, integrator, n_steps, w[S_ARMED] != 0.0, int(w[C_MODE]), w[G_AWU] != 0.0,
-             ideal)
+             ideal, quat)
 
 
 @njit(cache=True, _nrt=False)
@@ -177,13 +198,6 @@ def record(ws, rings, dt, integrator, n_steps, cols, out):
             advance(w, rings[i], dt, integrator, 1)
             for j in range(nc):
                 out[k + 1, i, j] = w[cols[j]]
-
-
-def warm_up() -> None:
-    """Compile (or load from the on-disk cache) what a tick runs, so that the first real tick is
-    fast. record, the offline runner's, compiles on its first call and is left out: the SITL never
-    calls it."""
-    step(np.zeros((1, WIDTH)), np.zeros((1, 0)), 0.01, EULER, 0)  # compiles; runs nothing
 
 
 def warm_up() -> None:

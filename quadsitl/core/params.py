@@ -90,8 +90,12 @@ class Plant:
     gravity_m_s2: float = _p("SIM_GRAVITY", 9.81, "m/s²", "gravitational acceleration g", 0.0,
                              lo_open=True, state="K_G")
     tilt_guard_deg: float = _p("SIM_TILT_GUARD", 89.0, "deg",
-                               "|pitch| at which the Euler-angle model stops (singularity at 90°)",
-                               1.0, 89.9, state="K_TILT_GUARD", to_state="rad")
+                               "|pitch| at which the Euler-angle body (SIM_BODY 0) stops "
+                               "(singularity at 90°)", 1.0, 89.9, state="K_TILT_GUARD",
+                               to_state="rad")
+    body: int = _p("SIM_BODY", 0, "enum",
+                   "rigid-body attitude model: 0 Euler angles (the paper's, stops at SIM_TILT_GUARD), "
+                   "1 quaternion (every attitude)", 0, 1, kind=int, state="K_BODY")
 
     @property
     def thrust_max_n(self) -> float:
@@ -325,9 +329,9 @@ def paper() -> Config:
 
 def realistic() -> Config:
     """The paper's vehicle with real actuators: rotor-speed limits, 30 ms lag, 10 ms delay,
-    moment limits with anti-windup."""
+    moment limits with anti-windup, and the quaternion body, valid at every attitude."""
     return Config(
-        plant=Plant(omega_limit=1, motor_tau_s=0.03, motor_delay_s=0.01),
+        plant=Plant(omega_limit=1, motor_tau_s=0.03, motor_delay_s=0.01, body=1),
         gains=Gains(moment_max_nm=1.5, yaw_moment_max_nm=0.3, anti_windup=1),
     )
 

@@ -51,6 +51,11 @@ def _numbered(prefix: str, n: int) -> tuple[str, ...]:
 LAYOUT = Layout((
     # Paper section 2.2, in its order.
     ("STATE", ("X", "Y", "Z", "VX", "VY", "VZ", "PHI", "THETA", "PSI", "P", "Q", "R")),
+    # The quaternion body's attitude, [w, x, y, z] rotating body vectors into NED: what it
+    # integrates (PHI, THETA, PSI are derived from it after every step). Set from the Euler angles
+    # whenever Python writes the attitude (Fleet.reset, a switch to SIM_BODY 1); the Euler body
+    # neither reads nor updates it.
+    ("ATTITUDE_Q", ("Q_W", "Q_X", "Q_Y", "Q_Z")),
     # The PID laws' memory: integrals Σe·dt, then previous errors e_{k−1}.
     ("MEMORY", ("I_ROLL", "I_PITCH", "I_YAW", "I_ZVEL", "E_ROLL", "E_PITCH", "E_YAW", "E_ZVEL")),
     # What the vehicle is told to do (SI, NED, rad): attitude, body rates, ż, collective thrust (N),

@@ -1,5 +1,8 @@
 """The rigid body: paper section 2.4's twelve equations (Euler angles 3-2-1, NED/FRD) and the two
-integrators, explicit Euler (the paper's) and classic RK4, with the inputs held over the step."""
+integrators, explicit Euler (the paper's) and classic RK4, with the inputs held over the step.
+
+This is the paper's body (SIM_BODY 0): tan θ and sec θ make it singular at θ = ±90°, where the
+kernel stops it at the tilt guard. model/rigid_body_quat.py is the same body at every attitude."""
 
 from __future__ import annotations
 
@@ -21,6 +24,14 @@ def constants(w):
 
 
 @njit(cache=True, inline="always")
+def rate_derivatives(body, p, q, r, M1, M2, M3):
+    """Euler's equations for the body rates (section 2.4, principal axes), which no attitude
+    parametrisation enters."""
+    inv_m, j1, j2, j3, ixx, iyy, izz, g = body
+    return j1 * q * r + M1 / ixx, j2 * r * p + M2 / iyy, j3 * p * q + M3 / izz
+
+
+@njit(cache=True, inline="always")
 def derivatives(body, x, y, z, vx, vy, vz, phi, theta, psi, p, q, r, T, M1, M2, M3):
     """The twelve equations of paper section 2.4, written term for term as printed there, with
     tan θ evaluated as sin θ / cos θ (the sine and cosine the rotation needs anyway) and the
@@ -37,9 +48,7 @@ def derivatives(body, x, y, z, vx, vy, vz, phi, theta, psi, p, q, r, T, M1, M2, 
     dphi = p + sph * tth * q + cph * tth * r
     dtheta = cph * q - sph * r
     dpsi = sph * sec * q + cph * sec * r
-    dp = j1 * q * r + M1 / ixx
-    dq = j2 * r * p + M2 / iyy
-    dr = j3 * p * q + M3 / izz
+    dp, dq, dr = rate_derivatives(body, p, q, r, M1, M2, M3)
     return vx, vy, vz, ax, ay, az, dphi, dtheta, dpsi, dp, dq, dr
 
 
