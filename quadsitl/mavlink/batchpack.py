@@ -1,48 +1,56 @@
-"""One message type for many senders at once: payload rows as a numpy array, frames by a compiled loop.
+"""Compiled MAVLink 2 framing primitives, byte for byte what pymavlink writes.
 
-With a few hundred vehicles streaming the same messages in the same tick, packing each message in
-Python costs more than everything else the tick does. Here the payloads of one message type for all
-vehicles are one structured array (`row_dtype`: pymavlink's struct layout, field for field, little
-endian, no padding), filled from whole state columns; `frames` then writes the MAVLink 2 frames of
-every vehicle's due messages into one buffer in a single compiled pass: trailing-zero truncation per
-payload (at least one byte stays, as pymavlink does), header, each sender's own sequence number,
-and the X.25 checksum (CRC-16/MCRF4XX) with the message's crc_extra. Unsigned frames only; a link
-that signs keeps the per-message pymavlink path.
+The field writers put one value into a payload buffer the way pymavlink's struct layout packs it
+(little endian) and say False where they cannot be sure struct would pack the same bytes (a finite
+value beyond float32, an integer out of its field's range or not integral): the caller then takes
+the Python path, which raises or packs exactly as pymavlink does. `write_frame` frames a payload:
+trailing-zero truncation (at least one byte stays), header, sequence number, X.25 checksum
+(CRC-16/MCRF4XX) with the message's crc_extra. The telemetry framer that `sitl/messages.py`
+generates from the message definitions is built from these.
 """
 
 from __future__ import annotations
 
-import re
-from functools import cache
+import math
 
 import numpy as np
 from numba import njit
 
-# struct format codes → numpy scalar types of the same size and encoding (little endian)
-_CODES = {"B": "u1", "b": "i1", "H": "<u2", "h": "<i2", "I": "<u4", "i": "<i4", "Q": "<u8",
-          "q": "<i8", "f": "<f4", "d": "<f8", "c": "S1"}
+
+@njit(cache=True, inline="always")
+def put_f32(buf, pos, x):
+    """x as struct's "<f" packs it (round to nearest); False for a finite x beyond float32, which
+    struct refuses (OverflowError)."""
+    y = np.float32(x)
+    if math.isinf(y) and math.isfinite(x):
+        return False
+    v = y.view(np.uint32)
+    for j in range(4):
+        buf[pos + j] = (v >> (8 * j)) & 0xFF
+    return True
 
 
-@cache
-def row_dtype(cls) -> np.dtype:
-    """A structured dtype with one field per argument of `cls.unpacker.pack` (arrays expanded),
-    named a0, a1, …, in wire order; its bytes are the struct's bytes."""
-    fmt = cls.unpacker.format
-    if isinstance(fmt, bytes):
-        fmt = fmt.decode()
-    assert fmt[0] == "<", fmt
-    types = []
-    for count, code in re.findall(r"(\d*)([a-zA-Z])", fmt[1:]):
-        if code == "s":  # char[n]: one field of n bytes
-            types.append(f"S{count or 1}")
-        else:
-            types.extend([_CODES[code]] * int(count or 1))
-    dtype = np.dtype([(f"a{k}", t) for k, t in enumerate(types)])
-    assert dtype.itemsize == cls.unpacker.size, (cls, dtype)
-    return dtype
+@njit(cache=True, inline="always")
+def put_f64(buf, pos, x):
+    v = np.float64(x).view(np.uint64)
+    for j in range(8):
+        buf[pos + j] = (v >> np.uint64(8 * j)) & np.uint64(0xFF)
+    return True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def put_int(buf, pos, x, nbytes, lo, hi):
+    """The integer x (a float holding an integer, as round() gives it) into a little-endian field of
+    nbytes, two's complement; False unless x is an integer in [lo, hi]."""
+    if not (lo <= x <= hi) or x != math.floor(x):
+        return False  # NaN fails the range test too
+    v = np.int64(x)
+    for j in range(nbytes):
+        buf[pos + j] = (v >> (8 * j)) & 0xFF
+    return True
+
+
+@njit(cache=True, inline="always")
 def _x25(crc, b):
     tmp = b ^ (crc & 0xFF)
     tmp = (tmp ^ (tmp << 4)) & 0xFF
@@ -77,32 +85,6 @@ def write_frame(out, pos, payload, size, seq, sysid, compid, msg_id, crc_extra):
     return pos + 12 + n
 
 
-@njit(cache=True)
-def frames(payloads, sizes, ok, msg_ids, crc_extras, sysids, compid, seqs, out, ends):
-    """Frames of K messages for each of V senders, sender by sender, message by message.
-
-    payloads: uint8 (V, K, S), row v's message k in its first sizes[k] bytes (untrimmed);
-    ok: bool (V, K), False skips that message (it takes no sequence number);
-    seqs: uint8 (V,), each sender's next sequence number, advanced in place;
-    out: uint8 buffer of at least V·K·(12 + S) bytes; ends: int64 (V·K,), each frame's end offset.
-    Returns (bytes written, frames written)."""
-    pos = 0
-    nf = 0
-    for v in range(payloads.shape[0]):
-        seq = np.int64(seqs[v])
-        sysid = np.int64(sysids[v])
-        for k in range(payloads.shape[1]):
-            if not ok[v, k]:
-                continue
-            pos = write_frame(out, pos, payloads[v, k], sizes[k], seq, sysid, compid, msg_ids[k],
-                              crc_extras[k])
-            ends[nf] = pos
-            nf += 1
-            seq = (seq + 1) & 0xFF
-        seqs[v] = seq
-    return pos, nf
-
-
 class Frames:
     """Frames queued together for one address: their bytes back to back and each one's end offset.
     `coalesce` splits them into datagrams at frame boundaries exactly as it would the frames one by
@@ -124,4 +106,4 @@ class Frames:
         return len(self.buf)
 
 
-__all__ = ["row_dtype", "frames", "write_frame", "Frames"]
+__all__ = ["put_f32", "put_f64", "put_int", "write_frame", "Frames"]

@@ -1,23 +1,18 @@
-"""MAVLink 2 frames without pymavlink's per-message objects, byte for byte what pymavlink sends.
+"""MAVLink 2 frames in Python, byte for byte what pymavlink sends: payloads packed from a message's
+fields without its object (`Layout.pack_fields`), framing (`frame`), signing an unsigned frame
+(`sign`), reading the frames of a datagram (`frames_in`), and datagrams of several frames
+(`coalesce`).
 
-A message sent on several links, or to several peers, differs between them only in the sequence
-number (per link and per sender) and therefore in the checksum. `Packed` holds everything else,
-computed once: the payload (packed with the message class's own struct layout and trimmed of
-trailing zero bytes as MAVLink 2 does, keeping at least one byte), the header bytes around the
-sequence number, and the checksum the frame would have with sequence number 0. The X.25 checksum
-(CRC-16/MCRF4XX) is affine in the bytes it covers, so the checksum for sequence number s is that
-base value XOR a term that depends only on s and on how many bytes follow it (`_seq_terms`).
-`Packed.frame(seq)` then costs one table look-up and one join.
-
-Unsigned frames only: a link that signs sends the pymavlink message instead (`Packed.message()`).
+The telemetry's fast path frames compiled (`batchpack`, driven by `sitl/messages.py`); this is the
+path for everything else and the reference the compiled one is tested against.
 """
 
 from __future__ import annotations
 
+import hashlib
 import inspect
 import struct
 from bisect import bisect_right
-from collections.abc import Callable
 from operator import itemgetter
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -29,15 +24,12 @@ try:  # the C implementation pymavlink itself prefers
 except Exception:  # pragma: no cover - pymavlink's pure-Python checksum
     _mcrf4xx = None
 
-STX = b"\xfd"
 ERRORS = (OverflowError, struct.error, ValueError)  # what packing raises for a value MAVLink cannot carry
 _SEQ_BYTES = [bytes((s,)) for s in range(256)]
-_PRE = struct.Struct("<BBB")  # length, incompat flags, compat flags
-_HEAD = struct.Struct("<BBBB")  # the same after the start marker
-_POST = struct.Struct("<BBHB")  # system id, component id, message id (24 bits)
+_HEADER = struct.Struct("<BBBBBBBHB")  # start, length, incompat, compat, seq, sysid, compid, msg id (24 bits)
 _CRC = struct.Struct("<H")
-_HEADS = [_HEAD.pack(0xFD, n, 0, 0) for n in range(256)]  # by payload length
-_PRES = [_PRE.pack(n, 0, 0) + b"\x00" for n in range(256)]  # the checksummed header up to seq (= 0)
+_STAMP = struct.Struct("<BQ")  # link id, then the 48-bit timestamp (the first 7 bytes are used)
+IFLAG_SIGNED = 0x01
 
 
 def crc16(data: bytes, crc: int = 0xFFFF) -> int:
@@ -52,17 +44,6 @@ def crc16(data: bytes, crc: int = 0xFFFF) -> int:
 
 
 _crc16 = _mcrf4xx if _mcrf4xx is not None else crc16
-_terms: dict[int, list[int]] = {}
-
-
-def _seq_terms(after: int) -> list[int]:
-    """For each sequence number s, the checksum change from seq 0 to seq s when `after` checksummed
-    bytes follow the sequence number (with a zero start value the leading bytes do not matter)."""
-    terms = _terms.get(after)
-    if terms is None:
-        tail = bytes(after)
-        terms = _terms[after] = [crc16(_SEQ_BYTES[s] + tail, 0) for s in range(256)]
-    return terms
 
 
 def trim(payload: bytes) -> bytes:
@@ -128,67 +109,34 @@ _scratch = mavlink.MAVLink(None, 0, 0)
 
 
 def payload_of(msg: mavlink.MAVLink_message) -> bytes:
-    """The trimmed payload pymavlink packs for msg (any message type; no signing)."""
+    """The trimmed payload pymavlink packs for msg (any message type, text fields too)."""
     _scratch.seq = 0
     buf = msg.pack(_scratch)
     return buf[10:-2]
 
 
-class Packed:
-    """One message from one sender, ready to frame with any sequence number."""
+def frame(msg_id: int, payload: bytes, seq: int, sysid: int, compid: int) -> bytes:
+    """The unsigned MAVLink 2 frame of an (untrimmed or trimmed) payload."""
+    payload = trim(payload)
+    head = _HEADER.pack(0xFD, len(payload), 0, 0, seq, sysid, compid, msg_id & 0xFFFF, msg_id >> 16)
+    crc = _crc16(b"".join((head[1:], payload, _SEQ_BYTES[_crc_extras[msg_id]])), 0xFFFF)
+    return b"".join((head, payload, _CRC.pack(crc)))
 
-    __slots__ = ("sysid", "compid", "msg_id", "size", "_head", "_tail", "_crc0", "_terms", "_build", "_msg")
 
-    def __init__(self, msg_id: int, crc_extra: int, payload: bytes, sysid: int, compid: int,
-                 build: Callable[[], mavlink.MAVLink_message] | None = None) -> None:
-        """payload: already trimmed (`trim`). build: makes the same message as a pymavlink object
-        (for links that sign)."""
-        self.sysid, self.compid, self.msg_id = sysid, compid, msg_id
-        n = len(payload)
-        self.size = n + 12  # of the unsigned frame
-        tail = _POST.pack(sysid, compid, msg_id & 0xFFFF, msg_id >> 16) + payload
-        self._head = _HEADS[n]
-        self._tail = tail
-        self._crc0 = _crc16(b"".join((_PRES[n], tail, _SEQ_BYTES[crc_extra])), 0xFFFF)
-        terms = _terms.get(n + 6)  # the bytes after the sequence number: 5 of header, payload, crc_extra
-        self._terms = terms if terms is not None else _seq_terms(n + 6)
-        self._build = build
-        self._msg = None
+def sign(unsigned: bytes, key: bytes, link_id: int, timestamp: int) -> bytes:
+    """The signed twin of an unsigned MAVLink 2 frame, as pymavlink signs it: the signed flag set,
+    the checksum over the new header, then link id, 48-bit timestamp and the first 6 bytes of
+    SHA-256(key + frame + link id + timestamp)."""
+    body = bytearray(unsigned[:-2])
+    body[2] |= IFLAG_SIGNED
+    crc = _crc16(bytes(body[1:]) + _SEQ_BYTES[_crc_extras[frame_msg_id(body)]], 0xFFFF)
+    body += _CRC.pack(crc)
+    body += _STAMP.pack(link_id, timestamp)[:7]
+    return bytes(body) + hashlib.sha256(key + body).digest()[:6]
 
-    def frame(self, seq: int) -> bytes:
-        return b"".join((self._head, _SEQ_BYTES[seq], self._tail, _CRC.pack(self._crc0 ^ self._terms[seq])))
 
-    @staticmethod
-    def run(packs: list[Packed], seq: int) -> tuple[bytes, list[int], int]:
-        """The frames of packs (one sender), numbered from seq, back to back: (bytes, each frame's
-        end offset, the sequence number after the last) — one join for the whole run."""
-        parts, ends, end = [], [], 0
-        for p in packs:
-            parts += (p._head, _SEQ_BYTES[seq], p._tail, _CRC.pack(p._crc0 ^ p._terms[seq]))
-            end += p.size
-            ends.append(end)
-            seq = (seq + 1) & 0xFF
-        return b"".join(parts), ends, seq
-
-    @property
-    def payload(self) -> bytes:
-        """The trimmed payload."""
-        return self._tail[_POST.size:]
-
-    def message(self) -> mavlink.MAVLink_message:
-        """The message as a pymavlink object (built on first use)."""
-        if self._msg is None:
-            if self._build is None:
-                raise ValueError("this Packed has no pymavlink builder")
-            self._msg = self._build()
-        return self._msg
-
-    @classmethod
-    def of(cls, msg: mavlink.MAVLink_message, sysid: int, compid: int) -> Packed:
-        """From a pymavlink message object (its payload packed by pymavlink once)."""
-        p = cls(msg.get_msgId(), msg.crc_extra, payload_of(msg), sysid, compid, None)
-        p._msg = msg
-        return p
+def frame_msg_id(data) -> int:
+    return data[7] | data[8] << 8 | data[9] << 16
 
 
 def frames_in(data: bytes) -> tuple[list[tuple[int, int, bytes]], int]:
@@ -217,7 +165,7 @@ def frames_in(data: bytes) -> tuple[list[tuple[int, int, bytes]], int]:
 _crc_extras = {msg_id: cls.crc_extra for msg_id, cls in mavlink.mavlink_map.items()}
 
 
-__all__ = ["Packed", "Layout", "layout", "trim", "crc16", "payload_of", "coalesce", "frames_in",
+__all__ = ["Layout", "layout", "trim", "crc16", "payload_of", "frame", "sign", "coalesce", "frames_in",
            "MAX_DATAGRAM_BYTES"]
 
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.mavlink.batchpack import Frames
-from quadsitl.mavlink.fastpack import MAX_DATAGRAM_BYTES, Packed, coalesce
+from quadsitl.mavlink.fastpack import MAX_DATAGRAM_BYTES, coalesce, sign
 from quadsitl.mavlink.signing import Signing, Verdict
 
 Addr = tuple[str, int]
@@ -155,27 +155,6 @@ class Link:
             self._out.append((buf, addr))
             self.stats.tx_bytes += len(buf)
 
-    def send_packed(self, packed: Packed, now: float, to: Addr | None = None) -> None:
-        """send() for a message already packed (fastpack): the same bytes, the same sequence
-        numbers, without re-packing the payload. A signing link signs the pymavlink message."""
-        if self.signing is not None:
-            self.send(packed.message(), packed.sysid, now, to=to, compid=packed.compid)
-            return
-        targets = [to] if to is not None else self._peers
-        if not targets:
-            return
-        enc = self.encoder(packed.sysid, packed.compid)
-        buf = packed.frame(enc.seq)
-        enc.seq = (enc.seq + 1) % 256
-        stats = self.stats
-        stats.tx_messages += 1
-        if self.on_bytes is not None:
-            self.on_bytes(buf, "tx", now)
-        out = self._out
-        for addr in targets:
-            out.append((buf, addr))
-            stats.tx_bytes += len(buf)
-
     def encoder(self, sysid: int, compid: int) -> mavlink.MAVLink:
         """The encoder of one sender on this link (its `seq`: the sender's next sequence number)."""
         enc = self._encoders.get((sysid, compid))
@@ -191,10 +170,13 @@ class Link:
 
     def send_frames(self, buf: bytes, ends: list[int], now: float) -> None:
         """Queue finished unsigned frames (back to back in buf, each ending at its `ends` offset,
-        sequence numbers already taken from encoders()) for every peer, as one run."""
+        sequence numbers already taken from encoders()) for every peer, as one run. A link that
+        signs sends each frame signed instead: the same frame, signed as pymavlink would sign it."""
         if not ends or not self._peers:
             return
         run = Frames(buf, ends)
+        if self.signing is not None:
+            run = self._signed(run)
         stats = self.stats
         stats.tx_messages += len(ends)
         if self.on_bytes is not None:  # the tap (.tlog) records each frame on its own
@@ -203,6 +185,18 @@ class Link:
         for addr in self._peers:
             self._out.append((run, addr))
             stats.tx_bytes += len(buf)
+
+    def _signed(self, run: Frames) -> Frames:
+        signing, out, ends, end = self.signing, [], [], 0
+        for unsigned in run.split():
+            enc = self.encoder(unsigned[5], unsigned[6])
+            stamp = max(enc.signing.timestamp, signing.timestamp)  # as Signing.arm_encoder and pymavlink
+            enc.signing.timestamp = stamp + 1
+            signing.timestamp = max(signing.timestamp, stamp + 1)
+            out.append(sign(unsigned, signing.key, signing.link_id, stamp))
+            end += len(out[-1])
+            ends.append(end)
+        return Frames(b"".join(out), ends)
 
     def datagrams_to_send(self) -> list[tuple[bytes, Addr]]:
         """Everything queued since the last call, one (frame, address) pair per message."""

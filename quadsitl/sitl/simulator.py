@@ -26,6 +26,7 @@ from quadsitl.sitl import commands, services
 from quadsitl.sitl.health import Health
 from quadsitl.sitl.modes import PERSONALITIES
 from quadsitl.sitl.params_protocol import ParamTable
+from quadsitl.sitl.messages import Table
 from quadsitl.sitl.telemetry import Home, StreamGroup, Telemetry
 from quadsitl.sitl.telemetry_batch import Streamer
 from quadsitl.sitl.vehicle import Vehicle
@@ -66,6 +67,7 @@ class SimOptions:
     sysid: int = 1  # of the first vehicle; vehicle i is sysid + i
     epoch_s: float = 0.0  # Unix time of simulated t = 0 (SYSTEM_TIME, .tlog stamps)
     integrator: str = "euler"
+    messages: Table | None = None  # the definitions of the record's messages (None: telemetry.MESSAGES)
 
 
 @dataclass
@@ -138,7 +140,8 @@ class Simulator:
         self.fleet.reset(i, [0, 0, -opts.start_altitude_m] + [0] * 9, armed=opts.start_altitude_m > 0)
         v = Vehicle(self.fleet, i, opts.sysid + i, self.personality, self._emitter(i))
         self.vehicles[i] = v
-        self.telemetry[i] = Telemetry(v, opts.home.offset(0.0, VEHICLE_SPACING_M * i), opts.epoch_s)
+        self.telemetry[i] = Telemetry(v, opts.home.offset(0.0, VEHICLE_SPACING_M * i), opts.epoch_s,
+                                      opts.messages)
         self.telemetry[i].errors = self.health.sys_status_fields
         self.params[i] = ParamTable(v)
 

@@ -1,19 +1,28 @@
-"""Telemetry: one builder per message, reading a vehicle's record row, and per-link stream timers on
-simulated time (so a stream at 50 Hz is 50 Hz of simulated time at any --speed).
+"""Telemetry: the messages of a vehicle and per-link stream timers on simulated time (so a stream at
+50 Hz is 50 Hz of simulated time at any --speed).
+
+The messages computed from the vehicle's record are defined once, in `MESSAGES` below: per field,
+an expression over the record's columns, the vehicle's constants and the time. Every encoder is
+derived from it (`sitl/messages.py`): `Telemetry.build`, the compiled framer of every link, and the
+Python path of values the compiled one cannot vouch for. The messages that come from the
+autopilot's state rather than the record are `Telemetry.*_fields` methods (and AUTOPILOT_VERSION's
+builder); they too are packed from those fields on every path.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
+from numba import njit
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core import record as rec
+from quadsitl.sitl.messages import Message, Table, encoders
 from quadsitl.sitl.modes import base_mode
-from quadsitl.core.attitude import quat_from_euler
 from quadsitl.sitl.vehicle import Vehicle
 
 M = mavlink
@@ -64,17 +73,36 @@ _BATTERY_FIELDS = (0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 2500,
                    -1, -1, -1, 100)
 
 
+def lat_of(lat_deg: float, north_m: float) -> float:
+    """The latitude north_m north of lat_deg (flat earth)."""
+    return lat_deg + math.degrees(north_m / EARTH_RADIUS_M)
+
+
+def lon_of(lon_deg: float, east_radius_m: float, east_m: float) -> float:
+    """The longitude east_m east of lon_deg, where a radian of longitude is east_radius_m."""
+    return lon_deg + math.degrees(east_m / east_radius_m)
+
+
+# The same, compiled for the compiled telemetry framer (numba's degrees multiplies by CPython's constant)
+lat_of_compiled = njit(cache=True, inline="always")(lat_of)
+lon_of_compiled = njit(cache=True, inline="always")(lon_of)
+
+
 @dataclass(frozen=True)
 class Home:
     lat_deg: float = 47.397742  # PX4 SITL's default home (Zurich)
     lon_deg: float = 8.545594
     alt_m: float = 488.0  # AMSL
 
+    @property
+    def east_radius_m(self) -> float:
+        """Metres east per radian of longitude here."""
+        return EARTH_RADIUS_M * math.cos(math.radians(self.lat_deg))
+
     def offset(self, north_m: float, east_m: float, up_m: float = 0.0) -> Home:
         """The geodetic point north_m, east_m (and up_m) from here (flat earth, fine over km)."""
-        dlat = math.degrees(north_m / EARTH_RADIUS_M)
-        dlon = math.degrees(east_m / (EARTH_RADIUS_M * math.cos(math.radians(self.lat_deg))))
-        return Home(self.lat_deg + dlat, self.lon_deg + dlon, self.alt_m + up_m)
+        return Home(lat_of(self.lat_deg, north_m), lon_of(self.lon_deg, self.east_radius_m, east_m),
+                    self.alt_m + up_m)
 
     def ned(self, lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:
         """The inverse of offset: local NED (m) of a geodetic point, altitude AMSL."""
@@ -86,29 +114,28 @@ class Home:
 class Telemetry:
     """Builds the messages of one vehicle. `origin` is the geodetic point of the local NED origin
     (the home at start: the vehicle's `home_ned` moves the home, never the origin); `epoch_s` is the
-    Unix time of simulated t = 0."""
+    Unix time of simulated t = 0; `messages`: the definitions of the record's messages (default
+    `MESSAGES`)."""
 
-    def __init__(self, vehicle: Vehicle, origin: Home, epoch_s: float) -> None:
+    def __init__(self, vehicle: Vehicle, origin: Home, epoch_s: float, messages: Table | None = None) -> None:
         self.v = vehicle
         self.origin = origin
         self.epoch_s = epoch_s
         self.builders = {
             M.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
             M.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
-            M.MAVLINK_MSG_ID_ATTITUDE: self.attitude,
-            M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: self.attitude_quaternion,
-            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self.local_position_ned,
-            M.MAVLINK_MSG_ID_ATTITUDE_TARGET: self.attitude_target,
-            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self.global_position_int,
-            M.MAVLINK_MSG_ID_GPS_RAW_INT: self.gps_raw_int,
             M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self.extended_sys_state,
             M.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
-            M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self.servo_output_raw,
             M.MAVLINK_MSG_ID_SYSTEM_TIME: self.system_time,
             M.MAVLINK_MSG_ID_BATTERY_STATUS: self.battery_status,
-            M.MAVLINK_MSG_ID_VFR_HUD: self.vfr_hud,
             M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
         }
+        # msg id → the constructor's fields at t, where a message has them (every path packs those)
+        self.fields = {cls.id: partial(fields, self) for cls, fields, _ in FROM_FIELDS}
+        self.encoders = encoders(MESSAGES if messages is None else messages)
+        for msg_id in self.encoders.ids:
+            self.builders[msg_id] = partial(self.encoders.build, self, msg_id)
+            self.fields[msg_id] = partial(self.encoders.fields, self, msg_id)
 
     def build(self, msg_id: int, t: float):
         return self.builders[msg_id](t)
@@ -140,19 +167,10 @@ class Telemetry:
     def _us(t: float) -> int:
         return int(round(t * 1e6))
 
-    def _geo(self) -> tuple[int, int, int]:
-        w = self.v.row
-        g = self.origin.offset(float(w[rec.X]), float(w[rec.Y]))
-        return (int(round(g.lat_deg * 1e7)), int(round(g.lon_deg * 1e7)),
-                int(round((self.origin.alt_m - w[rec.Z]) * 1e3)))
-
-    def _heading_cdeg(self) -> int:
-        return int(round(math.degrees(self.v.row[rec.PSI]) * 100)) % 36000
-
     # --- builders --------------------------------------------------------------------------
-    # The low-rate messages come as their fields (the constructor's arguments, extensions left at
-    # their defaults may be left out): the builder makes the pymavlink object from them, and
-    # telemetry_batch packs them straight into a payload (fastpack.Layout.pack_fields).
+    # The messages of the autopilot's state come as their fields (the constructor's arguments,
+    # extensions left at their defaults may be left out): the builder makes the pymavlink object from
+    # them, and the streamer packs them straight into a payload (fastpack.Layout.pack_fields).
     def heartbeat_fields(self, t: float) -> tuple:
         v = self.v
         if v.fleet.status(v.i) != rec.STATUS_OK:
@@ -173,45 +191,6 @@ class Telemetry:
     def sys_status(self, t: float):
         return M.MAVLink_sys_status_message(*self.sys_status_fields(t))
 
-    def attitude(self, t: float):
-        w = self.v.row
-        return M.MAVLink_attitude_message(self._ms(t), w[rec.PHI], w[rec.THETA],
-                                          math.remainder(w[rec.PSI], 2 * math.pi), w[rec.P], w[rec.Q], w[rec.R])
-
-    def attitude_quaternion(self, t: float):
-        w = self.v.row
-        q = quat_from_euler(w[rec.PHI], w[rec.THETA], w[rec.PSI])
-        return M.MAVLink_attitude_quaternion_message(self._ms(t), *q, w[rec.P], w[rec.Q], w[rec.R], (0, 0, 0, 0))
-
-    def local_position_ned(self, t: float):
-        w = self.v.row
-        return M.MAVLink_local_position_ned_message(self._ms(t), w[rec.X], w[rec.Y], w[rec.Z],
-                                                    w[rec.VX], w[rec.VY], w[rec.VZ])
-
-    def attitude_target(self, t: float):
-        w = self.v.row
-        q = quat_from_euler(w[rec.C_PHI], w[rec.C_THETA], w[rec.C_PSI])
-        thrust = w[rec.U_T] / self.v.config.plant.thrust_max_n
-        return M.MAVLink_attitude_target_message(self._ms(t), 0, q, w[rec.C_P], w[rec.C_Q], w[rec.C_R], thrust)
-
-    def global_position_int(self, t: float):
-        w = self.v.row
-        lat, lon, alt = self._geo()
-        return M.MAVLink_global_position_int_message(
-            self._ms(t), lat, lon, alt, int(round((self.v.home_ned[2] - w[rec.Z]) * 1e3)),  # above home
-            int(round(w[rec.VX] * 100)), int(round(w[rec.VY] * 100)), int(round(w[rec.VZ] * 100)),
-            self._heading_cdeg())
-
-    def gps_raw_int_fields(self, t: float) -> tuple:
-        w = self.v.row
-        lat, lon, alt = self._geo()
-        vel = int(round(math.hypot(w[rec.VX], w[rec.VY]) * 100))
-        cog = int(round(math.degrees(math.atan2(w[rec.VY], w[rec.VX])) * 100)) % 36000
-        return (self._us(t), M.GPS_FIX_TYPE_3D_FIX, lat, lon, alt, 80, 120, vel, cog, 12, alt, 500, 800, 100, 0, 0)
-
-    def gps_raw_int(self, t: float):
-        return M.MAVLink_gps_raw_int_message(*self.gps_raw_int_fields(t))
-
     def extended_sys_state_fields(self, t: float) -> tuple:
         return (M.MAV_VTOL_STATE_UNDEFINED, self.v.landed_state())
 
@@ -226,12 +205,6 @@ class Telemetry:
     def home_position(self, t: float):
         return M.MAVLink_home_position_message(*self.home_position_fields(t))
 
-    def servo_output_raw(self, t: float):
-        """Rotor speeds as PWM: 1000 µs stopped, 2000 µs at Ω_max."""
-        omega_max = self.v.config.plant.omega_max_rad_s
-        pwm = [int(round(1000 + 1000 * min(max(o / omega_max, 0.0), 1.0))) for o in self.v.fleet.rotor_speeds(self.v.i)]
-        return M.MAVLink_servo_output_raw_message(self._us(t) & 0xFFFFFFFF, 0, *pwm, 0, 0, 0, 0)
-
     def system_time_fields(self, t: float) -> tuple:
         return (int((self.epoch_s + t) * 1e6), self._ms(t))
 
@@ -244,13 +217,6 @@ class Telemetry:
     def battery_status(self, t: float):
         return M.MAVLink_battery_status_message(*self.battery_status_fields(t))
 
-    def vfr_hud(self, t: float):
-        w = self.v.row
-        speed = math.hypot(w[rec.VX], w[rec.VY])
-        throttle = int(round(100 * w[rec.U_T] / self.v.config.plant.thrust_max_n))
-        return M.MAVLink_vfr_hud_message(speed, speed, self._heading_cdeg() // 100, max(0, min(throttle, 100)),
-                                         self.origin.alt_m - w[rec.Z], -w[rec.VZ])
-
     def autopilot_version(self, t: float):
         v = self.v
         return M.MAVLink_autopilot_version_message(
@@ -259,16 +225,74 @@ class Telemetry:
             v.p.flight_sw_version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, v.sysid, [0] * 18)
 
 
-# The messages Telemetry builds from a tuple of fields: (message class, fields method, builder),
-# packed from the fields by telemetry_batch (one vehicle) and fleet_telemetry (a batch).
+# The messages Telemetry builds from a tuple of fields: (message class, fields method, builder).
 FROM_FIELDS = (
     (M.MAVLink_heartbeat_message, Telemetry.heartbeat_fields, Telemetry.heartbeat),
     (M.MAVLink_sys_status_message, Telemetry.sys_status_fields, Telemetry.sys_status),
-    (M.MAVLink_gps_raw_int_message, Telemetry.gps_raw_int_fields, Telemetry.gps_raw_int),
     (M.MAVLink_extended_sys_state_message, Telemetry.extended_sys_state_fields, Telemetry.extended_sys_state),
     (M.MAVLink_home_position_message, Telemetry.home_position_fields, Telemetry.home_position),
     (M.MAVLink_system_time_message, Telemetry.system_time_fields, Telemetry.system_time),
     (M.MAVLink_battery_status_message, Telemetry.battery_status_fields, Telemetry.battery_status),
+)
+
+
+# The messages computed from the vehicle's record, each defined once: per field of the constructor,
+# in order, an expression over the record's columns (lower-case names), the vehicle's constants below,
+# the time (t_ms, t_us32 wrapped to 32 bits, t_us) and the named values and derived quantities.
+# sitl/messages.py derives every encoder from these definitions.
+MESSAGES = Table(
+    messages=(
+        Message(M.MAVLink_attitude_message, {
+            "time_boot_ms": "t_ms", "roll": "phi", "pitch": "theta", "yaw": "remainder(psi, TWO_PI)",
+            "rollspeed": "p", "pitchspeed": "q", "yawspeed": "r"}),
+        Message(M.MAVLink_attitude_quaternion_message, {
+            "time_boot_ms": "t_ms", ("q1", "q2", "q3", "q4"): "quat(phi, theta, psi)",
+            "rollspeed": "p", "pitchspeed": "q", "yawspeed": "r"}),
+        Message(M.MAVLink_local_position_ned_message, {
+            "time_boot_ms": "t_ms", "x": "x", "y": "y", "z": "z", "vx": "vx", "vy": "vy", "vz": "vz"}),
+        Message(M.MAVLink_attitude_target_message, {
+            "time_boot_ms": "t_ms", "type_mask": "0", "q": "quat(c_phi, c_theta, c_psi)",
+            "body_roll_rate": "c_p", "body_pitch_rate": "c_q", "body_yaw_rate": "c_r",
+            "thrust": "u_t / thrust_max"}),
+        Message(M.MAVLink_global_position_int_message, {
+            "time_boot_ms": "t_ms", "lat": "lat_e7", "lon": "lon_e7", "alt": "alt_mm",
+            "relative_alt": "round((home_down - z) * 1e3)",  # above home
+            "vx": "round(vx * 100)", "vy": "round(vy * 100)", "vz": "round(vz * 100)", "hdg": "heading_cdeg"}),
+        Message(M.MAVLink_gps_raw_int_message, {
+            "time_usec": "t_us", "fix_type": "GPS_FIX_TYPE_3D_FIX", "lat": "lat_e7", "lon": "lon_e7",
+            "alt": "alt_mm", "eph": "80", "epv": "120", "vel": "round(ground_speed * 100)",
+            "cog": "round(degrees(atan2(vy, vx)) * 100) % 36000", "satellites_visible": "12",
+            "alt_ellipsoid": "alt_mm", "h_acc": "500", "v_acc": "800", "vel_acc": "100", "hdg_acc": "0",
+            "yaw": "0"}),
+        # Rotor speeds as PWM: 1000 µs stopped, 2000 µs at Ω_max.
+        Message(M.MAVLink_servo_output_raw_message, {
+            "time_usec": "t_us32", "port": "0",
+            **{f"servo{j}_raw": f"round(1000 + 1000 * min(max(w_{j} / omega_max, 0.0), 1.0))" for j in range(1, 5)},
+            **{f"servo{j}_raw": "0" for j in range(5, 9)}}),
+        Message(M.MAVLink_vfr_hud_message, {
+            "airspeed": "ground_speed", "groundspeed": "ground_speed", "heading": "heading_cdeg // 100",
+            "throttle": "max(0, min(round(100 * u_t / thrust_max), 100))", "alt": "origin_alt - z",
+            "climb": "-vz"}),
+    ),
+    # The vehicle's constants, as expressions over its Telemetry `tel`.
+    constants={
+        "thrust_max": "tel.v.config.plant.thrust_max_n",
+        "omega_max": "tel.v.config.plant.omega_max_rad_s",
+        "origin_lat": "tel.origin.lat_deg",
+        "origin_lon": "tel.origin.lon_deg",
+        "origin_alt": "tel.origin.alt_m",
+        "east_radius": "tel.origin.east_radius_m",
+        "home_down": "tel.v.home_ned[2]",  # the home's NED down coordinate
+    },
+    values={"TWO_PI": 2 * math.pi, "GPS_FIX_TYPE_3D_FIX": M.GPS_FIX_TYPE_3D_FIX},
+    derived={
+        "lat_e7": "round(lat_of(origin_lat, x) * 1e7)",  # Home.offset from the origin
+        "lon_e7": "round(lon_of(origin_lon, east_radius, y) * 1e7)",
+        "alt_mm": "round((origin_alt - z) * 1e3)",  # AMSL
+        "heading_cdeg": "round(degrees(psi) * 100) % 36000",
+        "ground_speed": "hypot(vx, vy)",
+    },
+    functions={"lat_of": (lat_of, lat_of_compiled), "lon_of": (lon_of, lon_of_compiled)},
 )
 
 
