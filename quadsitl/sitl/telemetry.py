@@ -348,7 +348,7 @@ class Streams:
         self._next_us[msg_id] = now_us
         self._earliest_us = min(self._earliest_us, now_us)
 
-    def due(self, now_us: int) -> list[int]:
+    def due(self, now_us: int) -> list[int] | tuple[int, ...]:
         """Message ids due at now_us, in the order the timers were set; each timer advances by its
         interval (no drift, no bursts)."""
         if self._group is not None:
@@ -411,11 +411,11 @@ class StreamGroup:
         self.following = np.ones(n, dtype=bool)
         self.version = 0  # changes whenever a vehicle leaves
         self._at = None
-        self._due: list[int] = []
+        self._due: tuple[int, ...] = ()
 
-    def due(self, now_us: int) -> list[int]:
+    def due(self, now_us: int) -> tuple[int, ...]:
         if now_us != self._at:
-            self._at, self._due = now_us, self.timers.due(now_us)
+            self._at, self._due = now_us, tuple(self.timers.due(now_us))
         return self._due
 
     def leave(self, i: int) -> None:

@@ -83,35 +83,37 @@ class Streamer:
     def stream(self) -> None:
         sim = self.sim
         now_us = sim.now_us
-        plan = []  # (link, vehicle set, due): most ticks at 100 Hz have nothing due
+        tick = None  # most ticks at 100 Hz have nothing due
         for li, link in enumerate(sim.links):
             if not link.has_peers:
                 continue
             group = sim.stream_groups[li]
-            group_due = group.due(now_us)  # the timers of every vehicle that has not changed its own
-            followers, others = self._followers(li, link, group)
-            if group_due and followers.n:
-                plan.append((link, followers, group_due))
-            for vi in others:
-                due = sim.streams[li][vi].due(now_us)
-                if due:
-                    plan.append((link, self._single(li, link, vi), due))
-        if not plan:
-            return
-        tick = _Tick(sim)
-        for link, vehicles, due in plan:
-            self._send(link, vehicles, tuple(due), tick)
+            due = group.due(now_us)  # the timers of every vehicle that has not changed its own
+            found = self._groups.get(li)
+            if found is None or found[0] != group.version:
+                found = self._followers(li, link, group)
+            if due and found[1].n:
+                tick = tick or _Tick(sim)
+                self._send(link, found[1], due, tick)
+            for vi in found[2]:
+                own = sim.streams[li][vi].due(now_us)
+                if own:
+                    tick = tick or _Tick(sim)
+                    self._send(link, self._single(li, link, vi), tuple(own), tick)
 
     def _send(self, link, vehicles: _Set, due: tuple[int, ...], tick: _Tick) -> None:
         encs = vehicles.encoders
-        seqs = bytes([e.seq for e in encs])
+        seqs = _SEQ[encs[0].seq] if vehicles.n == 1 else bytes([e.seq for e in encs])
         key = (vehicles.key, due, seqs)
         run = tick.runs.get(key)
         if run is None:  # once per tick for every link whose sequence numbers are these
             run = tick.runs[key] = self._frame(vehicles, due, seqs, tick)
         buf, ends, after, refused = run
-        for e, s in zip(encs, after):
-            e.seq = s
+        if vehicles.n == 1:
+            encs[0].seq = after[0]
+        else:
+            for e, s in zip(encs, after):
+                e.seq = s
         link.send_frames(buf, ends, tick.t)
         if refused:
             self.sim.counters.telemetry_errors += refused
@@ -170,16 +172,14 @@ class Streamer:
             sizes[:, j] = [width if b is not None else -1 for b in blobs]
         return pre, sizes
 
-    def _followers(self, li: int, link, group) -> tuple[_Set, list[int]]:
-        """The vehicles on the link's shared timers and the indices of the others, kept until a
-        vehicle leaves the group."""
-        found = self._groups.get(li)
-        if found is None or found[0] != group.version:
-            members = np.flatnonzero(group.following).tolist()
-            sysids = [self.sim.vehicles[i].sysid for i in members]
-            found = self._groups[li] = (group.version, _Set(members, link.encoders(sysids, COMPID), sysids),
-                                        np.flatnonzero(~group.following).tolist())
-        return found[1], found[2]
+    def _followers(self, li: int, link, group) -> tuple[int, _Set, list[int]]:
+        """(group version, the vehicles on the link's shared timers, the indices of the others),
+        kept until a vehicle leaves the group."""
+        members = np.flatnonzero(group.following).tolist()
+        sysids = [self.sim.vehicles[i].sysid for i in members]
+        found = self._groups[li] = (group.version, _Set(members, link.encoders(sysids, COMPID), sysids),
+                                    np.flatnonzero(~group.following).tolist())
+        return found
 
     def _single(self, li: int, link, vi: int) -> _Set:
         key = (li, vi)
@@ -190,6 +190,7 @@ class Streamer:
         return found
 
 
+_SEQ = [bytes((s,)) for s in range(256)]
 _NO_PAYLOADS = np.zeros((1, 1, 1), dtype=np.uint8)
 _NO_SIZES = np.full((1, 1), -1, dtype=np.int64)
 
