@@ -85,8 +85,10 @@ def _attitudes(sock: socket.socket, until: float):
 
 
 def speed_max_factor(window_s: float = 3.0) -> dict:
-    """Simulated seconds per wall-clock second of `quadsitl sim --speed max`, one vehicle."""
+    """Simulated seconds per wall-clock second of `quadsitl sim --speed max`, one vehicle, measured
+    from its first ATTITUDE on (start-up and compilation before it: `startup_s`)."""
     sock, other = _free_udp_port(), _free_udp_port()
+    started = time.monotonic()
     proc = _start(["--speed", "max", "--start-altitude", "5"], sock.getsockname()[1],
                   other.getsockname()[1])
     try:
@@ -103,7 +105,8 @@ def speed_max_factor(window_s: float = 3.0) -> dict:
             return {"status": "not available (no ATTITUDE received in "
                               f"{STARTUP_S:.0f} s: {_stop(proc) or 'no error output'})"}
         value = (last[1] - first[1]) / 1000.0 / (last[0] - first[0])
-        return {"status": "ok", "value": value, "simulator_report": _stop(proc)}
+        return {"status": "ok", "value": value, "startup_s": first[0] - started,
+                "simulator_report": _stop(proc)}
     finally:
         _stop(proc)
         sock.close()
@@ -113,12 +116,15 @@ def speed_max_factor(window_s: float = 3.0) -> dict:
 def realtime_core_fraction(count: int = 250, window_s: float = 5.0) -> dict:
     """CPU of one `quadsitl sim --count N` process at real time, as a fraction of one core."""
     sock, other = _free_udp_port(), _free_udp_port()
+    started = time.monotonic()
     proc = _start(["--count", str(count), "--start-altitude", "5"], sock.getsockname()[1],
                   other.getsockname()[1])
     try:
         seen: set[int] = set()
         deadline = time.monotonic() + STARTUP_S
-        for _, sysid, _ in _attitudes(sock, deadline):
+        first = None
+        for now, sysid, _ in _attitudes(sock, deadline):
+            first = now if first is None else first
             seen.add(sysid)
             if len(seen) >= count:
                 break
@@ -131,7 +137,7 @@ def realtime_core_fraction(count: int = 250, window_s: float = 5.0) -> dict:
         c1, w1 = _cpu_s(proc.pid), time.monotonic()
         report = _stop(proc)
         out = {"status": "ok", "value": (c1 - c0) / (w1 - w0), "vehicles_seen": len(seen),
-               "simulator_report": report}
+               "startup_s": first - started, "simulator_report": report}
         for key, pattern in (("ticks", r"(\d+) ticks"), ("late_ticks", r"(\d+) late ticks")):
             found = re.search(pattern, report)
             if found:
