@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from quadsitl.core.params import PARAMS
+from quadsitl.core.params import NAMES
 from quadsitl.sitl.testing import SimProcess, free_udp_ports
 
 pytestmark = [pytest.mark.network, pytest.mark.clients]
@@ -85,7 +85,7 @@ MODE_CHANGE = {
 @pytest.mark.parametrize("personality", ["px4", "ardupilot"])
 def test_mavproxy_detects_downloads_params_changes_mode_arms_disarms(tmp_path, personality):
     (port,) = free_udp_ports(1)
-    n_params = len(PARAMS) + (personality == "ardupilot")  # + GUID_OPTIONS
+    n_params = len(NAMES[personality])  # the personality's own names and the simulator's
     with SimProcess("--speed", "2", "--personality", personality, "--mavlink", f"udpout:127.0.0.1:{port}") as sim:
         sim.wait_banner()
         mp = Console(port, tmp_path)

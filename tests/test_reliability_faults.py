@@ -188,8 +188,7 @@ def test_setpoint_loss_timing_in_memory(personality, mode, text, last_at):
     net.run(last_at)
     peer.send(M.MAVLink_set_attitude_target_message(0, 1, 1, 0b111, (1, 0, 0, 0), 0, 0, 0, 0.5))
     arrived = v.setpoint_t
-    cfg = v.config.setpoints
-    loss = cfg.offboard_loss_s if personality == "px4" else cfg.guided_timeout_s
+    loss = v.config.setpoints.offboard_loss_s  # COM_OF_LOSS_T (px4) or GUID_TIMEOUT (ardupilot)
     net.run(loss + 1.0)
     (t_lost,) = [t for t, _, s in sim.events if s.startswith(text)]
     assert loss < t_lost - arrived <= loss + sim.dt + 1e-9

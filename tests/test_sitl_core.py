@@ -10,7 +10,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as M
 
 from quadsitl.core import record as rec
-from quadsitl.core.params import PARAMS
+from quadsitl.core.params import NAMES
 from quadsitl.mavlink.protocol import Link
 from quadsitl.sitl.loopback import Loopback
 from quadsitl.sitl.params_protocol import bytewise_float_to_int, int_to_bytewise_float
@@ -171,6 +171,7 @@ def test_takeoff_hold_land_disarm():
 
 
 def test_rtl_returns_home_and_lands():
+    """PX4's defaults: up to RTL_RETURN_ALT (60 m) first, home, down (≈ 80 s of simulated time)."""
     sim, net, c = make(start_altitude_m=3)
     w = sim.vehicles[0].row
     sp = M.MAVLink_set_position_target_local_ned_message(0, 1, 1, 1, 0b110111111000, 6, -4, -3, 0, 0, 0, 0, 0, 0, 0, 0)
@@ -178,7 +179,11 @@ def test_rtl_returns_home_and_lands():
     stream(c, sp, 12.0, 1.0)
     assert math.hypot(w[rec.X] - 6, w[rec.Y] + 4) < 0.5
     assert cmd(c, 20) == 0 and sim.vehicles[0].mode.name == "AUTO_RTL"
-    net.run(40.0)
+    highest = 0.0
+    for _ in range(100):
+        net.run(1.0)
+        highest = max(highest, -float(w[rec.Z]))
+    assert highest == pytest.approx(60.0, abs=0.5)
     assert math.hypot(w[rec.X], w[rec.Y]) < 0.5 and sim.vehicles[0].landed and not sim.vehicles[0].armed
 
 
@@ -382,15 +387,16 @@ def test_param_list_count_index_and_bytewise_ints():
     sim, net, c = make()
     c.send(M.MAVLink_param_request_list_message(1, 1))
     pvs = c.take("PARAM_VALUE")
-    assert [p.param_index for p in pvs] == list(range(len(PARAMS)))
-    assert {p.param_count for p in pvs} == {len(PARAMS)}
-    assert [p.param_id for p in pvs] == list(PARAMS)
+    names = list(NAMES["px4"])
+    assert [p.param_index for p in pvs] == list(range(len(names)))
+    assert {p.param_count for p in pvs} == {len(names)}
+    assert [p.param_id for p in pvs] == names
     thr = next(p for p in pvs if p.param_id == "ATT_THR_MODE")
     assert thr.param_type == M.MAV_PARAM_TYPE_INT32 and bytewise_float_to_int(thr.param_value) == 0
     mass = next(p for p in pvs if p.param_id == "SIM_MASS")
     assert mass.param_type == M.MAV_PARAM_TYPE_REAL32 and mass.param_value == pytest.approx(1.25)
     c.send(M.MAVLink_param_request_read_message(1, 1, b"", 3))
-    assert c.take("PARAM_VALUE")[0].param_id == list(PARAMS)[3]
+    assert c.take("PARAM_VALUE")[0].param_id == names[3]
     c.send(M.MAVLink_param_request_read_message(1, 1, b"zvel_p", -1))
     assert c.take("PARAM_VALUE")[0].param_value == pytest.approx(10.0)
     c.send(M.MAVLink_param_request_read_message(1, 1, b"_HASH_CHECK", -1))

@@ -87,8 +87,7 @@ def test_climb_after_resting_armed_on_the_ground_is_not_wound_up(personality):
     1 m/s, as a vehicle that never sat there."""
     sim, net, c = make(personality, start_altitude_m=2)
     set_param(c, "ATT_THR_MODE", 1)
-    set_param(c, "COM_DISARM_LAND", -1)
-    set_param(c, "DISARM_DELAY", 0)
+    set_param(c, "COM_DISARM_LAND" if personality == "px4" else "DISARM_DELAY", -1 if personality == "px4" else 0)
     down = att_target(thrust=0.25)  # ż = +1 m/s
     c.send(down)
     assert cmd(c, SET_MODE, *((129, 6, 0) if personality == "px4" else (1, 20, 0))) == 0
@@ -120,7 +119,7 @@ def test_takeoff_after_flying_into_the_ground_reaches_and_holds_its_target():
     net.run(20.0)
     assert altitude(sim) == pytest.approx(10.0, abs=0.02)
     assert cmd(c, LAND, 0, 0, 0, NAN) == 0
-    run_until(net, lambda: altitude(sim) < 6.0, 20)
+    run_until(net, lambda: altitude(sim) < 4.0, 20)  # below MPC_LAND_ALT2 (5 m): MPC_LAND_SPEED
     assert float(sim.fleet.ws[0, rec.VZ]) == pytest.approx(0.7, abs=0.05)
 
 

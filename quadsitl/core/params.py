@@ -1,25 +1,50 @@
-"""Plant, controller and setpoint parameters: frozen dataclasses with units, ranges and MAVLink names.
+"""Every parameter, declared once: frozen dataclasses whose fields carry unit, range, default, the
+record column the physics reads, and the name (and unit) each autopilot personality gives it.
 
-Every tunable value is declared once, here, as a dataclass field whose metadata carries its MAVLink
-parameter name, unit, valid range and description. The parameter protocol, the TOML loader and the
-docs all read this one declaration, so a name, unit or limit cannot drift between them.
+A field is one quantity in the simulator's units (SI; angles of limits in degrees). Its metadata
+says what PX4 calls it (the simulator's own name for the quantity, its key in PARAMS) and what
+ArduCopter calls it, with the scale between the units (WPNAV_SPEED cm/s = 100 × MPC_XY_CRUISE m/s),
+and the default where the two autopilots differ (DISARM_DELAY 10 s, COM_DISARM_LAND 2 s). The
+simulator's own quantities (SIM_*, ATT_*, ZVEL_*) have the same name in both. The parameter protocol,
+the parameter files, the TOML loader and the record all read this one declaration, so a name, unit,
+limit or conversion cannot drift between them (docs/architecture.md, "Parameters").
 
-Defaults are the paper's: Table 2 (plant) and Table 3 (gains). Values the paper does not give
-(rotor coefficients, rotor-speed limit, motor lag) are ours and documented in docs/conventions.md.
+Defaults are the paper's where it gives them (Table 2 plant, Table 3 gains), the autopilots' for the
+autopilots' quantities (PX4 v1.15, ArduCopter 4.5), ours otherwise (docs/conventions.md).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
 
+PERSONALITIES = ("px4", "ardupilot")
+SAME = "same"  # an autopilot name that is the simulator's own name, in the simulator's unit
+
 
 class ConfigError(ValueError):
     """A configuration value is unknown, of the wrong type, or impossible. The message names the key."""
+
+
+@dataclass(frozen=True)
+class Name:
+    """One autopilot's name for a quantity: its value there is scale × the simulator's value (or
+    encode(value) where the relation is not a scale), in `unit`, within [lo, hi] of that unit."""
+
+    name: str
+    scale: float = 1.0
+    unit: str | None = None  # None: the quantity's unit
+    lo: float | None = None  # None: the quantity's limit × scale
+    hi: float | None = None
+    kind: type | None = None  # None: the quantity's (int names travel as MAV_PARAM_TYPE_INT32)
+    encode: Callable[[float], float] | None = None  # simulator value → this name's value
+    decode: Callable[[float], float] | None = None  # and back
 
 
 def _p(
@@ -35,63 +60,77 @@ def _p(
     uncertainty: tuple[str, float] | None = None,
     state: str | None = None,
     to_state: str = "",
+    px4: Name | str | None = SAME,
+    ardupilot: Name | str | tuple[Name, ...] | None = None,
+    defaults: dict[str, float] | None = None,
 ) -> Any:
-    """Declare one parameter: MAVLink name, default, unit, doc and the closed/open valid range.
+    """Declare one quantity: the simulator's name (PX4's where PX4 has one), default, unit, doc and
+    valid range (closed, or open at lo).
 
     state: the record column (quadsitl.core.record) the physics reads it from, if it does;
     to_state: how the value is converted on the way there ("" as it is, "rad" from degrees,
-    "steps" from seconds to whole ticks)."""
+    "steps" from seconds to whole ticks).
+    px4, ardupilot: the personality's name(s) for it (SAME: `name`, in `unit`; None: not a parameter
+    of that autopilot, the value stays at its default there); defaults: the default per personality
+    where it is not `default`."""
     return field(
         default=default,
         metadata={
-            "param": name,
-            "unit": unit,
-            "doc": doc,
-            "lo": lo,
-            "hi": hi,
-            "lo_open": lo_open,
-            "kind": kind,
-            "uncertainty": uncertainty,
-            "state": state,
-            "to_state": to_state,
+            "param": name, "unit": unit, "doc": doc, "lo": lo, "hi": hi, "lo_open": lo_open,
+            "kind": kind, "uncertainty": uncertainty, "state": state, "to_state": to_state,
+            "names": {"px4": px4, "ardupilot": ardupilot}, "defaults": defaults or {},
         },
     )
+
+
+def _sim(*args: Any, **kw: Any) -> Any:
+    """A quantity of the simulator's own (SIM_*, ATT_*, ZVEL_*): the same name in both personalities."""
+    return _p(*args, ardupilot=SAME, **kw)
+
+
+def _guid_options_encode(thrust_mode: float) -> float:
+    """ATT_THR_MODE → ArduCopter's GUID_OPTIONS: bit 3 (8) set means collective thrust (mode 0)."""
+    return 8 if thrust_mode == 0 else 0
+
+
+def _guid_options_decode(options: float) -> float:
+    return 0 if int(options) & 8 else 1
 
 
 @dataclass(frozen=True)
 class Plant:
     """Rigid body and actuators (paper Table 2 and section 2.3). SI units."""
 
-    mass_kg: float = _p("SIM_MASS", 1.25, "kg", "vehicle mass m", 0.0, lo_open=True,
-                        uncertainty=("relative", 0.10), state="K_MASS")
-    arm_length_m: float = _p("SIM_ARM_L", 0.265, "m", "arm length l, centre to rotor", 0.0,
-                             lo_open=True, uncertainty=("absolute", 0.01), state="K_ARM")
-    ixx_kgm2: float = _p("SIM_IXX", 0.0232, "kg·m²", "moment of inertia about body x", 0.0,
-                         lo_open=True, uncertainty=("absolute", 0.01), state="K_IXX")
-    iyy_kgm2: float = _p("SIM_IYY", 0.0232, "kg·m²", "moment of inertia about body y", 0.0,
-                         lo_open=True, uncertainty=("absolute", 0.01), state="K_IYY")
-    izz_kgm2: float = _p("SIM_IZZ", 0.0468, "kg·m²", "moment of inertia about body z", 0.0,
-                         lo_open=True, uncertainty=("absolute", 0.01), state="K_IZZ")
-    kt: float = _p("SIM_KT", 6.0e-6, "N/(rad/s)²", "rotor thrust coefficient kT (T_i = kT·Ω_i²)",
-                   0.0, lo_open=True, state="K_KT")
-    kq: float = _p("SIM_KQ", 1.0e-7, "N·m/(rad/s)²", "rotor reaction-torque coefficient kQ", 0.0,
-                   lo_open=True, state="K_KQ")
-    omega_max_rad_s: float = _p("SIM_OMEGA_MAX", 1000.0, "rad/s",
-                                "maximum rotor speed Ω_max; T_max = 4·kT·Ω_max²", 0.0, lo_open=True,
-                                state="K_OMEGA_MAX")
-    omega_limit: int = _p("SIM_OMEGA_LIM", 0, "bool",
-                          "1: clamp rotor speeds to [0, Ω_max]; 0: ideal (the paper)", 0, 1, kind=int,
-                          state="K_OMEGA_LIM")
-    motor_tau_s: float = _p("SIM_MOT_TAU", 0.0, "s", "motor first-order lag time constant (0: none)",
-                            0.0, 1.0, state="K_MOT_TAU")
-    motor_delay_s: float = _p("SIM_MOT_DELAY", 0.0, "s",
-                              "motor transport delay, rounded to whole steps (0: none)", 0.0, 0.05,
-                              state="K_DELAY_STEPS", to_state="steps")
-    gravity_m_s2: float = _p("SIM_GRAVITY", 9.81, "m/s²", "gravitational acceleration g", 0.0,
-                             lo_open=True, state="K_G")
-    tilt_guard_deg: float = _p("SIM_TILT_GUARD", 89.0, "deg",
-                               "|pitch| at which the Euler-angle model stops (singularity at 90°)",
-                               1.0, 89.9, state="K_TILT_GUARD", to_state="rad")
+    mass_kg: float = _sim("SIM_MASS", 1.25, "kg", "vehicle mass m", 0.0, lo_open=True,
+                          uncertainty=("relative", 0.10), state="K_MASS")
+    arm_length_m: float = _sim("SIM_ARM_L", 0.265, "m", "arm length l, centre to rotor", 0.0,
+                               lo_open=True, uncertainty=("absolute", 0.01), state="K_ARM")
+    ixx_kgm2: float = _sim("SIM_IXX", 0.0232, "kg·m²", "moment of inertia about body x", 0.0,
+                           lo_open=True, uncertainty=("absolute", 0.01), state="K_IXX")
+    iyy_kgm2: float = _sim("SIM_IYY", 0.0232, "kg·m²", "moment of inertia about body y", 0.0,
+                           lo_open=True, uncertainty=("absolute", 0.01), state="K_IYY")
+    izz_kgm2: float = _sim("SIM_IZZ", 0.0468, "kg·m²", "moment of inertia about body z", 0.0,
+                           lo_open=True, uncertainty=("absolute", 0.01), state="K_IZZ")
+    kt: float = _sim("SIM_KT", 6.0e-6, "N/(rad/s)²", "rotor thrust coefficient kT (T_i = kT·Ω_i²)",
+                     0.0, lo_open=True, state="K_KT")
+    kq: float = _sim("SIM_KQ", 1.0e-7, "N·m/(rad/s)²", "rotor reaction-torque coefficient kQ", 0.0,
+                     lo_open=True, state="K_KQ")
+    omega_max_rad_s: float = _sim("SIM_OMEGA_MAX", 1000.0, "rad/s",
+                                  "maximum rotor speed Ω_max; T_max = 4·kT·Ω_max²", 0.0, lo_open=True,
+                                  state="K_OMEGA_MAX")
+    omega_limit: int = _sim("SIM_OMEGA_LIM", 0, "bool",
+                            "1: clamp rotor speeds to [0, Ω_max]; 0: ideal (the paper)", 0, 1, kind=int,
+                            state="K_OMEGA_LIM")
+    motor_tau_s: float = _sim("SIM_MOT_TAU", 0.0, "s", "motor first-order lag time constant (0: none)",
+                              0.0, 1.0, state="K_MOT_TAU")
+    motor_delay_s: float = _sim("SIM_MOT_DELAY", 0.0, "s",
+                                "motor transport delay, rounded to whole steps (0: none)", 0.0, 0.05,
+                                state="K_DELAY_STEPS", to_state="steps")
+    gravity_m_s2: float = _sim("SIM_GRAVITY", 9.81, "m/s²", "gravitational acceleration g", 0.0,
+                               lo_open=True, state="K_G")
+    tilt_guard_deg: float = _sim("SIM_TILT_GUARD", 89.0, "deg",
+                                 "|pitch| at which the Euler-angle model stops (singularity at 90°)",
+                                 1.0, 89.9, state="K_TILT_GUARD", to_state="rad")
 
     @property
     def thrust_max_n(self) -> float:
@@ -107,60 +146,111 @@ class Plant:
 class Gains:
     """The four PID laws of paper section 3 (Table 3), and optional output limits / anti-windup."""
 
-    roll_p: float = _p("ATT_ROLL_P", 0.20, "N·m/rad", "roll proportional gain", 0.0, 100.0,
-                       state="G_ROLL_P")
-    roll_i: float = _p("ATT_ROLL_I", 0.0, "N·m/(rad·s)", "roll integral gain", 0.0, 100.0,
-                       state="G_ROLL_I")
-    roll_d: float = _p("ATT_ROLL_D", 0.15, "N·m·s/rad", "roll derivative gain (on −p)", 0.0, 100.0,
-                       state="G_ROLL_D")
-    pitch_p: float = _p("ATT_PITCH_P", 0.20, "N·m/rad", "pitch proportional gain", 0.0, 100.0,
-                        state="G_PITCH_P")
-    pitch_i: float = _p("ATT_PITCH_I", 0.0, "N·m/(rad·s)", "pitch integral gain", 0.0, 100.0,
-                        state="G_PITCH_I")
-    pitch_d: float = _p("ATT_PITCH_D", 0.15, "N·m·s/rad", "pitch derivative gain (on Δe/dt)", 0.0,
-                        100.0, state="G_PITCH_D")
-    yaw_p: float = _p("ATT_YAW_P", 0.80, "N·m/rad", "yaw proportional gain", 0.0, 100.0,
-                      state="G_YAW_P")
-    yaw_i: float = _p("ATT_YAW_I", 0.0, "N·m/(rad·s)", "yaw integral gain", 0.0, 100.0,
-                      state="G_YAW_I")
-    yaw_d: float = _p("ATT_YAW_D", 0.30, "N·m·s/rad", "yaw derivative gain (on Δe/dt)", 0.0, 100.0,
-                      state="G_YAW_D")
-    zvel_p: float = _p("ZVEL_P", 10.0, "N·s/m", "vertical-velocity proportional gain", 0.0, 1000.0,
-                       state="G_ZVEL_P")
-    zvel_i: float = _p("ZVEL_I", 0.2, "N/m", "vertical-velocity integral gain", 0.0, 1000.0,
-                       state="G_ZVEL_I")
-    zvel_d: float = _p("ZVEL_D", 0.0, "N·s²/m", "vertical-velocity derivative gain", 0.0, 1000.0,
-                       state="G_ZVEL_D")
-    moment_max_nm: float = _p("ATT_M_MAX", math.inf, "N·m",
-                              "limit on |M1|, |M2| (inf: none, the paper)", 0.0, lo_open=True,
-                              state="G_M_MAX")
-    yaw_moment_max_nm: float = _p("ATT_MZ_MAX", math.inf, "N·m", "limit on |M3| (inf: none)", 0.0,
-                                  lo_open=True, state="G_MZ_MAX")
-    anti_windup: int = _p("ATT_AWU", 0, "bool",
-                          "1: clamp each integral term to its output limit", 0, 1, kind=int,
-                          state="G_AWU")
+    roll_p: float = _sim("ATT_ROLL_P", 0.20, "N·m/rad", "roll proportional gain", 0.0, 100.0,
+                         state="G_ROLL_P")
+    roll_i: float = _sim("ATT_ROLL_I", 0.0, "N·m/(rad·s)", "roll integral gain", 0.0, 100.0,
+                         state="G_ROLL_I")
+    roll_d: float = _sim("ATT_ROLL_D", 0.15, "N·m·s/rad", "roll derivative gain (on −p)", 0.0, 100.0,
+                         state="G_ROLL_D")
+    pitch_p: float = _sim("ATT_PITCH_P", 0.20, "N·m/rad", "pitch proportional gain", 0.0, 100.0,
+                          state="G_PITCH_P")
+    pitch_i: float = _sim("ATT_PITCH_I", 0.0, "N·m/(rad·s)", "pitch integral gain", 0.0, 100.0,
+                          state="G_PITCH_I")
+    pitch_d: float = _sim("ATT_PITCH_D", 0.15, "N·m·s/rad", "pitch derivative gain (on Δe/dt)", 0.0,
+                          100.0, state="G_PITCH_D")
+    yaw_p: float = _sim("ATT_YAW_P", 0.80, "N·m/rad", "yaw proportional gain", 0.0, 100.0,
+                        state="G_YAW_P")
+    yaw_i: float = _sim("ATT_YAW_I", 0.0, "N·m/(rad·s)", "yaw integral gain", 0.0, 100.0,
+                        state="G_YAW_I")
+    yaw_d: float = _sim("ATT_YAW_D", 0.30, "N·m·s/rad", "yaw derivative gain (on Δe/dt)", 0.0, 100.0,
+                        state="G_YAW_D")
+    zvel_p: float = _sim("ZVEL_P", 10.0, "N·s/m", "vertical-velocity proportional gain", 0.0, 1000.0,
+                         state="G_ZVEL_P")
+    zvel_i: float = _sim("ZVEL_I", 0.2, "N/m", "vertical-velocity integral gain", 0.0, 1000.0,
+                         state="G_ZVEL_I")
+    zvel_d: float = _sim("ZVEL_D", 0.0, "N·s²/m", "vertical-velocity derivative gain", 0.0, 1000.0,
+                         state="G_ZVEL_D")
+    moment_max_nm: float = _sim("ATT_M_MAX", math.inf, "N·m",
+                                "limit on |M1|, |M2| (inf: none, the paper)", 0.0, lo_open=True,
+                                state="G_M_MAX")
+    yaw_moment_max_nm: float = _sim("ATT_MZ_MAX", math.inf, "N·m", "limit on |M3| (inf: none)", 0.0,
+                                    lo_open=True, state="G_MZ_MAX")
+    anti_windup: int = _sim("ATT_AWU", 0, "bool",
+                            "1: clamp each integral term to its output limit", 0, 1, kind=int,
+                            state="G_AWU")
 
 
 @dataclass(frozen=True)
 class OuterLoop:
-    """Position/velocity loop onto the attitude controller (Hold, takeoff, land, position targets).
+    """Position/velocity loop onto the attitude controller, and the speeds the autopilot flies it at.
 
-    The paper leaves it to 'a complete flight-control system'; these are ours, sized so the loop is
-    several times slower than the paper's sluggish attitude loop.
-    """
+    The gains are ours (the paper leaves the loop to 'a complete flight-control system'), sized so the
+    loop is several times slower than the paper's sluggish attitude loop; ArduCopter's names for them
+    are its position controller's (PSC_*). The speeds are the autopilots', with their defaults: the
+    limits (MPC_XY_VEL_MAX, MPC_Z_VEL_MAX_*) bound every target the loop flies, including those of
+    OFFBOARD; the auto speeds (MPC_XY_CRUISE, MPC_Z_V_AUTO_*) are those of RTL, DO_REPOSITION and,
+    with ArduCopter, GUIDED position targets (WPNAV_*)."""
 
     xy_p: float = _p("MPC_XY_P", 0.5, "1/s", "horizontal position error → velocity", 0.0, 10.0,
-                     state="O_XY_P")
+                     state="O_XY_P", ardupilot="PSC_POSXY_P")
     xy_vel_p: float = _p("MPC_XY_VEL_P", 0.8, "1/s", "horizontal velocity error → acceleration",
-                         0.0, 10.0, state="O_XY_VEL_P")
-    xy_vel_max: float = _p("MPC_XY_VEL_MAX", 5.0, "m/s", "horizontal speed limit", 0.0, 50.0,
-                           lo_open=True, state="O_XY_VEL_MAX")
+                         0.0, 10.0, state="O_XY_VEL_P", ardupilot="PSC_VELXY_P")
+    xy_vel_max: float = _p("MPC_XY_VEL_MAX", 12.0, "m/s",
+                           "horizontal speed limit of every target (ardupilot: not a parameter; "
+                           "20 m/s, WPNAV_SPEED's maximum)", 0.0, 50.0, lo_open=True,
+                           state="O_XY_VEL_MAX", px4=Name("MPC_XY_VEL_MAX", hi=20.0),
+                           defaults={"ardupilot": 20.0})
     z_p: float = _p("MPC_Z_P", 1.0, "1/s", "vertical position error → climb rate", 0.0, 10.0,
-                    state="O_Z_P")
+                    state="O_Z_P", ardupilot="PSC_POSZ_P")
     tilt_max_deg: float = _p("MPC_TILTMAX_AIR", 20.0, "deg", "tilt limit of the outer loop", 1.0,
-                             60.0, state="O_TILT_MAX", to_state="rad")
-    land_speed: float = _p("MPC_LAND_SPEED", 0.7, "m/s", "descent rate when landing", 0.05, 5.0)
-    takeoff_speed: float = _p("MPC_TKO_SPEED", 1.5, "m/s", "climb rate during takeoff", 0.05, 5.0)
+                             60.0, state="O_TILT_MAX", to_state="rad",
+                             ardupilot=Name("ANGLE_MAX", 100.0, "cdeg", lo=1000.0, kind=int))
+    z_vel_max_dn: float = _p("MPC_Z_VEL_MAX_DN", 1.5, "m/s",
+                             "descent-rate limit of every target (ardupilot: not a parameter; 5 m/s, "
+                             "WPNAV_SPEED_DN's maximum)", 0.0, 20.0, lo_open=True, state="O_ZVEL_DN",
+                             px4=Name("MPC_Z_VEL_MAX_DN", lo=0.5, hi=4.0), defaults={"ardupilot": 5.0})
+    z_vel_max_up: float = _p("MPC_Z_VEL_MAX_UP", 3.0, "m/s",
+                             "climb-rate limit of every target (ardupilot: not a parameter; 10 m/s, "
+                             "WPNAV_SPEED_UP's maximum)", 0.0, 20.0, lo_open=True, state="O_ZVEL_UP",
+                             px4=Name("MPC_Z_VEL_MAX_UP", lo=0.5, hi=8.0), defaults={"ardupilot": 10.0})
+    xy_cruise: float = _p("MPC_XY_CRUISE", 5.0, "m/s",
+                          "horizontal speed of RTL, DO_REPOSITION (and ArduCopter's GUIDED position "
+                          "targets)", 0.1, 20.0, px4=Name("MPC_XY_CRUISE", lo=3.0),
+                          ardupilot=Name("WPNAV_SPEED", 100.0, "cm/s"), defaults={"ardupilot": 10.0})
+    z_auto_up: float = _p("MPC_Z_V_AUTO_UP", 3.0, "m/s",
+                          "climb rate of RTL and DO_REPOSITION (ardupilot: also of takeoff and "
+                          "GUIDED position targets)", 0.1, 10.0, px4=Name("MPC_Z_V_AUTO_UP", lo=0.5, hi=8.0),
+                          ardupilot=Name("WPNAV_SPEED_UP", 100.0, "cm/s"), defaults={"ardupilot": 2.5})
+    z_auto_dn: float = _p("MPC_Z_V_AUTO_DN", 1.5, "m/s",
+                          "descent rate of RTL, DO_REPOSITION and of landing above 10 m (ardupilot: "
+                          "also of GUIDED position targets)", 0.1, 5.0,
+                          px4=Name("MPC_Z_V_AUTO_DN", lo=0.5, hi=4.0),
+                          ardupilot=Name("WPNAV_SPEED_DN", 100.0, "cm/s"))
+    land_speed: float = _p("MPC_LAND_SPEED", 0.7, "m/s", "descent rate of the last metres of a landing",
+                           0.3, 5.0, px4=Name("MPC_LAND_SPEED", lo=0.6),
+                           ardupilot=Name("LAND_SPEED", 100.0, "cm/s", hi=200.0, kind=int),
+                           defaults={"ardupilot": 0.5})
+    takeoff_speed: float = _p("MPC_TKO_SPEED", 1.5, "m/s",
+                              "climb rate during takeoff (ardupilot: WPNAV_SPEED_UP)", 1.0, 5.0)
+
+
+@dataclass(frozen=True)
+class Navigation:
+    """Where the autopilot flies on its own: takeoff altitude, RTL altitude, acceptance radius."""
+
+    takeoff_alt_m: float = _p("MIS_TAKEOFF_ALT", 2.5, "m",
+                              "px4: takeoff altitude above the ground, and the least a NAV_TAKEOFF "
+                              "climbs (MAVSDK's set_takeoff_altitude writes it)", 0.0, 80.0)
+    return_alt_m: float = _p("RTL_RETURN_ALT", 60.0, "m",
+                             "RTL first climbs to this height above home, if lower", 0.0, 3000.0,
+                             px4=Name("RTL_RETURN_ALT", hi=150.0),
+                             ardupilot=Name("RTL_ALT", 100.0, "cm", lo=200.0, kind=int),
+                             defaults={"ardupilot": 15.0})
+    acceptance_radius_m: float = _p("NAV_ACC_RAD", 10.0, "m",
+                                    "a point counts as reached within this horizontal distance "
+                                    "(RTL starts its descent there)", 0.05, 200.0,
+                                    ardupilot=Name("WPNAV_RADIUS", 100.0, "cm", hi=1000.0),
+                                    defaults={"ardupilot": 2.0})
 
 
 @dataclass(frozen=True)
@@ -168,74 +258,112 @@ class Setpoints:
     """How MAVLink setpoints map onto the controller (CONVENTIONS.md, Setpoints)."""
 
     thrust_mode: int = _p("ATT_THR_MODE", 0, "enum",
-                          "SET_ATTITUDE_TARGET thrust: 0 collective (·T_max), 1 climb rate", 0, 1,
-                          kind=int)
-    zvel_max_dn: float = _p("ZVEL_MAX_DN", 2.0, "m/s", "descent rate at thrust 0 (climb-rate mode)",
-                            0.0, 20.0, lo_open=True, state="O_ZVEL_DN")
-    zvel_max_up: float = _p("ZVEL_MAX_UP", 2.0, "m/s", "climb rate at thrust 1 (climb-rate mode)",
-                            0.0, 20.0, lo_open=True, state="O_ZVEL_UP")
+                          "SET_ATTITUDE_TARGET thrust: 0 collective (·T_max), 1 climb rate "
+                          "(ardupilot default; GUID_OPTIONS bit 3 is the same switch)", 0, 1, kind=int,
+                          ardupilot=(Name("ATT_THR_MODE"),
+                                     Name("GUID_OPTIONS", unit="bitmask", lo=0, hi=2**31 - 1,
+                                          encode=_guid_options_encode, decode=_guid_options_decode)),
+                          defaults={"ardupilot": 1})
+    zvel_max_dn: float = _sim("ZVEL_MAX_DN", 2.0, "m/s", "descent rate at thrust 0 (climb-rate mode)",
+                              0.0, 20.0, lo_open=True)
+    zvel_max_up: float = _sim("ZVEL_MAX_UP", 2.0, "m/s", "climb rate at thrust 1 (climb-rate mode)",
+                              0.0, 20.0, lo_open=True)
     offboard_loss_s: float = _p("COM_OF_LOSS_T", 1.0, "s",
-                                "PX4 OFFBOARD: setpoint silence after which the vehicle falls back to Hold",
-                                0.0, 60.0, lo_open=True)
-    guided_timeout_s: float = _p("GUID_TIMEOUT", 3.0, "s",
-                                 "ArduCopter GUIDED: a velocity or attitude target older than this stops "
-                                 "the vehicle (position targets are held until replaced)", 0.1, 5.0)
+                                "setpoint lifetime: px4 falls back to Hold after this long without one; "
+                                "ardupilot (GUID_TIMEOUT) stops a velocity or attitude target, holds "
+                                "a position target", 0.0, 60.0, lo_open=True,
+                                ardupilot=Name("GUID_TIMEOUT", lo=0.1, hi=5.0), defaults={"ardupilot": 3.0})
 
 
 @dataclass(frozen=True)
 class Landing:
     """Land detection, automatic disarming and the touchdown report (docs/sitl.md, "Landing").
 
-    PX4 names and defaults (v1.15) for PX4's quantities; ArduCopter's land detector has fixed
-    thresholds in its code, and its DISARM_DELAY is declared beside them. SIM_HARD_LAND is the
-    simulator's own: neither autopilot has an impact detector.
+    ArduCopter's land detector has fixed thresholds in its code. SIM_HARD_LAND is the simulator's
+    own: neither autopilot has an impact detector.
     """
 
     disarm_land_s: float = _p("COM_DISARM_LAND", 2.0, "s",
-                              "px4: disarm this long after landing is detected (<= 0: never)",
-                              -1.0, 20.0)
+                              "disarm this long after landing is detected (<= 0: never); ardupilot "
+                              "(DISARM_DELAY) disarms at once in LAND", -1.0, 127.0,
+                              px4=Name("COM_DISARM_LAND", hi=20.0),
+                              ardupilot=Name("DISARM_DELAY", lo=0.0, kind=int), defaults={"ardupilot": 10.0})
     disarm_preflight_s: float = _p("COM_DISARM_PRFLT", 10.0, "s",
                                    "px4: disarm if armed this long without taking off (<= 0: never)",
                                    -1.0, 60.0)
-    disarm_delay_s: float = _p("DISARM_DELAY", 10.0, "s",
-                               "ardupilot: disarm this long after landed with low throttle (0: never); "
-                               "LAND mode disarms at touchdown", 0.0, 127.0)
     z_vel_max: float = _p("LNDMC_Z_VEL_MAX", 0.25, "m/s",
                           "px4 land detector: |vertical speed| below this counts as not moving", 0.0,
                           10.0, lo_open=True)
     trigger_s: float = _p("LNDMC_TRIG_TIME", 1.0, "s",
                           "px4 land detector: how long the landed conditions must hold", 0.1, 10.0)
-    hard_landing_m_s: float = _p("SIM_HARD_LAND", 1.5, "m/s",
-                                 "touchdown speed above which a hard landing is reported", 0.0,
-                                 50.0, lo_open=True)
+    hard_landing_m_s: float = _sim("SIM_HARD_LAND", 1.5, "m/s",
+                                   "touchdown speed above which a hard landing is reported", 0.0,
+                                   50.0, lo_open=True)
 
 
 @dataclass(frozen=True)
 class Config:
-    """Everything that defines one vehicle's physics and control."""
+    """Everything that defines one vehicle's physics and control, in the simulator's units."""
 
     plant: Plant = field(default_factory=Plant)
     gains: Gains = field(default_factory=Gains)
     outer: OuterLoop = field(default_factory=OuterLoop)
+    nav: Navigation = field(default_factory=Navigation)
     setpoints: Setpoints = field(default_factory=Setpoints)
     landing: Landing = field(default_factory=Landing)
+    # The quantities set by name (a file, a TOML table, PARAM_SET): for_personality keeps them.
+    user_set: frozenset[str] = field(default=frozenset(), compare=False, repr=False)
 
     def replace_param(self, name: str, value: float) -> Config:
-        """A copy with one MAVLink-named parameter changed; raises ConfigError if invalid."""
-        spec = PARAMS[name.upper()] if name.upper() in PARAMS else None
+        """A copy with one parameter (by the simulator's name, in its unit) changed; raises
+        ConfigError if invalid."""
+        spec = PARAMS.get(name.upper())
         if spec is None:
             raise ConfigError(f"unknown parameter {name!r}")
-        value = spec.check(value, key=name)
-        group = getattr(self, spec.group)
-        return dataclasses.replace(self, **{spec.group: dataclasses.replace(group, **{spec.field: value})})
+        return self._with(spec, spec.check(value, key=name), user_set=self.user_set | {spec.name})
 
     def get_param(self, name: str) -> float:
         spec = PARAMS[name.upper()]
         return getattr(getattr(self, spec.group), spec.field)
 
+    def for_personality(self, personality: str) -> Config:
+        """This config with the personality's defaults (WPNAV_SPEED's 10 m/s for ardupilot, …) for
+        every quantity whose default differs between the two and that was not set by name."""
+        config = self
+        for spec in PARAMS.values():
+            if spec.defaults and spec.name not in self.user_set:
+                config = config._with(spec, spec.default_for(personality))
+        return config
+
+    def _with(self, spec: ParamSpec, value: float, **kw: Any) -> Config:
+        group = getattr(self, spec.group)
+        return dataclasses.replace(self, **{spec.group: dataclasses.replace(group, **{spec.field: value})}, **kw)
+
 
 # ---------------------------------------------------------------------------------------------
 # The registry of parameters, derived from the dataclass declarations above.
+
+
+def _check(value: Any, key: str, lo: float, hi: float, lo_open: bool, kind: type, unit: str,
+           finite: bool) -> float:
+    """value as the right type, or ConfigError naming the key and the reason."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{key}: expected a number, got {type(value).__name__} {value!r}")
+    if math.isnan(value):
+        raise ConfigError(f"{key}: NaN is not a valid value")
+    if kind is int:
+        if math.isinf(value) or value != int(value):
+            raise ConfigError(f"{key}: expected a whole number, got {value!r}")
+        value = int(value)
+    else:
+        value = float(value)
+    too_low = value <= lo if lo_open else value < lo
+    if too_low or value > hi:
+        lo_txt = f"{'>' if lo_open else '≥'} {lo:g}"
+        raise ConfigError(f"{key}: {value!r} is out of range (must be {lo_txt} and ≤ {hi:g} {unit})")
+    if finite and math.isinf(value):
+        raise ConfigError(f"{key}: must be finite")
+    return value
 
 
 @dataclass(frozen=True)
@@ -253,6 +381,7 @@ class ParamSpec:
     uncertainty: tuple[str, float] | None
     state: str | None  # the record column the physics reads it from
     to_state: str  # "", "rad" or "steps": the conversion on the way there
+    defaults: dict[str, float]  # per personality, where it differs from `default`
 
     def state_value(self, value: float, dt: float) -> float:
         """The value as the physics reads it (SI, radians, whole ticks)."""
@@ -262,48 +391,109 @@ class ParamSpec:
             return round(value / dt)
         return value
 
+    def default_for(self, personality: str) -> float:
+        return self.defaults.get(personality, self.default)
+
     def check(self, value: Any, key: str | None = None) -> float:
         """Return the value as the right type, or raise ConfigError naming the key and the reason."""
+        return _check(value, key or self.name, self.lo, self.hi, self.lo_open, self.kind, self.unit,
+                      finite=self.kind is float and not math.isinf(self.default))
+
+
+@dataclass(frozen=True)
+class ParamName:
+    """A name a personality lists, bound to its quantity: the value under this name, its unit, its
+    range, and the conversion to and from the simulator's value."""
+
+    name: str
+    spec: ParamSpec
+    scale: float
+    unit: str
+    lo: float
+    hi: float
+    lo_open: bool
+    kind: type
+    encode: Callable[[float], float] | None
+    decode: Callable[[float], float] | None
+
+    def to_name(self, value: float) -> float:
+        """The simulator's value as this name gives it."""
+        v = self.encode(value) if self.encode else value * self.scale
+        return int(round(v)) if self.kind is int and math.isfinite(v) else v
+
+    def check(self, value: Any, key: str | None = None) -> float:
+        """A value under this name, checked in its unit, as the simulator's value (ConfigError if
+        either range refuses it)."""
         key = key or self.name
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{key}: expected a number, got {type(value).__name__} {value!r}")
-        if math.isnan(value):
-            raise ConfigError(f"{key}: NaN is not a valid value")
-        if self.kind is int:
-            if math.isinf(value) or value != int(value):
-                raise ConfigError(f"{key}: expected a whole number, got {value!r}")
-            value = int(value)
-        else:
-            value = float(value)
-        too_low = value <= self.lo if self.lo_open else value < self.lo
-        if too_low or value > self.hi:
-            lo_txt = f"{'>' if self.lo_open else '≥'} {self.lo:g}"
-            raise ConfigError(
-                f"{key}: {value!r} is out of range (must be {lo_txt} and ≤ {self.hi:g} {self.unit})"
-            )
-        if self.kind is float and math.isinf(value) and not math.isinf(self.default):
-            raise ConfigError(f"{key}: must be finite")
-        return value
+        value = _check(value, key, self.lo, self.hi, self.lo_open, self.kind, self.unit,
+                       finite=self.spec.kind is float and not math.isinf(self.spec.default))
+        si = self.decode(value) if self.decode else value / self.scale
+        return self.spec.check(self.spec.kind(si) if self.spec.kind is int else si, key=key)
+
+    def get(self, config: Config) -> float:
+        return self.to_name(config.get_param(self.spec.name))
 
 
-_GROUPS = {"plant": Plant, "gains": Gains, "outer": OuterLoop, "setpoints": Setpoints,
-           "landing": Landing}
+_GROUPS = {"plant": Plant, "gains": Gains, "outer": OuterLoop, "nav": Navigation,
+           "setpoints": Setpoints, "landing": Landing}
 
 
-def _build_registry() -> dict[str, ParamSpec]:
+def _bind(spec: ParamSpec, n: Name) -> ParamName:
+    inherit_lo, inherit_hi = n.lo is None, n.hi is None
+    return ParamName(
+        n.name, spec, n.scale, n.unit or spec.unit,
+        spec.lo * n.scale if inherit_lo else n.lo, spec.hi * n.scale if inherit_hi else n.hi,
+        spec.lo_open and inherit_lo, n.kind or spec.kind, n.encode, n.decode,
+    )
+
+
+def _names(spec: ParamSpec, declared: Any) -> tuple[ParamName, ...]:
+    if declared is None:
+        return ()
+    if declared == SAME:
+        declared = spec.name
+    if isinstance(declared, (str, Name)):
+        declared = (declared,)
+    return tuple(_bind(spec, Name(n) if isinstance(n, str) else n) for n in declared)
+
+
+def _build_registry() -> tuple[dict[str, ParamSpec], dict[str, dict[str, ParamName]]]:
     specs: dict[str, ParamSpec] = {}
+    names: dict[str, dict[str, ParamName]] = {p: {} for p in PERSONALITIES}
     for group, cls in _GROUPS.items():
         for f in dataclasses.fields(cls):
             m = f.metadata
-            specs[m["param"]] = ParamSpec(
+            spec = specs[m["param"]] = ParamSpec(
                 m["param"], group, f.name, m["unit"], m["doc"], m["lo"], m["hi"], m["lo_open"],
-                m["kind"], f.default, m["uncertainty"], m["state"], m["to_state"],
+                m["kind"], f.default, m["uncertainty"], m["state"], m["to_state"], m["defaults"],
             )
-    return specs
+            for personality in PERSONALITIES:
+                for n in _names(spec, m["names"][personality]):
+                    names[personality][n.name] = n
+    return specs, names
 
 
-PARAMS: dict[str, ParamSpec] = _build_registry()
-"""Every parameter, by MAVLink name, in declaration order (that order is the PARAM index)."""
+def _validate() -> None:
+    """Every name fits MAVLink's 16 characters and means one thing in every personality; every
+    personality's default passes its own name's range."""
+    seen: dict[str, ParamName] = {}
+    for personality, table in NAMES.items():
+        for name, n in table.items():
+            assert len(name) <= 16, name
+            assert seen.setdefault(name, n) == n, f"{name} means two things"
+            n.check(n.to_name(n.spec.default_for(personality)))
+    for spec in PARAMS.values():
+        assert spec.name in NAMES["px4"] or not any(spec.name in t for t in NAMES.values()), spec.name
+        for personality in PERSONALITIES:
+            spec.check(spec.default_for(personality))
+
+
+PARAMS, NAMES = _build_registry()
+"""PARAMS: every quantity, by the simulator's name (PX4's where PX4 has one), in declaration order.
+NAMES[personality]: the names that personality lists, in declaration order (the PARAM index)."""
+_validate()
+ANY_NAME: dict[str, ParamName] = {n: b for table in NAMES.values() for n, b in table.items()}
+"""Every name of either personality."""
 
 STATE_PARAMS: tuple[ParamSpec, ...] = tuple(s for s in PARAMS.values() if s.state is not None)
 """The parameters the physics reads, in declaration order: the record's PARAMS section."""
@@ -312,6 +502,17 @@ STATE_PARAMS: tuple[ParamSpec, ...] = tuple(s for s in PARAMS.values() if s.stat
 def iter_params(config: Config) -> Iterator[tuple[ParamSpec, float]]:
     for spec in PARAMS.values():
         yield spec, getattr(getattr(config, spec.group), spec.field)
+
+
+def by_name(name: str, personality: str | None = None) -> ParamName | None:
+    """A parameter by one of its names: the personality's (None: either personality's)."""
+    return (ANY_NAME if personality is None else NAMES[personality]).get(name.upper())
+
+
+def suggest(name: str, personality: str | None = None) -> str:
+    """ " (did you mean X?)" for the closest known name, or ""."""
+    close = difflib.get_close_matches(name.upper(), ANY_NAME if personality is None else NAMES[personality], n=1)
+    return f" (did you mean {close[0]}?)" if close else ""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -346,12 +547,17 @@ def airframe(name: str) -> Config:
 
 
 def apply_params(config: Config, table: dict[str, Any], where: str = "params") -> Config:
-    """Apply a {PARAM_NAME: value} table (names case-insensitive) onto config."""
+    """Apply a {NAME: value} table (names case-insensitive) onto config: the simulator's names in
+    its units, or either personality's names in theirs (WPNAV_SPEED = 500 is 5 m/s)."""
     for key, value in table.items():
-        name = key.upper()
-        if name not in PARAMS:
-            raise ConfigError(f"{where}.{key}: unknown parameter{_suggest(name)}")
-        config = config.replace_param(name, PARAMS[name].check(value, key=f"{where}.{key}"))
+        name, at = key.upper(), f"{where}.{key}"
+        if name in PARAMS:
+            config = config.replace_param(name, PARAMS[name].check(value, key=at))
+        elif name in ANY_NAME:
+            n = ANY_NAME[name]
+            config = config.replace_param(n.spec.name, n.check(value, key=at))
+        else:
+            raise ConfigError(f"{at}: unknown parameter{suggest(name)}")
     return config
 
 
@@ -389,10 +595,3 @@ def load_config(path: str | Path) -> Config:
     """Load an airframe/controller TOML file (see presets/example.toml)."""
     doc, _ = read_toml(path)
     return config_from_table(doc, where=f"{path}: ")
-
-
-def _suggest(name: str) -> str:
-    import difflib
-
-    close = difflib.get_close_matches(name, PARAMS, n=1)
-    return f" (did you mean {close[0]}?)" if close else ""

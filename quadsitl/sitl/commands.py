@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -17,7 +18,7 @@ from quadsitl.core import record as rec
 from quadsitl.sitl.setpoints import MAX_POSITION
 from quadsitl.sitl.modes import Activity
 from quadsitl.sitl.telemetry import ALT_ABOVE_HOME, GLOBAL_FRAMES, Streams, Telemetry
-from quadsitl.sitl.vehicle import ACCEPTED, DENIED, FORCE_MAGIC, TEMP_REJECTED, Vehicle
+from quadsitl.sitl.vehicle import ACCEPTED, DENIED, FAILED, FORCE_MAGIC, TEMP_REJECTED, Vehicle
 
 M = mavlink
 UNSUPPORTED = M.MAV_RESULT_UNSUPPORTED
@@ -35,6 +36,7 @@ class CommandContext:
     frame: int | None = None  # COMMAND_INT's MAV_FRAME (params 5, 6 are then degrees · 1e7); None: COMMAND_LONG
     reboot_requested: bool = False  # done by the simulator after the ACK has gone out
     followups: list = field(default_factory=list)  # messages to send after the ACK
+    params: Any = None  # the vehicle's params_protocol.ParamTable
 
 
 def _int(p: float, default: int = 0) -> int:
@@ -158,6 +160,43 @@ def _reboot(c: CommandContext, p: list[float]) -> int:
     return ACCEPTED
 
 
+def _preflight_storage(c: CommandContext, p: list[float]) -> int:
+    """MAV_CMD_PREFLIGHT_STORAGE, answered as each autopilot does; parameters whose value changed
+    are sent (PARAM_VALUE) after the ACK.
+    PX4 (Commander::handle_command): refused while armed (TEMPORARILY_REJECTED); p1 = 0 puts the
+    stored parameters in force, 1 stores those in force, 2 and 4 reset every parameter to its
+    default (stored so), 3 (sensor calibration) has nothing to reset here; all ACCEPTED.
+    ArduPilot (GCS_MAVLINK): only p1 = 2, which erases the storage ("All parameters reset, reboot
+    board") and leaves the values in force until a reboot; anything else FAILED."""
+    v, table, action = c.vehicle, c.params, _int(p[0], -1)
+    if table is None:
+        return UNSUPPORTED
+    if v.p.name != "px4":
+        if action != 2:
+            return FAILED
+        try:
+            table.storage.erase()
+        except OSError as exc:
+            v.emit(M.MAV_SEVERITY_ERROR, f"Parameters not erased: {exc.strerror or exc}")
+            return FAILED
+        v.emit(M.MAV_SEVERITY_WARNING, "All parameters reset, reboot board")
+        return ACCEPTED
+    if v.armed:
+        return TEMP_REJECTED
+    if action == 1:
+        return ACCEPTED if table.save() else FAILED
+    if action == 0:
+        changed = table.load(c.t)
+    elif action in (2, 4):
+        changed = table.reset(c.t)
+    elif action == 3:
+        changed = []
+    else:
+        return UNSUPPORTED
+    c.followups.extend(table.value_message(name) for name in changed)
+    return ACCEPTED
+
+
 def _request_message(c: CommandContext, p: list[float]) -> int:
     msg_id = _int(p[0], -1)
     if msg_id not in c.telemetry.builders:
@@ -205,6 +244,7 @@ HANDLERS: dict[int, Callable[[CommandContext, list[float]], int]] = {
     M.MAV_CMD_GET_MESSAGE_INTERVAL: _get_message_interval,
     M.MAV_CMD_RUN_PREARM_CHECKS: lambda c, p: ACCEPTED,
     M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: _reboot,
+    M.MAV_CMD_PREFLIGHT_STORAGE: _preflight_storage,
 }
 
 

@@ -50,8 +50,10 @@ class Personality:
     rtl_mode: str
     after_landing_mode: str  # the mode after touchdown and disarm
     offboard_needs_fresh_setpoint: bool
+    # ArduCopter flies a GUIDED position target at WPNAV_SPEED/_UP/_DN (mode_guided.cpp limits its
+    # position controller to them); PX4 flies an OFFBOARD one at MPC_XY_VEL_MAX/MPC_Z_VEL_MAX_*.
+    guided_positions_at_auto_speeds: bool
     params_bytewise: bool  # INT32 parameters copied bytewise into the float (PX4) or cast (ArduPilot)
-    default_thrust_mode: int  # ATT_THR_MODE at start: 0 collective, 1 climb rate
     crash_check: bool  # ArduCopter's: disarm when leaning, far off target and still for 2 s
     flight_sw_version: int
 
@@ -99,8 +101,8 @@ PX4 = Personality(
     rtl_mode="AUTO_RTL",
     after_landing_mode="AUTO_LOITER",
     offboard_needs_fresh_setpoint=True,
+    guided_positions_at_auto_speeds=False,
     params_bytewise=True,
-    default_thrust_mode=0,
     crash_check=False,
     flight_sw_version=0x010F00FF,  # 1.15.0 official
 )
@@ -130,8 +132,8 @@ ARDUPILOT = Personality(
     rtl_mode="RTL",
     after_landing_mode="LAND",
     offboard_needs_fresh_setpoint=False,
+    guided_positions_at_auto_speeds=True,
     params_bytewise=False,
-    default_thrust_mode=1,
     crash_check=True,
     flight_sw_version=0x040500FF,  # 4.5.0 official
 )

@@ -1,27 +1,32 @@
-"""The MAVLink parameter protocol over every entry of quadsitl.core.params.PARAMS, live.
+"""The MAVLink parameter protocol over the names the vehicle's personality lists, live.
 
-Index order is PARAMS' declaration order, then the personality's extras (ArduPilot's GUID_OPTIONS,
-whose bit 3 is another view of ATT_THR_MODE, as in ArduCopter). Integer parameters travel as
+The names are quadsitl.core.params.NAMES[personality] in declaration order (that is the index):
+PX4's names and the simulator's own for px4, ArduCopter's and the simulator's own for ardupilot,
+each in its autopilot's unit and converted to and from the simulator's on every read and write
+(WPNAV_SPEED 1000 cm/s is MPC_XY_CRUISE's 10 m/s). Integer parameters travel as
 MAV_PARAM_TYPE_INT32, copied bytewise into the float for PX4 and cast for ArduPilot, which is how
-each autopilot's clients decode them (MAVLINK_CLIENTS.md §4).
+each autopilot's clients decode them. Every change is written to the vehicle's parameter storage
+(param_files.ParamStorage), as both autopilots save a parameter when it is set.
 """
 
 from __future__ import annotations
 
 import math
 import struct
+from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from quadsitl.core.params import PARAMS, ConfigError
+from quadsitl.core.params import NAMES, Config, ConfigError
 from quadsitl.sitl.vehicle import Vehicle
+
+if TYPE_CHECKING:
+    from quadsitl.sitl.param_files import ParamStorage
 
 INT32 = mavlink.MAV_PARAM_TYPE_INT32
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
 _INT_TYPES = {mavlink.MAV_PARAM_TYPE_UINT8, mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_UINT16,
               mavlink.MAV_PARAM_TYPE_INT16, mavlink.MAV_PARAM_TYPE_UINT32, INT32}
-GUID_OPTIONS = "GUID_OPTIONS"
-GUID_COLLECTIVE_BIT = 8
 
 
 def int_to_bytewise_float(value: int) -> float:
@@ -58,25 +63,25 @@ def _name(param_id) -> str:
 
 
 class ParamTable:
-    """The parameters of one vehicle as the protocol sees them."""
+    """The parameters of one vehicle as the protocol sees them, and where they are stored."""
 
-    def __init__(self, vehicle: Vehicle) -> None:
+    def __init__(self, vehicle: Vehicle, storage: ParamStorage | None = None,
+                 defaults: Config | None = None) -> None:
         self.v = vehicle
-        self.names = list(PARAMS)
-        if not vehicle.p.params_bytewise:
-            self.names.append(GUID_OPTIONS)
+        self.by_name = NAMES[vehicle.p.name]
+        self.names = list(self.by_name)
         self.index = {n: i for i, n in enumerate(self.names)}
+        self.storage = storage
+        self.defaults = defaults if defaults is not None else vehicle.config
 
     def __len__(self) -> int:
         return len(self.names)
 
     def is_int(self, name: str) -> bool:
-        return name == GUID_OPTIONS or PARAMS[name].kind is int
+        return self.by_name[name].kind is int
 
     def get(self, name: str) -> float:
-        if name == GUID_OPTIONS:
-            return 0 if self.v.config.setpoints.thrust_mode == 1 else GUID_COLLECTIVE_BIT
-        return self.v.config.get_param(name)
+        return self.by_name[name].get(self.v.config)
 
     def value_message(self, name: str):
         value = self.get(name)
@@ -108,11 +113,10 @@ class ParamTable:
             return int(wire)
         return shortest_decimal(wire)
 
-    @staticmethod
-    def _valid(name: str, value: float) -> bool:
+    def _valid(self, name: str, value: float) -> bool:
         try:
-            PARAMS[name].check(value)
-        except (ConfigError, OverflowError, KeyError):
+            self.by_name[name].check(value)
+        except (ConfigError, OverflowError):
             return False
         return True
 
@@ -121,17 +125,41 @@ class ParamTable:
         name = _name(param_id)
         if name not in self.index:
             return None, f"unknown parameter {name}"
-        value = self.decode_set(name, wire, ptype)
-        if self.is_int(name) and not (isinstance(value, int) or math.isfinite(value)):
-            return name, f"{name}: {value} is not a whole number"
-        target, target_value = name, value
-        if name == GUID_OPTIONS:
-            if not isinstance(value, int) or value < 0:
-                return name, f"{name}: expected a non-negative integer bitmask"
-            target, target_value = "ATT_THR_MODE", 0 if value & GUID_COLLECTIVE_BIT else 1
+        n = self.by_name[name]
         try:
-            self.v.fleet.set_param(self.v.i, target, target_value)
-        except ConfigError as exc:
+            self.v.fleet.set_param(self.v.i, n.spec.name, n.check(self.decode_set(name, wire, ptype)))
+        except (ConfigError, OverflowError) as exc:
             return name, str(exc)
         self.v.params_changed(t)
+        self.save()
         return name, None
+
+    # --- storage (MAV_CMD_PREFLIGHT_STORAGE, --eeprom) ---------------------------------------
+    def save(self) -> bool:
+        """Store the values in force; False, with a STATUSTEXT, if the storage cannot be written."""
+        if self.storage is None:
+            return True
+        try:
+            self.storage.save(self.v.config, self.defaults)
+        except OSError as exc:
+            self.v.emit(mavlink.MAV_SEVERITY_ERROR, f"Parameters not saved: {exc.strerror or exc}")
+            return False
+        return True
+
+    def apply(self, config: Config, t: float) -> list[str]:
+        """Put config in force; the names whose values changed."""
+        before = {name: self.get(name) for name in self.names}
+        self.v.fleet.set_config(self.v.i, config)
+        self.v.params_changed(t)
+        return [name for name in self.names if self.get(name) != before[name]]
+
+    def load(self, t: float) -> list[str]:
+        """The stored values (over the defaults) in force again."""
+        base = self.defaults if self.storage is None else self.storage.apply(self.defaults)
+        return self.apply(base, t)
+
+    def reset(self, t: float) -> list[str]:
+        """Every parameter back to its default, and stored so."""
+        changed = self.apply(self.defaults, t)
+        self.save()
+        return changed

@@ -25,6 +25,7 @@ from quadsitl.mavlink.protocol import Link, Received
 from quadsitl.sitl import commands, services
 from quadsitl.sitl.health import Health
 from quadsitl.sitl.modes import PERSONALITIES
+from quadsitl.sitl.param_files import ParamStorage
 from quadsitl.sitl.params_protocol import ParamTable
 from quadsitl.sitl.telemetry import Home, StreamGroup, Telemetry
 from quadsitl.sitl.telemetry_batch import Streamer
@@ -66,6 +67,7 @@ class SimOptions:
     sysid: int = 1  # of the first vehicle; vehicle i is sysid + i
     epoch_s: float = 0.0  # Unix time of simulated t = 0 (SYSTEM_TIME, .tlog stamps)
     integrator: str = "euler"
+    storage: ParamStorage | None = None  # one vehicle's parameter storage (--eeprom); None: in memory
 
 
 @dataclass
@@ -91,8 +93,12 @@ class Simulator:
         self.links = links
         self.dt = 1.0 / opts.rate_hz
         self._dt_us = round(1e6 / opts.rate_hz)
-        config = opts.config.replace_param("ATT_THR_MODE", self.personality.default_thrust_mode)
-        self.fleet = Fleet(config, n=opts.count, dt=self.dt, integrator=opts.integrator)
+        if opts.storage is not None and opts.count != 1:
+            raise ValueError("a parameter storage file holds one vehicle's parameters: use it with one vehicle")
+        self.defaults = opts.config.for_personality(self.personality.name)
+        self.storages = [opts.storage or ParamStorage(self.personality.name, sysid=opts.sysid + i)
+                         for i in range(opts.count)]
+        self.fleet = Fleet(self.defaults, n=opts.count, dt=self.dt, integrator=opts.integrator)
         self.sinks: list[Any] = []
         self.counters = Counters()
         self.client_time_s = -1.0  # latest simulated time a lockstep client has acknowledged
@@ -133,18 +139,20 @@ class Simulator:
 
     def _start_vehicle(self, i: int) -> None:
         """Vehicle i in its start condition (landed and disarmed, or hovering at --start-altitude),
-        with the parameters it has now."""
+        with its defaults and the parameters stored over them."""
         opts = self.opts
+        self.fleet.set_config(i, self.storages[i].apply(self.defaults))
         self.fleet.reset(i, [0, 0, -opts.start_altitude_m] + [0] * 9, armed=opts.start_altitude_m > 0)
         v = Vehicle(self.fleet, i, opts.sysid + i, self.personality, self._emitter(i))
         self.vehicles[i] = v
         self.telemetry[i] = Telemetry(v, opts.home.offset(0.0, VEHICLE_SPACING_M * i), opts.epoch_s)
         self.telemetry[i].errors = self.health.sys_status_fields
-        self.params[i] = ParamTable(v)
+        self.params[i] = ParamTable(v, self.storages[i], self.defaults)
 
     def reboot(self, i: int) -> None:
-        """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: back to the start condition; parameters are kept
-        (as PX4 keeps them across a reboot); simulated time goes on."""
+        """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: back to the start condition, with the stored
+        parameters (every change over MAVLink is stored at once, so they are kept, as in both
+        autopilots); simulated time goes on."""
         self._start_vehicle(i)
         self.event(M.MAV_SEVERITY_NOTICE, "Rebooted: back to the start condition", i)
 
@@ -316,7 +324,7 @@ class Simulator:
 
     def _context(self, li: int, v: Vehicle, frame: int | None = None) -> commands.CommandContext:
         return commands.CommandContext(v, self.telemetry[v.i], self.streams[li][v.i], self.t, self.now_us,
-                                       frame=frame)
+                                       frame=frame, params=self.params[v.i])
 
     def _on_mission_item(self, li: int, rx: Received, v: Vehicle) -> None:
         """MISSION_ITEM(_INT) outside an upload: ArduCopter's guided goto (commands.mission_item)."""

@@ -14,6 +14,7 @@ from quadsitl.core import record as rec
 from quadsitl.core.fleet import Fleet
 from quadsitl.core.params import Config
 from quadsitl.sitl import land_detector as ld
+from quadsitl.sitl import legs
 from quadsitl.sitl import setpoints as sp
 from quadsitl.sitl.modes import Activity, Mode, Personality
 
@@ -23,10 +24,12 @@ TEMP_REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
 FAILED = mavlink.MAV_RESULT_FAILED
 
 FORCE_MAGIC = (21196.0, 2989.0)  # PX4/MAVSDK and ArduPilot/MAVProxy/QGC "force" values of p2
-DEFAULT_TAKEOFF_ALT = 2.5  # m above home (PX4 MIS_TAKEOFF_ALT)
-MIN_RETURN_ALT = 2.5  # m: RTL climbs to at least this before flying home
 TAKEOFF_DONE_M = 0.1
-RTL_ARRIVED_M = 0.5
+ALT_REACHED_M = 0.8  # RTL's climb is done this close to its altitude (PX4's NAV_MC_ALT_RAD default)
+# Landing slows down near the ground: PX4 from MPC_Z_V_AUTO_DN above MPC_LAND_ALT1 to MPC_LAND_SPEED
+# below MPC_LAND_ALT2 (their defaults); ArduCopter from WPNAV_SPEED_DN to LAND_SPEED by LAND_ALT_LOW.
+PX4_LAND_ALT1_M, PX4_LAND_ALT2_M = 10.0, 5.0
+ARDUCOPTER_LAND_ALT_LOW_M = 10.0
 REJECT_REPORT_S = 1.0  # at most one STATUSTEXT per second about rejected setpoints
 
 Emit = Callable[[int, str], None]  # (MAV_SEVERITY, text)
@@ -53,6 +56,7 @@ class Vehicle:
         self._stale = False
         self._takeoff_z = 0.0
         self._rtl_phase = ""
+        self._leg: legs.Leg | None = None  # the straight flight under way (RTL, a goto), if any
         # The ground, as the autopilot infers it (land_detector.py), and as the physics has it.
         self.detector = ld.LandDetector(landed=fleet.landed(index))
         self._crash = ld.CrashCheck()
@@ -97,8 +101,8 @@ class Vehicle:
         return t - self.setpoint_t <= self._timeout_s()
 
     def _timeout_s(self) -> float:
-        s = self.config.setpoints
-        return s.offboard_loss_s if self.p.offboard_needs_fresh_setpoint else s.guided_timeout_s
+        """COM_OF_LOSS_T (PX4) or GUID_TIMEOUT (ArduCopter): one quantity, each personality's name."""
+        return self.config.setpoints.offboard_loss_s
 
     def _expired(self, t: float) -> bool:
         """PX4 OFFBOARD: every setpoint expires after COM_OF_LOSS_T. ArduCopter GUIDED: velocity,
@@ -156,6 +160,7 @@ class Vehicle:
     def _enter(self, mode: Mode, t: float, activity: Activity | None = None) -> None:
         self.mode = mode
         self.activity = activity or mode.activity
+        self._leg = None
         w = self.row
         if self.activity is Activity.OFFBOARD:
             fresh = self.setpoint is not None and self._fresh(t)
@@ -166,38 +171,46 @@ class Vehicle:
                 self._hold()
         elif self.activity is Activity.LAND:
             sp.hold_here(w)
-            w[rec.C_VZ] = self.config.outer.land_speed
-            w[rec.C_MODE] = rec.MODE_POS_XY | rec.MODE_VEL_Z
+            self._land_step(t)
         elif self.activity is Activity.RTL:
-            self._rtl_phase = "climb"
-            sp.hold_here(w, z=min(float(w[rec.Z]), -MIN_RETURN_ALT))
+            self._start_rtl()
         elif self.activity is Activity.HOLD:
             self._hold()
 
     def _hold(self) -> None:
         """Hold where it is; on the ground that means idle, not hovering at z = 0 (which would
         lift it off by round-off and defeat the landed check)."""
+        self._leg = None
         if self.landed:
             sp.ground_idle(self.row)
         else:
             sp.hold_here(self.row)
 
     def takeoff(self, altitude_m: float | None, t: float) -> int:
-        """Climb to altitude_m above home (None: the default), then hold."""
+        """Climb to altitude_m above the ground (None: not given), then hold. PX4 climbs at least
+        MIS_TAKEOFF_ALT above where it is, and that far when no altitude is given (navigator
+        takeoff.cpp); ArduCopter refuses an altitude not above the vehicle (Mode::do_user_takeoff)."""
         if not self.armed:
             self.emit(mavlink.MAV_SEVERITY_WARNING, "Takeoff denied: disarmed")
             return TEMP_REJECTED
         if self.p.takeoff_mode is None and self.mode.activity is not Activity.OFFBOARD:
             self.emit(mavlink.MAV_SEVERITY_WARNING, "Takeoff denied: switch to GUIDED first")
             return TEMP_REJECTED
-        alt = DEFAULT_TAKEOFF_ALT if altitude_m is None or not math.isfinite(altitude_m) \
-            or altitude_m < 0.5 else altitude_m
+        height = -float(self.row[rec.Z])
+        given = altitude_m if altitude_m is not None and math.isfinite(altitude_m) else -math.inf
+        if self.p.name == "px4":
+            alt = max(given, height + self.config.nav.takeoff_alt_m)
+        elif given > height:
+            alt = given
+        else:
+            self.emit(mavlink.MAV_SEVERITY_WARNING, "Takeoff denied: the altitude must be above the vehicle")
+            return FAILED
         mode = self.p.mode(self.p.takeoff_mode) if self.p.takeoff_mode else self.mode
         self._enter(mode, t, Activity.TAKEOFF)
         self._takeoff_z = -alt
         w = self.row
         sp.hold_here(w)
-        w[rec.C_MODE] = rec.MODE_POS_XY | rec.MODE_POS_Z | rec.MODE_VEL_Z
+        self._leg = legs.leg_to(w, (float(w[rec.X]), float(w[rec.Y]), -alt))
         self.emit(mavlink.MAV_SEVERITY_INFO, f"Taking off to {alt:.1f} m")
         return ACCEPTED
 
@@ -252,7 +265,8 @@ class Vehicle:
         if mode.activity is Activity.OFFBOARD:
             self._use(sp.PositionSetpoint(target[:2], target[2], None, None, yaw, None), t)
         else:
-            sp.hold_here(self.row, *target, psi=yaw)
+            self._leg = legs.leg_to(self.row, target, self._leg)  # PX4: at MPC_XY_CRUISE, MPC_Z_V_AUTO_*
+            sp.hold_here(self.row, psi=yaw)
         return result
 
     def _use(self, setpoint: sp.AttitudeSetpoint | sp.PositionSetpoint, t: float) -> None:
@@ -267,10 +281,19 @@ class Vehicle:
             self._apply_setpoint()
 
     def _apply_setpoint(self) -> None:
-        if isinstance(self.setpoint, sp.AttitudeSetpoint):
-            sp.apply_attitude(self.row, self.setpoint, self.config)
-        elif isinstance(self.setpoint, sp.PositionSetpoint):
-            sp.apply_position(self.row, self.setpoint)
+        target = self.setpoint
+        goal = None
+        if isinstance(target, sp.PositionSetpoint) and self.p.guided_positions_at_auto_speeds \
+                and target.pos_xy is not None and target.pos_z is not None \
+                and target.vel_xy is None and target.vel_z is None:
+            goal = (*target.pos_xy, target.pos_z)
+        leg = self._leg if self._leg is not None and self._leg.goal == goal else \
+            legs.leg_to(self.row, goal, self._leg) if goal is not None else None
+        if isinstance(target, sp.AttitudeSetpoint):
+            sp.apply_attitude(self.row, target, self.config)
+        elif isinstance(target, sp.PositionSetpoint):
+            sp.apply_position(self.row, target)
+        self._leg = leg
 
     def params_changed(self, t: float) -> None:
         """Re-map the current setpoint, so e.g. a new ATT_THR_MODE applies at once."""
@@ -289,10 +312,12 @@ class Vehicle:
             elif isinstance(self.setpoint, sp.PositionSetpoint) and self.setpoint.yaw_rate \
                     and not self._stale:
                 w[rec.C_PSI] = math.remainder(w[rec.C_PSI] + self.setpoint.yaw_rate * dt, 2 * math.pi)
+            self._fly_leg(dt)
+        elif act is Activity.HOLD:
+            self._fly_leg(dt)
         elif act is Activity.TAKEOFF:
-            speed = self.config.outer.takeoff_speed
-            w[rec.C_Z] = max(self._takeoff_z, w[rec.C_Z] - speed * dt)
-            w[rec.C_VZ] = -speed if w[rec.C_Z] > self._takeoff_z else 0.0
+            cruise, _, descent = self._auto_speeds()
+            self._leg.step(w, dt, cruise, self._takeoff_speed(), descent)
             if abs(w[rec.Z] - self._takeoff_z) < TAKEOFF_DONE_M:
                 self.emit(mavlink.MAV_SEVERITY_INFO, "Takeoff complete")
                 if self.p.takeoff_mode is not None:
@@ -301,11 +326,27 @@ class Vehicle:
                 else:
                     self.activity = Activity.OFFBOARD
                     self.setpoint = None
+                    self._leg = None
                     sp.hold_here(w, z=self._takeoff_z)
         elif act is Activity.RTL:
-            self._rtl_step(t)
+            self._rtl_step(t, dt)
         elif act is Activity.LAND:
-            self._land_step(t)
+            self._land_step(t, dt)
+
+    def _auto_speeds(self) -> tuple[float, float, float]:
+        """Horizontal, climb and descent speed of auto flight: MPC_XY_CRUISE, MPC_Z_V_AUTO_UP/DN
+        (PX4), WPNAV_SPEED, WPNAV_SPEED_UP/DN (ArduCopter)."""
+        o = self.config.outer
+        return o.xy_cruise, o.z_auto_up, o.z_auto_dn
+
+    def _takeoff_speed(self) -> float:
+        """PX4 climbs at MPC_TKO_SPEED; ArduCopter's GUIDED takeoff at WPNAV_SPEED_UP (takeoff.cpp)."""
+        o = self.config.outer
+        return o.takeoff_speed if self.p.name == "px4" else o.z_auto_up
+
+    def _fly_leg(self, dt: float, vertical: bool = True) -> None:
+        if self._leg is not None:
+            self._leg.step(self.row, dt, *self._auto_speeds(), vertical=vertical)
 
     def _setpoint_lost(self, t: float) -> None:
         loss = self._timeout_s()
@@ -325,8 +366,26 @@ class Vehicle:
             what = "stopping"
         self.emit(mavlink.MAV_SEVERITY_WARNING, f"Setpoints timed out ({loss:g} s): {what}")
 
-    def _land_step(self, t: float) -> None:
-        """Landing goes on until the land detector and auto-disarm (_watch_ground) end it."""
+    def _land_step(self, t: float, dt: float = 0.0) -> None:
+        """Descend at the landing speed for the height (RTL's last leg still closing on home);
+        landing goes on until the land detector and auto-disarm (_watch_ground) end it."""
+        w = self.row
+        self._fly_leg(dt, vertical=False)
+        w[rec.C_VZ] = self._descent_speed()
+        xy = int(w[rec.C_MODE]) & (rec.MODE_POS_XY | rec.MODE_VEL_XY) if self._leg else rec.MODE_POS_XY
+        w[rec.C_MODE] = xy | rec.MODE_VEL_Z
+
+    def _descent_speed(self) -> float:
+        """PX4: MPC_Z_V_AUTO_DN above MPC_LAND_ALT1, MPC_LAND_SPEED below MPC_LAND_ALT2, linear
+        between (FlightTaskAuto::_prepareLandSetpoints). ArduCopter: WPNAV_SPEED_DN, braking to
+        LAND_SPEED by LAND_ALT_LOW (Mode::land_run_vertical_control), never slower than LAND_SPEED."""
+        o = self.config.outer
+        height = max(0.0, -float(self.row[rec.Z]))
+        if self.p.name == "px4":
+            f = min(1.0, max(0.0, (height - PX4_LAND_ALT2_M) / (PX4_LAND_ALT1_M - PX4_LAND_ALT2_M)))
+            return o.land_speed + f * (o.z_auto_dn - o.land_speed)
+        braking = math.sqrt(2.0 * legs.ACCEL_Z * max(0.0, height - ARDUCOPTER_LAND_ALT_LOW_M))
+        return min(max(o.z_auto_dn, o.land_speed), max(o.land_speed, braking))
 
     # --- the ground ------------------------------------------------------------------------
     def _ground_limits(self) -> tuple[ld.Limits, float]:
@@ -382,7 +441,7 @@ class Vehicle:
             if delay <= 0.0:
                 return
         else:
-            delay = 0.0 if in_land else landing.disarm_delay_s
+            delay = 0.0 if in_land else landing.disarm_land_s
             if delay <= 0.0 and not in_land:
                 return
         if t - self._landed_t < delay - 1e-9:
@@ -408,17 +467,32 @@ class Vehicle:
             self._crash.reset()
             self.fleet.arm(self.i, False)
 
-    def _rtl_step(self, t: float) -> None:
+    def _start_rtl(self) -> None:
+        """RTL: climb to RTL_RETURN_ALT / RTL_ALT above home if lower, fly home at the auto speed,
+        land there (navigator rtl_direct.cpp, ArduCopter mode_rtl.cpp; without their cones)."""
         w = self.row
-        home_x, home_y, _ = self.home_ned
-        if self._rtl_phase == "climb" and abs(w[rec.Z] - w[rec.C_Z]) < TAKEOFF_DONE_M:
-            self._rtl_phase = "return"
-            sp.hold_here(w, x=home_x, y=home_y, z=float(w[rec.C_Z]))
-        elif self._rtl_phase == "return" and math.hypot(w[rec.X] - home_x, w[rec.Y] - home_y) \
-                < RTL_ARRIVED_M and math.hypot(w[rec.VX], w[rec.VY]) < 0.3:
+        return_z = self.home_ned[2] - self.config.nav.return_alt_m
+        if w[rec.Z] > return_z:
+            self._rtl_phase = "climb"
+            self._leg = legs.leg_to(w, (float(w[rec.X]), float(w[rec.Y]), return_z))
+        else:
+            self._rtl_return(float(w[rec.Z]))
+
+    def _rtl_return(self, z: float) -> None:
+        self._rtl_phase = "return"
+        self._leg = legs.leg_to(self.row, (self.home_ned[0], self.home_ned[1], z), self._leg)
+
+    def _rtl_step(self, t: float, dt: float) -> None:
+        """Climb, then return; home is reached within the acceptance radius (NAV_ACC_RAD /
+        WPNAV_RADIUS), where the landing begins while the leg goes on closing on home."""
+        w = self.row
+        self._fly_leg(dt)
+        if self._rtl_phase == "climb":
+            if self._leg.done and abs(w[rec.Z] - self._leg.goal[2]) < ALT_REACHED_M:
+                self._rtl_return(self._leg.goal[2])
+        elif math.hypot(w[rec.X] - self.home_ned[0], w[rec.Y] - self.home_ned[1]) \
+                < self.config.nav.acceptance_radius_m:
             self._rtl_phase = "land"
             self.activity = Activity.LAND
-            sp.hold_here(w, x=home_x, y=home_y)
-            w[rec.C_VZ] = self.config.outer.land_speed
-            w[rec.C_MODE] = rec.MODE_POS_XY | rec.MODE_VEL_Z
+            self._land_step(t, dt)
             self.emit(mavlink.MAV_SEVERITY_INFO, "RTL: landing at home")
