@@ -1,4 +1,5 @@
-"""MAVSDK-Python, native 4.x and gRPC (bundled mavsdk_server), flies quadsitl: connect, health, arm, takeoff, offboard attitude
+"""MAVSDK-Python, native 4.x and gRPC (bundled mavsdk_server), flies quadsitl: connect, health, arm,
+set_takeoff_altitude and takeoff, offboard attitude
 setpoints read back through telemetry, stop, land, disarm. The client runs in its own process with
 every step bounded, so a hang fails the test instead of stalling the suite."""
 
@@ -19,6 +20,7 @@ mavsdk = pytest.importorskip("mavsdk")
 # Both client scripts start with these: the port, a result log and a bounded wait on a stream.
 HELPERS = textwrap.dedent('''
     PORT = int(sys.argv[1])
+    TAKEOFF_M = 7.0  # not PX4's default MIS_TAKEOFF_ALT (2.5 m)
     out = {}
 
     def log(key, value=True):
@@ -81,10 +83,12 @@ CLIENT = textwrap.dedent('''
             await asyncio.wait_for(action.arm(), 10)
             await poll(tel.armed, lambda a: a, 10)
             log("armed")
+            await asyncio.wait_for(action.set_takeoff_altitude(TAKEOFF_M), 10)  # writes MIS_TAKEOFF_ALT
             await asyncio.wait_for(action.takeoff(), 10)
-            p = await first(tel.subscribe_position(), lambda p: p.relative_altitude_m > 2.0, 20)
+            p = await first(tel.subscribe_position(), lambda p: p.relative_altitude_m > TAKEOFF_M - 0.5, 20)
+            await asyncio.sleep(1.0)
+            p = await first(tel.subscribe_position(), lambda p: True, 5)
             log("took_off_m", p.relative_altitude_m)
-            await asyncio.sleep(0.5)
             await offboard.set_attitude(Attitude(0.0, 0.0, 0.0, 0.52))
             await asyncio.wait_for(offboard.start(), 10)
             await poll(tel.flight_mode, lambda m: m.name == "OFFBOARD", 10)
@@ -134,10 +138,12 @@ GRPC_CLIENT = textwrap.dedent('''
             await asyncio.wait_for(drone.action.arm(), 10)
             await first(drone.telemetry.armed(), lambda a: a, 10)
             log("armed")
+            await asyncio.wait_for(drone.action.set_takeoff_altitude(TAKEOFF_M), 10)  # writes MIS_TAKEOFF_ALT
             await asyncio.wait_for(drone.action.takeoff(), 10)
-            p = await first(drone.telemetry.position(), lambda p: p.relative_altitude_m > 2.0, 20)
+            p = await first(drone.telemetry.position(), lambda p: p.relative_altitude_m > TAKEOFF_M - 0.5, 20)
+            await asyncio.sleep(1.0)
+            p = await first(drone.telemetry.position(), lambda p: True, 5)
             log("took_off_m", p.relative_altitude_m)
-            await asyncio.sleep(0.5)
             await drone.offboard.set_attitude(Attitude(0.0, 0.0, 0.0, 0.52))
             await asyncio.wait_for(drone.offboard.start(), 10)
             await first(drone.telemetry.flight_mode(), lambda m: m.name == "OFFBOARD", 10)
@@ -178,7 +184,7 @@ def test_mavsdk_flies_offboard_attitude(tmp_path, client):
     assert line is not None, f"MAVSDK client failed:\n{r.stdout}\n{r.stderr[-3000:]}\nsim:\n{sim.stderr}"
     res = json.loads(line[7:])
     assert res["connected"] and res["health_ok"] and res["armed"] and res["offboard"]
-    assert res["took_off_m"] > 2.0
+    assert res["took_off_m"] == pytest.approx(7.0, abs=0.3)  # set_takeoff_altitude(7), then takeoff()
     for roll, pitch, yaw, r_deg, p_deg, y_deg in res["attitude"]:  # each command tracked
         assert r_deg == pytest.approx(roll, abs=0.5), res["attitude"]
         assert p_deg == pytest.approx(pitch, abs=0.5), res["attitude"]

@@ -8,7 +8,7 @@ import sys
 import threading
 import time
 
-from quadsitl.core.params import airframe
+from quadsitl.core.params import ConfigError, airframe
 from quadsitl.mavlink.endpoints import EndpointError, endpoints_from_args
 from quadsitl.mavlink.protocol import Link
 from quadsitl.mavlink.signing import Signing, SigningKeyError, load_key
@@ -62,6 +62,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "offboard rules (default px4)")
     p.add_argument("--airframe", default="paper",
                    help="'paper' (Table 2 plant, ideal actuators; default), 'realistic', or a TOML file")
+    p.add_argument("--params", metavar="FILE",
+                   help="load parameters in the personality's names: a QGroundControl .params or a "
+                        "MAVProxy .parm file (any error: nothing is loaded and the simulator does not start)")
+    p.add_argument("--save-params", metavar="FILE",
+                   help="write every parameter at start and again when the simulator stops "
+                        "(QGroundControl's format for a .params name, MAVProxy's .parm otherwise)")
+    p.add_argument("--eeprom", metavar="FILE",
+                   help="keep parameters set over MAVLink in FILE across restarts, as ArduPilot SITL's "
+                        "eeprom.bin: read at start if it exists, rewritten on every change (one vehicle)")
     p.add_argument("--rate", type=_positive, default=100.0, metavar="HZ",
                    help="physics and control rate in Hz of simulated time (default 100, the paper's)")
     p.add_argument("--speed", type=_speed, default=1.0, metavar="X|max",
@@ -133,6 +142,10 @@ def banner(args, endpoints, sim) -> str:
     for ep in endpoints:
         lines.append("  " + ep.describe())
         lines += ["    " + hint for hint in connect_hints(ep)]
+    if args.params:
+        lines.append(f"  parameters from {args.params}")
+    if args.eeprom:
+        lines.append(f"  parameter storage {args.eeprom} ({len(sim.storages[0].saved)} stored)")
     if args.tlog:
         lines.append(f"  recording to {args.tlog}")
     if getattr(args, "signing_key", None):
@@ -179,10 +192,15 @@ def run(args) -> int:
         print(f"quadsitl sim: {exc}", file=sys.stderr)
         return 2
     epoch = wall_epoch()
+    try:
+        config, storage = _parameters(args)
+    except OSError as exc:
+        print(f"quadsitl sim: --eeprom {args.eeprom}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     opts = SimOptions(
-        personality=args.personality, config=airframe(args.airframe), count=args.count,
+        personality=args.personality, config=config, count=args.count,
         rate_hz=args.rate, start_altitude_m=args.start_altitude, home=Home(*args.home),
-        sysid=1 + args.instance, epoch_s=epoch, integrator=args.integrator,
+        sysid=1 + args.instance, epoch_s=epoch, integrator=args.integrator, storage=storage,
     )
     key = None
     if args.require_signing and not args.signing_key:
@@ -217,6 +235,9 @@ def run(args) -> int:
         print(f"quadsitl sim: --tlog {args.tlog}: {exc.strerror}", file=sys.stderr)
         return 2
 
+    if not _save_params(args, sim):
+        return 2
+
     def say(text: str) -> None:  # stdout: the banner, then the flight events
         print(text, flush=True)
 
@@ -235,4 +256,34 @@ def run(args) -> int:
         if sink is not None:
             sink.close()
     print(server.summary(), file=sys.stderr, flush=True)
-    return 0
+    return 0 if _save_params(args, sim) else 1
+
+
+def _parameters(args):
+    """The airframe with --params over it, and the --eeprom storage (ConfigError for a bad file,
+    OSError for one that cannot be created)."""
+    from quadsitl.sitl import param_files
+
+    config = airframe(args.airframe)
+    if args.params:
+        config = param_files.apply(config, param_files.read(args.params, args.personality))
+    if args.eeprom is None:
+        return config, None
+    if args.count != 1:
+        raise ConfigError("--eeprom: holds one vehicle's parameters; use it with --count 1")
+    return config, param_files.ParamStorage(args.personality, args.eeprom, sysid=1 + args.instance)
+
+
+def _save_params(args, sim) -> bool:
+    """--save-params: the first vehicle's parameters; False, said on stderr, if it cannot be written."""
+    if not args.save_params:
+        return True
+    from quadsitl.sitl import param_files
+
+    v = sim.vehicles[0]
+    try:
+        param_files.save(args.save_params, v.config, args.personality, v.sysid)
+    except OSError as exc:
+        print(f"quadsitl sim: --save-params {args.save_params}: {exc.strerror or exc}", file=sys.stderr)
+        return False
+    return True

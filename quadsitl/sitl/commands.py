@@ -15,6 +15,7 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core import record as rec
+from quadsitl.core.params import ConfigError
 from quadsitl.sitl.setpoints import MAX_POSITION
 from quadsitl.sitl.modes import Activity
 from quadsitl.sitl.telemetry import ALT_ABOVE_HOME, GLOBAL_FRAMES, Streams, Telemetry
@@ -186,7 +187,11 @@ def _preflight_storage(c: CommandContext, p: list[float]) -> int:
     if action == 1:
         return ACCEPTED if table.save() else FAILED
     if action == 0:
-        changed = table.load(c.t)
+        try:
+            changed = table.load(c.t)
+        except ConfigError as exc:
+            v.emit(M.MAV_SEVERITY_CRITICAL, f"Error loading settings: {str(exc).splitlines()[0]}")
+            return FAILED
     elif action in (2, 4):
         changed = table.reset(c.t)
     elif action == 3:

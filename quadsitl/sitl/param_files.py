@@ -164,6 +164,11 @@ class ParamStorage:
     def apply(self, defaults: Config) -> Config:
         return apply(defaults, self.saved)
 
+    def reload(self) -> None:
+        """Read the file again, as an autopilot reads its flash (ConfigError if it has gone bad)."""
+        if self.path is not None:
+            self.saved = read(self.path, self.personality)
+
     def save(self, config: Config, defaults: Config) -> None:
         """Keep every parameter of the personality whose value differs from its default."""
         listed = {n.spec.name for n in NAMES[self.personality].values()}

@@ -154,9 +154,12 @@ class ParamTable:
         return [name for name in self.names if self.get(name) != before[name]]
 
     def load(self, t: float) -> list[str]:
-        """The stored values (over the defaults) in force again."""
-        base = self.defaults if self.storage is None else self.storage.apply(self.defaults)
-        return self.apply(base, t)
+        """The stored values (over the defaults) in force again, the storage file read anew
+        (ConfigError, nothing changed, if it has gone bad)."""
+        if self.storage is None:
+            return self.apply(self.defaults, t)
+        self.storage.reload()
+        return self.apply(self.storage.apply(self.defaults), t)
 
     def reset(self, t: float) -> list[str]:
         """Every parameter back to its default, and stored so."""
