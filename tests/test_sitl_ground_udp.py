@@ -47,7 +47,7 @@ def test_after_flying_into_the_ground_the_vehicle_disarms_and_flies_normally_aga
         worst = max(abs(wait(m, "GLOBAL_POSITION_INT", 2).relative_alt - 10000) for _ in range(20))
         assert worst <= 20, f"{worst} mm off a 10 m takeoff"
         assert command(m, M.MAV_CMD_NAV_LAND, 0, 0, 0, float("nan")) == 0
-        lpn = wait(m, "LOCAL_POSITION_NED", 30 / SPEED + 5, lambda p: -p.z < 6.0)
+        lpn = wait(m, "LOCAL_POSITION_NED", 30 / SPEED + 5, lambda p: -p.z < 4.0)  # below MPC_LAND_ALT2
         assert lpn.vz == pytest.approx(0.7, abs=0.05)
         statustext(m, "Landed: disarmed", 20 / SPEED + 5)
         m.close()

@@ -171,7 +171,7 @@ class Vehicle:
                 self._hold()
         elif self.activity is Activity.LAND:
             sp.hold_here(w)
-            self._land_step(t)
+            self._descend()
         elif self.activity is Activity.RTL:
             self._start_rtl()
         elif self.activity is Activity.HOLD:
@@ -316,8 +316,7 @@ class Vehicle:
         elif act is Activity.HOLD:
             self._fly_leg(dt)
         elif act is Activity.TAKEOFF:
-            cruise, _, descent = self._auto_speeds()
-            self._leg.step(w, dt, cruise, self._takeoff_speed(), descent)
+            self._fly_leg(dt, climb=self._takeoff_speed())
             if abs(w[rec.Z] - self._takeoff_z) < TAKEOFF_DONE_M:
                 self.emit(mavlink.MAV_SEVERITY_INFO, "Takeoff complete")
                 if self.p.takeoff_mode is not None:
@@ -344,9 +343,11 @@ class Vehicle:
         o = self.config.outer
         return o.takeoff_speed if self.p.name == "px4" else o.z_auto_up
 
-    def _fly_leg(self, dt: float, vertical: bool = True) -> None:
+    def _fly_leg(self, dt: float, vertical: bool = True, climb: float | None = None) -> None:
+        """Fly the leg under way one tick at the auto speeds (climb: another climb rate)."""
         if self._leg is not None:
-            self._leg.step(self.row, dt, *self._auto_speeds(), vertical=vertical)
+            cruise, up, down = self._auto_speeds()
+            self._leg.step(self.row, dt, cruise, up if climb is None else climb, down, vertical=vertical)
 
     def _setpoint_lost(self, t: float) -> None:
         loss = self._timeout_s()
@@ -366,11 +367,14 @@ class Vehicle:
             what = "stopping"
         self.emit(mavlink.MAV_SEVERITY_WARNING, f"Setpoints timed out ({loss:g} s): {what}")
 
-    def _land_step(self, t: float, dt: float = 0.0) -> None:
+    def _land_step(self, t: float, dt: float) -> None:
         """Descend at the landing speed for the height (RTL's last leg still closing on home);
         landing goes on until the land detector and auto-disarm (_watch_ground) end it."""
-        w = self.row
         self._fly_leg(dt, vertical=False)
+        self._descend()
+
+    def _descend(self) -> None:
+        w = self.row
         w[rec.C_VZ] = self._descent_speed()
         xy = int(w[rec.C_MODE]) & (rec.MODE_POS_XY | rec.MODE_VEL_XY) if self._leg else rec.MODE_POS_XY
         w[rec.C_MODE] = xy | rec.MODE_VEL_Z
@@ -494,5 +498,5 @@ class Vehicle:
                 < self.config.nav.acceptance_radius_m:
             self._rtl_phase = "land"
             self.activity = Activity.LAND
-            self._land_step(t, dt)
+            self._descend()
             self.emit(mavlink.MAV_SEVERITY_INFO, "RTL: landing at home")
