@@ -58,7 +58,7 @@ def test_every_bad_line_is_named_and_nothing_is_applied(tmp_path):
     lines = str(exc.value).splitlines()
     assert [line.split(":")[1] for line in lines] == ["2", "3", "4", "5", "6", "7"]
     assert "unknown parameter WPNAV_SPEDE (did you mean WPNAV_SPEED?)" in lines[0]
-    assert "COM_OF_LOSS_T is not a ardupilot parameter; ardupilot calls it GUID_TIMEOUT" in lines[1]
+    assert "COM_OF_LOSS_T is not a parameter of ardupilot; ardupilot calls it GUID_TIMEOUT" in lines[1]
     assert "'fifteen' is not a number" in lines[2]
     assert "LAND_SPEED: 5 is out of range (must be ≥ 30 and ≤ 200 cm/s)" in lines[3]
     assert "component 2" in lines[4] and "expected NAME VALUE" in lines[5]
@@ -164,7 +164,7 @@ def test_a_bad_params_file_stops_the_simulator_before_it_starts(tmp_path):
     bad.write_text("MPC_XY_CRUISE 7\nWPNAV_SPEED 500\nMIS_TAKEOFF_ALT -1\n")
     r = sim_cli("--params", str(bad), "--quiet")
     assert r.returncode == 2
-    assert f"{bad}:2: WPNAV_SPEED is not a px4 parameter; px4 calls it MPC_XY_CRUISE" in r.stderr
+    assert f"{bad}:2: WPNAV_SPEED is not a parameter of px4; px4 calls it MPC_XY_CRUISE" in r.stderr
     assert f"{bad}:3: MIS_TAKEOFF_ALT: -1.0 is out of range" in r.stderr
     r = sim_cli("--eeprom", str(tmp_path / "no-such-dir" / "e.parm"), "--quiet")
     assert r.returncode == 2 and "--eeprom" in r.stderr

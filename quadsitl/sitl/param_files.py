@@ -30,7 +30,7 @@ def _unknown(name: str, personality: str) -> str:
     if other is not None:
         own = [n for n, b in NAMES[personality].items() if b.spec is other.spec]
         there = f"; {personality} calls it {own[0]}" if own else f"; {personality} has no such parameter"
-        return f"{name} is not a {personality} parameter{there}"
+        return f"{name} is not a parameter of {personality}{there}"
     return f"unknown parameter {name}{suggest(name, personality)}"
 
 
