@@ -1,47 +1,28 @@
-"""A scenario: vehicle, initial state, integrator, horizon and a timeline of setpoint steps.
+"""A scenario: vehicle, initial state, integrator, horizon and a timeline of entries.
 
 `paper()` is section 4 of the paper; `load(path)` reads the same from a TOML file (see
 docs/scenarios.md and examples/step.toml). Every key is checked: an unknown key or an impossible
-value raises ConfigError naming it.
+value raises ConfigError naming it. What a timeline entry can set is declared in timeline.py.
 """
 
 from __future__ import annotations
 
+import difflib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from quadsitl.core import kernel
+from quadsitl.core import record as rec
+from quadsitl.core.fleet import write_params
 from quadsitl.core.params import (
-    AIRFRAMES, Config, ConfigError, apply_params, paper as paper_config, read_toml,
+    AIRFRAMES, PARAMS, Config, ConfigError, apply_params, paper as paper_config, read_toml,
 )
-
-SETPOINT_KEYS = {
-    "t": "s, when the step is applied (required)",
-    "roll_deg": "roll command, degrees",
-    "pitch_deg": "pitch command, degrees",
-    "yaw_deg": "yaw command, degrees (absolute heading)",
-    "zdot": "vertical-velocity command, m/s, NED (+ descends)",
-}
-
-
-@dataclass(frozen=True)
-class SetpointStep:
-    """From time t on, the given commands in SI units (None: keep the previous one).
-
-    Angles are radians here; files give degrees, converted once on loading."""
-
-    t: float
-    roll: float | None = None
-    pitch: float | None = None
-    yaw: float | None = None
-    zdot: float | None = None
-
-    @classmethod
-    def from_degrees(cls, t: float, roll_deg=None, pitch_deg=None, yaw_deg=None, zdot=None):
-        rad = lambda a: None if a is None else math.radians(a)  # noqa: E731
-        return cls(t, rad(roll_deg), rad(pitch_deg), rad(yaw_deg), zdot)
+from quadsitl.scenario import timeline as tl
+from quadsitl.scenario.timeline import SetpointStep
 
 
 @dataclass(frozen=True)
@@ -67,7 +48,7 @@ def paper() -> Scenario:
     return Scenario(
         name="paper",
         initial_state=(0.0, 0.0, -5.0) + (0.0,) * 9,
-        timeline=(SetpointStep.from_degrees(0.0, roll_deg=-10.0, pitch_deg=10.0, yaw_deg=10.0, zdot=1.0),),
+        timeline=(SetpointStep.of(0.0, roll_deg=-10.0, pitch_deg=10.0, yaw_deg=10.0, zdot=1.0),),
     )
 
 
@@ -90,6 +71,60 @@ def _check_keys(table: dict[str, Any], allowed: set[str], where: str) -> None:
     for key in table:
         if key not in allowed:
             raise ConfigError(f"{where}{key}: unknown key (expected one of: {', '.join(sorted(allowed))})")
+
+
+def _entry(step: Any, here: str, config: Config, dt: float,
+           duration: float) -> tuple[SetpointStep, Config]:
+    """One [[setpoint]] table → the entry and the parameters as it leaves them."""
+    if not isinstance(step, dict):
+        raise ConfigError(f"{here[:-1]}: expected a table")
+    if "t" not in step:
+        raise ConfigError(f"{here}t: missing (every setpoint step needs a time)")
+    t = _number(step["t"], f"{here}t")
+    if not 0.0 <= t <= duration:
+        raise ConfigError(f"{here}t: {t} s is outside the horizon [0, {duration}] s")
+    params, setpoints = [], []
+    for key, value in step.items():
+        if key == "t":
+            continue
+        if key.isupper():
+            config = apply_params(config, {key: value}, where=here[:-1])
+            if PARAMS[key].state is None:
+                raise ConfigError(f"{here}{key}: the autopilot's parameter, not the physics': an "
+                                  "offline scenario flies no autopilot, so it would change nothing")
+            try:
+                write_params(np.zeros(rec.WIDTH), config, dt)
+            except ConfigError as exc:
+                raise ConfigError(f"{here}{exc}") from None
+            params.append((key, config.get_param(key)))
+        elif key in tl.FIELDS:
+            setpoints.append((key, _setpoint_value(key, value, here, config)))
+        else:
+            raise ConfigError(f"{here}{key}: unknown key (expected t, a setpoint key "
+                              f"{', '.join(tl.FIELDS)}, or a parameter NAME in upper case)"
+                              f"{_key_hint(key)}")
+    try:
+        tl.check([k for k, _ in setpoints])
+    except ConfigError as exc:
+        raise ConfigError(f"{here}{exc}") from None
+    return SetpointStep(t, tuple(setpoints), tuple(params)), config
+
+
+def _setpoint_value(key: str, value: Any, here: str, config: Config) -> float:
+    v = _number(value, f"{here}{key}")
+    f = tl.FIELDS[key]
+    if not f.lo <= v <= f.hi:
+        raise ConfigError(f"{here}{key}: {v} is outside [{f.lo:g}, {f.hi:g}] ({f.unit})")
+    if key in ("roll_deg", "pitch_deg") and abs(v) >= config.plant.tilt_guard_deg:
+        raise ConfigError(f"{here}{key}: {v}° is beyond the singularity guard")
+    return v
+
+
+def _key_hint(key: str) -> str:
+    if key.upper() in PARAMS:
+        return f"; parameters are written in upper case: {key.upper()}"
+    close = difflib.get_close_matches(key, tl.FIELDS, n=1)
+    return f" (did you mean {close[0]}?)" if close else ""
 
 
 def from_table(doc: dict[str, Any], name: str, where: str = "") -> Scenario:
@@ -133,25 +168,13 @@ def from_table(doc: dict[str, Any], name: str, where: str = "") -> Scenario:
     if not isinstance(steps, list):
         raise ConfigError(f"{where}setpoint: expected an array of tables ([[setpoint]])")
     timeline = []
-    last_t = -math.inf
+    flown = config  # the parameters as the timeline leaves them, entry by entry
     for i, step in enumerate(steps):
-        here = f"{where}setpoint[{i}]."
-        if not isinstance(step, dict):
-            raise ConfigError(f"{here[:-1]}: expected a table")
-        _check_keys(step, set(SETPOINT_KEYS), here)
-        if "t" not in step:
-            raise ConfigError(f"{here}t: missing (every setpoint step needs a time)")
-        t = _number(step["t"], f"{here}t")
-        if not 0.0 <= t <= duration:
-            raise ConfigError(f"{here}t: {t} s is outside the horizon [0, {duration}] s")
-        if t < last_t:
-            raise ConfigError(f"{here}t: {t} s comes before the previous step at {last_t} s")
-        last_t = t
-        values = {k: _number(v, f"{here}{k}") for k, v in step.items() if k != "t"}
-        for k in ("roll_deg", "pitch_deg"):
-            if k in values and abs(values[k]) >= config.plant.tilt_guard_deg:
-                raise ConfigError(f"{here}{k}: {values[k]}° is beyond the singularity guard")
-        timeline.append(SetpointStep.from_degrees(t, **values))
+        entry, flown = _entry(step, f"{where}setpoint[{i}].", flown, dt, duration)
+        if timeline and entry.t < timeline[-1].t:
+            raise ConfigError(f"{where}setpoint[{i}].t: {entry.t} s comes before the previous step "
+                              f"at {timeline[-1].t} s")
+        timeline.append(entry)
 
     return Scenario(
         name=str(doc.get("name", name)),

@@ -3,7 +3,9 @@
 - peak: the extreme of the response in the command's direction, with its time;
 - overshoot: (peak − command) / command · 100 % (≤ 0 means the response never passed the command);
 - settling time: the last sample time at which the response is outside a ±5 % band around the
-  command; None if the response is outside the band at the end (it never settles in the horizon);
+  command (the first sample's time if it never is); None if the response is outside the band at
+  the end (it never settles in the horizon). Times are on the scenario's clock, so a step at
+  t = 1 s that settles 0.4 s later has settling time 1.4 s;
 - final: the response at the last sample.
 """
 
@@ -27,7 +29,7 @@ def channel_metrics(t: np.ndarray, y: np.ndarray, command: float, unit: str) -> 
     if outside[-1]:
         settling = None
     elif not outside.any():
-        settling = 0.0
+        settling = float(t[0])
     else:
         settling = float(t[np.flatnonzero(outside)[-1]])
     return {

@@ -1,17 +1,17 @@
-"""Fly a Scenario offline: apply each setpoint step at its time and record every tick.
+"""Fly a Scenario offline: apply each timeline entry at its time and record every tick.
 
-The horizon is split only where the timeline changes a command, and each segment is one call of
-the compiled kernel, so the paper's 200 steps cost one call.
+The horizon is split only where the timeline has an entry, and each segment is one call of the
+compiled kernel, so the paper's 200 steps cost one call. What an entry writes, and the window each
+channel's metrics are taken over, come from timeline.plan: the Monte-Carlo flies the same plan.
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
 from quadsitl.core import record as rec
 from quadsitl.core.fleet import Fleet
+from quadsitl.scenario import timeline
 from quadsitl.scenario.definition import Scenario
 from quadsitl.scenario.metrics import channel_metrics
 from quadsitl.scenario.result import RunResult
@@ -21,21 +21,11 @@ _OUTPUT_COLS = ([rec.U_T, rec.U_M1, rec.U_M2, rec.U_M3] + list(range(rec.W_1, re
                 + list(range(rec.PID_ROLL, rec.PID_ZVEL + 3)))
 RECORDED = list(range(12)) + _COMMAND_COLS + _OUTPUT_COLS + [rec.S_STATUS]
 
-# (channel, state column, command column, to display units, unit)
-CHANNELS = (
-    ("roll", rec.PHI, rec.C_PHI, math.degrees, "deg"),
-    ("pitch", rec.THETA, rec.C_THETA, math.degrees, "deg"),
-    ("yaw", rec.PSI, rec.C_PSI, math.degrees, "deg"),
-    ("zdot", rec.VZ, rec.C_ZDOT, float, "m/s"),
-)
-_STEP_FIELDS = {rec.C_PHI: "roll", rec.C_THETA: "pitch", rec.C_PSI: "yaw", rec.C_ZDOT: "zdot"}
 
-
-def _apply_step(row: np.ndarray, step) -> None:
-    for col, name in _STEP_FIELDS.items():
-        value = getattr(step, name)
-        if value is not None:
-            row[col] = value
+def _apply(fleet: Fleet, action: timeline.Action) -> None:
+    for name, value in action.params:
+        fleet.set_param(0, name, value)
+    timeline.apply(action, fleet.ws)
 
 
 def run(scenario: Scenario, initial_row: np.ndarray | None = None) -> RunResult:
@@ -46,21 +36,16 @@ def run(scenario: Scenario, initial_row: np.ndarray | None = None) -> RunResult:
     fleet.reset(0, scenario.initial_state, armed=scenario.armed)
     if initial_row is not None:
         fleet.ws[0] = initial_row
-    row = fleet.ws[0]
     n = scenario.n_steps
-    # Step index at which each timeline entry takes effect (the controller reads it at that step).
-    at = [min(round(s.t / scenario.dt), n) for s in scenario.timeline]
-    bounds = sorted(set([0, n] + at))
+    plan = timeline.plan(scenario.timeline, scenario.dt, n)
     chunks = []
-    for k0, k1 in zip(bounds[:-1], bounds[1:]):
-        for step, k in zip(scenario.timeline, at):
-            if k == k0:
-                _apply_step(row, step)
+    for k0, k1, actions in plan.segments():
+        for action in actions:
+            _apply(fleet, action)
         out = fleet.record(k1 - k0, RECORDED)[:, 0, :]
         chunks.append(out if not chunks else out[1:])
-    for step, k in zip(scenario.timeline, at):  # steps scheduled exactly at the horizon's end
-        if k == n and n > 0 and k not in bounds[:-1]:
-            _apply_step(row, step)
+    for action in plan.at_end():
+        _apply(fleet, action)
     data = np.concatenate(chunks) if chunks else fleet.record(0, RECORDED)[:, 0, :]
 
     # Row k + 1 of the recording holds what tick k computed from state k: shift it back by one.
@@ -81,23 +66,18 @@ def run(scenario: Scenario, initial_row: np.ndarray | None = None) -> RunResult:
         integrator=scenario.integrator,
         airframe=scenario.airframe,
     )
-    result.metrics = compute_metrics(result, scenario)
+    result.metrics = compute_metrics(result, scenario, plan)
     return result
 
 
-def compute_metrics(result: RunResult, scenario: Scenario) -> dict:
+def compute_metrics(result: RunResult, scenario: Scenario, plan: timeline.Plan) -> dict:
     channels = {}
-    for name, state_col, cmd_col, to_unit, unit in CHANNELS:
-        field_name = _STEP_FIELDS[cmd_col]
-        sets = [s for s in scenario.timeline if getattr(s, field_name) is not None]
-        if not sets:
-            continue
-        last = sets[-1]
-        k0 = min(round(last.t / scenario.dt), scenario.n_steps)
-        y = result.state[k0:, state_col]
-        ys = np.degrees(y) if unit == "deg" else y
-        command = getattr(last, field_name)
-        channels[name] = channel_metrics(result.t[k0:], ys, to_unit(command), unit)
+    for name, window in plan.windows.items():
+        ch = timeline.CHANNELS[name]
+        y = result.state[window.k0 : window.k1 + 1, ch.state]
+        ys = np.degrees(y) if ch.unit == "deg" else y
+        channels[name] = channel_metrics(result.t[window.k0 : window.k1 + 1], ys, window.command,
+                                         ch.unit)
     x, y, z = result.state[-1, :3]
     return {
         "scenario": scenario.name,
