@@ -99,9 +99,9 @@ def test_batch_trajectory_is_the_fleet_trajectory():
     params = sampling.draw(2, 0, 3, "normal")
     ws = batch.build_rows(params, batch.template_row())
     acc = np.zeros((3, 4, 4))
-    status = np.zeros(3)
     cmd = np.array([batch.COMMANDS[c] for c in batch.CHANNELS])
-    batch.fly(ws, batch.DT, 0, batch.N_STEPS, cmd, acc, status)
+    k0, k1 = np.zeros(4, dtype=np.int64), np.full(4, batch.N_STEPS)
+    batch.fly(ws, np.zeros((3, 0)), batch.DT, 0, 0, batch.N_STEPS, cmd, k0, k1, acc)
     for i in range(3):
         _, final_row = _reference(params[i])
         assert np.array_equal(ws[i], final_row)

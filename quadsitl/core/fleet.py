@@ -38,6 +38,14 @@ def _ring_width(configs: Sequence[Config]) -> int:
     return rec.RING_WIDTH if any(c.plant.motor_delay_s > 0.0 for c in configs) else 0
 
 
+def delay_rings(ws: np.ndarray) -> np.ndarray:
+    """Motor-delay buffers for the rows ws, primed with the rotor speeds each has now (slot
+    4·k + rotor), so that switching a delay on does not drop the motors."""
+    rings = np.zeros((ws.shape[0], rec.RING_WIDTH))
+    rings[:, : rec.RING_IDX] = np.tile(ws[:, rec.MOTOR], (1, rec.RING_LEN))
+    return rings
+
+
 class Fleet:
     """A batch of vehicles stepped together at a fixed dt with one integrator."""
 
@@ -98,10 +106,7 @@ class Fleet:
         write_params(self.ws[i], config, self.dt)
         self.configs[i] = config
         if self.rings.shape[1] < _ring_width([config]):
-            # A first delay: every vehicle gets a ring, primed with the rotor speeds it has now
-            # (slot 4·k + rotor), so that switching the delay on does not drop the motors.
-            self.rings = np.zeros((len(self), rec.RING_WIDTH))
-            self.rings[:, : rec.RING_IDX] = np.tile(self.ws[:, rec.MOTOR], (1, rec.RING_LEN))
+            self.rings = delay_rings(self.ws)  # a first delay: every vehicle gets a ring
 
     def set_param(self, i: int, name: str, value: float) -> Config:
         """Change one MAVLink-named parameter of vehicle i (validated; ConfigError if refused)."""

@@ -18,6 +18,9 @@ from pathlib import Path
 from typing import Any, Iterator
 
 
+_RAD_PER_DEG = math.pi / 180.0  # math.radians(x) is x · this, bit for bit
+
+
 class ConfigError(ValueError):
     """A configuration value is unknown, of the wrong type, or impossible. The message names the key."""
 
@@ -254,12 +257,13 @@ class ParamSpec:
     state: str | None  # the record column the physics reads it from
     to_state: str  # "", "rad" or "steps": the conversion on the way there
 
-    def state_value(self, value: float, dt: float) -> float:
-        """The value as the physics reads it (SI, radians, whole ticks)."""
+    def state_value(self, value: Any, dt: float) -> Any:
+        """The value as the physics reads it (SI, radians, whole ticks); elementwise on a numpy
+        array of values (a Monte-Carlo's samples)."""
         if self.to_state == "rad":
-            return math.radians(value)
+            return value * _RAD_PER_DEG
         if self.to_state == "steps":
-            return round(value / dt)
+            return round(value / dt) if isinstance(value, (int, float)) else (value / dt).round()
         return value
 
     def check(self, value: Any, key: str | None = None) -> float:

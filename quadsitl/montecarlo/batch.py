@@ -1,10 +1,13 @@
-"""One chunk of the Monte-Carlo: N perturbed copies of the paper's vehicle flown as one compiled batch.
+"""One chunk of a Monte-Carlo: N perturbed copies of a scenario's vehicle flown as one compiled batch.
 
-No trajectory is kept: the compiled loop walks each vehicle through the horizon and folds every
-sample into its Table 4 metrics as it goes (peak, time of peak, last time outside the ±5 % band,
-final value), with the same definitions as quadsitl/scenario/metrics.py. Memory is one record row
-(record.WIDTH floats) plus 4 × len(METRICS) floats per vehicle: the paper's vehicle has no motor
-delay, so no delay buffer.
+Each sample is the scenario's vehicle with its sampled parameters written into their record
+columns (through each parameter's declared conversion, for the whole chunk at once). The chunk
+flies the scenario's timeline as the offline runner does (scenario/timeline.py: the same plan, one
+compiled call per stretch between entries), and no trajectory is kept: the compiled loop walks each
+vehicle through the stretch and folds every sample of a channel's window into its Table 4 metrics
+as it goes (peak, time of peak, last time outside the ±5 % band, final value), with the definitions
+of quadsitl/scenario/metrics.py. Memory is one record row (record.WIDTH floats) plus 4 × 4 floats of
+metrics per vehicle, and a motor-delay buffer only when a vehicle has a delay (Fleet's rule).
 """
 
 from __future__ import annotations
@@ -16,51 +19,79 @@ from numba import njit, prange
 
 from quadsitl.core import kernel
 from quadsitl.core import record as rec
-from quadsitl.core.fleet import Fleet
-from quadsitl.core.params import PARAMS, paper
-from quadsitl.montecarlo.sampling import UNCERTAIN, draw
+from quadsitl.core.fleet import Fleet, delay_rings
+from quadsitl.core.params import PARAMS
+from quadsitl.montecarlo import sampling
+from quadsitl.montecarlo.study import Study, paper_study
+from quadsitl.scenario import definition, timeline
+from quadsitl.scenario.metrics import SETTLING_BAND
+from quadsitl.scenario.timeline import Action
 
-# The paper's scenario (section 4, CONVENTIONS.md): hover at 5 m, step commands at t = 0.
-DT = 0.01
-N_STEPS = 200
-INITIAL_STATE = (0.0, 0.0, -5.0) + (0.0,) * 9
-COMMANDS = {"roll": -10.0, "pitch": 10.0, "yaw": 10.0, "zdot": 1.0}  # deg, deg, deg, m/s
-UNITS = {"roll": "deg", "pitch": "deg", "yaw": "deg", "zdot": "m/s"}
-CHANNELS = tuple(COMMANDS)
+CHANNELS = tuple(timeline.CHANNELS)
+"""roll, pitch, yaw, zdot: the channels `fly` folds, in the order of its accumulator."""
+assert CHANNELS == ("roll", "pitch", "yaw", "zdot"), "fly folds these state columns in this order"
 METRICS = ("overshoot_pct", "settling_time_s", "final_error", "peak", "t_peak_s")
-SETTLING_BAND = 0.05
+UNITS = {name: ch.unit for name, ch in timeline.CHANNELS.items()}
 
-# Where each sampled parameter lands in the row: its declared state column.
-_PARAM_COLS = np.array(rec.LAYOUT.cols(*(PARAMS[n].state for n in UNCERTAIN)), dtype=np.int64)
+# The paper's scenario (section 4, CONVENTIONS.md), for callers that fly it directly.
+_PAPER = definition.paper()
+DT = _PAPER.dt
+N_STEPS = _PAPER.n_steps
+INITIAL_STATE = _PAPER.initial_state
+COMMANDS = {name: w.command for name, w in timeline.plan(_PAPER.timeline, DT, N_STEPS).windows.items()}
+
+
+def _start(scenario) -> tuple[np.ndarray, bool]:
+    """The nominal vehicle's row at the scenario's start (Fleet.reset), and whether it has a delay."""
+    fleet = Fleet(scenario.config, dt=scenario.dt, integrator=scenario.integrator)
+    fleet.reset(0, scenario.initial_state, armed=scenario.armed)
+    return fleet.ws[0].copy(), fleet.rings.shape[1] > 0
 
 
 def template_row(integrator: str = "euler") -> np.ndarray:
-    """The nominal vehicle's record row, reset to the paper's start with the step commands set."""
-    fleet = Fleet(paper(), dt=DT, integrator=integrator)
-    fleet.reset(0, INITIAL_STATE, armed=True)
-    w = fleet.ws[0]
-    w[rec.C_PHI] = math.radians(COMMANDS["roll"])
-    w[rec.C_THETA] = math.radians(COMMANDS["pitch"])
-    w[rec.C_PSI] = math.radians(COMMANDS["yaw"])
-    w[rec.C_ZDOT] = COMMANDS["zdot"]
-    return w.copy()
+    """The paper's nominal vehicle row, reset to its start with the step commands set."""
+    row = _start(_PAPER)[0][None, :]
+    for action in timeline.plan(_PAPER.timeline, DT, N_STEPS).actions:
+        timeline.apply(action, row)
+    return row[0]
 
 
-def build_rows(params: np.ndarray, template: np.ndarray) -> np.ndarray:
-    """(N, WIDTH) rows: the template with each vehicle's parameters, reset exactly as Fleet.reset
-    would (the hover rotor speeds depend on the mass)."""
+def build_rows(params: np.ndarray, template: np.ndarray, names: tuple[str, ...] = sampling.UNCERTAIN,
+               dt: float = DT) -> np.ndarray:
+    """(N, WIDTH) rows: the template with each vehicle's parameters `names` (columns of params, in
+    the parameters' units), reset exactly as Fleet.reset would (the hover rotor speeds of an
+    airborne armed vehicle depend on its mass, g and kT)."""
     ws = np.empty((params.shape[0], rec.WIDTH))
     ws[:] = template
-    ws[:, _PARAM_COLS] = params
-    hover = np.sqrt(ws[:, rec.K_MASS] * ws[:, rec.K_G] / (4 * ws[:, rec.K_KT]))
-    ws[:, rec.MOTOR] = hover[:, None]
+    for j, name in enumerate(names):
+        spec = PARAMS[name]
+        ws[:, rec.LAYOUT.index[spec.state]] = spec.state_value(params[:, j], dt)
+    if template[rec.S_ARMED] != 0.0 and template[rec.S_LANDED] == 0.0:
+        hover = np.sqrt(ws[:, rec.K_MASS] * ws[:, rec.K_G] / (4 * ws[:, rec.K_KT]))
+        ws[:, rec.MOTOR] = hover[:, None]
     return ws
 
 
+def _needs_rings(ws: np.ndarray, rings: np.ndarray) -> bool:
+    return rings.shape[1] == 0 and bool((ws[:, rec.K_DELAY_STEPS] > 0).any())
+
+
+def _apply(action: Action, ws: np.ndarray, rings: np.ndarray, dt: float) -> np.ndarray:
+    """A timeline entry for every row: its parameters (as Fleet.set_param writes them), then its
+    setpoints. Returns the delay buffers, allocated if the entry switched a delay on."""
+    for name, value in action.params:
+        spec = PARAMS[name]
+        ws[:, rec.LAYOUT.index[spec.state]] = spec.state_value(value, dt)
+    if _needs_rings(ws, rings):
+        rings = delay_rings(ws)
+    timeline.apply(action, ws)
+    return rings
+
+
 @njit(cache=True, inline="always")
-def _fold(out, i, c, k, y, cmd, dt):
+def _fold(out, i, c, k, y, cmd, k_first):
     # out[i, c]: peak, k_peak, last k outside the band (−1: none), final — updated with sample k.
-    if k == 0 or (y > out[i, c, 0] if cmd >= 0.0 else y < out[i, c, 0]):
+    if k == k_first or (y > out[i, c, 0] if cmd >= 0.0 else y < out[i, c, 0]):
         out[i, c, 0] = y
         out[i, c, 1] = k
     if abs(y - cmd) > SETTLING_BAND * abs(cmd):
@@ -70,44 +101,81 @@ def _fold(out, i, c, k, y, cmd, dt):
 
 # Cached: core/jit_cache.py drops the cache when kernel.tick or any stage it inlines changes.
 @njit(cache=True, parallel=True)
-def fly(ws, dt, integrator, n_steps, cmd, acc, status):
-    """Fly every row of ws for n_steps ticks, folding roll/pitch/yaw (deg) and ż into acc (N, 4, 4)."""
-    no_ring = np.zeros(0)
+def fly(ws, rings, dt, integrator, k_start, k_stop, cmd, k0, k1, acc):
+    """Fly every row of ws from step k_start to k_stop, folding each sample k of channel c's window
+    k0[c]..k1[c] into acc (N, 4, 4): roll, pitch, yaw (deg) and ż, against the commands cmd. The
+    sample at k_start is folded only when k_start = 0 (otherwise the stretch before ended on it)."""
     for i in prange(ws.shape[0]):
         w = ws[i]
-        for c in range(4):
-            acc[i, c, 2] = -1.0
-        for k in range(n_steps + 1):
-            if k > 0:
-                kernel.tick(w, no_ring, dt, integrator)
-            _fold(acc, i, 0, k, math.degrees(w[rec.PHI]), cmd[0], dt)
-            _fold(acc, i, 1, k, math.degrees(w[rec.THETA]), cmd[1], dt)
-            _fold(acc, i, 2, k, math.degrees(w[rec.PSI]), cmd[2], dt)
-            _fold(acc, i, 3, k, w[rec.VZ], cmd[3], dt)
-        status[i] = w[rec.S_STATUS]
+        ring = rings[i]
+        for k in range(k_start, k_stop + 1):
+            if k > k_start:
+                kernel.tick(w, ring, dt, integrator)
+            elif k > 0:
+                continue
+            if k >= k0[0] and k <= k1[0]:
+                _fold(acc, i, 0, k, math.degrees(w[rec.PHI]), cmd[0], k0[0])
+            if k >= k0[1] and k <= k1[1]:
+                _fold(acc, i, 1, k, math.degrees(w[rec.THETA]), cmd[1], k0[1])
+            if k >= k0[2] and k <= k1[2]:
+                _fold(acc, i, 2, k, math.degrees(w[rec.PSI]), cmd[2], k0[2])
+            if k >= k0[3] and k <= k1[3]:
+                _fold(acc, i, 3, k, w[rec.VZ], cmd[3], k0[3])
+
+
+def _windows(plan: timeline.Plan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """cmd, k0, k1 of the four channels; a channel without metrics has the empty window −1..−1."""
+    ws = [plan.windows.get(name) for name in CHANNELS]
+    cmd = np.array([w.command if w else 1.0 for w in ws])
+    k0 = np.array([w.k0 if w else -1 for w in ws], dtype=np.int64)
+    k1 = np.array([w.k1 if w else -1 for w in ws], dtype=np.int64)
+    return cmd, k0, k1
+
+
+def _metrics(acc: np.ndarray, cmd: np.ndarray, k0: np.ndarray, k1: np.ndarray,
+             t: np.ndarray) -> np.ndarray:
+    """(N, 4, METRICS) from the folded peaks, last times outside the band and final values. A
+    settling time of NaN means the response is outside the band at its window's end (metrics.py:
+    None); a command of 0 has no overshoot (NaN)."""
+    metrics = np.empty(acc.shape[:2] + (len(METRICS),))
+    peak, kpeak, last_out, final = acc[..., 0], acc[..., 1].astype(np.int64), acc[..., 2], acc[..., 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        metrics[..., 0] = np.where(cmd != 0.0, (peak - cmd) / cmd * 100.0, np.nan)
+    settled = last_out < k1
+    lo = np.clip(last_out, 0, len(t) - 1).astype(np.int64)
+    first = t[np.clip(k0, 0, None)]
+    metrics[..., 1] = np.where(settled, np.where(last_out < 0, first, t[lo]), np.nan)
+    metrics[..., 2] = final - cmd
+    metrics[..., 3] = peak
+    metrics[..., 4] = t[kpeak]
+    return metrics
+
+
+def fly_chunk(study: Study, start: int, stop: int) -> dict[str, np.ndarray]:
+    """Samples start..stop−1 of the study: their parameters (N, sampled), status (N,) and metrics
+    (N, the study's channels, METRICS)."""
+    scenario = study.scenario
+    params = sampling.draw_sampled(study.seed, study.sampled, start, stop)
+    row, delayed = _start(scenario)
+    ws = build_rows(params, row, study.names, scenario.dt)
+    n = ws.shape[0]
+    rings = delay_rings(ws) if delayed or _needs_rings(ws, np.zeros((n, 0))) else np.zeros((n, 0))
+    plan = study.plan()
+    cmd, k0, k1 = _windows(plan)
+    acc = np.zeros((n, 4, 4))
+    acc[:, :, 2] = -1.0
+    integrator = kernel.INTEGRATORS[scenario.integrator]
+    for k_start, k_stop, actions in plan.segments():
+        for action in actions:
+            rings = _apply(action, ws, rings, scenario.dt)
+        fly(ws, rings, scenario.dt, integrator, k_start, k_stop, cmd, k0, k1, acc)
+    t = np.arange(scenario.n_steps + 1) * scenario.dt
+    metrics = _metrics(acc, cmd, k0, k1, t)[:, [CHANNELS.index(c) for c in plan.windows]]
+    return {"start": start, "params": params, "status": ws[:, rec.S_STATUS].astype(np.int8),
+            "metrics": metrics}
 
 
 def run_chunk(seed: int, start: int, stop: int, distribution: str = "uniform",
               integrator: str = "euler") -> dict[str, np.ndarray]:
-    """Samples start..stop−1: their parameters, status and metrics (N, 4 channels, METRICS).
-
-    A settling time of NaN means the response is outside the band at the end (metrics.py: None).
-    """
-    params = draw(seed, start, stop, distribution)
-    ws = build_rows(params, template_row(integrator))
-    n = ws.shape[0]
-    cmd = np.array([COMMANDS[c] for c in CHANNELS])
-    acc = np.zeros((n, 4, 4))
-    status = np.zeros(n)
-    fly(ws, DT, kernel.INTEGRATORS[integrator], N_STEPS, cmd, acc, status)
-    t = np.arange(N_STEPS + 1) * DT
-    metrics = np.empty((n, 4, len(METRICS)))
-    peak, kpeak, last_out, final = acc[..., 0], acc[..., 1].astype(np.int64), acc[..., 2], acc[..., 3]
-    metrics[..., 0] = (peak - cmd) / cmd * 100.0
-    settled = last_out < N_STEPS
-    lo = np.clip(last_out, 0, N_STEPS).astype(np.int64)
-    metrics[..., 1] = np.where(settled, np.where(last_out < 0, 0.0, t[lo]), np.nan)
-    metrics[..., 2] = final - cmd
-    metrics[..., 3] = peak
-    metrics[..., 4] = t[kpeak]
-    return {"start": start, "params": params, "status": status.astype(np.int8), "metrics": metrics}
+    """Samples start..stop−1 of `montecarlo paper` (Table 2's parameters, one distribution)."""
+    return fly_chunk(paper_study(seed, stop, distribution, integrator), start, stop)

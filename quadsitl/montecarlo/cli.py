@@ -1,15 +1,21 @@
-"""`quadsitl montecarlo paper --samples N --seed S`: the paper's scenario over Table 2's uncertainties.
+"""`quadsitl montecarlo paper|FILE.toml --samples N --seed S`: a scenario over sampled parameters.
 
-Writes DIR/summary.json (percentiles per channel, fraction diverged, worst cases with their
-parameters) and DIR/histogram.png; `--save-samples` adds DIR/samples.npz (every sample's parameters,
-status and metrics). Chunks run here (both cores, through the compiled batch) or on a Dask cluster
+`paper` is the paper's scenario over Table 2's uncertainties; a study file (montecarlo/study.py,
+docs/scenarios.md) names any scenario and samples any parameter the physics reads. Writes
+DIR/summary.json (percentiles per channel, fraction diverged, worst cases with their parameters)
+and DIR/histogram.png; `--save-samples` adds DIR/samples.npz (every sample's parameters, status and
+metrics). Chunks run here (both cores, through the compiled batch) or on a Dask cluster
 (`--scheduler ADDRESS`, or `--workers K` for a LocalCluster on this machine); the result is the same
 for the same seed however the samples are split.
+
+From Python: `run_study(study)` for any Study, `simulate(seed, n, distribution, integrator)` for
+`paper`; both return (params, status, metrics).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -18,8 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
-from quadsitl.montecarlo.batch import CHANNELS, METRICS, UNITS, run_chunk
-from quadsitl.montecarlo.sampling import DISTRIBUTIONS, UNCERTAIN
+from quadsitl.core.params import ConfigError
+from quadsitl.montecarlo import study as studies
+from quadsitl.montecarlo.batch import METRICS, UNITS, fly_chunk
+from quadsitl.montecarlo.sampling import DISTRIBUTIONS
+from quadsitl.montecarlo.study import Study
 from quadsitl.montecarlo.summary import histogram, summarise
 
 DEFAULT_CHUNK = 1 << 16
@@ -27,13 +36,18 @@ PROGRESS_FROM = 50_000  # samples; smaller runs finish before a bar would help
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("scenario", choices=["paper"], help="the scenario to perturb")
-    parser.add_argument("--samples", type=int, default=10_000, help="number of samples (default 10000)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    parser.add_argument("--distribution", choices=DISTRIBUTIONS, default="uniform",
-                        help="uniform over Table 2's range (default), or normal with σ = range/3 "
-                             "truncated to the range")
-    parser.add_argument("--integrator", choices=["euler", "rk4"], default="euler")
+    parser.add_argument("scenario", metavar="paper|FILE.toml",
+                        help="`paper` (the paper's scenario over Table 2's uncertainties) or a study "
+                             "file naming a scenario and the parameters to sample (docs/scenarios.md)")
+    parser.add_argument("--samples", type=int, default=None,
+                        help=f"number of samples (default: the file's, else {studies.DEFAULT_SAMPLES})")
+    parser.add_argument("--seed", type=int, default=None, help="random seed (default: the file's, else 0)")
+    parser.add_argument("--distribution", choices=DISTRIBUTIONS, default=None,
+                        help="`paper` only: uniform over Table 2's range (default), or normal with "
+                             "σ = range/3 truncated to the range")
+    parser.add_argument("--integrator", choices=["euler", "rk4"], default=None,
+                        help="replace the scenario's integrator (default: the file's, else the "
+                             "scenario's)")
     parser.add_argument("--out", type=Path, default=Path("montecarlo-out"), help="output folder")
     parser.add_argument("--chunk", type=int, default=None,
                         help=f"samples per chunk (default {DEFAULT_CHUNK}, or samples/(4·workers) "
@@ -47,12 +61,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def _chunk_task(seed, start, stop, distribution, integrator, threads):
+def _chunk_task(study, start, stop, threads):
     """What a Dask worker runs: one chunk, with the compiled batch limited to `threads` threads."""
     import numba
 
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
-    return run_chunk(seed, start, stop, distribution, integrator)
+    return fly_chunk(study, start, stop)
 
 
 def _bounds(n: int, chunk: int) -> list[tuple[int, int]]:
@@ -69,20 +83,20 @@ def _progress(total: int, disabled: bool):
     return tqdm(total=total, unit="sample", unit_scale=True, file=sys.stderr, desc="montecarlo")
 
 
-def run_local(seed, n, distribution, integrator, chunk, bar=None) -> list[dict]:
+def _run_local(study: Study, chunk: int, bar=None) -> list[dict]:
     parts = []
-    for a, b in _bounds(n, chunk):
-        parts.append(run_chunk(seed, a, b, distribution, integrator))
+    for a, b in _bounds(study.samples, chunk):
+        parts.append(fly_chunk(study, a, b))
         if bar is not None:
             bar.update(b - a)
     return parts
 
 
-def run_dask(client, seed, n, distribution, integrator, chunk, bar=None) -> list[dict]:
+def _run_dask(client, study: Study, chunk: int, bar=None) -> list[dict]:
     from distributed import as_completed
 
-    futures = [client.submit(_chunk_task, seed, a, b, distribution, integrator, 1, pure=False)
-               for a, b in _bounds(n, chunk)]
+    futures = [client.submit(_chunk_task, study, a, b, 1, pure=False)
+               for a, b in _bounds(study.samples, chunk)]
     parts = []
     for fut in as_completed(futures):
         part = fut.result()
@@ -92,24 +106,30 @@ def run_dask(client, seed, n, distribution, integrator, chunk, bar=None) -> list
     return parts
 
 
-def _join(parts: list[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _join(study: Study, parts: list[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     parts = sorted(parts, key=lambda p: p["start"])
     if not parts:
-        return np.empty((0, len(UNCERTAIN))), np.empty(0, np.int8), np.empty((0, 4, len(METRICS)))
+        return (np.empty((0, len(study.sampled))), np.empty(0, np.int8),
+                np.empty((0, len(study.channels()), len(METRICS))))
     return (np.concatenate([p["params"] for p in parts]),
             np.concatenate([p["status"] for p in parts]),
             np.concatenate([p["metrics"] for p in parts]))
 
 
-def simulate(seed: int, n: int, distribution: str = "uniform", integrator: str = "euler",
-             chunk: int | None = None, client=None, bar=None):
-    """All n samples: (params (n, 5), status (n,), metrics (n, 4, len(METRICS)))."""
+def run_study(study: Study, chunk: int | None = None, client=None, bar=None):
+    """All the study's samples: (params (n, sampled), status (n,), metrics (n, channels, METRICS))."""
     if client is None:
-        return _join(run_local(seed, n, distribution, integrator, chunk or DEFAULT_CHUNK, bar))
+        return _join(study, _run_local(study, chunk or DEFAULT_CHUNK, bar))
     if chunk is None:
         workers = max(1, len(client.scheduler_info().get("workers", {})))
-        chunk = max(1024, min(DEFAULT_CHUNK, math.ceil(n / (4 * workers))))
-    return _join(run_dask(client, seed, n, distribution, integrator, chunk, bar))
+        chunk = max(1024, min(DEFAULT_CHUNK, math.ceil(study.samples / (4 * workers))))
+    return _join(study, _run_dask(client, study, chunk, bar))
+
+
+def simulate(seed: int, n: int, distribution: str = "uniform", integrator: str = "euler",
+             chunk: int | None = None, client=None, bar=None):
+    """`montecarlo paper`'s n samples: (params (n, 5), status (n,), metrics (n, 4, len(METRICS)))."""
+    return run_study(studies.paper_study(seed, n, distribution, integrator), chunk, client, bar)
 
 
 def _client(args):
@@ -126,8 +146,35 @@ def _client(args):
     return None, None
 
 
+def _study(args: argparse.Namespace) -> Study:
+    """The study the command line names, with its flags applied over the file's values."""
+    if args.scenario == "paper":
+        return studies.paper_study(0 if args.seed is None else args.seed,
+                                   args.samples or studies.DEFAULT_SAMPLES,
+                                   args.distribution or "uniform", args.integrator or "euler")
+    if args.distribution is not None:
+        raise ConfigError("--distribution: only for `paper`; a study file gives each parameter's "
+                          "distribution in its [sample.NAME] table")
+    if not args.scenario.endswith(".toml") and not Path(args.scenario).exists():
+        raise ConfigError(f"{args.scenario!r}: neither `paper` nor a study file (.toml)")
+    study = studies.load(args.scenario)
+    if args.samples is not None:
+        study = dataclasses.replace(study, samples=args.samples)
+    if args.seed is not None:
+        study = dataclasses.replace(study, seed=args.seed)
+    return study.with_integrator(args.integrator) if args.integrator else study
+
+
+def _title(study: Study) -> str:
+    if study.file is None:
+        return (f"{study.scenario.name} scenario, {study.samples} samples, {study.distribution} "
+                f"(seed {study.seed})")
+    return (f"{study.scenario.name}: {study.samples} samples of {', '.join(study.names)} "
+            f"(seed {study.seed})")
+
+
 def run(args: argparse.Namespace) -> int:
-    if args.samples < 1:
+    if args.samples is not None and args.samples < 1:
         print("quadsitl montecarlo: --samples must be ≥ 1", file=sys.stderr)
         return 2
     if args.chunk is not None and args.chunk < 1:
@@ -137,12 +184,12 @@ def run(args: argparse.Namespace) -> int:
         print("quadsitl montecarlo: --scheduler/--workers need dask.distributed "
               "(pip install 'quadsitl[bench]')", file=sys.stderr)
         return 2
+    study = _study(args)
     t0 = time.perf_counter()
     client, cluster = _client(args)
-    bar = _progress(args.samples, args.no_progress)
+    bar = _progress(study.samples, args.no_progress)
     try:
-        params, status, metrics = simulate(args.seed, args.samples, args.distribution,
-                                           args.integrator, args.chunk, client, bar)
+        params, status, metrics = run_study(study, args.chunk, client, bar)
     finally:
         if bar is not None:
             bar.close()
@@ -151,17 +198,15 @@ def run(args: argparse.Namespace) -> int:
         if cluster is not None:
             cluster.close()
     elapsed = time.perf_counter() - t0
-    summary = summarise(params, status, metrics, seed=args.seed, distribution=args.distribution,
-                        integrator=args.integrator)
+    summary = summarise(study, params, status, metrics)
     summary["wall_time_s"] = round(elapsed, 3)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    histogram(metrics, args.out / "histogram.png",
-              f"paper scenario, {args.samples} samples, {args.distribution} (seed {args.seed})")
+    histogram(metrics, args.out / "histogram.png", _title(study), study.channels(), study.scenario.dt)
     if args.save_samples:
         np.savez_compressed(args.out / "samples.npz", params=params, status=status, metrics=metrics,
-                            param_names=np.array(UNCERTAIN), metric_names=np.array(METRICS),
-                            channels=np.array(CHANNELS))
+                            param_names=np.array(study.names), metric_names=np.array(METRICS),
+                            channels=np.array(study.channels()))
     _print(summary, elapsed)
     print(f"wrote {args.out / 'summary.json'}, {args.out / 'histogram.png'}")
     return 0

@@ -55,7 +55,7 @@ def paper() -> Scenario:
 BUILT_IN = {"paper": paper}
 
 
-def _number(value: Any, key: str) -> float:
+def finite_number(value: Any, key: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise ConfigError(f"{key}: expected a finite number, got {value!r}")
     return float(value)
@@ -64,7 +64,7 @@ def _number(value: Any, key: str) -> float:
 def _vector(value: Any, key: str, n: int = 3) -> tuple[float, ...]:
     if not isinstance(value, list) or len(value) != n:
         raise ConfigError(f"{key}: expected a list of {n} numbers, got {value!r}")
-    return tuple(_number(v, f"{key}[{i}]") for i, v in enumerate(value))
+    return tuple(finite_number(v, f"{key}[{i}]") for i, v in enumerate(value))
 
 
 def _check_keys(table: dict[str, Any], allowed: set[str], where: str) -> None:
@@ -80,7 +80,7 @@ def _entry(step: Any, here: str, config: Config, dt: float,
         raise ConfigError(f"{here[:-1]}: expected a table")
     if "t" not in step:
         raise ConfigError(f"{here}t: missing (every setpoint step needs a time)")
-    t = _number(step["t"], f"{here}t")
+    t = finite_number(step["t"], f"{here}t")
     if not 0.0 <= t <= duration:
         raise ConfigError(f"{here}t: {t} s is outside the horizon [0, {duration}] s")
     params, setpoints = [], []
@@ -111,7 +111,7 @@ def _entry(step: Any, here: str, config: Config, dt: float,
 
 
 def _setpoint_value(key: str, value: Any, here: str, config: Config) -> float:
-    v = _number(value, f"{here}{key}")
+    v = finite_number(value, f"{here}{key}")
     f = tl.FIELDS[key]
     if not f.lo <= v <= f.hi:
         raise ConfigError(f"{here}{key}: {v} is outside [{f.lo:g}, {f.hi:g}] ({f.unit})")
@@ -142,10 +142,10 @@ def from_table(doc: dict[str, Any], name: str, where: str = "") -> Scenario:
     if integrator not in kernel.INTEGRATORS:
         raise ConfigError(f"{where}integrator: expected one of {', '.join(kernel.INTEGRATORS)}, "
                           f"got {integrator!r}")
-    dt = _number(doc.get("dt", 0.01), f"{where}dt")
+    dt = finite_number(doc.get("dt", 0.01), f"{where}dt")
     if dt <= 0:
         raise ConfigError(f"{where}dt: must be > 0 s, got {dt!r}")
-    duration = _number(doc.get("duration", 2.0), f"{where}duration")
+    duration = finite_number(doc.get("duration", 2.0), f"{where}duration")
     if duration <= 0 or duration / dt > 1e8:
         raise ConfigError(f"{where}duration: must be > 0 s and at most 1e8 steps, got {duration!r}")
 
