@@ -115,7 +115,7 @@ def histogram(metrics: np.ndarray, path: Path, title: str, channels: tuple[str, 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(len(channels), len(SUMMARISED), figsize=(12, 2.5 * len(channels)),
+    fig, axes = plt.subplots(len(channels), len(SUMMARISED), figsize=(12, max(3.5, 2.5 * len(channels))),
                              squeeze=False)
     labels = {"overshoot_pct": "overshoot (%)", "settling_time_s": "settling time (s)",
               "final_error": "final error"}
