@@ -21,7 +21,8 @@ COMMANDS = {
     "scenario": ("quadsitl.scenario.cli", "run an offline scenario (`paper` or a TOML file)"),
     "mission": ("quadsitl.mission.cli", "fly a mission file against a simulator over MAVLink"),
     "view": ("quadsitl.viz.cli", "turn a MAVLink .tlog into a rerun recording"),
-    "montecarlo": ("quadsitl.montecarlo.cli", "Monte-Carlo over sampled parameters (`paper` or a study file)"),
+    "montecarlo": ("quadsitl.montecarlo.cli",
+                   "Monte-Carlo over sampled parameters (`paper` or a study file)"),
 }
 
 

@@ -41,7 +41,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "file naming a scenario and the parameters to sample (docs/scenarios.md)")
     parser.add_argument("--samples", type=int, default=None,
                         help=f"number of samples (default: the file's, else {studies.DEFAULT_SAMPLES})")
-    parser.add_argument("--seed", type=int, default=None, help="random seed (default: the file's, else 0)")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="random seed (default: the file's, else 0)")
     parser.add_argument("--distribution", choices=DISTRIBUTIONS, default=None,
                         help="`paper` only: uniform over Table 2's range (default), or normal with "
                              "σ = range/3 truncated to the range")

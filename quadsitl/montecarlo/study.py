@@ -83,8 +83,9 @@ def load(path: str | Path) -> Study:
     where = f"{path}: "
     for key in doc:
         if key not in _KEYS:
-            raise ConfigError(f"{where}{key}: unknown key (a study file has: {', '.join(sorted(_KEYS))}; "
-                              "scenario keys go in its scenario file or a [scenario] table)")
+            raise ConfigError(f"{where}{key}: unknown key (a study file has: "
+                              f"{', '.join(sorted(_KEYS))}; scenario keys go in its scenario file "
+                              "or a [scenario] table)")
     scenario = _scenario(doc.get("scenario"), Path(path), where)
     samples = _whole(doc.get("samples", DEFAULT_SAMPLES), f"{where}samples", 1)
     seed = _whole(doc.get("seed", 0), f"{where}seed", 0)
@@ -113,14 +114,14 @@ def _scenario(value: Any, path: Path, where: str) -> Scenario:
     if isinstance(value, dict):
         return definition.from_table(value, name=path.stem, where=f"{where}scenario.")
     if not isinstance(value, str):
-        raise ConfigError(f"{where}scenario: expected a built-in name ({', '.join(definition.BUILT_IN)}), "
-                          "a scenario file or a [scenario] table")
+        raise ConfigError(f"{where}scenario: expected a built-in name "
+                          f"({', '.join(definition.BUILT_IN)}), a scenario file or a [scenario] table")
     if value in definition.BUILT_IN:
         return definition.BUILT_IN[value]()
     file = path.parent / value
     if not file.exists():
-        raise ConfigError(f"{where}scenario: {value!r} is neither built in ({', '.join(definition.BUILT_IN)}) "
-                          f"nor a file (looked for {file})")
+        raise ConfigError(f"{where}scenario: {value!r} is neither built in "
+                          f"({', '.join(definition.BUILT_IN)}) nor a file (looked for {file})")
     return definition.load(file)
 
 
@@ -160,7 +161,8 @@ def _sampled(key: str, table: Any, scenario: Scenario, here: str) -> Sampled:
         if k not in table:
             raise ConfigError(f"{here}.{k}: missing (a {dist} distribution needs "
                               f"{', '.join(sorted(required))})")
-    g = {k: definition.finite_number(v, f"{here}.{k}") for k, v in table.items() if k != "distribution"}
+    g = {k: definition.finite_number(v, f"{here}.{k}")
+         for k, v in table.items() if k != "distribution"}
     if dist == "uniform":
         if not g["low"] < g["high"]:
             raise ConfigError(f"{here}.high: {g['high']} must be above low = {g['low']}")

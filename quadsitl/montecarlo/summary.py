@@ -52,7 +52,8 @@ def _parameters(study: Study, params: np.ndarray) -> dict[str, Any]:
     return out
 
 
-def summarise(study: Study, params: np.ndarray, status: np.ndarray, metrics: np.ndarray) -> dict[str, Any]:
+def summarise(study: Study, params: np.ndarray, status: np.ndarray,
+              metrics: np.ndarray) -> dict[str, Any]:
     """The JSON summary of a study's samples: metrics (N, the study's channels, METRICS)."""
     n = params.shape[0]
     plan = study.plan()
@@ -115,8 +116,8 @@ def histogram(metrics: np.ndarray, path: Path, title: str, channels: tuple[str, 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(len(channels), len(SUMMARISED), figsize=(12, max(3.5, 2.5 * len(channels))),
-                             squeeze=False)
+    height = max(3.5, 2.5 * len(channels))
+    fig, axes = plt.subplots(len(channels), len(SUMMARISED), figsize=(12, height), squeeze=False)
     labels = {"overshoot_pct": "overshoot (%)", "settling_time_s": "settling time (s)",
               "final_error": "final error"}
     for c, name in enumerate(channels):
