@@ -143,7 +143,8 @@ def _metrics(acc: np.ndarray, cmd: np.ndarray, k0: np.ndarray, k1: np.ndarray,
     metrics = np.empty(acc.shape[:2] + (len(METRICS),))
     peak, kpeak, last_out, final = acc[..., 0], acc[..., 1].astype(np.int64), acc[..., 2], acc[..., 3]
     with np.errstate(divide="ignore", invalid="ignore"):
-        metrics[..., 0] = np.where(cmd != 0.0, (peak - cmd) / cmd * 100.0, np.nan)
+        metrics[..., 0] = (peak - cmd) / cmd * 100.0
+    metrics[:, cmd == 0.0, 0] = np.nan
     settled = last_out < k1
     lo = np.clip(last_out, 0, len(t) - 1).astype(np.int64)
     first = t[np.clip(k0, 0, None)]
@@ -173,7 +174,9 @@ def fly_chunk(study: Study, start: int, stop: int) -> dict[str, np.ndarray]:
             rings = _apply(action, ws, rings, scenario.dt)
         fly(ws, rings, scenario.dt, integrator, k_start, k_stop, cmd, k0, k1, acc)
     t = np.arange(scenario.n_steps + 1) * scenario.dt
-    metrics = _metrics(acc, cmd, k0, k1, t)[:, [CHANNELS.index(c) for c in plan.windows]]
+    metrics = _metrics(acc, cmd, k0, k1, t)
+    if len(plan.windows) < len(CHANNELS):
+        metrics = metrics[:, [CHANNELS.index(c) for c in plan.windows]]
     return {"start": start, "params": params, "status": ws[:, rec.S_STATUS].astype(np.int8),
             "metrics": metrics}
 
