@@ -211,6 +211,32 @@ class Landing:
 
 
 @dataclass(frozen=True)
+class Navigation:
+    """Mission flight (docs/sitl.md, "Missions"): each personality reads its own autopilot's names,
+    with that autopilot's units and defaults (PX4 v1.15, ArduCopter 4.5)."""
+
+    xy_cruise: float = _p("MPC_XY_CRUISE", 5.0, "m/s", "px4: horizontal speed between mission waypoints",
+                          0.0, 20.0, lo_open=True)
+    acc_rad: float = _p("NAV_ACC_RAD", 10.0, "m", "px4: horizontal acceptance radius of a waypoint",
+                        0.05, 200.0)
+    alt_rad: float = _p("NAV_MC_ALT_RAD", 0.8, "m", "px4: vertical acceptance radius of a waypoint",
+                        0.05, 10.0)
+    z_auto_up: float = _p("MPC_Z_V_AUTO_UP", 3.0, "m/s", "px4: climb speed in missions", 0.5, 8.0)
+    z_auto_dn: float = _p("MPC_Z_V_AUTO_DN", 1.5, "m/s", "px4: descent speed in missions", 0.5, 4.0)
+    wp_speed: float = _p("WPNAV_SPEED", 1000.0, "cm/s", "ardupilot: horizontal speed in AUTO", 20.0,
+                         2000.0)
+    wp_radius: float = _p("WPNAV_RADIUS", 200.0, "cm", "ardupilot: a waypoint is reached within this",
+                          5.0, 1000.0)
+    wp_speed_up: float = _p("WPNAV_SPEED_UP", 250.0, "cm/s", "ardupilot: climb speed in AUTO", 10.0,
+                            1000.0)
+    wp_speed_dn: float = _p("WPNAV_SPEED_DN", 150.0, "cm/s", "ardupilot: descent speed in AUTO", 10.0,
+                            500.0)
+    mis_restart: int = _p("MIS_RESTART", 0, "enum",
+                          "ardupilot: re-entering AUTO 0 resumes the mission, 1 restarts it", 0, 1,
+                          kind=int)
+
+
+@dataclass(frozen=True)
 class Config:
     """Everything that defines one vehicle's physics and control."""
 
@@ -219,6 +245,7 @@ class Config:
     outer: OuterLoop = field(default_factory=OuterLoop)
     setpoints: Setpoints = field(default_factory=Setpoints)
     landing: Landing = field(default_factory=Landing)
+    navigation: Navigation = field(default_factory=Navigation)
 
     def replace_param(self, name: str, value: float) -> Config:
         """A copy with one MAVLink-named parameter changed; raises ConfigError if invalid."""
@@ -287,7 +314,7 @@ class ParamSpec:
 
 
 _GROUPS = {"plant": Plant, "gains": Gains, "outer": OuterLoop, "setpoints": Setpoints,
-           "landing": Landing}
+           "landing": Landing, "navigation": Navigation}
 
 
 def _build_registry() -> dict[str, ParamSpec]:

@@ -17,7 +17,7 @@ from quadsitl.core import record as rec
 from quadsitl.sitl.setpoints import MAX_POSITION
 from quadsitl.sitl.modes import Activity
 from quadsitl.sitl.telemetry import ALT_ABOVE_HOME, GLOBAL_FRAMES, Streams, Telemetry
-from quadsitl.sitl.vehicle import ACCEPTED, DENIED, FORCE_MAGIC, TEMP_REJECTED, Vehicle
+from quadsitl.sitl.vehicle import ACCEPTED, DENIED, FAILED, FORCE_MAGIC, TEMP_REJECTED, Vehicle
 
 M = mavlink
 UNSUPPORTED = M.MAV_RESULT_UNSUPPORTED
@@ -147,6 +147,29 @@ def _set_home(c: CommandContext, p: list[float]) -> int:
     return ACCEPTED
 
 
+def _mission_start(c: CommandContext, p: list[float]) -> int:
+    """MISSION_START: into the mission mode and fly. PX4 (Commander) needs a valid mission and arms the
+    vehicle; p1 the first item. ArduCopter sets AUTO and may then take off from the ground (it sets
+    auto_armed, which a throttle stick would otherwise)."""
+    v = c.vehicle
+    mode = v.p.mode(v.p.mission_mode)
+    refusal = v.mission.refusal()
+    if refusal is not None:
+        v.emit(M.MAV_SEVERITY_WARNING, f"MISSION_START rejected: {refusal}")
+        return DENIED if v.p.name == "px4" else FAILED
+    v.mission.start_command(p[0])
+    result = v.set_mode(mode, c.t) if v.mode != mode else v.resume_mission(c.t)
+    if result == ACCEPTED and v.p.name == "px4" and not v.armed:
+        result = v.arm(True, False, c.t)
+    return result
+
+
+def _set_mission_current(c: CommandContext, p: list[float]) -> int:
+    """DO_SET_MISSION_CURRENT: p1 the item to fly next."""
+    ok = math.isfinite(p[0]) and c.vehicle.mission.set_current(int(p[0]))
+    return ACCEPTED if ok else DENIED
+
+
 def _reboot(c: CommandContext, p: list[float]) -> int:
     """PREFLIGHT_REBOOT_SHUTDOWN p1 = 1 reboots the autopilot: refused while armed, as PX4 does,
     unless the vehicle has failed (the kernel froze it): then the reboot is the way back."""
@@ -205,6 +228,8 @@ HANDLERS: dict[int, Callable[[CommandContext, list[float]], int]] = {
     M.MAV_CMD_GET_MESSAGE_INTERVAL: _get_message_interval,
     M.MAV_CMD_RUN_PREARM_CHECKS: lambda c, p: ACCEPTED,
     M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: _reboot,
+    M.MAV_CMD_MISSION_START: _mission_start,
+    M.MAV_CMD_DO_SET_MISSION_CURRENT: _set_mission_current,
 }
 
 
@@ -224,8 +249,8 @@ def execute(c: CommandContext, msg) -> int:
 
 
 def mission_item(c: CommandContext, msg) -> int:
-    """A MISSION_ITEM(_INT) outside an upload (uploads are refused at MISSION_COUNT), read as
-    ArduCopter's GCS_MAVLINK::handle_mission_item does: current = 2 is a guided goto (MAVProxy
+    """A MISSION_ITEM(_INT) with current = 2 or 3 in the ardupilot personality, read as ArduCopter's
+    GCS_MAVLINK::handle_mission_item does: current = 2 is a guided goto (MAVProxy
     `guided` with guided_use_reposition 0), flown as a GUIDED position target and only in GUIDED
     (ModeAuto::do_guided); current = 3 (MAVProxy `changealt`) is accepted and, as in ArduCopter 4.5,
     not acted on. Returns the MAV_MISSION_RESULT for the MISSION_ACK."""

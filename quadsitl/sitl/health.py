@@ -52,6 +52,7 @@ KINDS: dict[str, tuple[int, str, Callable[[Simulator], int]]] = {
     "CMD_REJECT": (2, "commands answered other than ACCEPTED (nonsense parameters, unsupported, denied)",
                    _counter("commands_rejected")),
     "PARAM_REJ": (2, "PARAM_SET values refused (the value stays)", _counter("params_rejected")),
+    "MIS_REJECT": (2, "mission-protocol messages answered with an error MISSION_ACK", _counter("mission_rejected")),
     "UNSIGNED": (3, "unsigned frames while signing is required", _signing("unsigned")),
     "BAD_SIG": (3, "frames whose signature does not match the key", _signing("bad_signature")),
     "REPLAYED": (3, "signed frames with an old timestamp (replays)", _signing("replayed")),

@@ -3,7 +3,8 @@
 A vehicle has a *mode* (what the heartbeat reports, in the personality's encoding) and an
 *activity* (what the outer loop is doing: holding, following external setpoints, taking off,
 landing, returning). Several modes share an activity: with no RC in a simulator, PX4's manual
-modes and ArduCopter's STABILIZE/ALT_HOLD hold position like Hold does (docs/sitl.md).
+modes and ArduCopter's STABILIZE/ALT_HOLD hold position like Hold does (docs/sitl.md). PX4's
+AUTO_MISSION and ArduCopter's AUTO fly the stored mission.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ class Activity(enum.Enum):
     TAKEOFF = "takeoff"
     LAND = "land"
     RTL = "rtl"
+    MISSION = "mission"  # flying the stored mission (mission_exec.py)
 
 
 @dataclass(frozen=True)
@@ -48,6 +50,7 @@ class Personality:
     #                 MISSION_ITEM gotos and holds position targets until replaced)
     land_mode: str
     rtl_mode: str
+    mission_mode: str  # the mode that flies the stored mission
     after_landing_mode: str  # the mode after touchdown and disarm
     offboard_needs_fresh_setpoint: bool
     params_bytewise: bool  # INT32 parameters copied bytewise into the float (PX4) or cast (ArduPilot)
@@ -85,7 +88,7 @@ PX4 = Personality(
         Mode("POSCTL", _px4(3), Activity.HOLD, autonomous=False),
         Mode("AUTO_TAKEOFF", _px4(4, 2), Activity.TAKEOFF),
         Mode("AUTO_LOITER", _px4(4, 3), Activity.HOLD),
-        Mode("AUTO_MISSION", _px4(4, 4), Activity.HOLD),
+        Mode("AUTO_MISSION", _px4(4, 4), Activity.MISSION),
         Mode("AUTO_RTL", _px4(4, 5), Activity.RTL),
         Mode("AUTO_LAND", _px4(4, 6), Activity.LAND),
         Mode("OFFBOARD", _px4(6), Activity.OFFBOARD),
@@ -97,6 +100,7 @@ PX4 = Personality(
     goto_mode="AUTO_LOITER",
     land_mode="AUTO_LAND",
     rtl_mode="AUTO_RTL",
+    mission_mode="AUTO_MISSION",
     after_landing_mode="AUTO_LOITER",
     offboard_needs_fresh_setpoint=True,
     params_bytewise=True,
@@ -112,7 +116,7 @@ ARDUPILOT = Personality(
         Mode("STABILIZE", 0, Activity.HOLD, autonomous=False),
         Mode("ACRO", 1, Activity.HOLD, autonomous=False),
         Mode("ALT_HOLD", 2, Activity.HOLD, autonomous=False),
-        Mode("AUTO", 3, Activity.HOLD),
+        Mode("AUTO", 3, Activity.MISSION),
         Mode("GUIDED", 4, Activity.OFFBOARD),
         Mode("LOITER", 5, Activity.HOLD),
         Mode("RTL", 6, Activity.RTL),
@@ -128,6 +132,7 @@ ARDUPILOT = Personality(
     goto_mode="GUIDED",
     land_mode="LAND",
     rtl_mode="RTL",
+    mission_mode="AUTO",
     after_landing_mode="LAND",
     offboard_needs_fresh_setpoint=False,
     params_bytewise=False,

@@ -1,6 +1,6 @@
 """The small request/reply services every client probes: MAVLink FTP (answered "file not found" so
-clients fall back to the parameter protocol at once), the mission protocol (no missions stored),
-PING and TIMESYNC."""
+clients fall back to the parameter protocol at once), PING and TIMESYNC; MISSION_ACK for the
+guided gotos (the mission protocol is mission_protocol.py)."""
 
 from __future__ import annotations
 
@@ -32,20 +32,6 @@ def ftp_reply(msg):
         out[4] = 1  # size
         out[12] = FTP_ERR_FILE_NOT_FOUND if opcode in _FTP_FILE_OPS else FTP_ERR_UNKNOWN_COMMAND
     return M.MAVLink_file_transfer_protocol_message(0, msg.get_srcSystem(), msg.get_srcComponent(), list(out))
-
-
-def mission_reply(msg):
-    """The mission-protocol answer, or None (MISSION_ACK from the client is accepted silently)."""
-    kind = msg.get_type()
-    src, comp = msg.get_srcSystem(), msg.get_srcComponent()
-    mtype = getattr(msg, "mission_type", 0)
-    if kind == "MISSION_REQUEST_LIST":
-        return M.MAVLink_mission_count_message(src, comp, 0, mtype)
-    if kind == "MISSION_CLEAR_ALL":
-        return mission_ack(msg, M.MAV_MISSION_ACCEPTED)
-    if kind == "MISSION_COUNT":  # uploads: only the empty mission is stored
-        return mission_ack(msg, M.MAV_MISSION_ACCEPTED if msg.count == 0 else M.MAV_MISSION_UNSUPPORTED)
-    return None
 
 
 def mission_ack(msg, result: int):

@@ -24,6 +24,8 @@ from quadsitl.core.params import Config, paper
 from quadsitl.mavlink.protocol import Link, Received
 from quadsitl.sitl import commands, services
 from quadsitl.sitl.health import Health
+from quadsitl.sitl.mission_exec import MissionExecutor
+from quadsitl.sitl.mission_protocol import Item, MissionProtocol
 from quadsitl.sitl.modes import PERSONALITIES
 from quadsitl.sitl.params_protocol import ParamTable
 from quadsitl.sitl.telemetry import Home, StreamGroup, Telemetry
@@ -77,6 +79,7 @@ class Counters:
     wrong_target: int = 0  # messages addressed to a system or component that is not ours
     commands_rejected: int = 0  # COMMAND_ACKs other than ACCEPTED / IN_PROGRESS
     params_rejected: int = 0  # PARAM_SETs refused
+    mission_rejected: int = 0  # mission-protocol messages answered with an error
 
 
 class Simulator:
@@ -102,11 +105,16 @@ class Simulator:
         self.vehicles: list[Vehicle] = []
         self.telemetry: list[Telemetry] = []
         self.params: list[ParamTable] = []
+        self.missions: list[MissionProtocol] = []  # per vehicle; kept across a reboot, as PX4 keeps them
+        self._mission_peer: list[tuple[int, Any] | None] = []  # (link, address) of the last mission client
         self.health = Health(self)
         for i in range(opts.count):
             self.vehicles.append(None)
             self.telemetry.append(None)
             self.params.append(None)
+            self.missions.append(MissionProtocol(opts.personality, opts.sysid + i, self._home_item(i),
+                                                 lambda mtype, i=i: self.vehicles[i].mission.mission_changed(mtype)))
+            self._mission_peer.append(None)
             self._start_vehicle(i)
         self.stream_groups = [StreamGroup(len(self.vehicles)) for _ in links]
         self.streams = [g.streams for g in self.stream_groups]  # [link][vehicle]
@@ -121,15 +129,17 @@ class Simulator:
             "PARAM_REQUEST_LIST": self._on_param_list, "PARAM_REQUEST_READ": self._on_param_read,
             "PARAM_SET": self._on_param_set,
             "FILE_TRANSFER_PROTOCOL": lambda li, rx, v: self._reply(li, rx, v, services.ftp_reply(rx.msg)),
-            "MISSION_REQUEST_LIST": self._on_mission, "MISSION_CLEAR_ALL": self._on_mission,
-            "MISSION_COUNT": self._on_mission,
+            **{kind: self._on_mission for kind in (
+                "MISSION_REQUEST_LIST", "MISSION_CLEAR_ALL", "MISSION_COUNT", "MISSION_REQUEST",
+                "MISSION_REQUEST_INT", "MISSION_ACK", "MISSION_WRITE_PARTIAL_LIST")},
             "MISSION_ITEM": self._on_mission_item, "MISSION_ITEM_INT": self._on_mission_item,
+            "MISSION_SET_CURRENT": self._on_mission_set_current,
             "SETUP_SIGNING": self._on_setup_signing,
         }
         self._reported = [(v.mode, v.armed) for v in self.vehicles]
         self._seen = None  # (status column, armed column, modes) when last compared
         self._status = [rec.STATUS_OK] * len(self.vehicles)
-        self._silent = {"HEARTBEAT", "MISSION_ACK", "REQUEST_DATA_STREAM", "COMMAND_ACK", "RADIO_STATUS"}
+        self._silent = {"HEARTBEAT", "REQUEST_DATA_STREAM", "COMMAND_ACK", "RADIO_STATUS"}
 
     def _start_vehicle(self, i: int) -> None:
         """Vehicle i in its start condition (landed and disarmed, or hovering at --start-altitude),
@@ -141,6 +151,7 @@ class Simulator:
         self.telemetry[i] = Telemetry(v, opts.home.offset(0.0, VEHICLE_SPACING_M * i), opts.epoch_s)
         self.telemetry[i].errors = self.health.sys_status_fields
         self.params[i] = ParamTable(v)
+        v.mission = MissionExecutor(v, self.missions[i], self.telemetry[i].to_ned)
 
     def reboot(self, i: int) -> None:
         """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: back to the start condition; parameters are kept
@@ -200,6 +211,7 @@ class Simulator:
         t = self.t
         for v in self.vehicles:
             v.update(t, self.dt)
+        self._mission_tick(t)
         self.fleet.step(1)
         self.counters.ticks += 1
         self._announce_changes()
@@ -289,6 +301,7 @@ class Simulator:
             except Exception as exc:  # a peer's message must never stop the simulator
                 self.counters.handler_errors += 1
                 self.event(M.MAV_SEVERITY_ERROR, f"{kind} not handled: {type(exc).__name__}", v.i)
+        self._send_mission_news()
         self._announce_changes()
 
     def _reply(self, li: int, rx: Received, v: Vehicle, msg) -> None:
@@ -319,11 +332,58 @@ class Simulator:
                                        frame=frame)
 
     def _on_mission_item(self, li: int, rx: Received, v: Vehicle) -> None:
-        """MISSION_ITEM(_INT) outside an upload: ArduCopter's guided goto (commands.mission_item)."""
+        """MISSION_ITEM(_INT): an item of an upload, or (ArduCopter, current = 2 or 3, whatever the
+        protocol's state, as GCS_MAVLINK::handle_mission_item) a guided goto (commands.mission_item)."""
+        if not (self.personality.name == "ardupilot" and rx.msg.current in (2, 3)):
+            self._on_mission(li, rx, v)
+            return
         result = commands.mission_item(self._context(li, v), rx.msg)
         if result != M.MAV_MISSION_ACCEPTED:
             self.counters.commands_rejected += 1
         self._reply(li, rx, v, services.mission_ack(rx.msg, result))
+
+    def _on_mission(self, li: int, rx: Received, v: Vehicle) -> None:
+        """The mission protocol (mission_protocol.py); its STATUSTEXTs go out as events."""
+        self._mission_peer[v.i] = (li, rx.addr)
+        protocol = self.missions[v.i]
+        before = protocol.rejected
+        self._mission_replies(v, li, rx.addr, protocol.handle(rx.msg, self.t))
+        self.counters.mission_rejected += protocol.rejected - before
+
+    def _on_mission_set_current(self, li: int, rx: Received, v: Vehicle) -> None:
+        """MISSION_SET_CURRENT (no ACK: the answer is a MISSION_CURRENT, which MAVSDK waits for)."""
+        v.mission.set_current(rx.msg.seq)
+        v.mission.outbox.append(v.mission.current_message())
+
+    def _mission_replies(self, v: Vehicle, li: int, addr, replies) -> None:
+        for r in replies:
+            if r.text is not None:
+                self.event(*r.text, v.i)
+            else:
+                self._send_safely(self.links[li], lambda m=r.msg: m, v.sysid, to=addr)
+
+    def _mission_tick(self, t: float) -> None:
+        """The mission protocols' re-requests and timeouts, to each vehicle's mission client."""
+        for v, protocol, peer in zip(self.vehicles, self.missions, self._mission_peer):
+            if peer is not None:
+                self._mission_replies(v, *peer, protocol.tick(t))
+        self._send_mission_news()
+
+    def _send_mission_news(self) -> None:
+        """MISSION_CURRENT and MISSION_ITEM_REACHED from the mission executors, to every link."""
+        for v in self.vehicles:
+            news, v.mission.outbox = v.mission.outbox, []
+            for msg in news:
+                for link in self.links:
+                    self._send_safely(link, lambda m=msg: m, v.sysid)
+
+    def _home_item(self, i: int):
+        """ArduPilot's mission item 0: the current home (AMSL)."""
+        def item() -> Item:
+            h = self.telemetry[i].home
+            return Item(0, M.MAV_FRAME_GLOBAL, M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0.0, 0.0, 0.0, 0.0,
+                        round(h.lat_deg * 1e7), round(h.lon_deg * 1e7), h.alt_m, M.MAV_MISSION_TYPE_MISSION)
+        return item
 
     def _on_set_mode(self, li: int, rx: Received, v: Vehicle) -> None:
         msg = rx.msg
@@ -360,9 +420,6 @@ class Simulator:
         """Refused: the key comes only from --signing-key (a key sent over the link would travel
         in clear, and anyone could turn signing off with an all-zero key)."""
         self.event(M.MAV_SEVERITY_WARNING, "SETUP_SIGNING refused: the key is set with --signing-key", v.i)
-
-    def _on_mission(self, li: int, rx: Received, v: Vehicle) -> None:
-        self._reply(li, rx, v, services.mission_reply(rx.msg))
 
     # --- introspection ---------------------------------------------------------------------
     def status_line(self) -> str:

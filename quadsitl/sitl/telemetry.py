@@ -41,6 +41,7 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
     M.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
     M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+    M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,  # PX4's rate (MavlinkMissionManager); also sent on a change
 }
 
 # SYS_STATUS sensor bits: what the simulated vehicle has, all healthy.
@@ -58,6 +59,7 @@ CAPABILITIES = (
     | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
     | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
     | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY  # mission_protocol.py
 )
 BATTERY_MV = 16200  # a 4S pack at rest; the simulated battery does not drain
 _BATTERY_FIELDS = (0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 2500, (BATTERY_MV,) + (65535,) * 9,
@@ -107,6 +109,7 @@ class Telemetry:
             M.MAVLINK_MSG_ID_SYSTEM_TIME: self.system_time,
             M.MAVLINK_MSG_ID_BATTERY_STATUS: self.battery_status,
             M.MAVLINK_MSG_ID_VFR_HUD: self.vfr_hud,
+            M.MAVLINK_MSG_ID_MISSION_CURRENT: self.mission_current,
             M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
         }
 
@@ -251,6 +254,12 @@ class Telemetry:
         return M.MAVLink_vfr_hud_message(speed, speed, self._heading_cdeg() // 100, max(0, min(throttle, 100)),
                                          self.origin.alt_m - w[rec.Z], -w[rec.VZ])
 
+    def mission_current_fields(self, t: float) -> tuple:
+        return self.v.mission.current_fields()
+
+    def mission_current(self, t: float):
+        return M.MAVLink_mission_current_message(*self.mission_current_fields(t))
+
     def autopilot_version(self, t: float):
         v = self.v
         return M.MAVLink_autopilot_version_message(
@@ -269,6 +278,7 @@ FROM_FIELDS = (
     (M.MAVLink_home_position_message, Telemetry.home_position_fields, Telemetry.home_position),
     (M.MAVLink_system_time_message, Telemetry.system_time_fields, Telemetry.system_time),
     (M.MAVLink_battery_status_message, Telemetry.battery_status_fields, Telemetry.battery_status),
+    (M.MAVLink_mission_current_message, Telemetry.mission_current_fields, Telemetry.mission_current),
 )
 
 

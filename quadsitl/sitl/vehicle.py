@@ -62,6 +62,7 @@ class Vehicle:
         self._taken_off = fleet.armed(index) and not fleet.landed(index)
         self._landed_t: float | None = None  # when landing was detected, armed
         self.home_ned = (0.0, 0.0, 0.0)  # where home is in the local frame (DO_SET_HOME moves it)
+        self.mission = None  # its MissionExecutor (mission_exec.py), attached by the simulator
         self._hold()
 
     # --- views ---------------------------------------------------------------------------
@@ -82,12 +83,20 @@ class Vehicle:
         """What the land detector says (and what EXTENDED_SYS_STATE reports)."""
         return self.detector.landed
 
+    @property
+    def in_mission_mode(self) -> bool:
+        return self.activity is Activity.MISSION
+
+    def _landing(self) -> bool:
+        """Landing in LAND, or on a mission's landing item (NAV_LAND, the end of NAV_RETURN_TO_LAUNCH)."""
+        return self.activity is Activity.LAND or (self.in_mission_mode and self.mission.landing)
+
     def landed_state(self) -> int:
         if self.landed:
             return mavlink.MAV_LANDED_STATE_ON_GROUND
         if self.activity is Activity.TAKEOFF:
             return mavlink.MAV_LANDED_STATE_TAKEOFF
-        if self.activity is Activity.LAND:
+        if self._landing():
             return mavlink.MAV_LANDED_STATE_LANDING
         return mavlink.MAV_LANDED_STATE_IN_AIR
 
@@ -115,7 +124,9 @@ class Vehicle:
             if self.fleet.status(self.i) != rec.STATUS_OK:
                 self.emit(mavlink.MAV_SEVERITY_CRITICAL, "Arming denied: " + rec.STATUS_TEXT[self.fleet.status(self.i)])
                 return DENIED
-            if self.activity in (Activity.LAND, Activity.RTL) and not force:
+            # ArduCopter AUTO is not armable either (AUTO_OPTIONS 0, ModeAuto::allows_arming)
+            not_armable = (Activity.LAND, Activity.RTL) + ((Activity.MISSION,) if self.p.name != "px4" else ())
+            if self.activity in not_armable and not force:
                 self.emit(mavlink.MAV_SEVERITY_WARNING, f"Arming denied: not armable in {self.mode.name}")
                 return TEMP_REJECTED
             self.fleet.arm(self.i, True)
@@ -136,6 +147,10 @@ class Vehicle:
     def _disarm(self, text: str) -> None:
         self.fleet.arm(self.i, False)
         self.emit(mavlink.MAV_SEVERITY_INFO, text)
+        if self.mission is not None:  # both autopilots reset the mission on disarming
+            self.mission.reset()
+
+    disarm = _disarm
 
     # --- modes -----------------------------------------------------------------------------
     def set_mode(self, mode: Mode, t: float) -> int:
@@ -150,10 +165,17 @@ class Vehicle:
         if mode.activity is Activity.RTL and self.landed:
             self.emit(mavlink.MAV_SEVERITY_WARNING, f"{mode.name} rejected: landed")
             return TEMP_REJECTED
+        if mode.activity is Activity.MISSION and self.mission is not None:
+            refusal = self.mission.refusal()
+            if refusal is not None:  # PX4: mode requirements not met; ArduCopter: ModeAuto::init false
+                self.emit(mavlink.MAV_SEVERITY_WARNING, f"{mode.name} rejected: {refusal}")
+                return TEMP_REJECTED if self.p.name == "px4" else FAILED
         self._enter(mode, t)
         return ACCEPTED
 
     def _enter(self, mode: Mode, t: float, activity: Activity | None = None) -> None:
+        if self.activity is Activity.MISSION and self.mission is not None:
+            self.mission.leave()
         self.mode = mode
         self.activity = activity or mode.activity
         w = self.row
@@ -173,6 +195,8 @@ class Vehicle:
             sp.hold_here(w, z=min(float(w[rec.Z]), -MIN_RETURN_ALT))
         elif self.activity is Activity.HOLD:
             self._hold()
+        elif self.activity is Activity.MISSION:
+            self.mission.enter(t)
 
     def _hold(self) -> None:
         """Hold where it is; on the ground that means idle, not hovering at z = 0 (which would
@@ -211,6 +235,11 @@ class Vehicle:
 
     def return_to_launch(self, t: float) -> int:
         return self.set_mode(self.p.mode(self.p.rtl_mode), t)
+
+    def resume_mission(self, t: float) -> int:
+        """In the mission mode already (MISSION_START): start or resume the mission if it is not flying."""
+        self.mission.enter(t)
+        return ACCEPTED
 
     def hold(self, t: float) -> int:
         return self.set_mode(self.p.mode(self.p.hold_mode), t)
@@ -306,6 +335,8 @@ class Vehicle:
             self._rtl_step(t)
         elif act is Activity.LAND:
             self._land_step(t)
+        elif act is Activity.MISSION:
+            self.mission.step(t, dt)
 
     def _setpoint_lost(self, t: float) -> None:
         loss = self._timeout_s()
@@ -382,8 +413,9 @@ class Vehicle:
             if delay <= 0.0:
                 return
         else:
-            delay = 0.0 if in_land else landing.disarm_delay_s
-            if delay <= 0.0 and not in_land:
+            landing_now = self._landing()  # LAND and AUTO's landings disarm at touchdown
+            delay = 0.0 if landing_now else landing.disarm_delay_s
+            if delay <= 0.0 and not landing_now:
                 return
         if t - self._landed_t < delay - 1e-9:
             return
