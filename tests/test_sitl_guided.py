@@ -292,8 +292,10 @@ def test_guided_goto_outside_guided_or_in_px4_is_refused_with_an_ack():
     assert mission_item(c, 2, here.lat_deg, here.lon_deg, 9.0, frame=M.MAV_FRAME_LOCAL_NED) == \
         M.MAV_MISSION_UNSUPPORTED_FRAME
     sim, net, c = make("px4", start_altitude_m=5)
-    assert mission_item(c, 2, here.lat_deg, here.lon_deg, 9.0) == M.MAV_MISSION_UNSUPPORTED
-    assert any("MISSION_ITEM refused" in t for t in texts(c))
+    # PX4 has no goto idiom: an item outside an upload is MAV_MISSION_ERROR, "IGN MISSION_ITEM: No
+    # transfer" (MavlinkMissionManager::handle_mission_item_both)
+    assert mission_item(c, 2, here.lat_deg, here.lon_deg, 9.0) == M.MAV_MISSION_ERROR
+    assert any("IGN MISSION_ITEM: No transfer" in t for t in texts(c))
 
 
 def test_changealt_current_3_is_acknowledged_and_ignored_as_arducopter():

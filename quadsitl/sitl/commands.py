@@ -256,9 +256,8 @@ def mission_item(c: CommandContext, msg) -> int:
     not acted on. Returns the MAV_MISSION_RESULT for the MISSION_ACK."""
     v = c.vehicle
     goto = v.p.mode(v.p.goto_mode)
-    if goto.activity is not Activity.OFFBOARD or msg.current not in (2, 3) \
-            or msg.mission_type != M.MAV_MISSION_TYPE_MISSION:
-        v.emit(M.MAV_SEVERITY_WARNING, "MISSION_ITEM refused: no upload in progress")
+    if msg.mission_type != M.MAV_MISSION_TYPE_MISSION:
+        v.emit(M.MAV_SEVERITY_WARNING, "Guided goto: only in a mission item")
         return M.MAV_MISSION_UNSUPPORTED
     if msg.current == 3:
         v.emit(M.MAV_SEVERITY_WARNING, "changealt (current 3) ignored, as ArduCopter")

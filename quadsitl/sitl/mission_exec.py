@@ -32,7 +32,8 @@ YAW_ACCEPT_PX4_DEG = 12.0  # MIS_YAW_ERR: a waypoint with a yaw is reached once 
 YAW_ACCEPT_ARDUPILOT_DEG = 2.0  # AutoYaw::reached_fixed_yaw_target (CONDITION_YAW)
 CIRCLE_RATE_DEG_S = 20.0  # ArduCopter CIRCLE_RATE: NAV_LOITER_TURNS
 CIRCLE_RADIUS_M = 10.0  # ArduCopter CIRCLE_RADIUS, used when the item gives none
-LEASH_S = 1.0  # the target runs at most this many seconds of travel ahead of the vehicle
+YAW_RATE_AUTO_DEG_S = 45.0  # PX4 MPC_YAWRAUTO_MAX: the heading target turns at most this fast
+LEASH_M = 0.5  # the target runs at most this far ahead of the vehicle (so the speed stays the set one)
 MIN_RETURN_ALT = 2.5  # m, as the RTL activity (vehicle.py)
 
 # MISSION_CURRENT.mission_state (MISSION_STATE)
@@ -442,7 +443,7 @@ class MissionExecutor:
     def _goto(self, goal: tuple[float, float, float], radius_xy: float, radius_z: float | None,
               yaw: float | None = None) -> Iterator:
         """Fly a straight track from the last target to goal at the mission speeds: the target runs
-        along it (with its velocity fed forward), at most LEASH_S of travel ahead of the vehicle."""
+        along it (with its velocity fed forward), at most LEASH_M ahead of the vehicle."""
         start = self._target()
         delta = [g - s for g, s in zip(goal, start)]
         dxy, dz = math.hypot(delta[0], delta[1]), delta[2]
@@ -453,15 +454,12 @@ class MissionExecutor:
             vxy, vup, vdn = self._speeds()
             vz = vdn if dz > 0 else vup
             rate = min(vxy / dxy if dxy > 1e-6 else math.inf, vz / abs(dz) if abs(dz) > 1e-6 else math.inf)
-            carrot = [st + s * d for st, d in zip(start, delta)]
-            lag = math.dist(carrot, self._here())
-            if s < 1.0 and (rate == math.inf or lag < LEASH_S * max(vxy, vz)):
-                s = min(1.0, s + rate * self.dt)
+            s = self._progress(s, rate, start, delta)
             feed = [d * rate if s < 1.0 and rate != math.inf else 0.0 for d in delta]
             carrot = [st + s * d for st, d in zip(start, delta)]
             w[rec.C_X], w[rec.C_Y], w[rec.C_Z] = carrot
             w[rec.C_VX], w[rec.C_VY], w[rec.C_VZ] = feed
-            w[rec.C_PSI] = self._yaw if self._yaw is not None else heading
+            self._turn_towards(self._yaw if self._yaw is not None else heading)
             w[rec.C_P] = w[rec.C_Q] = w[rec.C_R] = 0.0
             w[rec.C_MODE] = rec.MODE_POS_XY | rec.MODE_VEL_XY | rec.MODE_POS_Z | rec.MODE_VEL_Z
             if s >= 1.0 or self.px4:
@@ -474,10 +472,31 @@ class MissionExecutor:
             yield
         sp.hold_here(self.v.row, *goal, psi=float(w[rec.C_PSI]))
         if yaw is not None:  # PX4: a waypoint with a heading is reached once the heading is
-            self.v.row[rec.C_PSI] = yaw
-            while abs(math.remainder(float(self.v.row[rec.PSI]) - yaw, 2 * math.pi)) \
-                    > math.radians(YAW_ACCEPT_PX4_DEG):
-                yield
+            yield from self._face(yaw, YAW_ACCEPT_PX4_DEG)
+
+    def _turn_towards(self, psi: float) -> None:
+        """The heading target one tick closer to psi, at YAW_RATE_AUTO_DEG_S (a step in the yaw
+        reference would shake the paper's attitude loop)."""
+        w = self.v.row
+        step = math.radians(YAW_RATE_AUTO_DEG_S) * self.dt
+        error = math.remainder(psi - float(w[rec.C_PSI]), 2 * math.pi)
+        w[rec.C_PSI] = math.remainder(float(w[rec.C_PSI]) + max(-step, min(step, error)), 2 * math.pi)
+
+    def _face(self, psi: float, within_deg: float) -> Iterator:
+        """Turn to heading psi; done once the vehicle is within within_deg of it."""
+        while abs(math.remainder(float(self.v.row[rec.PSI]) - psi, 2 * math.pi)) > math.radians(within_deg):
+            self._turn_towards(psi)
+            yield
+
+    def _progress(self, s: float, rate: float, start, delta) -> float:
+        """The target's next fraction of the track: on at the set speed, never behind the vehicle
+        (its projection on the track) nor more than LEASH_M ahead of it."""
+        length_sq = sum(d * d for d in delta)
+        if rate == math.inf or length_sq < 1e-12:
+            return 1.0
+        here = self._here()
+        along = min(1.0, max(0.0, sum((h - st) * d for h, st, d in zip(here, start, delta)) / length_sq))
+        return max(along, min(1.0, s + rate * self.dt, along + LEASH_M / math.sqrt(length_sq)))
 
     def _hold(self, seconds: float) -> Iterator:
         end = self.t + seconds
@@ -611,11 +630,7 @@ class MissionExecutor:
         if item.param4 > 0:
             angle = psi + (-angle if item.param3 < 0 else angle)
         self._yaw = math.remainder(angle, 2 * math.pi)
-        self.v.row[rec.C_PSI] = self._yaw
-        while abs(math.remainder(float(self.v.row[rec.PSI]) - self._yaw, 2 * math.pi)) \
-                > math.radians(YAW_ACCEPT_ARDUPILOT_DEG):
-            self.v.row[rec.C_PSI] = self._yaw
-            yield
+        yield from self._face(self._yaw, YAW_ACCEPT_ARDUPILOT_DEG)
 
     def _within(self, metres: float) -> Iterator:
         """CONDITION_DISTANCE: met once within this distance of the current NAV item's target."""

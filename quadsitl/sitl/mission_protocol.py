@@ -276,7 +276,7 @@ class MissionProtocol:
     def items(self, mission_type: int = MISSION) -> list[Item]:
         """The items as a download gives them (ArduPilot's item 0 is the current home)."""
         found = self.lists[mission_type]
-        if self.rules.home_is_item_0 and mission_type == MISSION and found:
+        if self.rules.home_is_item_0 and mission_type == MISSION:
             return [self.home_item()] + found[1:]
         return found
 
@@ -309,9 +309,9 @@ class MissionProtocol:
         for mtype, tr in self.transfers.items():
             if tr.state == IDLE:
                 continue
-            if now - tr.last_recv > self.rules.timeout_s + 1e-9:
+            if now - tr.last_recv >= self.rules.timeout_s - 1e-9:
                 out += self._timed_out(mtype, tr)
-            elif tr.state == UPLOAD and now - tr.last_sent > self.rules.retry_s + 1e-9:
+            elif tr.state == UPLOAD and now - tr.last_sent >= self.rules.retry_s - 1e-9:
                 tr.last_sent = now
                 out.append(Reply(self._request(tr, mtype)))
         return out
