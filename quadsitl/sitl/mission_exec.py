@@ -169,13 +169,16 @@ class MissionExecutor:
         self._set_current(self.first if self.has_mission() else 0)
 
     def mission_changed(self, mission_type: int) -> None:
-        if mission_type == MISSION:
-            active = self.state == ACTIVE
-            self.reset()
-            if active and self.has_mission():  # as ArduCopter: the new mission is flown at once
-                self._begin(self.first)
-            elif active:
-                self._hold_still()
+        """A new mission (or none): PX4 flies it from its first item if in mission mode (navigator);
+        ArduCopter restarts if it was flying one ("Auto mission changed, restarted command")."""
+        if mission_type != MISSION:
+            return
+        fly = self.v.in_mission_mode and (self.px4 or self.state == ACTIVE)
+        self.reset()
+        if fly and self.has_mission():
+            self._begin(self.first)
+        elif fly:
+            self._hold_still()
 
     def set_current(self, seq: int) -> bool:
         """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: fly item seq next (at once when running)."""

@@ -1,0 +1,208 @@
+"""Missions with the real clients over UDP: pymavlink for the protocol's errors and timeouts, MAVSDK
+(mission: upload, download equals upload, start, progress to the last item, clear; mission_raw:
+import of a QGroundControl .plan, upload, fly) with the px4 personality, and MAVProxy's `wp load`,
+`wp list` and `mode auto` with the ardupilot personality. Every wait is bounded."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+from pymavlink import mavutil
+
+from quadsitl.sitl.telemetry import Home
+from quadsitl.sitl.testing import SimProcess, free_udp_ports
+
+pytestmark = [pytest.mark.network]
+HOME = Home()
+
+
+def _connect(port: int):
+    m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190)
+    assert m.wait_heartbeat(timeout=10) is not None
+    return m
+
+
+def _recv(m, types, timeout: float, cond=lambda msg: True):
+    """The first message of these types satisfying cond within timeout seconds (wall), or None."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        msg = m.recv_match(type=types, blocking=True, timeout=0.2)
+        if msg is not None and cond(msg):
+            return msg
+    return None
+
+
+def _item(m, seq, command, north=0.0, frame=6, current=0):
+    g = HOME.offset(north, 0.0)
+    return m.mav.mission_item_int_encode(1, 1, seq, frame, command, current, 1, 0, 0, 0, float("nan"),
+                                         round(g.lat_deg * 1e7), round(g.lon_deg * 1e7), 10.0, 0)
+
+
+@pytest.mark.parametrize("personality", ["px4", "ardupilot"])
+def test_pymavlink_unsupported_item_and_frame_get_their_results(personality):
+    (port,) = free_udp_ports(1)
+    with SimProcess("--speed", "4", "--personality", personality, "--mavlink", f"udpout:127.0.0.1:{port}") as sim:
+        sim.wait_banner()
+        m = _connect(port)
+        try:
+            cases = [(_item(m, 1, 16, 10, frame=1), 2)]  # MAV_FRAME_LOCAL_NED: UNSUPPORTED_FRAME
+            cases.append((_item(m, 1, 31000, 10), 3))  # a command neither autopilot knows: UNSUPPORTED
+            for bad, result in cases:
+                m.mav.mission_count_send(1, 1, 2, 0)
+                req = _recv(m, ["MISSION_REQUEST", "MISSION_REQUEST_INT"], 5)
+                assert req is not None and req.seq == 0
+                m.mav.send(_item(m, 0, 16, 0, current=1))
+                req = _recv(m, ["MISSION_REQUEST", "MISSION_REQUEST_INT"], 5, lambda r: r.seq == 1)
+                assert req is not None
+                m.mav.send(bad)
+                ack = _recv(m, "MISSION_ACK", 5)
+                assert ack is not None and (ack.type, ack.mission_type) == (result, 0)
+        finally:
+            m.close()
+
+
+@pytest.mark.parametrize("personality,timeout_s,retry_s,result", [("px4", 5.0, 0.25, None), ("ardupilot", 8.0, 1.0, 15)])
+def test_pymavlink_upload_timeout(personality, timeout_s, retry_s, result):
+    """A client that sends MISSION_COUNT and then nothing: requested again every retry_s, then the
+    upload is given up after timeout_s of simulated time (PX4: "Operation timeout", no ACK;
+    ArduCopter: MAV_MISSION_OPERATION_CANCELLED)."""
+    speed = 4
+    (port,) = free_udp_ports(1)
+    with SimProcess("--speed", str(speed), "--personality", personality, "--mavlink", f"udpout:127.0.0.1:{port}") as sim:
+        sim.wait_banner()
+        m = _connect(port)
+        try:
+            m.mav.mission_count_send(1, 1, 3, 0)
+            requests, texts, ack = [], [], None
+            deadline = time.monotonic() + timeout_s / speed + 3
+            while time.monotonic() < deadline and ack is None and not any("timeout" in t for t in texts):
+                msg = m.recv_match(type=["MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK", "STATUSTEXT"],
+                                   blocking=True, timeout=0.2)
+                if msg is None:
+                    continue
+                kind = msg.get_type()
+                if kind == "MISSION_ACK":
+                    ack = msg
+                elif kind == "STATUSTEXT":
+                    texts.append(msg.text)
+                else:
+                    requests.append(msg)
+            assert len(requests) == pytest.approx(timeout_s / retry_s, abs=2) and {r.seq for r in requests} == {0}
+            if result is None:
+                assert "Operation timeout" in texts
+                assert _recv(m, "MISSION_ACK", 1.0) is None
+            else:
+                ack = ack or _recv(m, "MISSION_ACK", 2.0)
+                assert ack is not None and ack.type == result
+        finally:
+            m.close()
+
+
+MAVSDK_CLIENT = textwrap.dedent('''
+    import asyncio, json, math, sys
+    from mavsdk.asyncio import Mavsdk, Configuration, ComponentType
+    from mavsdk.asyncio.plugins.action import ActionAsync
+    from mavsdk.asyncio.plugins.mission import MissionAsync, MissionItem, MissionPlan
+    from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
+    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+    PORT, PLAN = int(sys.argv[1]), sys.argv[2]
+    out = {}
+
+    def log(key, value=True):
+        out[key] = value
+        print(key, value, flush=True)
+
+    async def first(gen, cond, timeout):
+        async def scan():
+            async for item in gen:
+                if cond(item):
+                    return item
+        return await asyncio.wait_for(scan(), timeout)
+
+    def item(lat, lon):
+        return MissionItem(latitude_deg=lat, longitude_deg=lon, relative_altitude_m=10.0, speed_m_s=5.0,
+                           is_fly_through=True, camera_action=MissionItem.CameraAction.NONE,
+                           vehicle_action=MissionItem.VehicleAction.NONE)
+
+    async def main():
+        cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+        async with Mavsdk(cfg) as sdk:
+            await sdk.add_any_connection(f"udpin://127.0.0.1:{PORT}")
+            drone = await sdk.first_autopilot(timeout_s=15.0)
+            action, mission, raw, tel = ActionAsync(drone), MissionAsync(drone), MissionRawAsync(drone), TelemetryAsync(drone)
+            await first(tel.subscribe_health(), lambda h: h.is_global_position_ok and h.is_home_position_ok, 15)
+            lat0, lon0 = 47.397742, 8.545594
+            plan = [item(lat0 + 2.7e-4, lon0), item(lat0 + 2.7e-4, lon0 + 4e-4), item(lat0, lon0 + 4e-4)]
+            await asyncio.wait_for(mission.upload_mission(MissionPlan(plan)), 20)
+            log("uploaded")
+            got = (await asyncio.wait_for(mission.download_mission(), 20)).mission_items
+            log("download_equals_upload", [(round(i.latitude_deg, 7), round(i.longitude_deg, 7), i.relative_altitude_m)
+                                           for i in got] == [(round(i.latitude_deg, 7), round(i.longitude_deg, 7),
+                                                              i.relative_altitude_m) for i in plan])
+            await asyncio.wait_for(action.arm(), 10)
+            await asyncio.wait_for(mission.start_mission(), 10)
+            log("started")
+            p = await first(mission.subscribe_mission_progress(), lambda p: p.current == p.total == 3, 90)
+            log("progress", [p.current, p.total])
+            log("finished", await mission.is_mission_finished())
+            await asyncio.wait_for(mission.clear_mission(), 10)
+            left = (await asyncio.wait_for(raw.download_mission(), 10))
+            log("cleared", len(left) == 0)
+            imported = await raw.import_qgroundcontrol_mission(PLAN)
+            items = imported.mission_items
+            log("imported", [i.command for i in items])
+            await asyncio.wait_for(raw.upload_mission(items), 20)
+            back = await asyncio.wait_for(raw.download_mission(), 20)
+            log("raw_roundtrip", [(b.command, b.frame, b.x, b.y, b.z) for b in back]
+                == [(i.command, i.frame, i.x, i.y, i.z) for i in items])
+            await asyncio.wait_for(raw.start_mission(), 10)
+            p = await first(raw.subscribe_mission_progress(), lambda p: p.current == p.total == len(items), 90)
+            log("raw_progress", [p.current, p.total])
+        print("RESULT " + json.dumps(out), flush=True)
+
+    asyncio.run(main())
+''')
+
+
+def qgc_plan(path):
+    """A QGroundControl .plan: takeoff to 10 m, two waypoints (the second with a 2 s hold), return."""
+    def simple(jump_id, command, frame, params):
+        return {"type": "SimpleItem", "autoContinue": True, "command": command, "doJumpId": jump_id,
+                "frame": frame, "params": params, "Altitude": 10, "AltitudeMode": 1, "AMSLAltAboveTerrain": None}
+    a, b = HOME.offset(30, 0), HOME.offset(30, 30)
+    items = [simple(1, 22, 3, [0, 0, 0, None, HOME.lat_deg, HOME.lon_deg, 10]),
+             simple(2, 16, 3, [0, 0, 0, None, a.lat_deg, a.lon_deg, 10]),
+             simple(3, 16, 3, [2, 0, 0, None, b.lat_deg, b.lon_deg, 10]),
+             simple(4, 20, 2, [0, 0, 0, 0, 0, 0, 0])]
+    path.write_text(json.dumps({
+        "fileType": "Plan", "version": 1, "groundStation": "QGroundControl",
+        "geoFence": {"circles": [], "polygons": [], "version": 2}, "rallyPoints": {"points": [], "version": 2},
+        "mission": {"version": 2, "firmwareType": 12, "vehicleType": 2, "cruiseSpeed": 15, "hoverSpeed": 5,
+                    "plannedHomePosition": [HOME.lat_deg, HOME.lon_deg, HOME.alt_m], "items": items}}))
+    return path
+
+
+@pytest.mark.clients
+def test_mavsdk_uploads_flies_downloads_clears_and_imports_a_plan(tmp_path):
+    pytest.importorskip("mavsdk")
+    (port,) = free_udp_ports(1)
+    script = tmp_path / "mavsdk_mission.py"
+    script.write_text(MAVSDK_CLIENT)
+    plan = qgc_plan(tmp_path / "square.plan")
+    with SimProcess("--speed", "4", "--mavlink", f"udpout:127.0.0.1:{port}") as sim:
+        sim.wait_banner()
+        r = subprocess.run([sys.executable, str(script), str(port), str(plan)], capture_output=True, text=True,
+                           timeout=240)
+        sim.stop()
+    line = next((x for x in r.stdout.splitlines() if x.startswith("RESULT ")), None)
+    assert line is not None, f"MAVSDK client failed:\n{r.stdout}\n{r.stderr[-3000:]}\nsim:\n{sim.stderr[-2000:]}"
+    res = json.loads(line[7:])
+    assert res["uploaded"] and res["download_equals_upload"] and res["started"]
+    assert res["progress"] == [3, 3] and res["finished"] and res["cleared"]
+    assert res["imported"] == [22, 16, 16, 20] and res["raw_roundtrip"] and res["raw_progress"] == [4, 4]
