@@ -206,3 +206,49 @@ def test_mavsdk_uploads_flies_downloads_clears_and_imports_a_plan(tmp_path):
     assert res["uploaded"] and res["download_equals_upload"] and res["started"]
     assert res["progress"] == [3, 3] and res["finished"] and res["cleared"]
     assert res["imported"] == [22, 16, 16, 20] and res["raw_roundtrip"] and res["raw_progress"] == [4, 4]
+
+
+def wpl_file(path):
+    """A MAVProxy/QGC WPL 110 file: home, takeoff to 10 m, two waypoints (the first with a 2 s hold), land."""
+    a, b = HOME.offset(30, 0), HOME.offset(30, 30)
+    rows = [(0, 1, 0, 16, 0, HOME.lat_deg, HOME.lon_deg, HOME.alt_m), (1, 0, 3, 22, 0, 0.0, 0.0, 10.0),
+            (2, 0, 3, 16, 2, a.lat_deg, a.lon_deg, 10.0), (3, 0, 3, 16, 0, b.lat_deg, b.lon_deg, 10.0),
+            (4, 0, 3, 21, 0, b.lat_deg, b.lon_deg, 0.0)]
+    lines = ["QGC WPL 110"] + [f"{i}\t{cur}\t{frame}\t{cmd}\t{p1}\t0\t0\t0\t{lat:.8f}\t{lon:.8f}\t{alt:.2f}\t1"
+                               for i, cur, frame, cmd, p1, lat, lon, alt in rows]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.clients
+def test_mavproxy_wp_load_list_and_mode_auto_in_the_ardupilot_personality(tmp_path):
+    from test_clients_mavproxy import Console
+
+    (port,) = free_udp_ports(1)
+    mission = wpl_file(tmp_path / "mission.txt")
+    with SimProcess("--speed", "4", "--personality", "ardupilot", "--mavlink", f"udpout:127.0.0.1:{port}") as sim:
+        sim.wait_banner()
+        mp = Console(port, tmp_path)
+        try:
+            mp.expect(r"Detected vehicle 1:1|online system 1", 30)
+            mp.expect(r"Received \d+ parameters", 20)
+            mp.send(f"wp load {mission}")
+            mp.expect(r"Flight plan received", 20)
+            mp.send("wp list")
+            mp.expect(r"Requesting 5 waypoints", 20)
+            listed = [mp.expect(r"^\d+ \d+ -?\d+\.\d+ ", 10).split()[0] for _ in range(5)]
+            assert listed == ["16", "22", "16", "16", "21"]  # item 0 is home (ArduPilot)
+            mp.send("mode guided")
+            mp.expect(r"Mode GUIDED|GUIDED>", 15)
+            mp.send("arm throttle")
+            mp.expect(r"^ARMED", 15)
+            mp.send("takeoff 10")
+            mp.expect(r"Taking off to 10\.0 m", 10)
+            time.sleep(16 / 4)  # up at 10 m
+            mp.send("mode auto")
+            mp.expect(r"Mode AUTO|AUTO>", 15)
+            for seq in (1, 2, 3):
+                mp.expect(rf"Reached command #{seq}\b", 60)
+            mp.expect(r"Landed: disarmed|^DISARMED", 60)
+        finally:
+            mp.close()
