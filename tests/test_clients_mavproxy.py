@@ -106,6 +106,20 @@ def test_mavproxy_detects_downloads_params_changes_mode_arms_disarms(tmp_path, p
             mp.close()
 
 
+def connected(mp: Console) -> None:
+    """The vehicle detected and its parameters downloaded."""
+    mp.expect(r"Detected vehicle 1:1|online system 1", 30)
+    mp.expect(r"Received \d+ parameters", 20)
+
+
+def armed_in_guided(mp: Console) -> None:
+    """An ardupilot vehicle in GUIDED, armed."""
+    mp.send("mode GUIDED")
+    mp.expect(r"Mode GUIDED|GUIDED>", 15)
+    mp.send("arm throttle")
+    mp.expect(r"^ARMED", 15)
+
+
 def test_mavproxy_ardupilot_takeoff_land_and_auto_disarm(tmp_path):
     """ArduCopter habits: GUIDED, arm, takeoff, `mode land` lands and disarms at touchdown (landing
     detected); armed again in GUIDED and left on the ground, DISARM_DELAY (10 s) disarms it."""
@@ -114,12 +128,8 @@ def test_mavproxy_ardupilot_takeoff_land_and_auto_disarm(tmp_path):
         sim.wait_banner()
         mp = Console(port, tmp_path)
         try:
-            mp.expect(r"Detected vehicle 1:1|online system 1", 30)
-            mp.expect(r"Received \d+ parameters", 20)
-            mp.send("mode GUIDED")
-            mp.expect(r"Mode GUIDED|GUIDED>", 15)
-            mp.send("arm throttle")
-            mp.expect(r"^ARMED", 15)
+            connected(mp)
+            armed_in_guided(mp)
             mp.send("takeoff 3")
             mp.expect(r"Taking off to 3\.0 m", 10)
             time.sleep(8 / 4)  # 8 s of simulated time: up and holding

@@ -103,27 +103,16 @@ def test_pymavlink_upload_timeout(personality, timeout_s, retry_s, result):
             m.close()
 
 
-MAVSDK_CLIENT = textwrap.dedent('''
+MAVSDK_IMPORTS = textwrap.dedent('''
     import asyncio, json, math, sys
     from mavsdk.asyncio import Mavsdk, Configuration, ComponentType
     from mavsdk.asyncio.plugins.action import ActionAsync
     from mavsdk.asyncio.plugins.mission import MissionAsync, MissionItem, MissionPlan
     from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
     from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
-
-    PORT, PLAN = int(sys.argv[1]), sys.argv[2]
-    out = {}
-
-    def log(key, value=True):
-        out[key] = value
-        print(key, value, flush=True)
-
-    async def first(gen, cond, timeout):
-        async def scan():
-            async for item in gen:
-                if cond(item):
-                    return item
-        return await asyncio.wait_for(scan(), timeout)
+''')
+MAVSDK_CLIENT = textwrap.dedent('''
+    PLAN = sys.argv[2]
 
     def item(lat, lon):
         return MissionItem(latitude_deg=lat, longitude_deg=lon, relative_altitude_m=10.0, speed_m_s=5.0,
@@ -191,9 +180,11 @@ def qgc_plan(path):
 @pytest.mark.clients
 def test_mavsdk_uploads_flies_downloads_clears_and_imports_a_plan(tmp_path):
     pytest.importorskip("mavsdk")
+    from test_clients_mavsdk import HELPERS
+
     (port,) = free_udp_ports(1)
     script = tmp_path / "mavsdk_mission.py"
-    script.write_text(MAVSDK_CLIENT)
+    script.write_text(MAVSDK_IMPORTS + HELPERS + MAVSDK_CLIENT)
     plan = qgc_plan(tmp_path / "square.plan")
     with SimProcess("--speed", "4", "--mavlink", f"udpout:127.0.0.1:{port}") as sim:
         sim.wait_banner()
@@ -222,7 +213,7 @@ def wpl_file(path):
 
 @pytest.mark.clients
 def test_mavproxy_wp_load_list_and_mode_auto_in_the_ardupilot_personality(tmp_path):
-    from test_clients_mavproxy import Console
+    from test_clients_mavproxy import Console, armed_in_guided, connected
 
     (port,) = free_udp_ports(1)
     mission = wpl_file(tmp_path / "mission.txt")
@@ -230,18 +221,14 @@ def test_mavproxy_wp_load_list_and_mode_auto_in_the_ardupilot_personality(tmp_pa
         sim.wait_banner()
         mp = Console(port, tmp_path)
         try:
-            mp.expect(r"Detected vehicle 1:1|online system 1", 30)
-            mp.expect(r"Received \d+ parameters", 20)
+            connected(mp)
             mp.send(f"wp load {mission}")
             mp.expect(r"Flight plan received", 20)
             mp.send("wp list")
             mp.expect(r"Requesting 5 waypoints", 20)
             listed = [mp.expect(r"^\d+ \d+ -?\d+\.\d+ ", 10).split()[0] for _ in range(5)]
             assert listed == ["16", "22", "16", "16", "21"]  # item 0 is home (ArduPilot)
-            mp.send("mode guided")
-            mp.expect(r"Mode GUIDED|GUIDED>", 15)
-            mp.send("arm throttle")
-            mp.expect(r"^ARMED", 15)
+            armed_in_guided(mp)
             mp.send("takeoff 10")
             mp.expect(r"Taking off to 10\.0 m", 10)
             time.sleep(16 / 4)  # up at 10 m
