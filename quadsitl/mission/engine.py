@@ -20,6 +20,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core.attitude import quat_from_euler
+from quadsitl.mission import plans
 from quadsitl.mission.spec import Action, Mission
 
 Wait = Callable[[], bool]
@@ -57,7 +58,7 @@ class MissionClient:
         self.t0: float | None = None  # vehicle time at mission start
         self.series: dict[str, Series] = {k: Series() for k in (
             "roll_deg", "pitch_deg", "yaw_deg", "x_m", "y_m", "z_m", "altitude_m", "vz_m_s",
-            "vx_m_s", "vy_m_s", "armed", "landed", "mode")}
+            "vx_m_s", "vy_m_s", "armed", "landed", "mode", "mission_item", "mission_reached")}
         self.events: list[tuple[float, str]] = []
         self.acks: dict[int, int] = {}  # command → last result
         self.params: dict[str, float] = {}
@@ -70,6 +71,8 @@ class MissionClient:
         self.stream_starts: list[float] = []  # mission time at which each stream action began
         self.action_starts: list[float] = []  # mission time at which action[i] began, in order
         self.error: str | None = None
+        self._upload: list | None = None  # the MISSION_ITEM_INTs of an upload in progress
+        self.mission_ack: int | None = None  # the result of the last mission upload
         self.done = False
         self._waiting: Wait | None = None
         self._run = self._timeline()
@@ -147,6 +150,24 @@ class MissionClient:
             self.params[msg.param_id] = value
         elif kind == "STATUSTEXT":
             self.events.append((mt, f"vehicle: {msg.text}"))
+        elif kind in ("MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK", "MISSION_CURRENT",
+                      "MISSION_ITEM_REACHED"):
+            self._on_mission_message(msg, mt)
+
+    def _on_mission_message(self, msg: Any, mt: float) -> None:
+        """The upload's requests and result, and the mission's progress (as series)."""
+        kind = msg.get_type()
+        if kind == "MISSION_ITEM_REACHED" and self.t0 is not None:
+            reached = self.latest("mission_reached") or []
+            self.series["mission_reached"].add(mt, reached + [msg.seq])
+        elif kind == "MISSION_CURRENT" and self.t0 is not None:
+            self.series["mission_item"].add(mt, msg.seq)
+        elif getattr(msg, "mission_type", 0) != mavlink.MAV_MISSION_TYPE_MISSION:
+            return
+        elif kind == "MISSION_ACK":
+            self.mission_ack = msg.type
+        elif self._upload is not None and msg.seq < len(self._upload):
+            self._send(self._upload[msg.seq])  # MISSION_ITEM_INT, whichever request (as MAVSDK)
 
     def _record_status(self, mt: float) -> None:
         """The armed and mode samples at mission time mt, from the last HEARTBEAT."""
@@ -313,6 +334,36 @@ class MissionClient:
                                  math.nan, name="land")
         if a.args.get("wait", True):
             yield from self._until(lambda: bool(self.latest("landed")), "landed", 60.0)
+
+    def _do_upload_mission(self, a: Action):
+        """The plan's items, uploaded as QGroundControl would for this autopilot (plans.py), then
+        (start = true) MISSION_START."""
+        items = plans.upload_items(a.args["plan"], ardupilot=self.autopilot != mavlink.MAV_AUTOPILOT_PX4)
+        self._upload = [self._mission_item(k, it) for k, it in enumerate(items)]
+        try:
+            for _ in range(ACK_TRIES):
+                self.mission_ack = None
+                self._send(self._mav.mission_count_encode(self.target, 1, len(items), 0))
+                deadline = self.mission_time + 2.0 + 0.5 * len(items)
+                yield lambda: self.mission_ack is not None or self.mission_time >= deadline
+                if self.mission_ack is not None:
+                    break
+        finally:
+            self._upload = None
+        if self.mission_ack is None:
+            raise MissionError(f"upload_mission {a.args['file']}: no MISSION_ACK after {ACK_TRIES} tries")
+        if self.mission_ack != mavlink.MAV_MISSION_ACCEPTED:
+            name = mavlink.enums["MAV_MISSION_RESULT"][self.mission_ack].name
+            raise MissionError(f"upload_mission {a.args['file']}: refused by the vehicle ({name})")
+        self.events.append((self.mission_time, f"mission of {len(items)} items uploaded"))
+        if a.args.get("start"):
+            yield from self._command(mavlink.MAV_CMD_MISSION_START, 0, 0, name="mission start")
+
+    def _mission_item(self, seq: int, it: plans.PlanItem):
+        scale = 1e7 if plans.positional(it) else 1.0
+        x, y = (round(v * scale) if math.isfinite(v) else 0 for v in (it.lat, it.lon))
+        return self._mav.mission_item_int_encode(self.target, 1, seq, it.frame, it.command, int(seq == 0),
+                                                 it.autocontinue, *it.params, x, y, it.alt, 0)
 
     def _do_stream(self, a: Action):
         args = a.args

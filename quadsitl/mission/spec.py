@@ -52,6 +52,11 @@ ACTIONS: dict[str, dict[str, tuple[str, bool, str]]] = {
                 "wait": ("bool", False, "wait until the altitude is reached (default true)")},
     "land": {"wait": ("bool", False, "wait until landed (default true)")},
     "hold": {},
+    "upload_mission": {
+        "file": ("str", True, "a QGroundControl .plan or a QGC WPL 110 file, relative to the mission file "
+                              "(else to the current directory)"),
+        "start": ("bool", False, "then MAV_CMD_MISSION_START: into the mission mode, and fly (default false)"),
+    },
     "wait": {"duration": (_NUM, True, "s of simulated time")},
     "stream": {
         "kind": ("str", True, "attitude | rates | velocity | position"),
@@ -76,6 +81,8 @@ QUANTITIES = {
     "altitude_m": "−LOCAL_POSITION_NED z", "vz_m_s": "LOCAL_POSITION_NED vz",
     "armed": "HEARTBEAT armed bit", "landed": "EXTENDED_SYS_STATE landed_state == ON_GROUND",
     "mode": "HEARTBEAT mode name",
+    "mission_item": "MISSION_CURRENT seq: the item being flown",
+    "mission_reached": "the MISSION_ITEM_REACHED seqs so far, in order (equals = [0, 1, 2] checks the order)",
 }
 
 
@@ -298,6 +305,8 @@ def from_table(doc: dict[str, Any], text: str = "", path: str = "<mission>") -> 
             if thrust is not None and not 0.0 <= thrust <= 1.0:
                 raise _err(path, lines.of("action", i, "thrust"), f"{where}.thrust",
                            f"must be in [0, 1], got {thrust!r}")
+        if do == "upload_mission":
+            args["plan"] = _plan(args["file"], path, lines.of("action", i, "file"), f"{where}.file")
         if do == "wait" and args["duration"] <= 0:
             raise _err(path, lines.of("action", i, "duration"), f"{where}.duration", "must be > 0 s")
         label = a.get("label")
@@ -343,6 +352,18 @@ def from_table(doc: dict[str, Any], text: str = "", path: str = "<mission>") -> 
                    f"expected px4 or ardupilot, got {personality!r}")
     return Mission(str(doc.get("name", Path(path).stem)), tuple(actions), tuple(expectations),
                    float(timeout), start_alt, personality)
+
+
+def _plan(name: str, path: str, line: int, where: str):
+    """The plan file of an upload_mission action: next to the mission file, else in the current
+    directory; loaded now, so that a bad file is reported with the mission's line."""
+    from quadsitl.mission.plans import load_plan
+
+    found = Path(path).parent / name
+    try:
+        return load_plan(found if found.exists() or not Path(name).exists() else Path(name))
+    except ConfigError as exc:
+        raise _err(path, line, where, str(exc)) from None
 
 
 def _window(e: dict[str, Any], i: int, actions: list[Action], timeout: float, lines: _Lines,

@@ -301,7 +301,8 @@ class Simulator:
             except Exception as exc:  # a peer's message must never stop the simulator
                 self.counters.handler_errors += 1
                 self.event(M.MAV_SEVERITY_ERROR, f"{kind} not handled: {type(exc).__name__}", v.i)
-        self._send_mission_news()
+        if kind.startswith(("MISSION", "COMMAND", "SET_MODE")):  # what can change a mission's state
+            self._send_mission_news()
         self._announce_changes()
 
     def _reply(self, li: int, rx: Received, v: Vehicle, msg) -> None:
