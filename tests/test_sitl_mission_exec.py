@@ -268,3 +268,6 @@ def test_a_mission_is_reset_by_disarming():
     net.run(1.0)
     last = c.take("MISSION_CURRENT")[-1]
     assert (last.seq, last.mission_state) == (0, 2)
+    f.reached.clear()
+    assert cmd(c, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0  # armed again in AUTO_MISSION: flown again
+    assert f.run(30, until=lambda: 1 in f.order) and f.order == [0, 1]

@@ -57,22 +57,27 @@ def _qgc(path: str, text: str) -> Plan:
     mission = doc.get("mission") if isinstance(doc, dict) else None
     if not isinstance(mission, dict) or not isinstance(mission.get("items"), list):
         raise ConfigError(f"{path}: no mission.items (not a QGroundControl .plan?)")
-    items = []
-    for i, it in enumerate(mission["items"]):
-        where = f"{path}: mission.items[{i}]"
-        if not isinstance(it, dict) or it.get("type") != "SimpleItem":
-            raise ConfigError(f"{where}: only SimpleItem is supported (got {it.get('type') if isinstance(it, dict) else it!r}; "
-                              "a survey or structure scan is a ComplexItem)")
-        params = it.get("params")
-        if not isinstance(params, list) or len(params) != 7:
-            raise ConfigError(f"{where}.params: expected 7 numbers")
-        p = [_num(x, f"{where}.params[{k}]") for k, x in enumerate(params)]
-        items.append(PlanItem(int(_num(it.get("frame"), f"{where}.frame")), int(_num(it.get("command"), f"{where}.command")),
-                              (p[0], p[1], p[2], p[3]), p[4], p[5], p[6], int(bool(it.get("autoContinue", True))),
-                              it.get("doJumpId")))
+    items = [_simple_item(it, f"{path}: mission.items[{i}]") for i, it in enumerate(mission["items"])]
     home = mission.get("plannedHomePosition")
-    planned = tuple(_num(x, f"{path}: plannedHomePosition") for x in home) if isinstance(home, list) and len(home) == 3 else None
+    planned = None
+    if isinstance(home, list) and len(home) == 3:
+        planned = tuple(_num(x, f"{path}: plannedHomePosition") for x in home)
     return Plan(path, tuple(items), planned, False)
+
+
+def _simple_item(it, where: str) -> PlanItem:
+    """One entry of a .plan's mission.items: a SimpleItem (a survey or structure scan is a ComplexItem)."""
+    kind = it.get("type") if isinstance(it, dict) else it
+    if kind != "SimpleItem":
+        raise ConfigError(f"{where}: only SimpleItem is supported (got {kind!r}; a survey or structure "
+                          "scan is a ComplexItem)")
+    params = it.get("params")
+    if not isinstance(params, list) or len(params) != 7:
+        raise ConfigError(f"{where}.params: expected 7 numbers")
+    p = [_num(x, f"{where}.params[{k}]") for k, x in enumerate(params)]
+    frame, command = int(_num(it.get("frame"), f"{where}.frame")), int(_num(it.get("command"), f"{where}.command"))
+    return PlanItem(frame, command, (p[0], p[1], p[2], p[3]), p[4], p[5], p[6],
+                    int(bool(it.get("autoContinue", True))), it.get("doJumpId"))
 
 
 def _wpl(path: str, text: str) -> Plan:
@@ -91,7 +96,8 @@ def _wpl(path: str, text: str) -> Plan:
             raise ConfigError(f"{path}:{n}: not a number in {line.strip()!r}") from None
         if int(v[0]) != len(items):
             raise ConfigError(f"{path}:{n}: item {int(v[0])} out of order (expected {len(items)})")
-        items.append(PlanItem(int(v[2]), int(v[3]), (v[4], v[5], v[6], v[7]), v[8], v[9], v[10], int(v[11])))
+        items.append(PlanItem(int(v[2]), int(v[3]), (v[4], v[5], v[6], v[7]), v[8], v[9], v[10],
+                              int(v[11])))
     if not items:
         raise ConfigError(f"{path}: no items")
     return Plan(path, tuple(items), None, True)
@@ -117,7 +123,8 @@ def upload_items(plan: Plan, ardupilot: bool) -> list[PlanItem]:
         items = items[1:]
     if not plan.has_home_item and ardupilot:
         lat, lon, alt = plan.home or (0.0, 0.0, 0.0)
-        items = [PlanItem(M.MAV_FRAME_GLOBAL, M.MAV_CMD_NAV_WAYPOINT, (0.0, 0.0, 0.0, 0.0), lat, lon, alt)] + items
+        home = PlanItem(M.MAV_FRAME_GLOBAL, M.MAV_CMD_NAV_WAYPOINT, (0.0, 0.0, 0.0, 0.0), lat, lon, alt)
+        items = [home] + items
     index = {it.jump_id: k for k, it in enumerate(items) if it.jump_id is not None}
     out = []
     for it in items:

@@ -215,16 +215,18 @@ class Rules:
     partial_upload: bool  # MISSION_WRITE_PARTIAL_LIST
     home_is_item_0: bool  # ArduPilot: mission item 0 is home
     legacy_requests: bool  # True: always MISSION_REQUEST (ArduPilot); False: PX4's int mode switch
-    stateful_download: bool  # PX4 tracks a download (SENDLIST); ArduPilot answers each request alone
+    px4_style: bool  # PX4's MavlinkMissionManager: a download is a tracked transfer (SENDLIST), an
+    #                  item out of sequence is ignored, a busy upload is MAV_MISSION_ERROR, a timeout
+    #                  ends in a STATUSTEXT alone; ArduPilot answers each download request alone
 
 
 PX4_RULES = Rules(retry_s=0.25, timeout_s=5.0, max_items={MISSION: 500, FENCE: 64, RALLY: 32},
                   check=px4_check, partial_upload=False, home_is_item_0=False, legacy_requests=False,
-                  stateful_download=True)
+                  px4_style=True)
 # ArduPilot's limits depend on its storage; these are quadsitl's.
 ARDUPILOT_RULES = Rules(retry_s=1.0, timeout_s=8.0, max_items={MISSION: 700, FENCE: 84, RALLY: 20},
                         check=ardupilot_check, partial_upload=True, home_is_item_0=True,
-                        legacy_requests=True, stateful_download=False)
+                        legacy_requests=True, px4_style=False)
 RULES = {"px4": PX4_RULES, "ardupilot": ARDUPILOT_RULES}
 
 IDLE, UPLOAD, DOWNLOAD = "idle", "upload", "download"
@@ -320,7 +322,7 @@ class MissionProtocol:
         partner, state = tr.partner, tr.state
         tr.state = IDLE
         tr.buffer = {}
-        if self.rules.stateful_download:  # PX4: a message and no ACK, for uploads and downloads
+        if self.rules.px4_style:  # PX4: a message and no ACK, for uploads and downloads
             return [self._text(M.MAV_SEVERITY_CRITICAL, "Operation timeout")]
         if state == UPLOAD:
             return [self._text(M.MAV_SEVERITY_WARNING, "Mission upload timeout"),
@@ -360,13 +362,13 @@ class MissionProtocol:
     # --- upload --------------------------------------------------------------------------------
     def _on_mission_count(self, msg, mtype: int, tr: Transfer, now: float) -> list[Reply]:
         src = self._source(msg)
-        if tr.state == DOWNLOAD and self.rules.stateful_download:
+        if tr.state == DOWNLOAD and self.rules.px4_style:
             return self._error(msg, M.MAV_MISSION_ERROR, mtype, "IGN MISSION_COUNT: Busy")
         if tr.state == UPLOAD:
             if src != tr.partner:
-                result = M.MAV_MISSION_ERROR if self.rules.stateful_download else M.MAV_MISSION_DENIED
+                result = M.MAV_MISSION_ERROR if self.rules.px4_style else M.MAV_MISSION_DENIED
                 return self._error(msg, result, mtype, "Mission upload busy: another client is uploading")
-            if self.rules.stateful_download:  # PX4: a repeated count restarts only before item 0
+            if self.rules.px4_style:  # PX4: a repeated count restarts only before item 0
                 if tr.expected != 0:
                     tr.state = IDLE
                     return self._error(msg, M.MAV_MISSION_ERROR, mtype, "WPM: REJ. CMD: Busy")
@@ -398,14 +400,14 @@ class MissionProtocol:
             self.int_mode = False
         src = self._source(msg)
         if tr.state != UPLOAD:
-            if self.rules.stateful_download and src == tr.partner and msg.seq + 1 == tr.done_seq:
+            if self.rules.px4_style and src == tr.partner and msg.seq + 1 == tr.done_seq:
                 return [Reply(self._ack(src, M.MAV_MISSION_ACCEPTED, mtype))]  # our final ACK was lost
             return self._error(msg, M.MAV_MISSION_ERROR, mtype, "IGN MISSION_ITEM: No transfer")
         if src != tr.partner:
             return self._error(msg, M.MAV_MISSION_DENIED, mtype, "REJ. MIS ITEM: partner id mismatch")
         tr.last_recv = now
         if msg.seq != tr.expected:
-            if self.rules.stateful_download:
+            if self.rules.px4_style:
                 return []  # PX4 ignores an item out of sequence and requests the right one again
             return self._error(msg, M.MAV_MISSION_INVALID_SEQUENCE, mtype)
         item = item_from_message(msg)
@@ -474,11 +476,11 @@ class MissionProtocol:
     def _on_mission_request_list(self, msg, mtype: int, tr: Transfer, now: float) -> list[Reply]:
         src = self._source(msg)
         if tr.state == UPLOAD:
-            if self.rules.stateful_download:
+            if self.rules.px4_style:
                 return [self._text(M.MAV_SEVERITY_INFO, "Mission download request ignored, already active")]
             return self._error(msg, M.MAV_MISSION_DENIED, mtype)
         count = self.count(mtype)
-        if self.rules.stateful_download:
+        if self.rules.px4_style:
             tr.state, tr.partner, tr.expected, tr.count = DOWNLOAD, src, 0, count
             tr.last_recv = now
             if count == 0:
@@ -488,7 +490,7 @@ class MissionProtocol:
     def _on_mission_request(self, msg, mtype: int, tr: Transfer, now: float) -> list[Reply]:
         legacy = msg.get_type() == "MISSION_REQUEST"
         src = self._source(msg)
-        if not self.rules.stateful_download:
+        if not self.rules.px4_style:
             return self._answer_request(msg, mtype, legacy, tr)
         self.int_mode = not legacy
         if tr.state != DOWNLOAD or src != tr.partner:
@@ -509,7 +511,7 @@ class MissionProtocol:
             return self._error(msg, M.MAV_MISSION_DENIED, mtype)
         items = self.items(mtype)
         if msg.seq >= len(items):
-            out = [] if self.rules.stateful_download else \
+            out = [] if self.rules.px4_style else \
                 [Reply(M.MAVLink_mission_count_message(*src, len(items), mtype))]
             tr.state = IDLE
             return out + self._error(msg, M.MAV_MISSION_ERROR, mtype)
@@ -521,7 +523,7 @@ class MissionProtocol:
     def _on_mission_clear_all(self, msg, mtype: int, tr: Transfer, now: float) -> list[Reply]:
         types = TYPES if mtype == M.MAV_MISSION_TYPE_ALL else (mtype,)
         if any(self.transfers[t].state != IDLE for t in types):
-            if self.rules.stateful_download:
+            if self.rules.px4_style:
                 return [self._text(M.MAV_SEVERITY_WARNING, "WPM: IGN CLEAR CMD: Busy")]
             return self._error(msg, M.MAV_MISSION_ERROR, mtype)
         for t in types:

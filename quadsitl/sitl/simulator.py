@@ -94,6 +94,7 @@ class Simulator:
         self.links = links
         self.dt = 1.0 / opts.rate_hz
         self._dt_us = round(1e6 / opts.rate_hz)
+        self._ticks_per_s = max(1, round(opts.rate_hz))
         config = opts.config.replace_param("ATT_THR_MODE", self.personality.default_thrust_mode)
         self.fleet = Fleet(config, n=opts.count, dt=self.dt, integrator=opts.integrator)
         self.sinks: list[Any] = []
@@ -364,10 +365,14 @@ class Simulator:
                 self._send_safely(self.links[li], lambda m=r.msg: m, v.sysid, to=addr)
 
     def _mission_tick(self, t: float) -> None:
-        """The mission protocols' re-requests and timeouts, to each vehicle's mission client."""
+        """The mission protocols' re-requests and timeouts, to each vehicle's mission client, and
+        MISSION_CURRENT once a second of simulated time (MavlinkMissionManager's 1 Hz)."""
         for v, protocol, peer in zip(self.vehicles, self.missions, self._mission_peer):
             if peer is not None:
                 self._mission_replies(v, *peer, protocol.tick(t))
+        if self.counters.ticks % self._ticks_per_s == 0:
+            for v in self.vehicles:
+                v.mission.outbox.append(v.mission.current_message())
         self._send_mission_news()
 
     def _send_mission_news(self) -> None:

@@ -41,7 +41,6 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
     M.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
     M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
-    M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,  # PX4's rate (MavlinkMissionManager); also sent on a change
 }
 
 # SYS_STATUS sensor bits: what the simulated vehicle has, all healthy.
@@ -254,11 +253,10 @@ class Telemetry:
         return M.MAVLink_vfr_hud_message(speed, speed, self._heading_cdeg() // 100, max(0, min(throttle, 100)),
                                          self.origin.alt_m - w[rec.Z], -w[rec.VZ])
 
-    def mission_current_fields(self, t: float) -> tuple:
-        return self.v.mission.current_fields()
-
     def mission_current(self, t: float):
-        return M.MAVLink_mission_current_message(*self.mission_current_fields(t))
+        """On request; the mission executor sends it at 1 Hz and on a change (as PX4's mission
+        manager does, outside the streams)."""
+        return self.v.mission.current_message()
 
     def autopilot_version(self, t: float):
         v = self.v
@@ -278,7 +276,6 @@ FROM_FIELDS = (
     (M.MAVLink_home_position_message, Telemetry.home_position_fields, Telemetry.home_position),
     (M.MAVLink_system_time_message, Telemetry.system_time_fields, Telemetry.system_time),
     (M.MAVLink_battery_status_message, Telemetry.battery_status_fields, Telemetry.battery_status),
-    (M.MAVLink_mission_current_message, Telemetry.mission_current_fields, Telemetry.mission_current),
 )
 
 

@@ -134,6 +134,8 @@ class Vehicle:
             self._landed_t = t if self.landed else None
             if self.activity is Activity.HOLD:
                 self._hold()
+            elif self.activity is Activity.MISSION:  # PX4 flies the mission once armed in its mode
+                self.mission.enter(t)
             self.emit(mavlink.MAV_SEVERITY_INFO, "Armed")
             return ACCEPTED
         if not self.armed:
