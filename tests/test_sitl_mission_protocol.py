@@ -88,6 +88,7 @@ def test_px4_refuses_items_and_frames_it_does_not_support(frame, command, result
 ])
 def test_ardupilot_refuses_what_ap_mission_cannot_store(bad, result):
     sim, net, c = make("ardupilot")
+    assert upload(c, [wp(sim, 0, 0, 0, current=1), wp(sim, 1, 10, 0)])[0].type == 0  # a good one is taken
     ack, _ = upload(c, [wp(sim, 0, 0, 0, current=1), item(sim, 1, north=10, **bad)])
     assert ack.type == result
 
@@ -191,7 +192,7 @@ def test_fence_and_rally_lists(personality, mission_type, command):
 @pytest.mark.parametrize("personality", PERSONALITIES)
 def test_clear_all_empties_the_mission(personality):
     sim, net, c = make(personality)
-    upload(c, plan(sim))
+    assert upload(c, plan(sim))[0].type == 0 and len(download(c)) == 5
     c.send(M.MAVLink_mission_clear_all_message(1, 1, 0))
     assert c.take("MISSION_ACK")[0].type == 0
     assert len(download(c)) == (1 if personality == "ardupilot" else 0)
