@@ -197,9 +197,10 @@ def test_autopilot_version_and_sys_status_advertise_only_what_the_vehicle_does()
     assert cmd(c, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == ACCEPTED
     caps = c.take("AUTOPILOT_VERSION")[0].capabilities
     for bit in ("MAVLINK2", "COMMAND_INT", "PARAM_FLOAT", "SET_ATTITUDE_TARGET",
-                "SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT", "PARAM_ENCODE_BYTEWISE"):
+                "SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT", "PARAM_ENCODE_BYTEWISE",
+                "MISSION_INT", "MISSION_FENCE", "MISSION_RALLY"):  # the mission protocol's lists
         assert caps & getattr(M, "MAV_PROTOCOL_CAPABILITY_" + bit), bit
-    for bit in ("MISSION_INT", "MISSION_FLOAT", "MISSION_FENCE", "MISSION_RALLY", "FTP", "TERRAIN",
+    for bit in ("MISSION_FLOAT", "FTP", "TERRAIN",
                 "FLIGHT_TERMINATION", "COMPASS_CALIBRATION"):
         assert not caps & getattr(M, "MAV_PROTOCOL_CAPABILITY_" + bit), bit
     net.run(1.01)

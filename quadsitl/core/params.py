@@ -258,6 +258,12 @@ class Navigation:
                                     "(RTL starts its descent there)", 0.05, 200.0,
                                     ardupilot=Name("WPNAV_RADIUS", 100.0, "cm", hi=1000.0),
                                     defaults={"ardupilot": 2.0})
+    alt_radius_m: float = _p("NAV_MC_ALT_RAD", 0.8, "m",
+                             "px4: a mission waypoint's altitude counts as reached within this",
+                             0.05, 10.0)
+    mis_restart: int = _p("MIS_RESTART", 0, "enum",
+                          "ardupilot: re-entering AUTO 0 resumes the mission, 1 restarts it", 0, 1,
+                          kind=int, px4=None, ardupilot=SAME)
 
 
 @dataclass(frozen=True)
@@ -491,7 +497,8 @@ def _validate() -> None:
             assert seen.setdefault(name, n) == n, f"{name} means two things"
             n.check(n.to_name(n.spec.default_for(personality)))
     for spec in PARAMS.values():
-        assert spec.name in NAMES["px4"] or not any(spec.name in t for t in NAMES.values()), spec.name
+        # The simulator's name, where a personality lists it, names this quantity there.
+        assert all(t[spec.name].spec is spec for t in NAMES.values() if spec.name in t), spec.name
         for personality in PERSONALITIES:
             spec.check(spec.default_for(personality))
 

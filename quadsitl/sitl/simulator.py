@@ -26,6 +26,8 @@ from quadsitl.mavlink import dialects
 from quadsitl.mavlink.protocol import Link, Received
 from quadsitl.sitl import calibration, commands, params_protocol, services
 from quadsitl.sitl.health import Health
+from quadsitl.sitl.mission_exec import MissionExecutor
+from quadsitl.sitl.mission_protocol import Item, MissionProtocol
 from quadsitl.sitl.modes import PERSONALITIES
 from quadsitl.sitl.param_files import ParamStorage
 from quadsitl.sitl.params_protocol import ParamTable
@@ -84,6 +86,7 @@ class Counters:
     wrong_target: int = 0  # messages addressed to a system or component that is not ours
     commands_rejected: int = 0  # COMMAND_ACKs other than ACCEPTED / IN_PROGRESS
     params_rejected: int = 0  # PARAM_SETs refused
+    mission_rejected: int = 0  # mission-protocol messages answered with an error
 
 
 class Simulator:
@@ -100,6 +103,7 @@ class Simulator:
             link.use_dialect(dialects.of(opts.personality))
         self.dt = 1.0 / opts.rate_hz
         self._dt_us = round(1e6 / opts.rate_hz)
+        self._ticks_per_s = max(1, round(opts.rate_hz))
         if opts.storage is not None and opts.count != 1:
             raise ValueError("a parameter storage file holds one vehicle's parameters: use it with one vehicle")
         self.defaults = opts.config.for_personality(self.personality.name)
@@ -116,12 +120,17 @@ class Simulator:
         self.telemetry: list[Telemetry] = []
         self.params: list[ParamTable] = []
         self.calibrations: list = []
+        self.missions: list[MissionProtocol] = []  # per vehicle; kept across a reboot, as PX4 keeps them
+        self._mission_peer: list[tuple[int, Any] | None] = []  # (link, address) of the last mission client
         self.health = Health(self)
         for i in range(opts.count):
             self.vehicles.append(None)
             self.telemetry.append(None)
             self.params.append(None)
             self.calibrations.append(None)
+            self.missions.append(MissionProtocol(opts.personality, opts.sysid + i, self._home_item(i),
+                                                 lambda mtype, i=i: self.vehicles[i].mission.mission_changed(mtype)))
+            self._mission_peer.append(None)
             self._start_vehicle(i)
         self.stream_groups = [StreamGroup(len(self.vehicles)) for _ in links]
         self.streams = [g.streams for g in self.stream_groups]  # [link][vehicle]
@@ -136,9 +145,11 @@ class Simulator:
             "PARAM_REQUEST_LIST": self._on_param_list, "PARAM_REQUEST_READ": self._on_param_read,
             "PARAM_SET": self._on_param_set,
             "FILE_TRANSFER_PROTOCOL": lambda li, rx, v: self._reply(li, rx, v, services.ftp_reply(rx.msg)),
-            "MISSION_REQUEST_LIST": self._on_mission, "MISSION_CLEAR_ALL": self._on_mission,
-            "MISSION_COUNT": self._on_mission,
+            **{kind: self._on_mission for kind in (
+                "MISSION_REQUEST_LIST", "MISSION_CLEAR_ALL", "MISSION_COUNT", "MISSION_REQUEST",
+                "MISSION_REQUEST_INT", "MISSION_ACK", "MISSION_WRITE_PARTIAL_LIST")},
             "MISSION_ITEM": self._on_mission_item, "MISSION_ITEM_INT": self._on_mission_item,
+            "MISSION_SET_CURRENT": self._on_mission_set_current,
             "SETUP_SIGNING": self._on_setup_signing,
             "LOG_REQUEST_LIST": lambda li, rx, v: self._reply(li, rx, v, services.log_entry_reply(rx.msg)),
         }
@@ -164,6 +175,7 @@ class Simulator:
         self.calibrations[i] = calibration.for_personality(
             self.personality.name, lambda sev, text, console: self.event(sev, text, i, console),
             lambda li, msg: self._send_safely(self.links[li], lambda: msg, v.sysid))
+        v.mission = MissionExecutor(v, self.missions[i], self.telemetry[i].to_ned)
 
     def reboot(self, i: int) -> None:
         """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: back to the start condition, with the stored
@@ -227,6 +239,7 @@ class Simulator:
         for v, cal in zip(self.vehicles, self.calibrations):
             v.update(t, self.dt)
             cal.update(t)
+        self._mission_tick(t)
         self.fleet.step(1)
         self.counters.ticks += 1
         self._announce_changes()
@@ -320,6 +333,8 @@ class Simulator:
             except Exception as exc:  # a peer's message must never stop the simulator
                 self.counters.handler_errors += 1
                 self.event(M.MAV_SEVERITY_ERROR, f"{kind} not handled: {type(exc).__name__}", v.i)
+        if kind.startswith(("MISSION", "COMMAND", "SET_MODE")):  # what can change a mission's state
+            self._send_mission_news()
         self._announce_changes()
 
     def _reply(self, li: int, rx: Received, v: Vehicle, msg) -> None:
@@ -351,11 +366,62 @@ class Simulator:
                                        calibration=self.calibrations[v.i], link=li)
 
     def _on_mission_item(self, li: int, rx: Received, v: Vehicle) -> None:
-        """MISSION_ITEM(_INT) outside an upload: ArduCopter's guided goto (commands.mission_item)."""
+        """MISSION_ITEM(_INT): an item of an upload, or (ArduCopter, current = 2 or 3, whatever the
+        protocol's state, as GCS_MAVLINK::handle_mission_item) a guided goto (commands.mission_item)."""
+        if not (self.personality.name == "ardupilot" and rx.msg.current in (2, 3)):
+            self._on_mission(li, rx, v)
+            return
         result = commands.mission_item(self._context(li, v), rx.msg)
         if result != M.MAV_MISSION_ACCEPTED:
             self.counters.commands_rejected += 1
         self._reply(li, rx, v, services.mission_ack(rx.msg, result))
+
+    def _on_mission(self, li: int, rx: Received, v: Vehicle) -> None:
+        """The mission protocol (mission_protocol.py); its STATUSTEXTs go out as events."""
+        self._mission_peer[v.i] = (li, rx.addr)
+        protocol = self.missions[v.i]
+        before = protocol.rejected
+        self._mission_replies(v, li, rx.addr, protocol.handle(rx.msg, self.t))
+        self.counters.mission_rejected += protocol.rejected - before
+
+    def _on_mission_set_current(self, li: int, rx: Received, v: Vehicle) -> None:
+        """MISSION_SET_CURRENT (no ACK: the answer is a MISSION_CURRENT, which MAVSDK waits for)."""
+        v.mission.set_current(rx.msg.seq)
+        v.mission.outbox.append(v.mission.current_message())
+
+    def _mission_replies(self, v: Vehicle, li: int, addr, replies) -> None:
+        for r in replies:
+            if r.text is not None:
+                self.event(*r.text, v.i)
+            else:
+                self._send_safely(self.links[li], lambda m=r.msg: m, v.sysid, to=addr)
+
+    def _mission_tick(self, t: float) -> None:
+        """The mission protocols' re-requests and timeouts, to each vehicle's mission client, and
+        MISSION_CURRENT once a second of simulated time (MavlinkMissionManager's 1 Hz)."""
+        for v, protocol, peer in zip(self.vehicles, self.missions, self._mission_peer):
+            if peer is not None:
+                self._mission_replies(v, *peer, protocol.tick(t))
+        if self.counters.ticks % self._ticks_per_s == 0:
+            for v in self.vehicles:
+                v.mission.outbox.append(v.mission.current_message())
+        self._send_mission_news()
+
+    def _send_mission_news(self) -> None:
+        """MISSION_CURRENT and MISSION_ITEM_REACHED from the mission executors, to every link."""
+        for v in self.vehicles:
+            news, v.mission.outbox = v.mission.outbox, []
+            for msg in news:
+                for link in self.links:
+                    self._send_safely(link, lambda m=msg: m, v.sysid)
+
+    def _home_item(self, i: int):
+        """ArduPilot's mission item 0: the current home (AMSL)."""
+        def item() -> Item:
+            h = self.telemetry[i].home
+            return Item(0, M.MAV_FRAME_GLOBAL, M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0.0, 0.0, 0.0, 0.0,
+                        round(h.lat_deg * 1e7), round(h.lon_deg * 1e7), h.alt_m, M.MAV_MISSION_TYPE_MISSION)
+        return item
 
     def _on_set_mode(self, li: int, rx: Received, v: Vehicle) -> None:
         msg = rx.msg
@@ -398,9 +464,6 @@ class Simulator:
         """Refused: the key comes only from --signing-key (a key sent over the link would travel
         in clear, and anyone could turn signing off with an all-zero key)."""
         self.event(M.MAV_SEVERITY_WARNING, "SETUP_SIGNING refused: the key is set with --signing-key", v.i)
-
-    def _on_mission(self, li: int, rx: Received, v: Vehicle) -> None:
-        self._reply(li, rx, v, services.mission_reply(rx.msg))
 
     # --- introspection ---------------------------------------------------------------------
     def status_line(self) -> str:

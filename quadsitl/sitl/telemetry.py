@@ -72,6 +72,9 @@ CAPABILITIES = (
     | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
     | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
     | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+    # mission_protocol.py: missions as MISSION_ITEM_INT, and the fence and rally lists (stored)
+    | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+    | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
 )
 BATTERY_MV = 16200  # a 4S pack at rest; the simulated battery does not drain
 _BATTERY_FIELDS = (0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 2500, (BATTERY_MV,) + (65535,) * 9,
@@ -133,6 +136,7 @@ class Telemetry:
             M.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
             M.MAVLINK_MSG_ID_SYSTEM_TIME: self.system_time,
             M.MAVLINK_MSG_ID_BATTERY_STATUS: self.battery_status,
+            M.MAVLINK_MSG_ID_MISSION_CURRENT: self.mission_current,
             M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
         }
         # msg id → the constructor's fields at t, where a message has them (every path packs those)
@@ -221,6 +225,11 @@ class Telemetry:
 
     def battery_status(self, t: float):
         return M.MAVLink_battery_status_message(*self.battery_status_fields(t))
+
+    def mission_current(self, t: float):
+        """On request; the mission executor sends it at 1 Hz and on a change (as PX4's mission
+        manager does, outside the streams)."""
+        return self.v.mission.current_message()
 
     def autopilot_version(self, t: float):
         v = self.v
