@@ -139,15 +139,18 @@ def _unsigned_twin(signed: bytes) -> bytes:
     return fastpack.frame(fastpack.frame_msg_id(body), bytes(body[10:]), body[4], body[5], body[6])
 
 
-_NOT_STREAMED = {M.MAVLINK_MSG_ID_STATUSTEXT, M.MAVLINK_MSG_ID_NAMED_VALUE_INT}  # events, health
+# Sent outside the streams: events, health, and the mission executor's progress reports.
+_NOT_STREAMED = {M.MAVLINK_MSG_ID_STATUSTEXT, M.MAVLINK_MSG_ID_NAMED_VALUE_INT,
+                 M.MAVLINK_MSG_ID_MISSION_CURRENT, M.MAVLINK_MSG_ID_MISSION_ITEM_REACHED}
 
 
 class _Reference:
     """What each link should carry at each tick: the due messages from timers of its own (a replica of
     every vehicle's on every link, asked at the same ticks), each built by Telemetry.build and packed
     by pymavlink, numbered consecutively for that sender on that link. Besides the streams a tick may
-    send events (STATUSTEXT, health's NAMED_VALUE_INT) and, before the streams, the HEARTBEAT that
-    announces a change of mode or arming."""
+    send events (STATUSTEXT, health's NAMED_VALUE_INT, a mission's MISSION_CURRENT and
+    MISSION_ITEM_REACHED) and, before the streams, the HEARTBEAT that announces a change of mode or
+    arming."""
 
     def __init__(self, sim: Simulator) -> None:
         self.sim = sim
