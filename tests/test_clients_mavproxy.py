@@ -1,6 +1,6 @@
 """MAVProxy 1.8.75 (console, default modules) on a GCS link: detects the vehicle, downloads every
 parameter (FTP NAK → parameter protocol at once), changes mode, arms, disarms. MAVProxy reads its
-commands from a pipe; the verdict comes from its output (MAVLINK_CLIENTS.md §6.2)."""
+commands from a pipe; the verdict comes from its output (as a user reads it)."""
 
 from __future__ import annotations
 

@@ -155,7 +155,7 @@ def test_gains_over_the_parameter_protocol_change_the_response():
 
 
 def test_qgc_connect_sequence_completes():
-    """MAVLINK_CLIENTS.md §6.3, replayed: version, modes, metadata, params, missions, arm, SET_MODE."""
+    """QGroundControl's connect sequence, replayed: version, modes, metadata, params, missions, arm, SET_MODE."""
     (port,) = free_udp_ports(1)
     with SimProcess("--speed", "5", "--mavlink", f"udpout:127.0.0.1:{port}") as sim:
         sim.wait_banner()

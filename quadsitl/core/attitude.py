@@ -1,4 +1,4 @@
-"""Euler 3-2-1 angles ↔ quaternions [w, x, y, z] rotating body (FRD) vectors into NED (CONVENTIONS.md).
+"""Euler 3-2-1 angles ↔ quaternions [w, x, y, z] rotating body (FRD) vectors into NED (docs/conventions.md).
 
 The one scalar conversion used by the simulator (setpoints in, telemetry out) and by the mission
 client (setpoints out); `quadsitl.viz.geometry` has the array form for recordings.

@@ -268,7 +268,7 @@ class Navigation:
 
 @dataclass(frozen=True)
 class Setpoints:
-    """How MAVLink setpoints map onto the controller (CONVENTIONS.md, Setpoints)."""
+    """How MAVLink setpoints map onto the controller (docs/sitl.md, Setpoints)."""
 
     thrust_mode: int = _p("ATT_THR_MODE", 0, "enum",
                           "SET_ATTITUDE_TARGET thrust: 0 collective (·T_max), 1 climb rate "

@@ -1,7 +1,7 @@
 """MAVLink endpoints: the PX4-SITL default pair and pymavlink-style `udpin:`/`udpout:` URLs.
 
 An endpoint says which local address to bind and, for `udpout`, where to send before anyone has
-spoken to us. Every endpoint also answers whoever sends to it (CONVENTIONS.md, MAVLink endpoints).
+spoken to us. Every endpoint also answers whoever sends to it (docs/sitl.md, Links).
 """
 
 from __future__ import annotations

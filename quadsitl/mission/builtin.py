@@ -9,7 +9,7 @@ def _hover_then(segments, start_altitude, settle_s=1.0, rate_hz=50.0):
     """Enter OFFBOARD on a level, altitude-holding stream, then fly the attitude segments."""
     actions = [
         Action("wait_vehicle"),
-        # Climb-rate thrust semantics: 0.5 holds altitude, 0.25 is ż = +1 m/s (CONVENTIONS.md).
+        # Climb-rate thrust semantics: 0.5 holds altitude, 0.25 is ż = +1 m/s (docs/sitl.md, Setpoints).
         Action("set_param", args={"name": "ATT_THR_MODE", "value": 1}),
         Action("stream", at=0.5, args={"kind": "attitude", "duration": settle_s, "rate_hz": rate_hz,
                                        "thrust": 0.5, "offboard": True}),

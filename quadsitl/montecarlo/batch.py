@@ -33,7 +33,7 @@ assert CHANNELS == ("roll", "pitch", "yaw", "zdot"), "fly folds these state colu
 METRICS = ("overshoot_pct", "settling_time_s", "final_error", "peak", "t_peak_s")
 UNITS = {name: ch.unit for name, ch in timeline.CHANNELS.items()}
 
-# The paper's scenario (section 4, CONVENTIONS.md), for callers that fly it directly.
+# The paper's scenario (section 4, docs/conventions.md), for callers that fly it directly.
 _PAPER = definition.paper()
 DT = _PAPER.dt
 N_STEPS = _PAPER.n_steps

@@ -1,4 +1,4 @@
-"""Transient-response metrics of paper Table 4, as CONVENTIONS.md defines them.
+"""Transient-response metrics of paper Table 4, as docs/conventions.md defines them.
 
 - peak: the extreme of the response in the command's direction, with its time;
 - overshoot: (peak − command) / command · 100 % (≤ 0 means the response never passed the command);

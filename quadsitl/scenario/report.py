@@ -166,7 +166,7 @@ def reproduction_markdown(result: RunResult, figure_rel: str | None) -> str:
     lines += [
         f"- **X, Y**: {pos['x']:.3f} m and {pos['y']:.3f} m at 2 s, the paper's ≈ −2.7 m and ≈ −2.2 m.",
         "",
-        "Settling times follow CONVENTIONS.md: the last sample time at which the response is outside "
+        "Settling times follow docs/conventions.md: the last sample time at which the response is outside "
         "±5 % of the command. Overshoot is (peak − command)/command; a negative value (roll) means the "
         "response never reached the command.",
         "",

@@ -14,7 +14,7 @@ from quadsitl.core.record import STATE_NAMES
 class RunResult:
     """Histories of one vehicle over steps k = 0..K (t = k·dt).
 
-    Row k of `state` is the state at t_k, before step k → k+1 (CONVENTIONS.md, trajectory.csv).
+    Row k of `state` is the state at t_k, before step k → k+1 (docs/conventions.md, Offline output files).
     Row k of `commands`, `inputs`, `rotor_speeds` and `pid` is what the controller and actuators
     produced from state k, i.e. what acted over [t_k, t_{k+1}); the last row repeats the one before.
     """

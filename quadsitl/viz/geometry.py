@@ -1,6 +1,6 @@
 """Attitude conversions and the drawn Quad(+) airframe, for the views (no rerun, no matplotlib here).
 
-Angles follow CONVENTIONS.md: Euler 3-2-1 (ψ, then θ, then φ); quaternions in MAVLink order
+Angles follow docs/conventions.md: Euler 3-2-1 (ψ, then θ, then φ); quaternions in MAVLink order
 [w, x, y, z], rotating body-frame (FRD) vectors into NED.
 """
 
