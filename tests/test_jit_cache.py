@@ -29,6 +29,18 @@ def test_the_fingerprint_covers_every_stage_and_the_record():
                    "control/paper_pid.py", "control/outer_loop.py", "estimation/truth.py"):
         assert module in names, module
     assert "sitl/cli.py" not in names  # a module the tick does not compile from
+    assert not any("__pycache__" in n for n in names)  # generated code follows its sources
+
+
+def test_generated_code_beside_the_cache_does_not_change_the_fingerprint(tmp_path):
+    """The telemetry encoders are generated into __pycache__ per table: a new one (a test's edited
+    table) must not drop every cached function."""
+    copy = _copy(tmp_path)
+    before = jit_cache.fingerprint(copy)
+    generated = copy / "sitl" / "__pycache__" / "generated"
+    generated.mkdir(parents=True)
+    (generated / "quadsitl_telemetry_0123.py").write_text("from numba import njit\n")
+    assert jit_cache.fingerprint(copy) == before
 
 
 def test_the_fingerprint_changes_with_a_stage(tmp_path):
@@ -36,9 +48,10 @@ def test_the_fingerprint_changes_with_a_stage(tmp_path):
     before = jit_cache.fingerprint(copy)
     body = copy / "model" / "rigid_body.py"
     body.write_text(body.read_text() + "\n# an edit\n")
-    assert jit_cache.fingerprint(copy) != before
+    after = jit_cache.fingerprint(copy)
+    assert after != before
     (copy / "sitl" / "cli.py").write_text((copy / "sitl" / "cli.py").read_text() + "\n# an edit\n")
-    assert jit_cache.fingerprint(copy) == jit_cache.fingerprint(copy)
+    assert jit_cache.fingerprint(copy) == after  # a module nothing compiled imports
 
 
 def test_an_edited_stage_runs_in_the_next_process_not_its_cached_predecessor(tmp_path):

@@ -28,6 +28,8 @@ def compiled_sources(package: Path = PACKAGE) -> list[Path]:
     by_module = {}
     for path in package.rglob("*.py"):
         parts = path.relative_to(package).with_suffix("").parts
+        if "__pycache__" in parts:  # generated code (the telemetry encoders): derived from sources
+            continue
         by_module[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
     texts = {m: p.read_text(encoding="utf-8") for m, p in by_module.items()}
     todo = [m for m, t in texts.items() if "njit" in t]
