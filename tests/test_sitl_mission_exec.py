@@ -233,6 +233,8 @@ def test_arducopter_mis_restart_decides_where_auto_starts_again():
 @pytest.mark.parametrize("personality,mode", [("px4", PX4_MISSION), ("ardupilot", AUTO)])
 def test_return_to_launch_item_lands_at_home(personality, mode):
     sim, net, c = make(personality, start_altitude_m=10)
+    if personality == "px4":  # PX4's 60 m return altitude would make the flight long, not different
+        set_param(c, "RTL_RETURN_ALT", 15.0)
     items = [wp(sim, 0, 0, 0, current=1)] if personality == "ardupilot" else []
     items += [wp(sim, len(items), 30, 10), item(sim, len(items) + 1, M.MAV_CMD_NAV_RETURN_TO_LAUNCH, frame=M.MAV_FRAME_MISSION)]
     items[0] = wp(sim, 0, *((0, 0) if personality == "ardupilot" else (30, 10)), current=1)

@@ -34,7 +34,6 @@ CIRCLE_RATE_DEG_S = 20.0  # ArduCopter CIRCLE_RATE: NAV_LOITER_TURNS
 CIRCLE_RADIUS_M = 10.0  # ArduCopter CIRCLE_RADIUS, used when the item gives none
 YAW_RATE_AUTO_DEG_S = 45.0  # PX4 MPC_YAWRAUTO_MAX: the heading target turns at most this fast
 LEASH_M = 0.5  # the target runs at most this far ahead of the vehicle (so the speed stays the set one)
-MIN_RETURN_ALT = 2.5  # m, as the RTL activity (vehicle.py)
 
 # MISSION_CURRENT.mission_state (MISSION_STATE)
 NO_MISSION, NOT_STARTED, ACTIVE, PAUSED, COMPLETE = 1, 2, 3, 4, 5
@@ -577,10 +576,10 @@ class MissionExecutor:
         sp.ground_idle(w)
 
     def _return(self) -> Iterator:
-        """NAV_RETURN_TO_LAUNCH as the RTL mode flies it: climb to at least MIN_RETURN_ALT, fly home,
-        land."""
+        """NAV_RETURN_TO_LAUNCH as the RTL mode flies it: climb to RTL_RETURN_ALT / RTL_ALT above
+        home if lower, fly home, land."""
         here = self._here()
-        z = min(here[2], self.v.home_ned[2] - MIN_RETURN_ALT)
+        z = min(here[2], self.v.home_ned[2] - self.v.config.nav.return_alt_m)
         yield from self._climb(z)
         home = self.v.home_ned
         radius_xy, radius_z = acceptance(self.v, self.items[self.seq])
