@@ -136,10 +136,7 @@ def test_mavproxy_ardupilot_takeoff_land_and_auto_disarm(tmp_path):
             mp.send("mode LAND")
             mp.expect(r"Landing detected", 30)
             mp.expect(r"Landed: disarmed|^DISARMED", 10)
-            mp.send("mode GUIDED")
-            mp.expect(r"Mode GUIDED|GUIDED>", 15)
-            mp.send("arm throttle")
-            mp.expect(r"^ARMED", 15)
+            armed_in_guided(mp)
             t0 = time.monotonic()
             mp.expect(r"no takeoff within 10 s", 30)
             assert time.monotonic() - t0 >= 9.5 / 4  # not before DISARM_DELAY of simulated time
@@ -176,12 +173,8 @@ def test_mavproxy_arducopter_guided_flight(tmp_path):
             assert api.wait_heartbeat(timeout=10) is not None
             api.mav.command_long_send(1, 1, 512, 0, 242, 0, 0, 0, 0, 0, 0)
             home = api.recv_match(type="HOME_POSITION", blocking=True, timeout=5)
-            mp.expect(r"Detected vehicle 1:1|online system 1", 30)
-            mp.expect(r"Received \d+ parameters", 20)
-            mp.send("mode guided")
-            mp.expect(r"Mode GUIDED|GUIDED>", 15)
-            mp.send("arm throttle")
-            mp.expect(r"^ARMED", 15)
+            connected(mp)
+            armed_in_guided(mp)
             mp.send("takeoff 10")
             _wait_position(api, lambda g: g.relative_alt > 9800, 20)
             lat, lon = (home.latitude + 450) / 1e7, (home.longitude + 300) / 1e7  # 5 m N, 2.3 m E
