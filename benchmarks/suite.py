@@ -209,7 +209,7 @@ def montecarlo_loop(runs: int, n: int = DEFAULT_CHUNK) -> dict:
 
 def memory() -> dict:
     fleet = _paper_fleet()
-    value = fleet.ws[0].nbytes + fleet.rings[0].nbytes
+    value = fleet.ws[0].nbytes + fleet.aux[0].nbytes
     return {"status": "ok", "value": value, "unit": "bytes",
             "what": f"one record row of {rec.WIDTH} float64 and no motor-delay buffer (the paper's "
                     "vehicle has no delay)"}

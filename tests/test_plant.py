@@ -212,8 +212,8 @@ def test_one_call_of_n_steps_leaves_every_column_as_n_single_ticks(integrator):
         f.ws[4, rec.C_ZDOT] = 8.0  # descends onto the ground
     one_call.step(120)
     for _ in range(120):
-        for w, ring in zip(one_by_one.ws, one_by_one.rings):
-            kernel.tick(w, ring, one_by_one.dt, kernel.INTEGRATORS[integrator])
+        for w, aux in zip(one_by_one.ws, one_by_one.aux):
+            kernel.tick(w, aux, one_by_one.dt, kernel.INTEGRATORS[integrator])
     stopped = {one_call.status(i) for i in range(len(configs))}
     assert {rec.STATUS_OK, rec.STATUS_SINGULAR, rec.STATUS_NONFINITE} <= stopped
     assert one_call.ws[4, rec.S_LANDED] == 1.0

@@ -61,11 +61,16 @@ def test_parameters_without_a_column_are_not_in_the_row():
     assert len(rec.LAYOUT.names("PARAMS")) == len(STATE_PARAMS)
 
 
-def test_the_paper_vehicle_has_no_motor_delay_buffer_and_stays_under_1_kb():
+def test_the_paper_vehicle_has_no_auxiliary_record_and_stays_under_1_kb():
+    """The paper's vehicle carries neither the motor-delay buffer nor the quaternion body's
+    attitude; the realistic one (a delay, the quaternion body) carries both."""
     fleet = Fleet(paper(), n=3)
-    assert fleet.rings.shape == (3, 0)
-    assert fleet.ws.shape[1] * 8 + fleet.rings.shape[1] * 8 <= 1024
-    assert Fleet(realistic(), n=3).rings.shape == (3, rec.RING_WIDTH)
+    assert fleet.aux.shape == (3, 0)
+    assert fleet.ws.shape[1] * 8 + fleet.aux.shape[1] * 8 <= 1024
+    assert Fleet(realistic(), n=3).aux.shape == (3, rec.AUX_WIDTH)
+    for name in ("SIM_MOT_DELAY", "SIM_BODY"):  # each alone puts a vehicle on one
+        value = 0.02 if name == "SIM_MOT_DELAY" else 1
+        assert Fleet(paper().replace_param(name, value), n=2).aux.shape == (2, rec.AUX_WIDTH)
 
 
 def test_switching_a_delay_on_in_flight_gives_a_primed_buffer():
@@ -77,6 +82,6 @@ def test_switching_a_delay_on_in_flight_gives_a_primed_buffer():
     fleet.ws[0, rec.C_MODE] = 0  # attitude and ż references: hold level, ż = 0
     fleet.step(50)
     fleet.set_param(0, "SIM_MOT_DELAY", 0.05)
-    assert fleet.rings.shape == (1, rec.RING_WIDTH)
+    assert fleet.aux.shape == (1, rec.AUX_WIDTH)
     fleet.step(100)
     assert abs(fleet.ws[0, rec.VZ]) < 0.05 and abs(fleet.ws[0, rec.Z] + 10) < 0.05

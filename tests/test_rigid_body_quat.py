@@ -18,7 +18,7 @@ from quadsitl.core.params import Config, Gains, paper, realistic
 from quadsitl.model import rigid_body, rigid_body_quat
 
 TWO_PI = 2.0 * math.pi
-Q_COLS = rec.LAYOUT.cols("Q_W", "Q_X", "Q_Y", "Q_Z")
+Q_COLS = [rec.column(n) for n in ("Q_W", "Q_X", "Q_Y", "Q_Z")]
 OPEN_LOOP = Config(gains=Gains(*([0.0] * 12)))  # T = m·g, M = 0 while armed; both 0 disarmed
 
 
@@ -216,7 +216,7 @@ def test_reset_and_a_switch_of_body_set_the_quaternion_from_the_euler_angles():
     fleet = Fleet(OPEN_LOOP.replace_param("SIM_BODY", 1))
     attitude = (0.3, -0.4, 2.5)
     fleet.reset(0, [0, 0, -50, 0, 0, 0, *attitude, 0, 0, 0], armed=False)
-    assert np.array_equal(fleet.ws[0, Q_COLS], quat_from_euler(*attitude))
+    assert np.array_equal(fleet.aux[0, rec.ATTITUDE_Q], quat_from_euler(*attitude))
     fleet.step(1)  # no rates: the attitude stays what was written
     assert np.allclose(fleet.state[0, 6:9], attitude, atol=1e-14, rtol=0)
 
@@ -239,7 +239,7 @@ def test_on_the_ground_the_quaternion_is_levelled_with_the_rest_of_the_state():
     fleet.step(100)
     assert fleet.landed(0) and fleet.status(0) == rec.STATUS_OK
     heading = fleet.state[0, rec.PSI]
-    assert np.array_equal(fleet.ws[0, Q_COLS], quat_from_euler(0.0, 0.0, heading))
+    assert np.array_equal(fleet.aux[0, rec.ATTITUDE_Q], quat_from_euler(0.0, 0.0, heading))
     fleet.arm(0)
     fleet.ws[0, [rec.C_PHI, rec.C_THETA, rec.C_PSI]] = (0.0, 0.0, heading)
     fleet.ws[0, rec.C_ZDOT] = -1.0

@@ -68,8 +68,8 @@ def test_time_resting_on_the_ground_armed_leaves_the_controller_as_it_was():
         w[rec.C_ZDOT] = 1.0  # down, into the ground
         w[rec.C_PHI] = math.radians(5)
         w[rec.C_PSI] = math.radians(20)
-    kernel.advance(fleet.ws[0], fleet.rings[0], fleet.dt, kernel.EULER, 3000)  # 0 rests 30 s
-    kernel.advance(fleet.ws[1], fleet.rings[1], fleet.dt, kernel.EULER, 1)  # 1 for one tick
+    kernel.advance(fleet.ws[0], fleet.aux[0], fleet.dt, kernel.EULER, 3000)  # 0 rests 30 s
+    kernel.advance(fleet.ws[1], fleet.aux[1], fleet.dt, kernel.EULER, 1)  # 1 for one tick
     assert fleet.landed(0) and fleet.landed(1)
     for i in range(2):
         w = fleet.ws[i]

@@ -1,6 +1,7 @@
 """N vehicles as one batch: the Python face of the vehicle records and the compiled tick.
 
-`Fleet` owns the (N × WIDTH) record array and hands out named views of it; the SITL server, the
+`Fleet` owns the (N × WIDTH) record array (and the auxiliary records, N × AUX_WIDTH, when a
+vehicle needs one) and hands out named views of it; the SITL server, the
 offline scenarios and the Monte-Carlo batches all step vehicles through this one class and the one
 kernel behind it. N = 1 is one vehicle.
 """
@@ -34,23 +35,29 @@ def write_params(row: np.ndarray, config: Config, dt: float) -> None:
         row[col] = spec.state_value(getattr(getattr(config, spec.group), spec.field), dt)
 
 
-def attitude_from_euler(row: np.ndarray) -> None:
-    """Set a row's quaternion (the quaternion body's attitude) from its Euler angles: what Python
-    code that writes PHI, THETA, PSI does next, so that either body flies on from that attitude."""
-    row[rec.ATTITUDE_Q] = quat_from_euler(row[rec.PHI], row[rec.THETA], row[rec.PSI])
+def attitude_from_euler(row: np.ndarray, aux: np.ndarray) -> None:
+    """Set a vehicle's quaternion (the quaternion body's attitude, in its auxiliary record aux) from
+    the row's Euler angles: what Python code that writes PHI, THETA, PSI does next, so that either
+    body flies on from that attitude. A vehicle without an auxiliary record flies the Euler body."""
+    if aux.shape[0]:
+        aux[rec.ATTITUDE_Q] = quat_from_euler(row[rec.PHI], row[rec.THETA], row[rec.PSI])
 
 
-def _ring_width(configs: Sequence[Config]) -> int:
-    """The motor-delay buffer's width: RING_WIDTH if any vehicle has a delay, else none at all."""
-    return rec.RING_WIDTH if any(c.plant.motor_delay_s > 0.0 for c in configs) else 0
+def needs_aux(ws: np.ndarray) -> bool:
+    """Whether any of the rows ws (N × WIDTH, parameters written) uses state of the auxiliary record:
+    a parameter column of record.AUX_USERS is non-zero."""
+    return bool((ws[:, list(rec.AUX_USERS)] != 0.0).any())
 
 
-def delay_rings(ws: np.ndarray) -> np.ndarray:
-    """Motor-delay buffers for the rows ws, primed with the rotor speeds each has now (slot
-    4·k + rotor), so that switching a delay on does not drop the motors."""
-    rings = np.zeros((ws.shape[0], rec.RING_WIDTH))
-    rings[:, : rec.RING_IDX] = np.tile(ws[:, rec.MOTOR], (1, rec.RING_LEN))
-    return rings
+def aux_records(ws: np.ndarray) -> np.ndarray:
+    """Auxiliary records for the rows ws, primed from what each row holds now: the delay ring with
+    the rotor speeds (so that switching a delay on does not drop the motors), the quaternion with
+    the Euler angles."""
+    auxs = np.zeros((ws.shape[0], rec.AUX_WIDTH))
+    auxs[:, rec.RING_0 : rec.RING_IDX] = np.tile(ws[:, rec.MOTOR], (1, rec.RING_LEN))
+    for w, aux in zip(ws, auxs):
+        attitude_from_euler(w, aux)
+    return auxs
 
 
 class Fleet:
@@ -80,12 +87,12 @@ class Fleet:
         self.integrator = integrator
         self._integrator_id = kernel.INTEGRATORS[integrator]
         self.ws = np.zeros((n, rec.WIDTH))
-        self.rings = np.zeros((n, _ring_width(configs)))  # the motors' delay buffers, if any
         self.configs: list[Config] = []
         for i, c in enumerate(configs):
             write_params(self.ws[i], c, self.dt)
-            attitude_from_euler(self.ws[i])
             self.configs.append(c)
+        # The auxiliary records (record.AUX), only if some vehicle needs one.
+        self.aux = aux_records(self.ws) if needs_aux(self.ws) else np.zeros((n, 0))
 
     def __len__(self) -> int:
         return self.ws.shape[0]
@@ -112,11 +119,11 @@ class Fleet:
     def set_config(self, i: int, config: Config) -> None:
         """Replace vehicle i's parameters; they take effect at the next tick."""
         if config.plant.body and not self.configs[i].plant.body:
-            attitude_from_euler(self.ws[i])  # the Euler body left the quaternion behind
+            attitude_from_euler(self.ws[i], self.aux[i])  # the Euler body left it behind
         write_params(self.ws[i], config, self.dt)
         self.configs[i] = config
-        if self.rings.shape[1] < _ring_width([config]):
-            self.rings = delay_rings(self.ws)  # a first delay: every vehicle gets a ring
+        if self.aux.shape[1] == 0 and needs_aux(self.ws[i : i + 1]):
+            self.aux = aux_records(self.ws)  # the first to need one: every vehicle gets one
 
     def set_param(self, i: int, name: str, value: float) -> Config:
         """Change one MAVLink-named parameter of vehicle i (validated; ConfigError if refused)."""
@@ -130,13 +137,13 @@ class Fleet:
         w = self.ws[i]
         keep_armed = w[rec.S_ARMED] if armed is None else float(armed)
         w[rec.STATE] = 0.0 if state is None else np.asarray(state, dtype=float)
-        attitude_from_euler(w)
+        aux = self.aux[i]
+        aux[:] = 0.0
+        attitude_from_euler(w, aux)
         w[rec.MEMORY] = 0.0
         w[rec.COMMANDS] = 0.0
         w[rec.OUTPUTS] = 0.0
         w[rec.MOTOR] = 0.0
-        ring = self.rings[i]
-        ring[:] = 0.0
         w[rec.S_STATUS] = rec.STATUS_OK
         w[rec.S_ARMED] = keep_armed
         w[rec.S_LANDED] = 1.0 if (w[rec.Z] >= 0.0 and w[rec.VZ] >= 0.0) else 0.0
@@ -148,19 +155,20 @@ class Fleet:
             hover = math.sqrt(self.configs[i].plant.mass_kg * self.configs[i].plant.gravity_m_s2
                               / (4 * self.configs[i].plant.kt))
             w[rec.MOTOR] = hover
-            ring[: rec.RING_IDX] = hover
+            if aux.shape[0]:
+                aux[rec.RING_0 : rec.RING_IDX] = hover
 
     def arm(self, i: int, armed: bool = True) -> None:
         self.ws[i, rec.S_ARMED] = 1.0 if armed else 0.0
 
     # --- stepping --------------------------------------------------------------------------
     def step(self, n_steps: int = 1) -> None:
-        kernel.step(self.ws, self.rings, self.dt, self._integrator_id, n_steps)
+        kernel.step(self.ws, self.aux, self.dt, self._integrator_id, n_steps)
 
     def record(self, n_steps: int, cols: Sequence[int]) -> np.ndarray:
         """Step n_steps, returning (n_steps + 1, N, len(cols)): the columns before the first tick,
         then after each tick."""
         cols_arr = np.asarray(cols, dtype=np.int64)
         out = np.empty((n_steps + 1, len(self), len(cols_arr)))
-        kernel.record(self.ws, self.rings, self.dt, self._integrator_id, n_steps, cols_arr, out)
+        kernel.record(self.ws, self.aux, self.dt, self._integrator_id, n_steps, cols_arr, out)
         return out

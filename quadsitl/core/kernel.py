@@ -14,9 +14,9 @@ One tick of one vehicle, on its record row (core/record.py), in this order:
 6. contact     model/contact.py: the non-finite guard, the Euler-singularity guard (Euler body
                only), the ground
 
-Everything is a pure function of the row (and the motors' delay ring, when a vehicle has one) and
+Everything is a pure function of the row (and the vehicle's auxiliary record, when it has one) and
 dt; no clock, no I/O, no random numbers. One implementation serves one vehicle (the SITL) and 10⁶
-(batches): `advance(w, ring, dt, integrator, n)` runs n ticks of one row, and `step` runs it over
+(batches): `advance(w, aux, dt, integrator, n)` runs n ticks of one row, and `step` runs it over
 every row of a batch. Within a call, what one tick hands the next (state, controller memory, the
 references it moves, rotor speeds) is kept in locals and written back once, and the outputs no later
 tick reads (the applied thrust and moments, the P, I, D terms, the ideal mixer's rotor speeds) are
@@ -38,7 +38,7 @@ from quadsitl.core.record import (
     C_MODE, C_P, C_PHI, C_PSI, C_THETA, C_ZDOT, E_PITCH, E_ROLL, E_YAW, E_ZVEL, G_AWU, G_M_MAX,
     G_MZ_MAX, I_PITCH, I_ROLL, I_YAW, I_ZVEL, K_BODY, K_G, K_MASS, K_TILT_GUARD, MODE_POS_XY,
     MODE_POS_Z, MODE_VEL_XY, MODE_VEL_Z, MOT_W, P, PHI, PID_ROLL, PSI, Q_W, Q_X, Q_Y, Q_Z, RING_IDX,
-    RING_WIDTH, S_ARMED, S_LANDED, S_STATUS, STATUS_NONFINITE, STATUS_SINGULAR, THETA, U_M1, U_M2,
+    AUX_WIDTH, S_ARMED, S_LANDED, S_STATUS, STATUS_NONFINITE, STATUS_SINGULAR, THETA, U_M1, U_M2,
     U_M3, U_T, VX, VY, VZ, WIDTH, X, Y, Z,
 )
 from quadsitl.estimation import truth
@@ -53,7 +53,7 @@ _OUTER = MODE_POS_XY | MODE_VEL_XY | MODE_POS_Z | MODE_VEL_Z
 
 
 @njit(cache=True, inline="always")
-def _run(w, ring, dt, integrator, n_steps, armed, mode, awu, ideal, quat):
+def _run(w, aux, dt, integrator, n_steps, armed, mode, awu, ideal, quat):
     """advance's loop, for the flags given (constant within a call), on a vehicle not stopped: the
     chain of stages once per tick, in the order of the module docstring. quat: the quaternion
     body, whose attitude qa is carried beside the twelve states."""
@@ -62,8 +62,9 @@ def _run(w, ring, dt, integrator, n_steps, armed, mode, awu, ideal, quat):
     mem = (w[I_ROLL], w[I_PITCH], w[I_YAW], w[I_ZVEL], w[E_ROLL], w[E_PITCH], w[E_YAW], w[E_ZVEL])
     cmd = (w[C_PHI], w[C_THETA], w[C_PSI], w[C_P], w[C_ZDOT])
     mot = (w[MOT_W], w[MOT_W + 1], w[MOT_W + 2], w[MOT_W + 3])
-    qa = (w[Q_W], w[Q_X], w[Q_Y], w[Q_Z])
-    idx = int(ring[RING_IDX]) if ring.shape[0] == RING_WIDTH else 0
+    has_aux = aux.shape[0] == AUX_WIDTH
+    qa = (aux[Q_W], aux[Q_X], aux[Q_Y], aux[Q_Z]) if quat else (1.0, 0.0, 0.0, 0.0)
+    idx = int(aux[RING_IDX]) if has_aux else 0
     landed = w[S_LANDED]
     mmax = w[G_M_MAX]
     mzmax = w[G_MZ_MAX]
@@ -92,7 +93,7 @@ def _run(w, ring, dt, integrator, n_steps, armed, mode, awu, ideal, quat):
         if ideal:
             u = cu
         else:
-            t_, a_, b_, c_, mot, idx = actuators.motors(w, ring, dt, thrust, m1, m2, m3, mot, idx)
+            t_, a_, b_, c_, mot, idx = actuators.motors(w, aux, dt, thrust, m1, m2, m3, mot, idx)
             u = (t_, a_, b_, c_)
         if quat:
             if integrator == EULER:
@@ -118,10 +119,10 @@ def _run(w, ring, dt, integrator, n_steps, armed, mode, awu, ideal, quat):
     for c in range(12):
         w[c] = x[c]
     if quat:
-        w[Q_W] = qa[0]
-        w[Q_X] = qa[1]
-        w[Q_Y] = qa[2]
-        w[Q_Z] = qa[3]
+        aux[Q_W] = qa[0]
+        aux[Q_X] = qa[1]
+        aux[Q_Y] = qa[2]
+        aux[Q_Z] = qa[3]
     for j in range(8):
         w[I_ROLL + j] = mem[j]
     w[C_PHI] = cmd[0]
@@ -133,8 +134,8 @@ def _run(w, ring, dt, integrator, n_steps, armed, mode, awu, ideal, quat):
     w[S_LANDED] = landed
     if ideal:
         mot = actuators.rotor_commands(w, cu[0], cu[1], cu[2], cu[3])
-    elif ring.shape[0] == RING_WIDTH:
-        ring[RING_IDX] = idx
+    elif has_aux:
+        aux[RING_IDX] = idx
     actuators.write_rotors(w, mot)
     w[U_T] = u[0]
     w[U_M1] = u[1]
@@ -148,9 +149,10 @@ def _run(w, ring, dt, integrator, n_steps, armed, mode, awu, ideal, quat):
 # counting; with it, every tick paid several atomic increments and decrements of the row's refcount
 # (≈ 15 ns of ≈ 60 per vehicle-step).
 @njit(cache=True, _nrt=False)
-def advance(w, ring, dt, integrator, n_steps):
+def advance(w, aux, dt, integrator, n_steps):
     """Advance one vehicle row by n_steps ticks of dt. A stopped vehicle (status ≠ ok) stays frozen.
-    ring: the vehicle's motor-delay buffer (RING_WIDTH floats; empty when it has no delay).
+    aux: the vehicle's auxiliary record (AUX_WIDTH floats: the motor-delay buffer, the quaternion
+    body's attitude; empty when it needs none of it).
 
     What one tick carries to the next — state, controller memory, the references the outer loop and
     the rate integration move, rotor speeds — lives in locals for the whole call and is written back
@@ -160,44 +162,52 @@ def advance(w, ring, dt, integrator, n_steps):
     if w[S_STATUS] != 0.0 or n_steps <= 0:
         return
     ideal = actuators.ideal(w)
-    quat = w[K_BODY] != 0.0
+    # Fleet gives a vehicle on the quaternion body an auxiliary record; one without stays Euler.
+    quat = w[K_BODY] != 0.0 and aux.shape[0] == AUX_WIDTH
     if (integrator == EULER and ideal and not quat and w[S_ARMED] != 0.0 and int(w[C_MODE]) == 0
             and w[G_AWU] == 0.0):
         # The paper's setting: the same loop with these flags as constants, so that the compiler
         # drops the branches they decide (measured ≈ 10 % faster).
-        _run(w, ring, dt, EULER, n_steps, True, 0, False, True, False)
+        _run(w, aux, dt, EULER, n_steps, True, 0, False, True, False)
     else:
-        _run(w, ring, dt, integrator, n_steps, w[S_ARMED] != 0.0, int(w[C_MODE]), w[G_AWU] != 0.0,
+        _run(w, aux, dt, integrator, n_steps, w[S_ARMED] != 0.0, int(w[C_MODE]), w[G_AWU] != 0.0,
              ideal, quat)
 
 
 @njit(cache=True, _nrt=False)
-def tick(w, ring, dt, integrator):
+def tick(w, aux, dt, integrator):
     """Advance one vehicle row by one step of dt (advance for one tick)."""
-    advance(w, ring, dt, integrator, 1)
+    advance(w, aux, dt, integrator, 1)
 
 
 @njit(cache=True)
-def step(ws, rings, dt, integrator, n_steps):
-    """Advance every vehicle of the batch ws (N × WIDTH, with rings N × RING_WIDTH or N × 0) by
+def step(ws, auxs, dt, integrator, n_steps):
+    """Advance every vehicle of the batch ws (N × WIDTH, with auxs N × AUX_WIDTH or N × 0) by
     n_steps ticks."""
     for i in range(ws.shape[0]):
-        advance(ws[i], rings[i], dt, integrator, n_steps)
+        advance(ws[i], auxs[i], dt, integrator, n_steps)
 
 
 @njit(cache=True)
-def record(ws, rings, dt, integrator, n_steps, cols, out):
+def record(ws, auxs, dt, integrator, n_steps, cols, out):
     """As step, recording the columns cols of every vehicle: out[0] before the first tick and
-    out[k + 1] after tick k (out has shape (n_steps + 1, N, len(cols)))."""
+    out[k + 1] after tick k (out has shape (n_steps + 1, N, len(cols))). A column is one of the
+    row's, or WIDTH + c for column c of the auxiliary record (record.column)."""
     nc = cols.shape[0]
     for i in range(ws.shape[0]):
         w = ws[i]
+        aux = auxs[i]
         for j in range(nc):
-            out[0, i, j] = w[cols[j]]
+            out[0, i, j] = _read(w, aux, cols[j])
         for k in range(n_steps):
-            advance(w, rings[i], dt, integrator, 1)
+            advance(w, aux, dt, integrator, 1)
             for j in range(nc):
-                out[k + 1, i, j] = w[cols[j]]
+                out[k + 1, i, j] = _read(w, aux, cols[j])
+
+
+@njit(cache=True, inline="always")
+def _read(w, aux, col):
+    return w[col] if col < WIDTH else aux[col - WIDTH]
 
 
 def warm_up() -> None:

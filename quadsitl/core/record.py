@@ -10,9 +10,9 @@ quadsitl.core.params that declare a `state` column, in their declaration order, 
 
 A batch of N vehicles is one C-contiguous array of shape (N, WIDTH): one contiguous stretch of memory
 per vehicle, and a single array argument for the compiled tick (cheap to call once per tick for one
-vehicle, fast for 10⁶). State that only some airframes need lives outside the row, in arrays of
-their own that a Fleet allocates only when a vehicle needs them: the motors' transport-delay buffer
-(`RING_WIDTH` floats per vehicle) is the first.
+vehicle, fast for 10⁶). State that only some airframes need lives outside the row, in the auxiliary
+record `AUX` (the motors' transport-delay buffer, the quaternion body's attitude), an array a Fleet
+allocates only when a vehicle needs it.
 """
 
 from __future__ import annotations
@@ -51,11 +51,6 @@ def _numbered(prefix: str, n: int) -> tuple[str, ...]:
 LAYOUT = Layout((
     # Paper section 2.2, in its order.
     ("STATE", ("X", "Y", "Z", "VX", "VY", "VZ", "PHI", "THETA", "PSI", "P", "Q", "R")),
-    # The quaternion body's attitude, [w, x, y, z] rotating body vectors into NED: what it
-    # integrates (PHI, THETA, PSI are derived from it after every step). Set from the Euler angles
-    # whenever Python writes the attitude (Fleet.reset, a switch to SIM_BODY 1); the Euler body
-    # neither reads nor updates it.
-    ("ATTITUDE_Q", ("Q_W", "Q_X", "Q_Y", "Q_Z")),
     # The PID laws' memory: integrals Σe·dt, then previous errors e_{k−1}.
     ("MEMORY", ("I_ROLL", "I_PITCH", "I_YAW", "I_ZVEL", "E_ROLL", "E_PITCH", "E_YAW", "E_ZVEL")),
     # What the vehicle is told to do (SI, NED, rad): attitude, body rates, ż, collective thrust (N),
@@ -73,10 +68,43 @@ LAYOUT = Layout((
     ("MOTOR", ("MOT_W", "MOT_W_2", "MOT_W_3", "MOT_W_4")),
 ))
 
-globals().update(LAYOUT.index)
-globals().update(LAYOUT.sections)
+# The motors' transport delay: a ring of the last RING_LEN commanded rotor speeds (4 each, slot
+# 4·k + rotor), then the ring's next index.
+RING_LEN = 6  # longest transport delay, in steps
+
+AUX = Layout((
+    ("RING", (*(f"RING_{k}" for k in range(4 * RING_LEN)), "RING_IDX")),
+    # The quaternion body's attitude, [w, x, y, z] rotating body vectors into NED: what it
+    # integrates (PHI, THETA, PSI are derived from it after every step). Set from the Euler angles
+    # whenever Python writes the attitude (Fleet.reset, a switch to SIM_BODY 1); the Euler body
+    # neither reads nor updates it.
+    ("ATTITUDE_Q", ("Q_W", "Q_X", "Q_Y", "Q_Z")),
+))
+"""The auxiliary record: per-vehicle state that only some airframes use, in an array of its own
+(N × AUX_WIDTH), allocated only when some vehicle needs it (else N × 0), so that the paper
+setting's vehicles carry none of it. A stage that keeps such state adds a section here and the
+parameter column that switches it on to AUX_USERS."""
+
+for _layout in (LAYOUT, AUX):
+    for _names in (_layout.index, _layout.sections):
+        if set(_names) & set(globals()):
+            raise ValueError(f"record names shadow module names: {sorted(set(_names) & set(globals()))}")
+        globals().update(_names)
 WIDTH = LAYOUT.width
 """Columns per vehicle: WIDTH × 8 bytes of memory per vehicle."""
+AUX_WIDTH = AUX.width
+
+
+
+def column(name: str) -> int:
+    """The column of this name as the recorders number them: a row's column, or WIDTH + c for
+    column c of the auxiliary record."""
+    return LAYOUT.index[name] if name in LAYOUT.index else WIDTH + AUX.index[name]
+
+
+AUX_USERS = (K_DELAY_STEPS, K_BODY)  # noqa: F821 (made from LAYOUT above)
+"""The parameter columns that put a vehicle on the auxiliary record: any non-zero means it needs
+one (a motor delay uses RING, the quaternion body ATTITUDE_Q)."""
 STATE_NAMES = tuple(n.lower() for n in LAYOUT.names("STATE"))  # the CSV header: x, y, …, r
 
 # C_MODE flags.
@@ -94,9 +122,3 @@ STATUS_TEXT = {
     STATUS_SINGULAR: "stopped: pitch reached the Euler-angle singularity guard",
     STATUS_NONFINITE: "stopped: the state became non-finite (NaN or inf)",
 }
-
-# The motors' transport delay: a ring of the last RING_LEN commanded rotor speeds (4 each), then the
-# ring's next index, in an array of its own (N × RING_WIDTH, or N × 0 when no vehicle has a delay).
-RING_LEN = 6  # longest transport delay, in steps
-RING_IDX = 4 * RING_LEN
-RING_WIDTH = RING_IDX + 1

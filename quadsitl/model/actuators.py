@@ -11,7 +11,7 @@ from numba import njit
 
 from quadsitl.core.airframe import GEOMETRY, GEOMETRY_INV
 from quadsitl.core.record import (
-    K_ARM, K_DELAY_STEPS, K_KQ, K_KT, K_MOT_TAU, K_OMEGA_LIM, K_OMEGA_MAX, MOT_W, RING_WIDTH, W_1,
+    AUX_WIDTH, K_ARM, K_DELAY_STEPS, K_KQ, K_KT, K_MOT_TAU, K_OMEGA_LIM, K_OMEGA_MAX, MOT_W, RING_0, W_1,
 )
 
 
@@ -43,33 +43,35 @@ def rotor_commands(w, thrust, m1, m2, m3):
 
 
 @njit(cache=True, inline="always")
-def _motor(ring, i, omega, speed, limit, omax, delay, idx, alpha):
-    """Rotor i: speed limit, transport delay (the vehicle's ring buffer), first-order lag."""
+def _motor(aux, i, omega, speed, limit, omax, delay, idx, alpha):
+    """Rotor i: speed limit, transport delay (the ring buffer in the vehicle's auxiliary record),
+    first-order lag."""
     if limit:
         omega = min(omega, omax)
     if delay > 0:
-        slot = 4 * idx + i
-        delayed = ring[slot]
-        ring[slot] = omega
+        slot = RING_0 + 4 * idx + i
+        delayed = aux[slot]
+        aux[slot] = omega
         omega = delayed
     return speed + alpha * (omega - speed)
 
 
 @njit(cache=True, inline="always")
-def motors(w, ring, dt, thrust, m1, m2, m3, mot, idx):
+def motors(w, aux, dt, thrust, m1, m2, m3, mot, idx):
     """Mixer and motor model (not ideal). Returns the thrust and moments the rotors produce, the
     rotor speeds and the ring buffer's next index."""
     c0, c1, c2, c3 = rotor_commands(w, thrust, m1, m2, m3)
-    # A vehicle without a ring has no delay (Fleet gives every vehicle one when any has a delay).
-    delay = int(w[K_DELAY_STEPS]) if ring.shape[0] == RING_WIDTH else 0
+    # A vehicle without an auxiliary record has no delay (Fleet gives every vehicle one when any
+    # needs it).
+    delay = int(w[K_DELAY_STEPS]) if aux.shape[0] == AUX_WIDTH else 0
     tau = w[K_MOT_TAU]
     limit = w[K_OMEGA_LIM] != 0.0
     omax = w[K_OMEGA_MAX]
     alpha = 1.0 - math.exp(-dt / tau) if tau > 0.0 else 1.0
-    w0 = _motor(ring, 0, c0, mot[0], limit, omax, delay, idx, alpha)
-    w1 = _motor(ring, 1, c1, mot[1], limit, omax, delay, idx, alpha)
-    w2 = _motor(ring, 2, c2, mot[2], limit, omax, delay, idx, alpha)
-    w3 = _motor(ring, 3, c3, mot[3], limit, omax, delay, idx, alpha)
+    w0 = _motor(aux, 0, c0, mot[0], limit, omax, delay, idx, alpha)
+    w1 = _motor(aux, 1, c1, mot[1], limit, omax, delay, idx, alpha)
+    w2 = _motor(aux, 2, c2, mot[2], limit, omax, delay, idx, alpha)
+    w3 = _motor(aux, 3, c3, mot[3], limit, omax, delay, idx, alpha)
     q0, q1, q2, q3 = w0 * w0, w1 * w1, w2 * w2, w3 * w3
     if delay > 0:
         idx = (idx + 1) % delay

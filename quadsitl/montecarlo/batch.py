@@ -7,7 +7,7 @@ compiled call per stretch between entries), and no trajectory is kept: the compi
 vehicle through the stretch and folds every sample of a channel's window into its Table 4 metrics
 as it goes (peak, time of peak, last time outside the ±5 % band, final value), with the definitions
 of quadsitl/scenario/metrics.py. Memory is one record row (record.WIDTH floats) plus 4 × 4 floats of
-metrics per vehicle, and a motor-delay buffer only when a vehicle has a delay (Fleet's rule).
+metrics per vehicle, and an auxiliary record only when a vehicle needs one (Fleet's rule).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from numba import njit, prange
 
 from quadsitl.core import kernel
 from quadsitl.core import record as rec
-from quadsitl.core.fleet import Fleet, delay_rings
+from quadsitl.core.fleet import Fleet, aux_records, needs_aux
 from quadsitl.core.params import PARAMS
 from quadsitl.montecarlo import sampling
 from quadsitl.montecarlo.study import Study, paper_study
@@ -41,16 +41,16 @@ INITIAL_STATE = _PAPER.initial_state
 COMMANDS = {name: w.command for name, w in timeline.plan(_PAPER.timeline, DT, N_STEPS).windows.items()}
 
 
-def _start(scenario) -> tuple[np.ndarray, bool]:
-    """The nominal vehicle's row at the scenario's start (Fleet.reset), and whether it has a delay."""
+def _start(scenario) -> np.ndarray:
+    """The nominal vehicle's row at the scenario's start (Fleet.reset)."""
     fleet = Fleet(scenario.config, dt=scenario.dt, integrator=scenario.integrator)
     fleet.reset(0, scenario.initial_state, armed=scenario.armed)
-    return fleet.ws[0].copy(), fleet.rings.shape[1] > 0
+    return fleet.ws[0].copy()
 
 
 def template_row(integrator: str = "euler") -> np.ndarray:
     """The paper's nominal vehicle row, reset to its start with the step commands set."""
-    row = _start(_PAPER)[0][None, :]
+    row = _start(_PAPER)[None, :]
     for action in timeline.plan(_PAPER.timeline, DT, N_STEPS).actions:
         timeline.apply(action, row)
     return row[0]
@@ -72,20 +72,23 @@ def build_rows(params: np.ndarray, template: np.ndarray, names: tuple[str, ...] 
     return ws
 
 
-def _needs_rings(ws: np.ndarray, rings: np.ndarray) -> bool:
-    return rings.shape[1] == 0 and bool((ws[:, rec.K_DELAY_STEPS] > 0).any())
+def _auxs(ws: np.ndarray, auxs: np.ndarray | None = None) -> np.ndarray:
+    """The rows' auxiliary records (Fleet's rule): auxs if allocated, new ones if a row needs them
+    now, else none."""
+    if auxs is not None and auxs.shape[1]:
+        return auxs
+    return aux_records(ws) if needs_aux(ws) else np.zeros((ws.shape[0], 0))
 
 
-def _apply(action: Action, ws: np.ndarray, rings: np.ndarray, dt: float) -> np.ndarray:
+def _apply(action: Action, ws: np.ndarray, auxs: np.ndarray, dt: float) -> np.ndarray:
     """A timeline entry for every row: its parameters (as Fleet.set_param writes them), then its
-    setpoints. Returns the delay buffers, allocated if the entry switched a delay on."""
+    setpoints. Returns the auxiliary records, allocated if the entry switched on what needs them."""
     for name, value in action.params:
         spec = PARAMS[name]
         ws[:, rec.LAYOUT.index[spec.state]] = spec.state_value(value, dt)
-    if _needs_rings(ws, rings):
-        rings = delay_rings(ws)
+    auxs = _auxs(ws, auxs)
     timeline.apply(action, ws)
-    return rings
+    return auxs
 
 
 @njit(cache=True, inline="always")
@@ -101,7 +104,7 @@ def _fold(out, i, c, k, y, cmd, k_first):
 
 # Cached: core/jit_cache.py drops the cache when kernel.tick or any stage it inlines changes.
 @njit(cache=True, parallel=True)
-def fly(ws, rings, dt, integrator, k_start, k_stop, cmd, k0, k1, acc):
+def fly(ws, auxs, dt, integrator, k_start, k_stop, cmd, k0, k1, acc):
     """Fly every row of ws from step k_start to k_stop, folding each sample k of channel c's window
     k0[c]..k1[c] into acc (N, 4, 4): roll, pitch, yaw (deg) and ż, against the commands cmd. The
     sample at k_start is folded only when k_start = 0 (otherwise the stretch before ended on it)."""
@@ -112,10 +115,10 @@ def fly(ws, rings, dt, integrator, k_start, k_stop, cmd, k0, k1, acc):
     first = k_start + 1 if k_start > 0 else 0
     for i in prange(ws.shape[0]):
         w = ws[i]
-        ring = rings[i]
+        aux = auxs[i]
         for k in range(first, k_stop + 1):
             if k > k_start:
-                kernel.tick(w, ring, dt, integrator)
+                kernel.tick(w, aux, dt, integrator)
             if k >= a0 and k <= b0:
                 _fold(acc, i, 0, k, math.degrees(w[rec.PHI]), c0, a0)
             if k >= a1 and k <= b1:
@@ -160,10 +163,9 @@ def fly_chunk(study: Study, start: int, stop: int) -> dict[str, np.ndarray]:
     (N, the study's channels, METRICS)."""
     scenario = study.scenario
     params = sampling.draw_sampled(study.seed, study.sampled, start, stop)
-    row, delayed = _start(scenario)
-    ws = build_rows(params, row, study.names, scenario.dt)
+    ws = build_rows(params, _start(scenario), study.names, scenario.dt)
     n = ws.shape[0]
-    rings = delay_rings(ws) if delayed or _needs_rings(ws, np.zeros((n, 0))) else np.zeros((n, 0))
+    auxs = _auxs(ws)
     plan = study.plan()
     cmd, k0, k1 = _windows(plan)
     acc = np.zeros((n, 4, 4))
@@ -171,8 +173,8 @@ def fly_chunk(study: Study, start: int, stop: int) -> dict[str, np.ndarray]:
     integrator = kernel.INTEGRATORS[scenario.integrator]
     for k_start, k_stop, actions in plan.segments():
         for action in actions:
-            rings = _apply(action, ws, rings, scenario.dt)
-        fly(ws, rings, scenario.dt, integrator, k_start, k_stop, cmd, k0, k1, acc)
+            auxs = _apply(action, ws, auxs, scenario.dt)
+        fly(ws, auxs, scenario.dt, integrator, k_start, k_stop, cmd, k0, k1, acc)
     t = np.arange(scenario.n_steps + 1) * scenario.dt
     metrics = _metrics(acc, cmd, k0, k1, t)
     if len(plan.windows) < len(CHANNELS):
