@@ -17,13 +17,14 @@ from quadsitl.sitl.simulator import SimOptions, Simulator
 
 KEY = bytes(range(32))
 OTHER = bytes(range(1, 33))
+EPOCH = 1.7e9  # the run's start (the runtime gives the wall clock's; a test fixes one)
 
 
 def client(key: bytes | None, sysid: int = 255, timestamp: int | None = None) -> M.MAVLink:
     mav = M.MAVLink(None, sysid, 190)
     if key is not None:
         mav.signing.secret_key, mav.signing.sign_outgoing = key, True
-        mav.signing.timestamp = now_timestamp() if timestamp is None else timestamp
+        mav.signing.timestamp = now_timestamp(EPOCH) if timestamp is None else timestamp
     return mav
 
 
@@ -40,7 +41,7 @@ def request_cmd():
 
 def signed_sim(require: bool = True):
     link = Link("api", signing=Signing(KEY, require=require))
-    sim = Simulator(SimOptions(start_altitude_m=5), [link])
+    sim = Simulator(SimOptions(start_altitude_m=5, epoch_s=EPOCH), [link])
     net = Loopback(sim)
     peer = net.peer(0)
     peer.mav.signing.secret_key = KEY  # the peer checks what it receives with the key
@@ -97,7 +98,7 @@ def test_forgeries_rejected_valid_accepted_and_counted():
     peer.send_bytes(M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(M.MAVLink(None, 255, 190),
                                                                         force_mavlink1=True))  # v1: unsignable
     peer.send_bytes(pack(client(OTHER), request_cmd()))  # another key
-    peer.send_bytes(pack(client(KEY, sysid=200, timestamp=now_timestamp() - 2 * ONE_MINUTE), request_cmd()))  # stale
+    peer.send_bytes(pack(client(KEY, sysid=200, timestamp=now_timestamp(EPOCH) - 2 * ONE_MINUTE), request_cmd()))  # stale
     tampered = bytearray(pack(good, request_cmd()))
     tampered[12] ^= 1  # a payload byte: the CRC no longer matches either
     peer.send_bytes(bytes(tampered))

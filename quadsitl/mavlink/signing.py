@@ -25,7 +25,6 @@ from __future__ import annotations
 import hashlib
 import hmac
 import struct
-import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from enum import Enum
@@ -76,9 +75,8 @@ def load_key(path: str | Path) -> bytes:
         raise SigningKeyError(f"--signing-key {path}: neither a 32-byte key nor a UTF-8 passphrase") from None
 
 
-def now_timestamp(unix_s: float | None = None) -> int:
-    """The signing clock for a Unix time (default: now)."""
-    unix_s = time.time() if unix_s is None else unix_s
+def now_timestamp(unix_s: float) -> int:
+    """The signing clock (10 µs since 2015) at a Unix time."""
     return max(0, int((unix_s - EPOCH_2015) * 100_000))
 
 
@@ -122,7 +120,10 @@ class Signing:
     key: bytes
     require: bool = False  # reject what is not validly signed (except ALLOWED_UNSIGNED)
     link_id: int = 0
-    timestamp: int = field(default_factory=now_timestamp)
+    # Our clock: set from the run's start epoch by whoever runs the link (the Simulator: the
+    # runtime's wall clock at start, or a fixed epoch in deterministic runs), then moved on by
+    # every message signed and every valid one heard — never read from a clock here.
+    timestamp: int = 0
     stats: SigningStats = field(default_factory=SigningStats)
 
     def __post_init__(self) -> None:

@@ -1,7 +1,7 @@
 """The asyncio side of a Link: a DatagramProtocol that only moves bytes.
 
-Arriving datagrams go to a callback (which feeds the sans-I/O core at the current simulated time);
-`flush()` puts the link's queued datagrams on the socket.
+Arriving datagrams go to a callback (which feeds the sans-I/O core at the current simulated time,
+through the runner); `send()` puts a datagram on the socket.
 """
 
 from __future__ import annotations
@@ -23,6 +23,11 @@ class PortInUse(OSError):
 
 
 class LinkTransport(asyncio.DatagramProtocol):
+    """One UDP socket: a runner's transport for its link (sitl/runner.py) — what the link queued goes
+    out packed into datagrams — and the source of the datagrams it receives."""
+
+    coalesce = True
+
     def __init__(self, link: Link, on_datagram: Callable[[bytes, Addr], None]) -> None:
         self.link = link
         self.on_datagram = on_datagram
@@ -39,14 +44,13 @@ class LinkTransport(asyncio.DatagramProtocol):
         # ICMP "port unreachable" from a peer that is not (yet) listening: normal for udpout.
         self.send_errors += 1
 
-    def flush(self) -> None:
+    def send(self, datagram: bytes, addr: Addr) -> None:
         if self.transport is None:
             return
-        for buf, addr in self.link.coalesced():
-            try:
-                self.transport.sendto(buf, addr)
-            except OSError:
-                self.send_errors += 1
+        try:
+            self.transport.sendto(datagram, addr)
+        except OSError:
+            self.send_errors += 1
 
     def close(self) -> None:
         if self.transport is not None:

@@ -2,9 +2,9 @@
 
 Every message still goes through the real MAVLink byte path — the mission encodes with pymavlink,
 the simulator's link parses the same bytes it would read from a socket, and the telemetry the
-mission judges is the bytes the simulator encoded — but there is no socket and no wall clock: after
-each tick the mission reads what the tick sent, and what it answers is received before the next
-tick. The same mission therefore always produces the same bytes and the same trajectory.
+mission judges is the bytes the simulator encoded — but there is no socket and no wall clock: the
+one runner (sitl/runner.py) ticks, the mission reads what the tick sent, and what it answers is
+received before the next tick. The same mission therefore always produces the same bytes and the same trajectory.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import numpy as np
 from quadsitl.mavlink.protocol import Link
 from quadsitl.mission.engine import MissionClient
 from quadsitl.mission.spec import Mission
+from quadsitl.sitl.runner import Callback, Runner
 from quadsitl.sitl.simulator import Simulator, SimOptions
 
 CLIENT_ADDR = ("127.0.0.1", 14540)  # where the API link would send; only a label here
@@ -46,23 +47,26 @@ def fly_deterministic(mission: Mission, options: SimOptions | None = None,
     rows = []
     max_ticks = int((mission.timeout_s + 1.0) / sim.dt) + 1
 
-    def deliver() -> None:
+    def to_client(data: bytes, addr) -> None:
         nonlocal tx
-        for data, _ in link.datagrams_to_send():
-            digest.update(data)
-            tx += len(data)
-            client.feed(data)
-        for data in client.take_outgoing():
-            sim.receive(0, data, CLIENT_ADDR)
+        digest.update(data)
+        tx += len(data)
+        client.feed(data)
 
-    sim.announce()
-    deliver()
+    runner = Runner(sim, [Callback(to_client)])
+
+    def answer() -> None:  # what the client answered arrives before the next tick
+        for data in client.take_outgoing():
+            runner.receive(0, data, CLIENT_ADDR)
+
+    runner.announce()
+    answer()
     while not client.done and sim.counters.ticks < max_ticks:
         if keep_rows:
             rows.append(sim.fleet.ws[0].copy())
-        sim.step()
+        runner.step()
         states.append(sim.fleet.state[0].copy())
-        deliver()
+        answer()
     if not client.done:
         client.error = f"mission did not finish within {mission.timeout_s:g} s of simulated time"
     return DeterministicRun(client, sim, digest.hexdigest(), tx, np.array(states), rows)

@@ -21,6 +21,7 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 
 from quadsitl.core import record as rec
 from quadsitl.mavlink.protocol import Link
+from quadsitl.sitl.runner import Discard, Runner
 from quadsitl.sitl.simulator import SimOptions, Simulator
 
 ADDR = ("127.0.0.1", 40000)
@@ -77,17 +78,16 @@ class Target:
 
     def __init__(self) -> None:
         self.sim = Simulator(SimOptions(start_altitude_m=5, count=2), [Link("api")])
+        self.runner = Runner(self.sim, [Discard()])
         self.inputs = 0
 
     def __call__(self, data: bytes) -> None:
         sim = self.sim
         before = sim.links[0].stats.rx_datagrams
-        sim.receive(0, data, ADDR)
-        sim.links[0].datagrams_to_send()
+        self.runner.receive(0, data, ADDR)
         self.inputs += 1
         if self.inputs % STEP_EVERY == 0:
-            sim.step()
-            sim.links[0].datagrams_to_send()
+            self.runner.step()
         assert sim.links[0].stats.rx_datagrams == before + 1
         assert sim.counters.handler_errors == 0, sim.events[-3:]
         for v in sim.vehicles:

@@ -1,9 +1,10 @@
 """In-process clients for the Simulator: the same byte path as UDP, without sockets or a clock.
 
 A `Loopback` joins a Simulator to any number of `Peer`s, each standing for one client socket on one
-link. Peers encode real MAVLink 2 bytes with pymavlink and parse what the simulator sends them;
-`run(seconds)` advances simulated time tick by tick. Tests use it with a hand-driven clock, and a
-deterministic virtual-clock runner can fly missions through it.
+link, through the one runner (sitl/runner.py): each link's transport hands a datagram to the peer
+it is addressed to. Peers encode real MAVLink 2 bytes with pymavlink and parse what the simulator
+sends them; `run(seconds)` advances simulated time tick by tick. Tests use it with a hand-driven
+clock, and the soak flies through it.
 """
 
 from __future__ import annotations
@@ -12,6 +13,8 @@ from collections import defaultdict
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from quadsitl.mavlink.protocol import Addr
+from quadsitl.sitl.runner import Runner
 from quadsitl.sitl.simulator import Simulator
 
 
@@ -24,14 +27,14 @@ class Peer:
         self.mav.robust_parsing = True
         self.inbox: list = []
 
-    def send_bytes(self, data: bytes) -> None:
-        self.net.sim.receive(self.link_index, data, self.addr)
-        self.net.pump()
+    def send_bytes(self, data: bytes, at: float | None = None) -> None:
+        """One datagram to the simulator, arriving now (answered at once) or at simulated time at."""
+        self.net.runner.receive(self.link_index, data, self.addr, at)
 
-    def send(self, msg) -> None:
+    def send(self, msg, at: float | None = None) -> None:
         buf = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
-        self.send_bytes(buf)
+        self.send_bytes(buf, at)
 
     def deliver(self, data: bytes) -> None:
         self.inbox.extend(m for m in (self.mav.parse_buffer(data) or []) if m.get_type() != "BAD_DATA")
@@ -49,9 +52,27 @@ class Peer:
         return got[-1] if got else None
 
 
+class _LinkPeers:
+    """The transport of one link: each datagram to the peer at its address."""
+
+    coalesce = False
+
+    def __init__(self, net: Loopback, link_index: int) -> None:
+        self.net = net
+        self.link_index = link_index
+
+    def send(self, datagram: bytes, addr: Addr) -> None:
+        p = self.net._peers.get((self.link_index, addr))
+        if p is None:
+            self.net.undelivered[(self.link_index, addr)] += 1
+        else:
+            p.deliver(datagram)
+
+
 class Loopback:
     def __init__(self, sim: Simulator) -> None:
         self.sim = sim
+        self.runner = Runner(sim, [_LinkPeers(self, li) for li in range(len(sim.links))])
         self._peers: dict[tuple[int, tuple[str, int]], Peer] = {}
         self.undelivered: dict[tuple[int, tuple[str, int]], int] = defaultdict(int)
 
@@ -61,15 +82,8 @@ class Loopback:
         return p
 
     def pump(self) -> None:
-        for li, link in enumerate(self.sim.links):
-            for buf, addr in link.datagrams_to_send():
-                p = self._peers.get((li, addr))
-                if p is None:
-                    self.undelivered[(li, addr)] += 1
-                else:
-                    p.deliver(buf)
+        """Deliver what the simulator has queued (after a call made on it directly)."""
+        self.runner.flush()
 
     def run(self, seconds: float) -> None:
-        for _ in range(round(seconds / self.sim.dt)):
-            self.sim.step()
-            self.pump()
+        self.runner.run(seconds)

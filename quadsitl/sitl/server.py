@@ -20,6 +20,7 @@ from quadsitl.mavlink.endpoints import Endpoint
 from quadsitl.mavlink.tlog import TlogWriter
 from quadsitl.mavlink.udp import LinkTransport, open_endpoint
 from quadsitl.sitl.clock import Pacer
+from quadsitl.sitl.runner import Runner
 from quadsitl.sitl.simulator import Simulator
 
 REPORT_EVERY_S = 5.0  # wall seconds between overrun reports
@@ -93,6 +94,7 @@ class Server:
         self.tlog = tlog
         self.log = log or (lambda text: print(text, file=sys.stderr, flush=True))
         self.transports: list[LinkTransport] = []
+        self.runner: Runner | None = None
         self.pacer: Pacer | None = None
         self.wall_elapsed_s = 0.0
         self.ready = asyncio.Event()
@@ -100,25 +102,21 @@ class Server:
             for li, link in enumerate(sim.links):
                 link.on_bytes = tlog.tap(li)
 
-    def _flush(self) -> None:
-        for tr in self.transports:
-            tr.flush()
-
     async def run(self, stop: asyncio.Event, duration_s: float | None = None) -> None:
         loop = asyncio.get_running_loop()
         sim = self.sim
         try:
+            runner = self.runner = Runner(sim)
             for li, (ep, link) in enumerate(zip(self.endpoints, sim.links)):
                 def on_datagram(data, addr, li=li):
-                    sim.receive(li, data, addr)
-                    self.transports[li].flush()
+                    runner.receive(li, data, addr)  # dispatched and answered at once
                 self.transports.append(await open_endpoint(loop, ep, link, on_datagram))
+            runner.transports = list(self.transports)
             if self.on_ready is not None:
                 self.on_ready()
             pacer = self.pacer = Pacer(sim.dt, self.speed, loop.time)
             started = loop.time()
-            sim.announce()
-            self._flush()
+            runner.announce()
             self.ready.set()
             reported_overruns, next_report = 0, started + REPORT_EVERY_S
             end_ticks = math.inf if duration_s is None else round(duration_s / sim.dt)
@@ -129,12 +127,11 @@ class Server:
                 if self.lockstep:
                     await self._wait_for_client(loop, stop)
                 pacer.started()
-                sim.step()
+                runner.step()
                 if burst:  # --speed max: a few ticks (MAX_BURST_S) between visits to the sockets
                     until = loop.time() + MAX_BURST_S
                     while sim.counters.ticks < end_ticks and loop.time() < until and not stop.is_set():
-                        sim.step()
-                self._flush()
+                        runner.step()
                 if self.console is not None:
                     self.console.poll()
                 if pacer.stats.overruns != reported_overruns and loop.time() >= next_report:

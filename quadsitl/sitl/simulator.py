@@ -24,6 +24,7 @@ from quadsitl.core.fleet import Fleet
 from quadsitl.core.params import Config, paper
 from quadsitl.mavlink import dialects
 from quadsitl.mavlink.protocol import Link, Received
+from quadsitl.mavlink.signing import now_timestamp
 from quadsitl.sitl import calibration, commands, params_protocol, services
 from quadsitl.sitl.health import Health
 from quadsitl.sitl.mission_exec import MissionExecutor
@@ -101,6 +102,8 @@ class Simulator:
         self.links = links
         for link in links:  # each personality speaks its autopilot's dialect (mavlink/dialects.py)
             link.use_dialect(dialects.of(opts.personality))
+            if link.signing is not None:  # the signing clock starts at the run's epoch, not the wall's
+                link.signing.timestamp = max(link.signing.timestamp, now_timestamp(opts.epoch_s))
         self.dt = 1.0 / opts.rate_hz
         self._dt_us = round(1e6 / opts.rate_hz)
         self._ticks_per_s = max(1, round(opts.rate_hz))

@@ -77,8 +77,7 @@ def soak(duration_s: float, report_every_s: float = 600.0, out=sys.stdout) -> di
     wall0 = time.perf_counter()
     next_report = report_every_s
     for k in range(1, total + 1):
-        sim.step()
-        net.pump()
+        net.runner.step()
         if k % ticks_per_sp == 0 and k < total:
             send_setpoint()
         if k % round(1 / sim.dt) == 0:

@@ -1,0 +1,139 @@
+"""The one runner on simulated time: a Simulator, its links' transports, and an event queue.
+
+Every way of driving the simulator — the UDP server, the in-memory Loopback of the tests, the
+deterministic mission runner, the soak and the fuzzer — goes through a Runner, so they share one
+notion of time and one order of things within a tick:
+
+1. the events due at the current simulated time t, in the order they were scheduled (a datagram
+   arriving, a setpoint or parameter change a script scheduled, a delayed delivery);
+2. one Simulator tick (autopilot logic at t, the compiled physics chain, telemetry at t + dt);
+3. everything the tick queued on each link handed to that link's transport.
+
+A datagram received with no delay is dispatched at once and the replies it caused are flushed at
+once (a client's command is acknowledged before the next tick, as from a real autopilot whose
+receive thread runs between control loops). The runner never reads a clock: pacing against the wall
+clock is the runtime's business (sitl/server.py), which calls `step` when a tick is due.
+
+A transport is anything with `send(datagram, addr)`; one that sets `coalesce = True` (a UDP socket)
+receives the link's messages packed into datagrams (`Link.coalesced`), others one message per
+datagram. A link without a transport drops what it sends, counted in `undelivered`.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import math
+from collections.abc import Callable, Sequence
+from typing import Protocol
+
+from quadsitl.mavlink.protocol import Addr
+from quadsitl.sitl.simulator import Simulator
+
+
+class Transport(Protocol):
+    """Where one link's outbound datagrams go."""
+
+    coalesce: bool
+
+    def send(self, datagram: bytes, addr: Addr) -> None: ...
+
+
+class Runner:
+    """Simulated time for one Simulator: events, ticks, and the transports of its links."""
+
+    def __init__(self, sim: Simulator, transports: Sequence[Transport | None] = ()) -> None:
+        self.sim = sim
+        self.transports: list[Transport | None] = list(transports) + [None] * (len(sim.links) - len(transports))
+        self.undelivered = 0  # datagrams sent on a link that has no transport
+        self._queue: list[tuple[int, int, Callable[[], None]]] = []  # (tick due, order, action)
+        self._order = itertools.count()
+
+    @property
+    def t(self) -> float:
+        return self.sim.t
+
+    # --- events ----------------------------------------------------------------------------
+    def at(self, t: float, action: Callable[[], None]) -> None:
+        """Run action before the first tick that starts at or after simulated time t (at once, then
+        flushed, if t is not in the future)."""
+        due = self._tick_of(t)
+        if due <= self.sim.counters.ticks:
+            action()
+            self.flush()
+        else:
+            heapq.heappush(self._queue, (due, next(self._order), action))
+
+    def receive(self, link: int, datagram: bytes, addr: Addr, at: float | None = None) -> None:
+        """A datagram from addr on link `link`, arriving now or at simulated time `at`."""
+        self.at(self.sim.t if at is None else at, lambda: self.sim.receive(link, datagram, addr))
+
+    def pending(self) -> int:
+        """Events scheduled and not yet run."""
+        return len(self._queue)
+
+    def _tick_of(self, t: float) -> int:
+        # The first tick index whose start time is ≥ t (to a nanosecond: 0.3 s is tick 30 at 100 Hz).
+        return max(self.sim.counters.ticks, math.ceil(round(t / self.sim.dt, 9)))
+
+    def _run_due(self) -> None:
+        now = self.sim.counters.ticks
+        while self._queue and self._queue[0][0] <= now:
+            heapq.heappop(self._queue)[2]()
+
+    # --- ticks -----------------------------------------------------------------------------
+    def step(self) -> None:
+        """The events due now, one tick, and what it sent handed to the transports."""
+        self._run_due()
+        self.sim.step()
+        self.flush()
+
+    def run(self, seconds: float | None = None, *, ticks: int | None = None,
+            until: Callable[[], bool] | None = None) -> int:
+        """Tick for `seconds` of simulated time (or `ticks` ticks), stopping early once `until()`
+        is true (checked before each tick). Returns the ticks run."""
+        n = ticks if ticks is not None else round((seconds or 0.0) / self.sim.dt)
+        for k in range(n):
+            if until is not None and until():
+                return k
+            self.step()
+        return n
+
+    def flush(self) -> None:
+        """Hand every link's queued datagrams to its transport."""
+        for link, tr in zip(self.sim.links, self.transports):
+            if tr is None:
+                self.undelivered += len(link.datagrams_to_send())
+                continue
+            for buf, addr in (link.coalesced() if tr.coalesce else link.datagrams_to_send()):
+                tr.send(buf, addr)
+
+    def announce(self) -> None:
+        """The vehicles' first heartbeats (they speak first), flushed."""
+        self.sim.announce()
+        self.flush()
+
+
+class Discard:
+    """A transport that drops everything, counting it (the fuzzer's: it judges only what the
+    simulator survives)."""
+
+    coalesce = False
+
+    def __init__(self) -> None:
+        self.datagrams = 0
+
+    def send(self, datagram: bytes, addr: Addr) -> None:
+        self.datagrams += 1
+
+
+class Callback:
+    """A transport that hands each datagram to a function (a scripted client, a digest)."""
+
+    coalesce = False
+
+    def __init__(self, deliver: Callable[[bytes, Addr], None]) -> None:
+        self.send = deliver
+
+
+__all__ = ["Runner", "Transport", "Discard", "Callback"]

@@ -1,0 +1,75 @@
+"""The one runner on simulated time (sitl/runner.py): events, ticks and transports, in memory."""
+
+from __future__ import annotations
+
+from pymavlink.dialects.v20 import ardupilotmega as M
+
+from quadsitl.mavlink.protocol import Link
+from quadsitl.mavlink.signing import Signing, Verdict
+from quadsitl.sitl.loopback import Loopback
+from quadsitl.sitl.runner import Callback, Runner
+from quadsitl.sitl.simulator import SimOptions, Simulator
+
+KEY = bytes(range(32))
+CLIENT = ("127.0.0.1", 14540)
+
+
+def test_events_run_before_the_tick_that_starts_at_their_time_in_the_order_scheduled():
+    sim = Simulator(SimOptions(), [Link("api")])
+    runner = Runner(sim)
+    seen = []
+    runner.at(0.30, lambda: seen.append(("b", sim.t)))
+    runner.at(0.05, lambda: seen.append(("a", sim.t)))
+    runner.at(0.30, lambda: seen.append(("c", sim.t)))
+    runner.at(0.0, lambda: seen.append(("now", sim.t)))  # not in the future: at once
+    assert seen == [("now", 0.0)] and runner.pending() == 3
+    runner.run(0.5)
+    assert [name for name, _ in seen] == ["now", "a", "b", "c"]
+    assert [round(t, 9) for _, t in seen[1:]] == [0.05, 0.3, 0.3]
+    assert runner.pending() == 0
+
+
+def test_a_delayed_datagram_is_answered_only_once_it_arrives():
+    """A COMMAND_LONG sent at t = 0 to arrive at 0.2 s: acknowledged at 0.2 s, not before."""
+    sim = Simulator(SimOptions(), [Link("gcs"), Link("api")])
+    net = Loopback(sim)
+    c = net.peer(1)
+    c.send(M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
+    c.take()
+    c.send(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0,
+                                          M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0), at=0.2)
+    net.run(0.19)
+    assert c.take("COMMAND_ACK") == []
+    net.run(0.02)
+    acks = c.take("COMMAND_ACK")
+    assert len(acks) == 1 and acks[0].result == M.MAV_RESULT_ACCEPTED
+
+
+def test_a_link_without_a_transport_drops_and_counts_what_it_sends():
+    sim = Simulator(SimOptions(), [Link("api", remote=CLIENT)])
+    runner = Runner(sim)
+    runner.announce()
+    runner.run(1.0)
+    assert runner.undelivered > 50  # a second of the default streams
+    assert sim.links[0].datagrams_to_send() == []  # handed on, not left queued
+
+
+def _signed_run() -> list[bytes]:
+    link = Link("api", remote=CLIENT, signing=Signing(KEY))
+    sim = Simulator(SimOptions(epoch_s=1.7e9), [link])
+    out: list[bytes] = []
+    runner = Runner(sim, [Callback(lambda data, addr: out.append(data))])
+    runner.announce()
+    runner.run(0.5)
+    return out
+
+
+def test_a_signed_run_is_reproducible_and_its_clock_starts_at_the_runs_epoch():
+    """Signing reads no clock: two runs with the same epoch send the same signed bytes, stamped
+    from that epoch (10 µs units since 2015), and a verifier accepts them."""
+    first, second = _signed_run(), _signed_run()
+    assert first and first == second
+    verifier = Signing(KEY, require=True)
+    assert all(verifier.check(frame) is Verdict.OK for frame in first)
+    stamp = int.from_bytes(first[0][-12:-6], "little")
+    assert abs(stamp - (1.7e9 - 1420070400) * 1e5) < 1000
