@@ -15,7 +15,7 @@ from pymavlink.generator.mavcrc import x25crc
 
 from quadsitl.core import record as rec
 from quadsitl.mavlink.protocol import Link
-from quadsitl.sitl.fuzz import Target, mutate, seeds
+from tools.fuzz import Target, mutate, seeds
 from quadsitl.sitl.health import KINDS
 from quadsitl.sitl.loopback import Loopback
 from quadsitl.sitl.simulator import SimOptions, Simulator

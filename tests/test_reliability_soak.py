@@ -6,7 +6,7 @@ import io
 
 import pytest
 
-from quadsitl.sitl.soak import GOAL_PCT, report, report_udp, soak, soak_udp
+from tools.soak import GOAL_PCT, report, report_udp, soak, soak_udp
 
 
 def test_short_soak_counts_exactly_and_holds_memory():
