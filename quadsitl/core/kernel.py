@@ -53,11 +53,14 @@ _OUTER = MODE_POS_XY | MODE_VEL_XY | MODE_POS_Z | MODE_VEL_Z
 
 
 @njit(cache=True, inline="always")
-def _run(w, aux, dt, integrator, n_steps, armed, mode, awu, ideal, quat):
+def _run(w, aux, dt, integrator, n_steps, armed, mode, awu, ideal, quat, trace):
     """advance's loop, for the flags given (constant within a call), on a vehicle not stopped: the
     chain of stages once per tick, in the order of the module docstring. quat: the quaternion
-    body, whose attitude qa is carried beside the twelve states."""
+    body, whose attitude qa is carried beside the twelve states. trace: empty, or 12·n_steps floats
+    that receive the twelve states after each tick (advance_traced)."""
     status = 0.0
+    traced = trace.shape[0] != 0
+    done = 0
     x = (w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8], w[9], w[10], w[11])
     mem = (w[I_ROLL], w[I_PITCH], w[I_YAW], w[I_ZVEL], w[E_ROLL], w[E_PITCH], w[E_YAW], w[E_ZVEL])
     cmd = (w[C_PHI], w[C_THETA], w[C_PSI], w[C_P], w[C_ZDOT])
@@ -116,6 +119,14 @@ def _run(w, aux, dt, integrator, n_steps, armed, mode, awu, ideal, quat):
         x, landed = contact.ground(n)
         if quat:
             qa = rigid_body_quat.after_contact(x, landed, qn)
+        if traced:
+            for c in range(12):
+                trace[12 * done + c] = x[c]
+        done += 1
+    if traced:  # a vehicle that stopped stays where it stopped for the ticks it did not run
+        for j in range(done, n_steps):
+            for c in range(12):
+                trace[12 * j + c] = x[c]
     for c in range(12):
         w[c] = x[c]
     if quat:
@@ -159,6 +170,24 @@ def advance(w, aux, dt, integrator, n_steps):
     once; parameters, gains and the mode are the row's and do not change within a call. The outputs
     nothing reads back (the applied thrust and moments, the P, I, D terms, the rotor speeds) are
     written for the last tick run: every column ends exactly as after n_steps single calls."""
+    _advance(w, aux, dt, integrator, n_steps, aux[:0])
+
+
+@njit(cache=True, _nrt=False)
+def advance_traced(w, aux, dt, integrator, n_steps, trace):
+    """advance, also writing the twelve states after each tick k to trace[12·k : 12·k + 12] (trace:
+    12·n_steps floats; a vehicle stopped before or during the call repeats where it stopped): what
+    a caller that needs every tick's state gets without a call per tick."""
+    if w[S_STATUS] != 0.0:
+        for j in range(n_steps):
+            for c in range(12):
+                trace[12 * j + c] = w[c]
+        return
+    _advance(w, aux, dt, integrator, n_steps, trace)
+
+
+@njit(cache=True, inline="always")
+def _advance(w, aux, dt, integrator, n_steps, trace):
     if w[S_STATUS] != 0.0 or n_steps <= 0:
         return
     ideal = actuators.ideal(w)
@@ -168,10 +197,10 @@ def advance(w, aux, dt, integrator, n_steps):
             and w[G_AWU] == 0.0):
         # The paper's setting: the same loop with these flags as constants, so that the compiler
         # drops the branches they decide (measured ≈ 10 % faster).
-        _run(w, aux, dt, EULER, n_steps, True, 0, False, True, False)
+        _run(w, aux, dt, EULER, n_steps, True, 0, False, True, False, trace)
     else:
         _run(w, aux, dt, integrator, n_steps, w[S_ARMED] != 0.0, int(w[C_MODE]), w[G_AWU] != 0.0,
-             ideal, quat)
+             ideal, quat, trace)
 
 
 @njit(cache=True, _nrt=False)

@@ -102,31 +102,36 @@ def _fold(out, i, c, k, y, cmd, k_first):
     out[i, c, 3] = y
 
 
-# Cached: core/jit_cache.py drops the cache when kernel.tick or any stage it inlines changes.
+# Cached: core/jit_cache.py drops the cache when the kernel or any stage it inlines changes.
 @njit(cache=True, parallel=True)
 def fly(ws, auxs, dt, integrator, k_start, k_stop, cmd, k0, k1, acc):
     """Fly every row of ws from step k_start to k_stop, folding each sample k of channel c's window
     k0[c]..k1[c] into acc (N, 4, 4): roll, pitch, yaw (deg) and ż, against the commands cmd. The
-    sample at k_start is folded only when k_start = 0 (otherwise the stretch before ended on it)."""
+    sample at k_start is folded only when k_start = 0 (otherwise the stretch before ended on it).
+    Each vehicle flies the stretch in one kernel call that traces its states (advance_traced), then
+    folds them."""
     # The windows and commands in locals: the loop reads them at every sample.
     a0, a1, a2, a3 = k0[0], k0[1], k0[2], k0[3]
     b0, b1, b2, b3 = k1[0], k1[1], k1[2], k1[3]
     c0, c1, c2, c3 = cmd[0], cmd[1], cmd[2], cmd[3]
+    n = k_stop - k_start
     first = k_start + 1 if k_start > 0 else 0
     for i in prange(ws.shape[0]):
         w = ws[i]
-        aux = auxs[i]
+        trace = np.empty(12 * (n + 1))  # the states at k_start, then after each tick
+        for c in range(12):
+            trace[c] = w[c]
+        kernel.advance_traced(w, auxs[i], dt, integrator, n, trace[12:])
         for k in range(first, k_stop + 1):
-            if k > k_start:
-                kernel.tick(w, aux, dt, integrator)
+            j = 12 * (k - k_start)
             if k >= a0 and k <= b0:
-                _fold(acc, i, 0, k, math.degrees(w[rec.PHI]), c0, a0)
+                _fold(acc, i, 0, k, math.degrees(trace[j + rec.PHI]), c0, a0)
             if k >= a1 and k <= b1:
-                _fold(acc, i, 1, k, math.degrees(w[rec.THETA]), c1, a1)
+                _fold(acc, i, 1, k, math.degrees(trace[j + rec.THETA]), c1, a1)
             if k >= a2 and k <= b2:
-                _fold(acc, i, 2, k, math.degrees(w[rec.PSI]), c2, a2)
+                _fold(acc, i, 2, k, math.degrees(trace[j + rec.PSI]), c2, a2)
             if k >= a3 and k <= b3:
-                _fold(acc, i, 3, k, w[rec.VZ], c3, a3)
+                _fold(acc, i, 3, k, trace[j + rec.VZ], c3, a3)
 
 
 def _windows(plan: timeline.Plan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from quadsitl.core import record as rec
-from quadsitl.core.fleet import Fleet
+from quadsitl.core.fleet import Fleet, attitude_from_euler
 from quadsitl.scenario import timeline
 from quadsitl.scenario.definition import Scenario
 from quadsitl.scenario.metrics import channel_metrics
@@ -30,12 +30,13 @@ def _apply(fleet: Fleet, action: timeline.Action) -> None:
 
 def run(scenario: Scenario, initial_row: np.ndarray | None = None) -> RunResult:
     """Fly the scenario. `initial_row`, a whole vehicle record (state, controller and motor memory;
-    a motor-delay buffer is not carried over),
+    the auxiliary record is not carried over: the quaternion is set from its Euler angles),
     replaces the scenario's initial state: it continues a vehicle exactly where another run left it."""
     fleet = Fleet(scenario.config, dt=scenario.dt, integrator=scenario.integrator)
     fleet.reset(0, scenario.initial_state, armed=scenario.armed)
     if initial_row is not None:
         fleet.ws[0] = initial_row
+        attitude_from_euler(fleet.ws[0], fleet.aux[0])  # the quaternion body flies on from it
     n = scenario.n_steps
     plan = timeline.plan(scenario.timeline, scenario.dt, n)
     chunks = []
