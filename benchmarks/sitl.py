@@ -26,7 +26,7 @@ def available() -> str | None:
     try:
         import importlib.util
 
-        if importlib.util.find_spec("quadsitl.sitl.cli") is None:
+        if importlib.util.find_spec("quadsitl.runtime.cli") is None:
             return "not available (quadsitl sim is not built in this version)"
     except ModuleNotFoundError:
         return "not available (quadsitl sim is not built in this version)"

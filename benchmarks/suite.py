@@ -44,7 +44,7 @@ from quadsitl.montecarlo.batch import N_STEPS, build_rows, run_chunk, template_r
 from quadsitl.montecarlo.cli import DEFAULT_CHUNK
 from quadsitl.montecarlo.sampling import draw
 from quadsitl.scenario import definition, runner
-from quadsitl.sitl.telemetry import DEFAULT_RATES_HZ
+from quadsitl.autopilot.telemetry import DEFAULT_RATES_HZ
 
 HORIZON = N_STEPS  # the paper scenario: 2 s at dt = 0.01 s
 DT = 0.01

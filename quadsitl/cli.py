@@ -17,9 +17,9 @@ from quadsitl.core.params import ConfigError
 
 # name → (module, one-line help)
 COMMANDS = {
-    "sim": ("quadsitl.sitl.cli", "run the MAVLink SITL server (the main job)"),
+    "sim": ("quadsitl.runtime.cli", "run the MAVLink SITL server (the main job)"),
     "scenario": ("quadsitl.scenario.cli", "run an offline scenario (`paper` or a TOML file)"),
-    "mission": ("quadsitl.mission.cli", "fly a mission file against a simulator over MAVLink"),
+    "mission": ("quadsitl.scripted.cli", "fly a mission file against a simulator over MAVLink"),
     "view": ("quadsitl.viz.cli", "turn a MAVLink .tlog into a rerun recording"),
     "montecarlo": ("quadsitl.montecarlo.cli",
                    "Monte-Carlo over sampled parameters (`paper` or a study file)"),

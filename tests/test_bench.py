@@ -12,7 +12,7 @@ from numba import njit
 
 from benchmarks import pure_python, suite
 from quadsitl.core import scalar
-from quadsitl.sitl.telemetry import DEFAULT_RATES_HZ
+from quadsitl.autopilot.telemetry import DEFAULT_RATES_HZ
 
 
 def test_plain_python_baseline_computes_what_the_kernel_computes():

@@ -8,7 +8,7 @@ import pytest
 
 import quadsitl
 from quadsitl.cli import main
-from quadsitl.sitl.testing import free_udp_ports
+from quadsitl.runtime.testing import free_udp_ports
 
 
 def fails(argv, capsys) -> str:

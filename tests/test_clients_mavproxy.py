@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from quadsitl.core.params import NAMES
-from quadsitl.sitl.testing import SimProcess, free_udp_ports
+from quadsitl.runtime.testing import SimProcess, free_udp_ports
 
 pytestmark = [pytest.mark.network, pytest.mark.clients]
 MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).with_name("mavproxy.py"))

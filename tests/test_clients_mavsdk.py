@@ -12,7 +12,7 @@ import textwrap
 
 import pytest
 
-from quadsitl.sitl.testing import SimProcess, free_udp_ports
+from quadsitl.runtime.testing import SimProcess, free_udp_ports
 
 pytestmark = [pytest.mark.network, pytest.mark.clients]
 mavsdk = pytest.importorskip("mavsdk")

@@ -14,8 +14,8 @@ import time
 import pytest
 from pymavlink import mavutil
 
-from quadsitl.sitl.telemetry import Home
-from quadsitl.sitl.testing import SimProcess, free_udp_ports
+from quadsitl.autopilot.telemetry import Home
+from quadsitl.runtime.testing import SimProcess, free_udp_ports
 
 pytestmark = [pytest.mark.network]
 HOME = Home()

@@ -20,9 +20,9 @@ from quadsitl.mavlink.batchpack import Frames
 from quadsitl.mavlink.fastpack import ERRORS, MAX_DATAGRAM_BYTES, coalesce, trim
 from quadsitl.mavlink.protocol import Link
 from quadsitl.mavlink.signing import Signing, Verdict
-from quadsitl.sitl.modes import Activity
-from quadsitl.sitl.simulator import SimOptions, Simulator
-from quadsitl.sitl.telemetry import MESSAGES, Streams
+from quadsitl.autopilot.modes import Activity
+from quadsitl.autopilot.simulator import SimOptions, Simulator
+from quadsitl.autopilot.telemetry import MESSAGES, Streams
 
 M = mavlink
 ATTITUDE = M.MAVLINK_MSG_ID_ATTITUDE

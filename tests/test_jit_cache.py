@@ -28,7 +28,7 @@ def test_the_fingerprint_covers_every_stage_and_the_record():
                    "model/rigid_body.py", "model/actuators.py", "model/contact.py",
                    "control/paper_pid.py", "control/outer_loop.py", "estimation/truth.py"):
         assert module in names, module
-    assert "sitl/cli.py" not in names  # a module the tick does not compile from
+    assert "runtime/cli.py" not in names  # a module the tick does not compile from
     assert not any("__pycache__" in n for n in names)  # generated code follows its sources
 
 
@@ -37,7 +37,7 @@ def test_generated_code_beside_the_cache_does_not_change_the_fingerprint(tmp_pat
     table) must not drop every cached function."""
     copy = _copy(tmp_path)
     before = jit_cache.fingerprint(copy)
-    generated = copy / "sitl" / "__pycache__" / "generated"
+    generated = copy / "autopilot" / "__pycache__" / "generated"
     generated.mkdir(parents=True)
     (generated / "quadsitl_telemetry_0123.py").write_text("from numba import njit\n")
     assert jit_cache.fingerprint(copy) == before
@@ -50,7 +50,7 @@ def test_the_fingerprint_changes_with_a_stage(tmp_path):
     body.write_text(body.read_text() + "\n# an edit\n")
     after = jit_cache.fingerprint(copy)
     assert after != before
-    (copy / "sitl" / "cli.py").write_text((copy / "sitl" / "cli.py").read_text() + "\n# an edit\n")
+    (copy / "runtime" / "cli.py").write_text((copy / "runtime" / "cli.py").read_text() + "\n# an edit\n")
     assert jit_cache.fingerprint(copy) == after  # a module nothing compiled imports
 
 

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from quadsitl.core import record as rec
-from quadsitl.mission import builtin, evaluate, spec
-from quadsitl.mission.deterministic import fly_deterministic
-from quadsitl.mission.engine import MissionClient, MissionError
-from quadsitl.mission import transport
+from quadsitl.scripted import builtin, evaluate, spec
+from quadsitl.scripted.deterministic import fly_deterministic
+from quadsitl.scripted.engine import MissionClient, MissionError
+from quadsitl.scripted import transport
 from quadsitl.scenario import definition, runner
 
 

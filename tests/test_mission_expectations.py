@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from quadsitl.mission import builtin, evaluate, spec
-from quadsitl.mission.deterministic import fly_deterministic
-from quadsitl.mission.engine import MissionClient
+from quadsitl.scripted import builtin, evaluate, spec
+from quadsitl.scripted.deterministic import fly_deterministic
+from quadsitl.scripted.engine import MissionClient
 
 ROOT = Path(__file__).parent.parent
 

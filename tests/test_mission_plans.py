@@ -9,9 +9,9 @@ import json
 import pytest
 
 from quadsitl.core.params import ConfigError
-from quadsitl.mission import evaluate, plans, spec
-from quadsitl.mission.deterministic import fly_deterministic
-from quadsitl.sitl.telemetry import Home
+from quadsitl.scripted import evaluate, plans, spec
+from quadsitl.scripted.deterministic import fly_deterministic
+from quadsitl.autopilot.telemetry import Home
 
 HOME = Home()
 

@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 
 from quadsitl.core.params import ConfigError
-from quadsitl.mission import builtin, spec
+from quadsitl.scripted import builtin, spec
 
 EXAMPLES = Path(__file__).parent.parent / "examples" / "missions"
 

@@ -13,8 +13,8 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as M
 
 from quadsitl.core.params import NAMES, ConfigError, paper
-from quadsitl.sitl import param_files as pf
-from quadsitl.sitl.testing import SimProcess, free_udp_ports
+from quadsitl.autopilot import param_files as pf
+from quadsitl.runtime.testing import SimProcess, free_udp_ports
 from test_sitl_core import cmd, make, set_param
 
 STORAGE = M.MAV_CMD_PREFLIGHT_STORAGE

@@ -14,10 +14,10 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 from quadsitl.core import record as rec
 from quadsitl.mavlink.endpoints import parse_url
 from quadsitl.mavlink.protocol import Link
-from quadsitl.sitl.loopback import Loopback
-from quadsitl.sitl.server import Server
-from quadsitl.sitl.simulator import SimOptions, Simulator
-from quadsitl.sitl.testing import free_udp_ports
+from quadsitl.autopilot.loopback import Loopback
+from quadsitl.runtime.server import Server
+from quadsitl.autopilot.simulator import SimOptions, Simulator
+from quadsitl.runtime.testing import free_udp_ports
 
 REBOOT = M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN
 

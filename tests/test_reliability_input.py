@@ -16,9 +16,9 @@ from pymavlink.generator.mavcrc import x25crc
 from quadsitl.core import record as rec
 from quadsitl.mavlink.protocol import Link
 from tools.fuzz import Target, mutate, seeds
-from quadsitl.sitl.health import KINDS
-from quadsitl.sitl.loopback import Loopback
-from quadsitl.sitl.simulator import SimOptions, Simulator
+from quadsitl.autopilot.health import KINDS
+from quadsitl.autopilot.loopback import Loopback
+from quadsitl.autopilot.simulator import SimOptions, Simulator
 
 UNIT_Q = (1.0, 0.0, 0.0, 0.0)
 

@@ -19,7 +19,7 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 from test_reliability_udp import signed_client
 from test_sitl_udp import command, wait
 
-from quadsitl.sitl.testing import SimProcess, free_udp_ports
+from quadsitl.runtime.testing import SimProcess, free_udp_ports
 
 pytestmark = pytest.mark.network
 FLOOD_S = 3.0

@@ -17,7 +17,7 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 from test_sitl_udp import command, wait
 
 from quadsitl.mavlink.signing import key_from_passphrase
-from quadsitl.sitl.testing import SimProcess, free_udp_ports
+from quadsitl.runtime.testing import SimProcess, free_udp_ports
 
 pytestmark = pytest.mark.network
 PASSPHRASE = "quadsitl test passphrase"

@@ -12,8 +12,8 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 
 from quadsitl.mavlink.protocol import Link
 from quadsitl.mavlink.signing import ONE_MINUTE, Signing, SigningKeyError, Verdict, load_key, now_timestamp
-from quadsitl.sitl.loopback import Loopback
-from quadsitl.sitl.simulator import SimOptions, Simulator
+from quadsitl.autopilot.loopback import Loopback
+from quadsitl.autopilot.simulator import SimOptions, Simulator
 
 KEY = bytes(range(32))
 OTHER = bytes(range(1, 33))

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from quadsitl.sitl.clock import Pacer
+from quadsitl.runtime.clock import Pacer
 
 
 class FakeClock:

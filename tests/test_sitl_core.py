@@ -12,10 +12,10 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 from quadsitl.core import record as rec
 from quadsitl.core.params import NAMES
 from quadsitl.mavlink.protocol import Link
-from quadsitl.sitl.loopback import Loopback
-from quadsitl.sitl.params_protocol import bytewise_float_to_int, int_to_bytewise_float
+from quadsitl.autopilot.loopback import Loopback
+from quadsitl.autopilot.params_protocol import bytewise_float_to_int, int_to_bytewise_float
 from quadsitl.core.attitude import quat_from_euler
-from quadsitl.sitl.simulator import SimOptions, Simulator
+from quadsitl.autopilot.simulator import SimOptions, Simulator
 
 NAN = math.nan
 PAPER_Q = quat_from_euler(math.radians(-10), math.radians(10), math.radians(10))

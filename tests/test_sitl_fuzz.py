@@ -11,8 +11,8 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 
 from quadsitl.core import record as rec
 from quadsitl.mavlink.protocol import Link
-from quadsitl.sitl.loopback import Loopback
-from quadsitl.sitl.simulator import SimOptions, Simulator
+from quadsitl.autopilot.loopback import Loopback
+from quadsitl.autopilot.simulator import SimOptions, Simulator
 
 floats = st.floats(allow_nan=True, allow_infinity=True, width=32)
 SIM = Simulator(SimOptions(start_altitude_m=5), [Link("api")])
@@ -93,7 +93,7 @@ def test_any_param_set(name, value, ptype):
 def test_shortest_decimal_near_the_float32_limit():
     import struct
 
-    from quadsitl.sitl.params_protocol import shortest_decimal
+    from quadsitl.autopilot.params_protocol import shortest_decimal
 
     # The largest float32: rounding it to fewer digits overflows float32 and must be skipped.
     top = struct.unpack("<f", b"\xff\xff\x7f\x7f")[0]

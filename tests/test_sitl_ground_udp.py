@@ -9,7 +9,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as M
 
-from quadsitl.sitl.testing import SimProcess, free_udp_ports
+from quadsitl.runtime.testing import SimProcess, free_udp_ports
 from tests.test_sitl_udp import command, connect, wait
 
 pytestmark = pytest.mark.network

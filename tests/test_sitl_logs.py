@@ -17,10 +17,10 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 from quadsitl.core.attitude import quat_from_euler
 from quadsitl.mavlink.protocol import Link
 from quadsitl.mavlink.tlog import TlogWriter
-from quadsitl.sitl.loopback import Loopback
-from quadsitl.sitl.server import CONSOLE_LINES, Console, Server
-from quadsitl.sitl.simulator import SimOptions, Simulator
-from quadsitl.sitl.testing import SimProcess, free_udp_ports
+from quadsitl.autopilot.loopback import Loopback
+from quadsitl.runtime.server import CONSOLE_LINES, Console, Server
+from quadsitl.autopilot.simulator import SimOptions, Simulator
+from quadsitl.runtime.testing import SimProcess, free_udp_ports
 
 
 def two_link_sim(tlog_path=None, **opts):

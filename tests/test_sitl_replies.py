@@ -12,7 +12,7 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 from pymavlink.dialects.v20 import development
 
 from quadsitl.mavlink import dialects
-from quadsitl.sitl import calibration
+from quadsitl.autopilot import calibration
 from tests.test_reliability_input import frame, statustexts
 from tests.test_sitl_core import cmd, make
 

@@ -1,4 +1,4 @@
-"""The one runner on simulated time (sitl/runner.py): events, ticks and transports, in memory."""
+"""The one runner on simulated time (autopilot/runner.py): events, ticks and transports, in memory."""
 
 from __future__ import annotations
 
@@ -6,9 +6,9 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 
 from quadsitl.mavlink.protocol import Link
 from quadsitl.mavlink.signing import Signing, Verdict
-from quadsitl.sitl.loopback import Loopback
-from quadsitl.sitl.runner import Callback, Runner
-from quadsitl.sitl.simulator import SimOptions, Simulator
+from quadsitl.autopilot.loopback import Loopback
+from quadsitl.autopilot.runner import Callback, Runner
+from quadsitl.autopilot.simulator import SimOptions, Simulator
 
 KEY = bytes(range(32))
 CLIENT = ("127.0.0.1", 14540)

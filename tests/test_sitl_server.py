@@ -13,11 +13,11 @@ import pytest
 from quadsitl.cli import main as cli_main
 from quadsitl.mavlink.endpoints import parse_url
 from quadsitl.mavlink.protocol import Link
-from quadsitl.mavlink.udp import PortInUse
-from quadsitl.sitl import server as server_mod
-from quadsitl.sitl.server import Server
-from quadsitl.sitl.simulator import SimOptions, Simulator
-from quadsitl.sitl.testing import free_udp_ports
+from quadsitl.runtime.udp import PortInUse
+from quadsitl.runtime import server as server_mod
+from quadsitl.runtime.server import Server
+from quadsitl.autopilot.simulator import SimOptions, Simulator
+from quadsitl.runtime.testing import free_udp_ports
 
 pytestmark = pytest.mark.network
 
@@ -81,7 +81,7 @@ def test_the_sim_command_takes_its_start_up_heap_out_of_the_collectors_view(monk
 
 
 def test_a_slow_warm_up_says_it_is_compiling_and_how_long_it_took():
-    from quadsitl.sitl.cli import COMPILING, compile_with_notice
+    from quadsitl.runtime.cli import COMPILING, compile_with_notice
 
     said, told = [], threading.Event()
 

@@ -18,9 +18,9 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as M
 
-from quadsitl.sitl.params_protocol import int_to_bytewise_float
+from quadsitl.autopilot.params_protocol import int_to_bytewise_float
 from quadsitl.core.attitude import quat_from_euler
-from quadsitl.sitl.testing import SimProcess, free_udp_ports
+from quadsitl.runtime.testing import SimProcess, free_udp_ports
 
 pytestmark = pytest.mark.network
 PAPER_Q = quat_from_euler(math.radians(-10), math.radians(10), math.radians(10))

@@ -4,7 +4,7 @@ ATTITUDE messages it sent, and a RerunSink attached to it records the true state
 import numpy as np
 import pytest
 
-sim_mod = pytest.importorskip("quadsitl.sitl.simulator")
+sim_mod = pytest.importorskip("quadsitl.autopilot.simulator")
 tlog_mod = pytest.importorskip("quadsitl.mavlink.tlog")
 protocol = pytest.importorskip("quadsitl.mavlink.protocol")
 

@@ -21,8 +21,8 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 
 from quadsitl.core import record as rec
 from quadsitl.mavlink.protocol import Link
-from quadsitl.sitl.runner import Discard, Runner
-from quadsitl.sitl.simulator import SimOptions, Simulator
+from quadsitl.autopilot.runner import Discard, Runner
+from quadsitl.autopilot.simulator import SimOptions, Simulator
 
 ADDR = ("127.0.0.1", 40000)
 STEP_EVERY = 8  # inputs between physics steps

@@ -22,10 +22,10 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 
 from quadsitl.mavlink.fastpack import frames_in
 from quadsitl.mavlink.protocol import Link
-from quadsitl.sitl.loopback import Loopback
+from quadsitl.autopilot.loopback import Loopback
 from quadsitl.core.attitude import quat_from_euler
-from quadsitl.sitl.simulator import SimOptions, Simulator
-from quadsitl.sitl.telemetry import DEFAULT_RATES_HZ
+from quadsitl.autopilot.simulator import SimOptions, Simulator
+from quadsitl.autopilot.telemetry import DEFAULT_RATES_HZ
 
 SETPOINT_HZ = 50
 WARM_UP_S = 60.0
@@ -121,7 +121,7 @@ def soak_udp(duration_s: float, out=sys.stdout) -> dict:
     import socket
     import threading
 
-    from quadsitl.sitl.testing import SimProcess, free_udp_ports
+    from quadsitl.runtime.testing import SimProcess, free_udp_ports
 
     (port,) = free_udp_ports(1)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

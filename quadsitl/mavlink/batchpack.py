@@ -5,7 +5,7 @@ The field writers put one value into a payload buffer the way pymavlink's struct
 value beyond float32, an integer out of its field's range or not integral): the caller then takes
 the Python path, which raises or packs exactly as pymavlink does. `write_frame` frames a payload:
 trailing-zero truncation (at least one byte stays), header, sequence number, X.25 checksum
-(CRC-16/MCRF4XX) with the message's crc_extra. The telemetry framer that `sitl/messages.py`
+(CRC-16/MCRF4XX) with the message's crc_extra. The telemetry framer that `autopilot/messages.py`
 generates from the message definitions is built from these.
 """
 

@@ -3,7 +3,7 @@ fields without its object (`Layout.pack_fields`), framing (`frame`), signing an 
 (`sign`), reading the frames of a datagram (`frames_in`), and datagrams of several frames
 (`coalesce`).
 
-The telemetry's fast path frames compiled (`batchpack`, driven by `sitl/messages.py`); this is the
+The telemetry's fast path frames compiled (`batchpack`, driven by `autopilot/messages.py`); this is the
 path for everything else and the reference the compiled one is tested against.
 """
 

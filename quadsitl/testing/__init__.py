@@ -49,8 +49,8 @@ class SimulatorThread:
                  start_timeout_s: float = 60.0) -> None:
         from quadsitl.mavlink.endpoints import Endpoint
         from quadsitl.mavlink.protocol import Link
-        from quadsitl.sitl.server import Server
-        from quadsitl.sitl.simulator import SimOptions, Simulator
+        from quadsitl.runtime.server import Server
+        from quadsitl.autopilot.simulator import SimOptions, Simulator
 
         self.api_port = free_udp_port()
         self.gcs_port = free_udp_port()
@@ -71,7 +71,7 @@ class SimulatorThread:
 
     # --- life cycle ------------------------------------------------------------------------
     def start(self) -> SimulatorThread:
-        from quadsitl.sitl.simulator import warm_up
+        from quadsitl.autopilot.simulator import warm_up
 
         warm_up()
         self._thread = threading.Thread(target=self._main, name="quadsitl-sim", daemon=True)

@@ -12,7 +12,7 @@ from quadsitl.core.params import ConfigError, airframe
 from quadsitl.mavlink.endpoints import EndpointError, endpoints_from_args
 from quadsitl.mavlink.protocol import Link
 from quadsitl.mavlink.signing import Signing, SigningKeyError, load_key
-from quadsitl.mavlink.udp import PortInUse
+from quadsitl.runtime.udp import PortInUse
 
 EPILOG = """\
 connect:
@@ -182,9 +182,9 @@ def compile_with_notice(work, say, after_s: float = 2.0) -> None:
 
 def run(args) -> int:
     from quadsitl.mavlink.tlog import TlogWriter
-    from quadsitl.sitl.server import Console, Server, freeze_heap, serve, wall_epoch
-    from quadsitl.sitl.simulator import SimOptions, Simulator, warm_up
-    from quadsitl.sitl.telemetry import Home
+    from quadsitl.runtime.server import Console, Server, freeze_heap, serve, wall_epoch
+    from quadsitl.autopilot.simulator import SimOptions, Simulator, warm_up
+    from quadsitl.autopilot.telemetry import Home
 
     try:
         endpoints = endpoints_from_args(args.mavlink, args.instance)
@@ -262,7 +262,7 @@ def run(args) -> int:
 def _parameters(args):
     """The airframe with --params over it, and the --eeprom storage (ConfigError for a bad file,
     OSError for one that cannot be created)."""
-    from quadsitl.sitl import param_files
+    from quadsitl.autopilot import param_files
 
     config = airframe(args.airframe)
     if args.params:
@@ -278,7 +278,7 @@ def _save_params(args, sim) -> bool:
     """--save-params: the first vehicle's parameters; False, said on stderr, if it cannot be written."""
     if not args.save_params:
         return True
-    from quadsitl.sitl import param_files
+    from quadsitl.autopilot import param_files
 
     v = sim.vehicles[0]
     try:

@@ -1,6 +1,6 @@
 """The telemetry streams of a tick: which messages are due stays per link and per vehicle (`Streams`);
 what goes on the wire is framed for many vehicles at once by the compiled framer that
-`sitl/messages.py` generates from the message definitions.
+`autopilot/messages.py` generates from the message definitions.
 
 Per link and tick there is one framer call for the vehicles still on the link's shared timers
 (`StreamGroup`) and one for each vehicle with rates of its own. A call's frames are computed once per
@@ -19,10 +19,10 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.mavlink.fastpack import ERRORS, frame, layout, payload_of
-from quadsitl.sitl.messages import PAYLOAD_MAX, times
+from quadsitl.autopilot.messages import PAYLOAD_MAX, times
 
 if TYPE_CHECKING:
-    from quadsitl.sitl.simulator import Simulator
+    from quadsitl.autopilot.simulator import Simulator
 
 M = mavlink
 COMPID = M.MAV_COMP_ID_AUTOPILOT1
@@ -239,8 +239,8 @@ _MISSING = object()
 def warm_up() -> None:
     """Compile (or load from numba's cache) the default telemetry's framer, so that the first tick
     does not stall the clock (several seconds on a fresh install)."""
-    from quadsitl.sitl.messages import encoders
-    from quadsitl.sitl.telemetry import MESSAGES
+    from quadsitl.autopilot.messages import encoders
+    from quadsitl.autopilot.telemetry import MESSAGES
 
     encoders(MESSAGES).warm_up()
 

@@ -16,10 +16,10 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core import record as rec
 from quadsitl.core.params import ConfigError
-from quadsitl.sitl.setpoints import MAX_POSITION
-from quadsitl.sitl.modes import Activity
-from quadsitl.sitl.telemetry import ALT_ABOVE_HOME, GLOBAL_FRAMES, Streams, Telemetry
-from quadsitl.sitl.vehicle import ACCEPTED, DENIED, FAILED, FORCE_MAGIC, TEMP_REJECTED, Vehicle
+from quadsitl.autopilot.setpoints import MAX_POSITION
+from quadsitl.autopilot.modes import Activity
+from quadsitl.autopilot.telemetry import ALT_ABOVE_HOME, GLOBAL_FRAMES, Streams, Telemetry
+from quadsitl.autopilot.vehicle import ACCEPTED, DENIED, FAILED, FORCE_MAGIC, TEMP_REJECTED, Vehicle
 
 M = mavlink
 UNSUPPORTED = M.MAV_RESULT_UNSUPPORTED
@@ -263,7 +263,7 @@ def _get_home_position(c: CommandContext, p: list[float]) -> int:
 
 
 def _calibrate(c: CommandContext, p: list[float]) -> int:
-    """PREFLIGHT_CALIBRATION in the personality's way (sitl/calibration.py); unset (NaN) is 0."""
+    """PREFLIGHT_CALIBRATION in the personality's way (autopilot/calibration.py); unset (NaN) is 0."""
     return c.calibration.command([_int(x) for x in p], c.t, c.vehicle.armed, c.link)
 
 

@@ -6,8 +6,8 @@ import bisect
 from dataclasses import dataclass
 from typing import Any
 
-from quadsitl.mission.engine import MissionClient, Series
-from quadsitl.mission.spec import Expectation
+from quadsitl.scripted.engine import MissionClient, Series
+from quadsitl.scripted.spec import Expectation
 
 
 @dataclass(frozen=True)

@@ -18,10 +18,10 @@ from collections.abc import Callable
 
 from quadsitl.mavlink.endpoints import Endpoint
 from quadsitl.mavlink.tlog import TlogWriter
-from quadsitl.mavlink.udp import LinkTransport, open_endpoint
-from quadsitl.sitl.clock import Pacer
-from quadsitl.sitl.runner import Runner
-from quadsitl.sitl.simulator import Simulator
+from quadsitl.runtime.udp import LinkTransport, open_endpoint
+from quadsitl.runtime.clock import Pacer
+from quadsitl.autopilot.runner import Runner
+from quadsitl.autopilot.simulator import Simulator
 
 REPORT_EVERY_S = 5.0  # wall seconds between overrun reports
 LOCKSTEP_WAIT_S = 1.0  # wall seconds a lockstep tick waits for its client

@@ -10,8 +10,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from quadsitl.mission import builtin, evaluate, record, spec, transport
-from quadsitl.mission.engine import MissionClient, MissionError
+from quadsitl.scripted import builtin, evaluate, record, spec, transport
+from quadsitl.scripted.engine import MissionClient, MissionError
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -120,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
     mission = resolve(args.mission)
     try:
         if args.deterministic:
-            from quadsitl.mission.deterministic import fly_deterministic
+            from quadsitl.scripted.deterministic import fly_deterministic
 
             client = fly_deterministic(mission).client
         else:

@@ -20,8 +20,8 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core.attitude import quat_from_euler
-from quadsitl.mission import plans
-from quadsitl.mission.spec import Action, Mission
+from quadsitl.scripted import plans
+from quadsitl.scripted.spec import Action, Mission
 
 Wait = Callable[[], bool]
 ACK_TIMEOUT_S = 1.0  # simulated seconds before a command is sent again

@@ -3,7 +3,7 @@
 Every message still goes through the real MAVLink byte path — the mission encodes with pymavlink,
 the simulator's link parses the same bytes it would read from a socket, and the telemetry the
 mission judges is the bytes the simulator encoded — but there is no socket and no wall clock: the
-one runner (sitl/runner.py) ticks, the mission reads what the tick sent, and what it answers is
+one runner (autopilot/runner.py) ticks, the mission reads what the tick sent, and what it answers is
 received before the next tick. The same mission therefore always produces the same bytes and the same trajectory.
 """
 
@@ -15,10 +15,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quadsitl.mavlink.protocol import Link
-from quadsitl.mission.engine import MissionClient
-from quadsitl.mission.spec import Mission
-from quadsitl.sitl.runner import Callback, Runner
-from quadsitl.sitl.simulator import Simulator, SimOptions
+from quadsitl.scripted.engine import MissionClient
+from quadsitl.scripted.spec import Mission
+from quadsitl.autopilot.runner import Callback, Runner
+from quadsitl.autopilot.simulator import Simulator, SimOptions
 
 CLIENT_ADDR = ("127.0.0.1", 14540)  # where the API link would send; only a label here
 

@@ -23,7 +23,7 @@ class PortInUse(OSError):
 
 
 class LinkTransport(asyncio.DatagramProtocol):
-    """One UDP socket: a runner's transport for its link (sitl/runner.py) — what the link queued goes
+    """One UDP socket: a runner's transport for its link (autopilot/runner.py) — what the link queued goes
     out packed into datagrams — and the source of the datagrams it receives."""
 
     coalesce = True

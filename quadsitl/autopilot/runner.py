@@ -12,7 +12,7 @@ notion of time and one order of things within a tick:
 A datagram received with no delay is dispatched at once and the replies it caused are flushed at
 once (a client's command is acknowledged before the next tick, as from a real autopilot whose
 receive thread runs between control loops). The runner never reads a clock: pacing against the wall
-clock is the runtime's business (sitl/server.py), which calls `step` when a tick is due.
+clock is the runtime's business (runtime/server.py), which calls `step` when a tick is due.
 
 A transport is anything with `send(datagram, addr)`; one that sets `coalesce = True` (a UDP socket)
 receives the link's messages packed into datagrams (`Link.coalesced`), others one message per
@@ -28,7 +28,7 @@ from collections.abc import Callable, Sequence
 from typing import Protocol
 
 from quadsitl.mavlink.protocol import Addr
-from quadsitl.sitl.simulator import Simulator
+from quadsitl.autopilot.simulator import Simulator
 
 
 class Transport(Protocol):

@@ -1,7 +1,7 @@
 """In-process clients for the Simulator: the same byte path as UDP, without sockets or a clock.
 
 A `Loopback` joins a Simulator to any number of `Peer`s, each standing for one client socket on one
-link, through the one runner (sitl/runner.py): each link's transport hands a datagram to the peer
+link, through the one runner (autopilot/runner.py): each link's transport hands a datagram to the peer
 it is addressed to. Peers encode real MAVLink 2 bytes with pymavlink and parse what the simulator
 sends them; `run(seconds)` advances simulated time tick by tick. Tests use it with a hand-driven
 clock, and the soak flies through it.
@@ -14,8 +14,8 @@ from collections import defaultdict
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.mavlink.protocol import Addr
-from quadsitl.sitl.runner import Runner
-from quadsitl.sitl.simulator import Simulator
+from quadsitl.autopilot.runner import Runner
+from quadsitl.autopilot.simulator import Simulator
 
 
 class Peer:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quadsitl.mission.engine import MissionClient
+from quadsitl.scripted.engine import MissionClient
 from quadsitl.scenario.result import RunResult
 
 NUMERIC = ("roll_deg", "pitch_deg", "yaw_deg", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s")

@@ -18,10 +18,10 @@ from typing import TYPE_CHECKING
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core.params import NAMES, Config, ConfigError
-from quadsitl.sitl.vehicle import Vehicle
+from quadsitl.autopilot.vehicle import Vehicle
 
 if TYPE_CHECKING:
-    from quadsitl.sitl.param_files import ParamStorage
+    from quadsitl.autopilot.param_files import ParamStorage
 
 INT32 = mavlink.MAV_PARAM_TYPE_INT32
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32

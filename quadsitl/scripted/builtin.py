@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from quadsitl.mission.spec import Action, Expectation, Mission, find_action
+from quadsitl.scripted.spec import Action, Expectation, Mission, find_action
 
 
 def _hover_then(segments, start_altitude, settle_s=1.0, rate_hz=50.0):

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 if TYPE_CHECKING:
-    from quadsitl.sitl.simulator import Simulator
+    from quadsitl.autopilot.simulator import Simulator
 
 M = mavlink
 REPORT_PERIOD_S = 1.0

@@ -13,7 +13,7 @@ import time
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from quadsitl.mission.engine import MissionClient, MissionError
+from quadsitl.scripted.engine import MissionClient, MissionError
 
 Addr = tuple[str, int]
 

@@ -25,17 +25,17 @@ from quadsitl.core.params import Config, paper
 from quadsitl.mavlink import dialects
 from quadsitl.mavlink.protocol import Link, Received
 from quadsitl.mavlink.signing import now_timestamp
-from quadsitl.sitl import calibration, commands, params_protocol, services
-from quadsitl.sitl.health import Health
-from quadsitl.sitl.mission_exec import MissionExecutor
-from quadsitl.sitl.mission_protocol import Item, MissionProtocol
-from quadsitl.sitl.modes import PERSONALITIES
-from quadsitl.sitl.param_files import ParamStorage
-from quadsitl.sitl.params_protocol import ParamTable
-from quadsitl.sitl.messages import Table
-from quadsitl.sitl.telemetry import Home, StreamGroup, Telemetry
-from quadsitl.sitl.telemetry_batch import Streamer
-from quadsitl.sitl.vehicle import Vehicle
+from quadsitl.autopilot import calibration, commands, params_protocol, services
+from quadsitl.autopilot.health import Health
+from quadsitl.autopilot.mission_exec import MissionExecutor
+from quadsitl.autopilot.mission_protocol import Item, MissionProtocol
+from quadsitl.autopilot.modes import PERSONALITIES
+from quadsitl.autopilot.param_files import ParamStorage
+from quadsitl.autopilot.params_protocol import ParamTable
+from quadsitl.autopilot.messages import Table
+from quadsitl.autopilot.telemetry import Home, StreamGroup, Telemetry
+from quadsitl.autopilot.telemetry_batch import Streamer
+from quadsitl.autopilot.vehicle import Vehicle
 
 M = mavlink
 COMPID = M.MAV_COMP_ID_AUTOPILOT1
@@ -56,7 +56,7 @@ def warm_up() -> None:
     """Compile (or load from the on-disk cache) everything compiled a tick runs — the physics and the
     telemetry paths — before a clock starts."""
     from quadsitl.core import kernel
-    from quadsitl.sitl import telemetry_batch
+    from quadsitl.autopilot import telemetry_batch
 
     kernel.warm_up()
     telemetry_batch.warm_up()

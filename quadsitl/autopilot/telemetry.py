@@ -3,7 +3,7 @@
 
 The messages computed from the vehicle's record are defined once, in `MESSAGES` below: per field,
 an expression over the record's columns, the vehicle's constants and the time. Every encoder is
-derived from it (`sitl/messages.py`): `Telemetry.build`, the compiled framer of every link, and the
+derived from it (`autopilot/messages.py`): `Telemetry.build`, the compiled framer of every link, and the
 Python path of values the compiled one cannot vouch for. The messages that come from the
 autopilot's state rather than the record are `Telemetry.*_fields` methods (and AUTOPILOT_VERSION's
 builder); they too are packed from those fields on every path.
@@ -21,9 +21,9 @@ from numba import njit
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core import record as rec
-from quadsitl.sitl.messages import Message, Table, encoders
-from quadsitl.sitl.modes import base_mode
-from quadsitl.sitl.vehicle import Vehicle
+from quadsitl.autopilot.messages import Message, Table, encoders
+from quadsitl.autopilot.modes import base_mode
+from quadsitl.autopilot.vehicle import Vehicle
 
 M = mavlink
 EARTH_RADIUS_M = 6378137.0
@@ -191,7 +191,7 @@ class Telemetry:
     def heartbeat(self, t: float):
         return M.MAVLink_heartbeat_message(*self.heartbeat_fields(t))
 
-    errors = None  # () → (drop_rate_comm, errors_comm, errors_count1..4); see sitl/health.py
+    errors = None  # () → (drop_rate_comm, errors_comm, errors_count1..4); see autopilot/health.py
 
     def sys_status_fields(self, t: float) -> tuple:
         errors = self.errors() if self.errors is not None else (0, 0, 0, 0, 0, 0)
@@ -253,7 +253,7 @@ FROM_FIELDS = (
 # The messages computed from the vehicle's record, each defined once: per field of the constructor,
 # in order, an expression over the record's columns (lower-case names), the vehicle's constants below,
 # the time (t_ms, t_us32 wrapped to 32 bits, t_us) and the named values and derived quantities.
-# sitl/messages.py derives every encoder from these definitions.
+# autopilot/messages.py derives every encoder from these definitions.
 MESSAGES = Table(
     messages=(
         Message(M.MAVLink_attitude_message, {

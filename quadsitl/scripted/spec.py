@@ -357,7 +357,7 @@ def from_table(doc: dict[str, Any], text: str = "", path: str = "<mission>") -> 
 def _plan(name: str, path: str, line: int, where: str):
     """The plan file of an upload_mission action: next to the mission file, else in the current
     directory; loaded now, so that a bad file is reported with the mission's line."""
-    from quadsitl.mission.plans import load_plan
+    from quadsitl.scripted.plans import load_plan
 
     found = Path(path).parent / name
     try:

@@ -21,8 +21,8 @@ from collections.abc import Callable, Iterator
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core import record as rec
-from quadsitl.sitl import setpoints as sp
-from quadsitl.sitl.mission_protocol import MISSION, Item, MissionProtocol
+from quadsitl.autopilot import setpoints as sp
+from quadsitl.autopilot.mission_protocol import MISSION, Item, MissionProtocol
 
 M = mavlink
 NAV_LAST = M.MAV_CMD_NAV_LAST  # commands up to this one are NAV items (AP_Mission::is_nav_cmd)

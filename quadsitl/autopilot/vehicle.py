@@ -13,10 +13,10 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from quadsitl.core import record as rec
 from quadsitl.core.fleet import Fleet
 from quadsitl.core.params import Config
-from quadsitl.sitl import land_detector as ld
-from quadsitl.sitl import legs
-from quadsitl.sitl import setpoints as sp
-from quadsitl.sitl.modes import Activity, Mode, Personality
+from quadsitl.autopilot import land_detector as ld
+from quadsitl.autopilot import legs
+from quadsitl.autopilot import setpoints as sp
+from quadsitl.autopilot.modes import Activity, Mode, Personality
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 DENIED = mavlink.MAV_RESULT_DENIED

@@ -1,1 +1,0 @@
-"""The SITL server: vehicles that fly the compiled kernel, spoken to over MAVLink."""
