@@ -33,6 +33,21 @@ def gains(w):
 
 
 @njit(cache=True, inline="always")
+def vertical(kp_z, ki_z, kd_z, dt, mg, collective, thrust_cmd, vz, c_zdot, i_zvel, e_zvel, grounded):
+    """The vertical channel, shared by both attitude controllers: T = m·g − PID(ż_cmd − ż) (NED, so
+    less thrust descends), or the collective thrust command. Returns T, the updated Σe·dt and
+    e_{k−1}, and the P, I, D terms."""
+    e = c_zdot - vz
+    if collective:
+        return thrust_cmd, 0.0, e, 0.0, 0.0, 0.0
+    i_zvel = 0.0 if grounded else i_zvel + e * dt
+    tp_z = kp_z * e
+    ti_z = ki_z * i_zvel
+    td_z = kd_z * (e - e_zvel) / dt
+    return mg - (tp_z + ti_z + td_z), i_zvel, e, tp_z, ti_z, td_z
+
+
+@njit(cache=True, inline="always")
 def pid(gains, dt, awu, mmax, mzmax, mg, collective, thrust_cmd, phi, theta, vz, psi, p, mem,
          cmd, grounded):
     """Paper section 3: the four PID laws, evaluated on state k (armed).
@@ -81,22 +96,8 @@ def pid(gains, dt, awu, mmax, mzmax, mg, collective, thrust_cmd, phi, theta, vz,
     e_yaw = e
     m3 = clamp(tp_y + ti_y + td_y, -mzmax, mzmax)
 
-    # Vertical velocity: T = m·g − PID(ż_cmd − ż); NED, so less thrust descends.
-    e = c_zdot - vz
-    if collective:
-        thrust = thrust_cmd
-        i_zvel = 0.0
-        e_zvel = e
-        tp_z = 0.0
-        ti_z = 0.0
-        td_z = 0.0
-    else:
-        i_zvel = 0.0 if grounded else i_zvel + e * dt
-        tp_z = kp_z * e
-        ti_z = ki_z * i_zvel
-        td_z = kd_z * (e - e_zvel) / dt
-        e_zvel = e
-        thrust = mg - (tp_z + ti_z + td_z)
+    thrust, i_zvel, e_zvel, tp_z, ti_z, td_z = vertical(
+        kp_z, ki_z, kd_z, dt, mg, collective, thrust_cmd, vz, c_zdot, i_zvel, e_zvel, grounded)
     terms = (tp_r, ti_r, td_r, tp_p, ti_p, td_p, tp_y, ti_y, td_y, tp_z, ti_z, td_z)
     return thrust, m1, m2, m3, terms, (i_roll, i_pitch, i_yaw, i_zvel, e_roll, e_pitch, e_yaw, e_zvel)
 

@@ -5,7 +5,8 @@ One tick of one vehicle, on its record row (core/record.py), in this order:
 1. estimation  estimation/truth.py: the state the controller acts on (the true state: the
                paper measures all twelve; a filter goes here, reading the sensors)
 2. outer loop  control/outer_loop.py, with a position/velocity target: attitude, ż references
-3. controller  control/paper_pid.py: the four PID laws of paper section 3 → T, M1, M2, M3
+3. controller  by the row's ATT_CTRL: control/paper_pid.py (0: the four PID laws of paper
+               section 3) or control/geometric.py (1: on SO(3)) → T, M1, M2, M3
 4. actuators   model/actuators.py: mixer A⁻¹ → rotor speeds, motor model (limits, delay, lag)
                → the thrust and moments applied (ideal actuators: A·A⁻¹ is the identity)
 5. rigid body  one explicit-Euler or RK4 step of section 2.4, inputs held, by the row's SIM_BODY:
@@ -32,11 +33,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from quadsitl.control import outer_loop, paper_pid
+from quadsitl.control import geometric, outer_loop, paper_pid
 from quadsitl.core import jit_cache
 from quadsitl.core.record import (
-    C_MODE, C_P, C_PHI, C_PSI, C_THETA, C_ZDOT, E_PITCH, E_ROLL, E_YAW, E_ZVEL, G_AWU, G_M_MAX,
-    G_MZ_MAX, I_PITCH, I_ROLL, I_YAW, I_ZVEL, K_BODY, K_G, K_MASS, K_TILT_GUARD, MODE_POS_XY,
+    C_MODE, C_P, C_PHI, C_PSI, C_THETA, C_ZDOT, E_PITCH, E_ROLL, E_YAW, E_ZVEL, G_AWU, G_CTRL,
+    G_M_MAX, G_MZ_MAX, I_PITCH, I_ROLL, I_YAW, I_ZVEL, K_BODY, K_G, K_MASS, K_TILT_GUARD, MODE_POS_XY,
     MODE_POS_Z, MODE_VEL_XY, MODE_VEL_Z, MOT_W, P, PHI, PID_ROLL, PSI, Q_W, Q_X, Q_Y, Q_Z, RING_IDX,
     RING_WIDTH, S_ARMED, S_LANDED, S_STATUS, STATUS_NONFINITE, STATUS_SINGULAR, THETA, U_M1, U_M2,
     U_M3, U_T, VX, VY, VZ, WIDTH, X, Y, Z,
@@ -70,6 +71,7 @@ def _run(w, ring, dt, integrator, n_steps, armed, mode, awu, ideal, quat):
     guard = w[K_TILT_GUARD]
     body = rigid_body.constants(w)
     gains = paper_pid.gains(w)
+    geo = w[G_CTRL] != 0.0  # ATT_CTRL: the geometric controller instead of the PID
     mg = w[K_MASS] * w[K_G]
     zero = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     u = (0.0, 0.0, 0.0, 0.0)  # the applied thrust and moments of the last tick
@@ -82,9 +84,14 @@ def _run(w, ring, dt, integrator, n_steps, armed, mode, awu, ideal, quat):
                 c4 = outer_loop.references(w, mode, xe[X], xe[Y], xe[Z], xe[VX], xe[VY], xe[PSI],
                                            cmd[0], cmd[1], cmd[3], cmd[4])
                 cmd = (c4[0], c4[1], cmd[2], c4[2], c4[3])
-            thrust, m1, m2, m3, terms, mem, cmd = paper_pid.control(
-                w, dt, mode, awu, mmax, mzmax, gains, mg, xe[PHI], xe[THETA], xe[PSI], xe[P], xe[VZ],
-                mem, cmd, landed != 0.0)
+            if geo:
+                thrust, m1, m2, m3, terms, mem, cmd = geometric.control(
+                    w, dt, mode, mmax, mzmax, gains, mg, xe, geometric.attitude(xe, qa, quat), mem,
+                    cmd, landed != 0.0)
+            else:
+                thrust, m1, m2, m3, terms, mem, cmd = paper_pid.control(
+                    w, dt, mode, awu, mmax, mzmax, gains, mg, xe[PHI], xe[THETA], xe[PSI], xe[P],
+                    xe[VZ], mem, cmd, landed != 0.0)
         else:
             mem = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
             thrust, m1, m2, m3, terms = 0.0, 0.0, 0.0, 0.0, zero

@@ -151,7 +151,8 @@ class Plant:
 
 @dataclass(frozen=True)
 class Gains:
-    """The four PID laws of paper section 3 (Table 3), and optional output limits / anti-windup."""
+    """The four PID laws of paper section 3 (Table 3), optional output limits / anti-windup, and the
+    choice of attitude controller with the geometric one's gains."""
 
     roll_p: float = _sim("ATT_ROLL_P", 0.20, "N·m/rad", "roll proportional gain", 0.0, 100.0,
                          state="G_ROLL_P")
@@ -185,6 +186,22 @@ class Gains:
     anti_windup: int = _sim("ATT_AWU", 0, "bool",
                             "1: clamp each integral term to its output limit", 0, 1, kind=int,
                             state="G_AWU")
+    # The attitude controller (control/geometric.py for 1). Its gains are the theorem's two scalars
+    # (Lee, Leok, McClamroch 2010: one k_R, one k_Ω for all three axes), chosen so that at small
+    # angles it is the paper's roll and pitch PD exactly: there e_R is the rotation-vector error and
+    # e_Ω the rate error, so M ≈ −k_R·δ − k_Ω·δω, the roll law's KP·e + KD·(0 − p) with KP = k_R,
+    # KD = k_Ω. With Table 3's 0.20 and 0.15 on Table 2's inertia both controllers have the same
+    # linearised roll and pitch poles (−1.9 and −4.6 s⁻¹); on yaw (Izz = 2·Ixx) the same scalars give
+    # the PID yaw's damping ratio (0.78) at half its natural frequency (2.1 against 4.1 rad/s).
+    controller: int = _sim("ATT_CTRL", 0, "enum",
+                           "attitude controller: 0 the paper's PID (section 3), 1 geometric on SO(3) "
+                           "(Lee, Leok, McClamroch 2010)", 0, 1, kind=int, state="G_CTRL")
+    geo_kr: float = _sim("ATT_GEO_KR", 0.20, "N·m/rad",
+                         "geometric controller: attitude-error gain k_R (small angles: ATT_ROLL_P)",
+                         0.0, 100.0, lo_open=True, state="G_GEO_KR")
+    geo_kw: float = _sim("ATT_GEO_KW", 0.15, "N·m·s/rad",
+                         "geometric controller: rate-error gain k_Ω (small angles: ATT_ROLL_D)",
+                         0.0, 100.0, lo_open=True, state="G_GEO_KW")
 
 
 @dataclass(frozen=True)
