@@ -23,6 +23,8 @@ COMMANDS = {
     "view": ("quadsitl.viz.cli", "turn a MAVLink .tlog into a rerun recording"),
     "montecarlo": ("quadsitl.montecarlo.cli",
                    "Monte-Carlo over sampled parameters (`paper` or a study file)"),
+    "compare": ("quadsitl.compare.cli",
+                "the paper's PID beside the geometric controller on identical conditions"),
 }
 
 
