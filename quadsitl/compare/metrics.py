@@ -21,6 +21,7 @@ from quadsitl.viz.geometry import euler_to_quat
 BAND_DEG = 1.0  # the ±1° band of settling and of the outcome
 BAND_ZDOT = 0.05  # m/s: ż's band (5 % of the paper's 1 m/s step)
 FINAL_S = 1.0  # the outcome looks at the last second
+LIMIT_MARGIN = 0.005  # of Ω_max: a rotor this close to 0 or Ω_max counts as at its limit
 DEFINITIONS = {
     "attitude_error_deg": "angle of the rotation from the reference to the attitude, 2·acos|q·q_d|",
     "overshoot_pct": "(peak − command)/command·100, peak = extreme in the command's direction "
@@ -34,6 +35,9 @@ DEFINITIONS = {
     "peak_rate_dps": "largest |Ω| of the body rates",
     "effort": "∫ Σᵢ (Ωᵢ − Ω_hover)² dt over the four rotor speeds, (rad/s)²·s, Ω_hover = √(m·g/(4·kT))",
     "altitude_change_m": "largest |z − z(0)|",
+    "rotor_limit_s": f"time during which some rotor is within {100 * LIMIT_MARGIN:g} % of Ω_max of 0 "
+                     "or of Ω_max, or beyond (the motor lag approaches a limit without reaching "
+                     "it; ideal actuators: the mixer asked for speeds outside [0, Ω_max])",
     "rms_error_deg": "tracking: RMS attitude error from track_from_s on",
     "max_error_deg": "largest attitude error",
     "outcome": "'diverged' if the kernel stopped or a value became non-finite; "
@@ -96,6 +100,11 @@ def hover_speed(flight: Flight) -> float:
     return math.sqrt(p.mass_kg * p.gravity_m_s2 / (4.0 * p.kt))
 
 
+def _at_limit(w: np.ndarray, omega_max: float) -> float:
+    margin = LIMIT_MARGIN * omega_max
+    return float(((w <= margin) | (w >= omega_max - margin)).any(axis=1).sum() * DT)
+
+
 def controller(flight: Flight, i: int) -> dict[str, Any]:
     """The metrics of controller i (CONTROLLERS' order) in the flight."""
     t, y = flight.t, flight.out[:, i]
@@ -123,6 +132,7 @@ def controller(flight: Flight, i: int) -> dict[str, Any]:
         "peak_rate_dps": _f(float(rates.max())),
         "effort": _f(float(np.sum((w - hover_speed(flight)) ** 2) * DT)),
         "altitude_change_m": _f(float(np.abs(y[:, COLUMN["z"]] - y[0, COLUMN["z"]]).max())),
+        "rotor_limit_s": _at_limit(w, flight.config.plant.omega_max_rad_s),
     }
     if case.kind == "track":
         tracked = err[t >= case.track_from_s]

@@ -111,12 +111,12 @@ def _step_channel(m: dict[str, Any]) -> dict[str, Any] | None:
 def _results_table(entries: list[dict[str, Any]]) -> list[str]:
     lines = ["| case | controller | outcome | settling ±1° (s) | overshoot (%) | rise 10–90 % (s) | "
              "steady error (deg) | final error (deg) | max error (deg) | RMS error (deg) | peak rate (°/s) | effort | "
-             "altitude change (m) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "altitude change (m) | rotor at a limit (s) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for e in entries:
         if e["refused"] is not None:
             lines.append(f"| {_case_label(e)} | both | refused by the setpoint decoding: "
-                         f"\"{e['refused']}\" | | | | | | | | | | |")
+                         f"\"{e['refused']}\" | | | | | | | | | | | |")
             continue
         for ctrl, m in e["controllers"].items():
             ch = _step_channel(m) or {}
@@ -125,7 +125,7 @@ def _results_table(entries: list[dict[str, Any]]) -> list[str]:
                 _n(ch.get("overshoot_pct"), 1), _n(ch.get("rise_time_s")),
                 _n(ch.get("steady_error"), 3), _n(m["final_error_deg"], 3), _n(m["max_error_deg"], 1),
                 _n(m.get("rms_error_deg")), _n(m["peak_rate_dps"], 0), _n(m["effort"], 0),
-                _n(m["altitude_change_m"])))
+                _n(m["altitude_change_m"]), _n(m["rotor_limit_s"])))
     return lines
 
 
@@ -250,6 +250,8 @@ def _unfair(doc: dict[str, Any]) -> list[str]:
     p10 = _entry(doc, "pitch_10")["controllers"]
     flip = _entry(doc, "flip")["controllers"]
     r60 = _entry(doc, "roll_60", "realistic")["controllers"]
+    i60 = _entry(doc, "roll_60")["controllers"]
+    i90 = _entry(doc, "roll_90")["controllers"]
     kick = sa["pitch"]["pid"]["kd"] * math.radians(10.0) / doc["dt"]
     sine = _entry(doc, "sine")["controllers"]
     sine_bw = 2.0 * math.pi * study.SINE[0][1]
@@ -289,14 +291,20 @@ def _unfair(doc: dict[str, Any]) -> list[str]:
         "not Ω̇_d, so the geometric law runs with Ω̇_d = 0; part of both controllers' sinusoid "
         "error is that missing term.",
         "- **Thrust.** Both share the paper's ż loop and apply its thrust along body z without "
-        "dividing by the tilt, so at large tilt both lose altitude (the altitude column; a 90° "
-        "roll held for 6 s cannot hold height at all): the same penalty for both.",
-        f"- **Actuators.** `ideal` lets the mixer's Ω² be anything (negative squares are reported, "
-        f"and counted in the effort, as 0), the setting of both designs; under `realistic` "
-        f"neither controller reserves rotor speed for the moments, so once the ż loop saturates "
-        f"the rotors both miss large steps alike (roll 60°: steady error "
-        f"{r60['pid']['channels']['roll']['steady_error']:.2f}° PID, "
-        f"{r60['geometric']['channels']['roll']['steady_error']:.2f}° geometric).",
+        "dividing by the tilt, so at large tilt both lose altitude (roll 90° held for 6 s, "
+        f"`ideal`: {i90['pid']['altitude_change_m']:.1f} m PID, "
+        f"{i90['geometric']['altitude_change_m']:.1f} m geometric, the difference from the "
+        "geometric controller's slower rise to 90°): the same law for both.",
+        f"- **Actuators.** `ideal` lets the mixer's Ω² be anything, the setting of both designs "
+        f"(negative squares are reported, and counted in the effort, as 0): from 60° on its "
+        f"rotor speeds leave [0, Ω_max] (roll 60°: for {i60['pid']['rotor_limit_s']:.2f} s of 6 s "
+        f"with the PID, {i60['geometric']['rotor_limit_s']:.2f} s with the geometric controller), "
+        f"which a real motor cannot follow. Under `realistic` neither controller reserves rotor "
+        f"speed for the moments, so once the ż loop saturates the rotors both miss large steps "
+        f"alike (roll 60°: some rotor at its limit for {r60['pid']['rotor_limit_s']:.2f} s and "
+        f"{r60['geometric']['rotor_limit_s']:.2f} s, steady error "
+        f"{r60['pid']['channels']['roll']['steady_error']:.2f}° and "
+        f"{r60['geometric']['channels']['roll']['steady_error']:.2f}°).",
         "- **Nothing was tuned to this study.** The PID's gains are Table 3's; the geometric "
         "gains are fixed by the small-angle match above, before any case was flown.",
     ]

@@ -1,12 +1,13 @@
 """The geometric attitude controller on SO(3) (ATT_CTRL 1): Lee, Leok and McClamroch, "Geometric
-tracking control of a quadrotor UAV on SE(3)", CDC 2010, its attitude law (their eq. 10-11, 16):
+tracking control of a quadrotor UAV on SE(3)", CDC 2010, its attitude law:
 
     e_R = ½ vee(R_dᵀR − RᵀR_d),   e_Ω = Ω − RᵀR_d Ω_d,
     M   = −k_R e_R − k_Ω e_Ω + Ω × JΩ − J(Ω̂ RᵀR_d Ω_d − RᵀR_d Ω̇_d),
 
 with R the attitude (body FRD → NED), Ω the body rates, J = diag(Ixx, Iyy, Izz). The errors live on
 the rotation group itself: no Euler angle enters, so the law holds at every attitude, and with it
-the closed loop is J ė_Ω = −k_R e_R − k_Ω e_Ω (tests/test_geometric.py checks its Lyapunov function).
+the closed loop is J ė_Ω = −k_R e_R − k_Ω e_Ω while Ω_d is constant, as it is between setpoints
+(tests/test_geometric.py checks the Lyapunov function of the theorem on the simulated vehicle).
 
 It is driven by the row's commands, as the PID: R_d from (C_PHI, C_THETA, C_PSI) (what
 SET_ATTITUDE_TARGET's quaternion and the outer loop write), Ω_d = (C_P, C_Q, C_R) (the setpoint's
