@@ -169,3 +169,30 @@ def test_att_ctrl_set_over_mavlink_selects_the_geometric_controller():
     # 60° step the geometric vehicle rolls slower at first (both are the same at small angles).
     pid, geo = _roll_after(0), _roll_after(1)
     assert geo < pid - 1.0, (pid, geo)
+
+
+def test_the_geometric_controller_flies_position_targets_of_the_outer_loop():
+    # SET_POSITION_TARGET_LOCAL_NED through the outer loop onto the geometric law, on the default
+    # (Euler) body: the attitude it acts on is then the quaternion of the Euler angles.
+    sim, net, c = make(start_altitude_m=3)
+    set_param(c, "ATT_CTRL", int_to_bytewise_float(1), M.MAV_PARAM_TYPE_INT32)
+    w = sim.vehicles[0].row
+    assert w[rec.G_CTRL] == 1 and w[rec.K_BODY] == 0
+    sp = M.MAVLink_set_position_target_local_ned_message(0, 1, 1, 1, 0b110111111000, 6, -4, -3,
+                                                         0, 0, 0, 0, 0, 0, 0, 0)
+    start_offboard(c, sp)
+    stream(c, sp, 20.0, 1.0)
+    assert math.hypot(w[rec.X] - 6, w[rec.Y] + 4) < 0.2 and abs(w[rec.Z] + 3) < 0.2
+
+
+def test_on_either_body_the_geometric_controller_flies_the_same_step():
+    # Euler angles or a quaternion: the same body, explicit Euler at 1 ms, so the two agree to O(dt).
+    attitudes = []
+    for body in (0, 1):
+        config = paper().replace_param("SIM_BODY", body).replace_param("ATT_CTRL", 1)
+        fleet = Fleet(config, dt=DT)
+        fleet.reset(0, [0, 0, -100] + [0] * 9, armed=True)
+        fleet.ws[0, rec.C_PHI], fleet.ws[0, rec.C_THETA], fleet.ws[0, rec.C_PSI] = 0.5, 0.3, 0.8
+        attitudes.append(fleet.record(5000, rec.LAYOUT.cols("PHI", "THETA", "PSI"))[:, 0])
+    assert np.abs(attitudes[0] - attitudes[1]).max() < 1e-3
+    assert np.abs(attitudes[1][-1] - (0.5, 0.3, 0.8)).max() < 0.02
