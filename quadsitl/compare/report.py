@@ -277,9 +277,9 @@ def _unfair(doc: dict[str, Any]) -> list[str]:
         "its small-angle design: exact while the Euler rates and the body rates coincide (from "
         "level, about one axis), which the single-axis steps stay close to. The sinusoid leaves "
         f"it (RMS error PID {sine['pid']['rms_error_deg']:.2f}°, geometric "
-        f"{sine['geometric']['rms_error_deg']:.2f}°, at {sine_bw:.2f} rad/s against the roll "
-        f"loops' natural frequency of {roll_p['natural_frequency_rad_s']:.2f} rad/s: both are "
-        "limited there by the shared bandwidth more than by the law).",
+        f"{sine['geometric']['rms_error_deg']:.2f}°; the roll reference's {sine_bw:.2f} rad/s is "
+        f"above both roll loops' natural frequency, {roll_p['natural_frequency_rad_s']:.2f} "
+        "rad/s).",
         f"- **The flip.** A rate setpoint moves the PID's Euler references along the Euler "
         f"kinematics and its roll error is not wrapped (paper section 3), so at 180° of roll the "
         f"reference (past 180°) and the measured φ (its principal value, −180°) differ by 360°: "
@@ -288,13 +288,13 @@ def _unfair(doc: dict[str, Any]) -> list[str]:
         f"{flip['geometric']['max_error_deg']:.1f}°). A PID with a wrapped roll error would "
         "differ; it is not the paper's and is not measured here.",
         "- **No angular-acceleration feed-forward.** MAVLink's setpoints carry attitude and rates, "
-        "not Ω̇_d, so the geometric law runs with Ω̇_d = 0; part of both controllers' sinusoid "
-        "error is that missing term.",
+        "not Ω̇_d, so the geometric law runs with Ω̇_d = 0 (the PID has no such term either): the "
+        "sinusoid compares both without it, and how much of its error the term would remove is "
+        "not measured here.",
         "- **Thrust.** Both share the paper's ż loop and apply its thrust along body z without "
         "dividing by the tilt, so at large tilt both lose altitude (roll 90° held for 6 s, "
         f"`ideal`: {i90['pid']['altitude_change_m']:.1f} m PID, "
-        f"{i90['geometric']['altitude_change_m']:.1f} m geometric, the difference from the "
-        "geometric controller's slower rise to 90°): the same law for both.",
+        f"{i90['geometric']['altitude_change_m']:.1f} m geometric): the same law for both.",
         f"- **Actuators.** `ideal` lets the mixer's Ω² be anything, the setting of both designs "
         f"(negative squares are reported, and counted in the effort, as 0): from 60° on its "
         f"rotor speeds leave [0, Ω_max] (roll 60°: for {i60['pid']['rotor_limit_s']:.2f} s of 6 s "
