@@ -36,12 +36,13 @@ from numba import njit
 from quadsitl.control import geometric, outer_loop, paper_pid
 from quadsitl.core import jit_cache
 from quadsitl.core.record import (
-    C_MODE, C_P, C_PHI, C_PSI, C_THETA, C_ZDOT, E_PITCH, E_ROLL, E_YAW, E_ZVEL, G_AWU, G_CTRL,
-    G_M_MAX, G_MZ_MAX, I_PITCH, I_ROLL, I_YAW, I_ZVEL, K_BODY, K_G, K_MASS, K_TILT_GUARD, MODE_POS_XY,
+    C_MODE, C_P, C_PHI, C_PSI, C_THETA, C_ZDOT, E_PITCH, E_ROLL, E_YAW, E_ZVEL, G_AWU, G_M_MAX,
+    G_MZ_MAX, I_PITCH, I_ROLL, I_YAW, I_ZVEL, K_BODY, K_G, K_MASS, K_TILT_GUARD, MODE_POS_XY,
     MODE_POS_Z, MODE_VEL_XY, MODE_VEL_Z, MOT_W, P, PHI, PID_ROLL, PSI, Q_W, Q_X, Q_Y, Q_Z, RING_IDX,
     RING_WIDTH, S_ARMED, S_LANDED, S_STATUS, STATUS_NONFINITE, STATUS_SINGULAR, THETA, U_M1, U_M2,
     U_M3, U_T, VX, VY, VZ, WIDTH, X, Y, Z,
 )
+from quadsitl.core.record import G_CTRL  # ATT_CTRL, the controller's choice
 from quadsitl.estimation import truth
 from quadsitl.model import actuators, contact, rigid_body, rigid_body_quat
 
