@@ -29,7 +29,7 @@ from quadsitl.core import record as rec
 from quadsitl.core.attitude import quat_from_euler
 from quadsitl.core.fleet import Fleet
 from quadsitl.core.params import paper
-from quadsitl.sitl.params_protocol import bytewise_float_to_int, int_to_bytewise_float
+from quadsitl.autopilot.params_protocol import bytewise_float_to_int, int_to_bytewise_float
 from test_sitl_core import att_target, make, set_param, start_offboard, stream
 
 CONFIG = paper().replace_param("SIM_BODY", 1).replace_param("ATT_CTRL", 1)
@@ -39,7 +39,7 @@ LMIN, LMAX = J.min(), J.max()
 C_BOUND = min(KW, math.sqrt(KR * LMIN), 4 * KR * KW * LMIN**2 / (KW**2 * LMAX + 4 * KR * LMIN**2))
 C = 0.9 * C_BOUND
 DT = 0.001
-COLS = rec.LAYOUT.cols("Q_W", "Q_X", "Q_Y", "Q_Z", "P", "Q", "R", "C_PHI", "C_THETA", "C_PSI",
+COLS = rec.columns("Q_W", "Q_X", "Q_Y", "Q_Z", "P", "Q", "R", "C_PHI", "C_THETA", "C_PSI",
                        "C_P", "C_Q", "C_R")
 
 

@@ -4,7 +4,7 @@ Every case flies two vehicles in one Fleet, identical but for ATT_CTRL (0 the pa
 geometric controller), on the quaternion body (SIM_BODY 1, valid at every attitude), with the
 paper's integrator (explicit Euler, dt = 0.01 s). Both are told the same thing the way a MAVLink
 client tells them: each setpoint is a SET_ATTITUDE_TARGET message, decoded and applied by the
-simulator's own setpoint code (sitl/setpoints.py), with ATT_THR_MODE 1 so that its thrust is the
+simulator's own setpoint code (autopilot/setpoints.py), with ATT_THR_MODE 1 so that its thrust is the
 ż reference of the shared vertical loop (0.5 holds the altitude rate at zero). A setpoint the
 decoding refuses (pitch at the Euler guard) is reported as refused, for both.
 
@@ -26,7 +26,7 @@ from quadsitl.core import record as rec
 from quadsitl.core.attitude import quat_from_euler
 from quadsitl.core.fleet import Fleet
 from quadsitl.core.params import Config, paper, realistic
-from quadsitl.sitl import setpoints
+from quadsitl.autopilot import setpoints
 
 DT = 0.01
 INTEGRATOR = "euler"
@@ -43,7 +43,7 @@ CONDITION_TEXT = {
 START_ALTITUDE_M = 1000.0  # high enough that no case reaches the ground (metrics.py checks)
 HOLD = 0.5  # SET_ATTITUDE_TARGET thrust with ATT_THR_MODE 1: ż reference 0
 
-COLS = rec.LAYOUT.cols("Z", "VZ", "PHI", "THETA", "PSI", "P", "Q", "R", "Q_W", "Q_X", "Q_Y", "Q_Z",
+COLS = rec.columns("Z", "VZ", "PHI", "THETA", "PSI", "P", "Q", "R", "Q_W", "Q_X", "Q_Y", "Q_Z",
                        "C_PHI", "C_THETA", "C_PSI", "W_1", "W_2", "W_3", "W_4", "S_STATUS",
                        "S_LANDED")
 COLUMN = {name: j for j, name in enumerate(("z", "vz", "phi", "theta", "psi", "p", "q", "r", "qw",
@@ -176,7 +176,7 @@ def fly(case: Case, condition: str) -> Flight:
         fleet.reset(i, [0, 0, -case.start_altitude_m] + [0] * 9, armed=True)
     guard = math.radians(configs[0].plant.tilt_guard_deg)
     out = np.empty((case.n_steps + 1, len(configs), len(COLS)))
-    out[0] = fleet.ws[:, COLS]
+    out[0] = fleet.record(0, COLS)[0]
     for k in range(case.n_steps):
         sp = case.program(k, k * DT)
         if sp is not None:

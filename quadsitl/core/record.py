@@ -96,6 +96,11 @@ AUX_WIDTH = AUX.width
 
 
 
+def columns(*names: str) -> list[int]:
+    """The columns of these names as the recorders number them (column)."""
+    return [column(n) for n in names]
+
+
 def column(name: str) -> int:
     """The column of this name as the recorders number them: a row's column, or WIDTH + c for
     column c of the auxiliary record."""
