@@ -17,10 +17,12 @@ if os.environ.get("CI"):
 # The pure-logic tier, `bin/test -m logic`: the test modules that never run the compiled tick (the
 # MAVLink core, signing, configuration and parameter files, scripted-flight specs and judges, plans,
 # timelines, clocks, random streams, logs), so that after an edit of a stage they run in seconds,
-# with nothing to compile. A module belongs here only if none of its tests flies a vehicle.
+# with nothing to compile. A module belongs here only if none of its tests flies a vehicle; a test of
+# another module can carry the mark itself (@pytest.mark.logic). In this tier the compiled tick
+# refuses to run, so a test that does fly fails and says so.
 LOGIC_MODULES = {
     "test_config", "test_mavlink_core", "test_mission_spec", "test_sitl_clock", "test_streams",
-    "test_viz_tlog", "test_mission_plans", "test_scenario_timeline", "test_record", "test_trig",
+    "test_viz_tlog", "test_trig",
 }
 
 

@@ -13,6 +13,7 @@ from quadsitl.core.fleet import Fleet, write_params
 from quadsitl.core.params import PARAMS, STATE_PARAMS, Config, paper, realistic
 
 
+@pytest.mark.logic
 def test_every_column_has_one_index_and_the_sections_tile_the_row():
     indices = sorted(rec.LAYOUT.index.values())
     assert indices == list(range(rec.WIDTH))
@@ -24,11 +25,13 @@ def test_every_column_has_one_index_and_the_sections_tile_the_row():
     assert rec.STATE == slice(0, 12) and rec.STATE_NAMES[6] == "phi"
 
 
+@pytest.mark.logic
 def test_layout_refuses_a_column_declared_twice():
     with pytest.raises(ValueError, match="declared twice"):
         rec.Layout((("A", ("X", "Y")), ("B", ("X",))))
 
 
+@pytest.mark.logic
 def test_each_physics_parameter_lands_in_its_declared_column_converted():
     """Give every parameter the physics reads a distinct value and find each where its declaration
     says, converted as it says (degrees to radians, seconds to whole ticks)."""
@@ -55,12 +58,14 @@ def test_each_physics_parameter_lands_in_its_declared_column_converted():
     assert not row[: rec.PARAMS.start].any() and not row[rec.PARAMS.stop :].any()
 
 
+@pytest.mark.logic
 def test_parameters_without_a_column_are_not_in_the_row():
     names = {s.name for s in STATE_PARAMS}
     assert "COM_OF_LOSS_T" in PARAMS and "COM_OF_LOSS_T" not in names
     assert len(rec.LAYOUT.names("PARAMS")) == len(STATE_PARAMS)
 
 
+@pytest.mark.logic
 def test_the_paper_vehicle_has_no_auxiliary_record_and_stays_under_1_kb():
     """The paper's vehicle carries neither the motor-delay buffer nor the quaternion body's
     attitude; the realistic one (a delay, the quaternion body) carries both."""
