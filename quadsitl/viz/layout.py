@@ -20,7 +20,14 @@ opens any of them:
     plots/pid/<roll|pitch|yaw|zvel>  Scalars ×3 (P, I, D), N·m (N for zvel)
     plots/setpoint/thrust          Scalars, normalised 0..1 (replayed setpoints only)
     map/vehicle                    GeoPoints (replayed GLOBAL_POSITION_INT only)
+    plan/...                       the map in metres over home (plan.py): grid, scale, home,
+                                   mission, waypoints, fence, track, vehicle (2D, x east, y south)
     events                         TextLog
+
+A fleet of up to MAX_DRAWN vehicles is drawn in full, each vehicle's entities tagged with "v<sysid>"
+(`tagged`: world/v2/vehicle, plots/roll/v2/actual, plan/track/v2) and in its own colour; a larger
+fleet adds FLEET and FLEET_TRAILS (every vehicle a labelled point with its trail) and draws only the
+first vehicle in full.
 
 Rows handed to the loggers are "viz rows" of VIZ_WIDTH floats: state (12), commands (4: φc θc ψc
 in rad, żc m/s), inputs (4: T N, M1 M2 M3 N·m), rotor speeds (4, rad/s), PID terms (12) — the
@@ -52,6 +59,25 @@ GHOST_ARMS = "world/vehicle/ghost/arms"
 EVENTS = "events"
 MAP = "map/vehicle"
 THRUST_SETPOINT = "plots/setpoint/thrust"
+FLEET = "world/fleet"
+FLEET_TRAILS = "world/fleet_trails"
+PLAN = "plan"
+PLAN_GRID = "plan/grid"
+PLAN_SCALE = "plan/scale"
+PLAN_NORTH = "plan/north"
+PLAN_HOME = "plan/home"
+PLAN_MISSION = "plan/mission"
+PLAN_WAYPOINTS = "plan/waypoints"
+PLAN_FENCE = "plan/fence"
+PLAN_RETURN = "plan/fence_return"
+PLAN_TRACK = "plan/track"
+PLAN_VEHICLE = "plan/vehicle"
+PLAN_FLEET = "plan/fleet"
+
+MAX_DRAWN = 4
+"""Vehicles drawn in full (airframe, trail, every plot), each in its own colour; beyond: a fleet view."""
+VEHICLE_COLORS = [(30, 90, 200), (220, 60, 60), (40, 160, 60), (150, 60, 200)]
+TRAIL_COLOR = (230, 120, 30)  # a single vehicle's trail and track
 
 # viz row layout
 V_STATE, V_CMD, V_U, V_W, V_PID = 0, 12, 16, 20, 24
@@ -109,19 +135,47 @@ def series_entity(channel: str, kind: str = "actual") -> str:
     return f"plots/{channel}/{kind}"
 
 
-def log_static(stream: rr.RecordingStream, arm_length_m: float) -> None:
-    """Frames, airframe drawing and series styles: everything that does not change over a run."""
+def tagged(path: str, tag: str | None) -> str:
+    """One vehicle's copy of an entity path in a fleet (tag "v<sysid>"; None: the path itself).
+    The tag goes where the view that shows the entity still gathers it: under `world/`, after a
+    plot's panel (before actual/command), after a plan layer."""
+    if tag is None:
+        return path
+    head, _, rest = path.partition("/")
+    if head == WORLD:
+        return f"{WORLD}/{tag}/{rest}"
+    parent, _, last = path.rpartition("/")
+    if head == "plots" and last in ("actual", "command"):
+        return f"{parent}/{tag}/{last}"
+    if head == "map":
+        return f"map/{tag}"
+    return f"{path}/{tag}"
+
+
+def vehicle_tag(sysid: int, fleet_size: int) -> str | None:
+    return None if fleet_size == 1 else f"v{sysid}"
+
+
+def vehicle_color(k: int, fleet_size: int) -> tuple[int, int, int] | None:
+    """The colour of the fleet's k-th vehicle; None for a lone vehicle (the usual blue and orange)."""
+    return None if fleet_size == 1 else VEHICLE_COLORS[k % len(VEHICLE_COLORS)]
+
+
+def log_static(stream: rr.RecordingStream, arm_length_m: float, tag: str | None = None,
+               color: tuple[int, int, int] | None = None, name: str = "") -> None:
+    """Frames, airframe drawing and series styles: everything that does not change over a run.
+    tag, color, name: a fleet vehicle's entity tag, colour (arms, its responses) and series prefix."""
     l = float(arm_length_m)
     stream.log(WORLD, rr.ViewCoordinates.FRD, static=True)  # NED is FRD seen from the origin
     hubs = rotor_positions(l)
     arms = [[[0.0, 0.0, 0.0], list(h)] for h in hubs]
-    stream.log(ARMS, rr.LineStrips3D(arms, radii=0.012 * l / 0.265, colors=[(60, 60, 60)]),
-               static=True)
-    stream.log(GHOST_ARMS, rr.LineStrips3D(arms, radii=0.02 * l / 0.265,
-                                            colors=[(160, 160, 160, 90)]), static=True)
+    stream.log(tagged(ARMS, tag), rr.LineStrips3D(arms, radii=0.012 * l / 0.265,
+                                                  colors=[color or (60, 60, 60)]), static=True)
+    stream.log(tagged(GHOST_ARMS, tag), rr.LineStrips3D(arms, radii=0.02 * l / 0.265,
+                                                        colors=[(160, 160, 160, 90)]), static=True)
     # Rotor discs sit a little above the arms (−z is up in FRD); only their radii change in time.
     stream.log(
-        ROTORS,
+        tagged(ROTORS, tag),
         rr.Cylinders3D(
             centers=hubs + [0.0, 0.0, -0.02 * l / 0.265],
             lengths=[0.01 * l / 0.265] * len(hubs),
@@ -134,7 +188,7 @@ def log_static(stream: rr.RecordingStream, arm_length_m: float) -> None:
     )
     a = 0.6 * l
     stream.log(
-        AXES,
+        tagged(AXES, tag),
         rr.Arrows3D(
             vectors=[[a, 0, 0], [0, a, 0], [0, 0, a]],
             colors=[(230, 40, 40), (40, 200, 40), (40, 40, 230)],
@@ -145,9 +199,13 @@ def log_static(stream: rr.RecordingStream, arm_length_m: float) -> None:
     )
     for entity, _cols, _scale, names, colors in SERIES:
         widths = [1.0] if entity.endswith("/command") else [2.0] * len(names)
-        stream.log(entity, rr.SeriesLines(names=names, colors=colors, widths=widths), static=True)
+        if color is not None and colors == [_ACTUAL]:
+            colors = [color]
+        stream.log(tagged(entity, tag), rr.SeriesLines(names=[name + n for n in names],
+                                                       colors=colors, widths=widths), static=True)
     for entity, names, colors in EXTRA_SERIES:
-        stream.log(entity, rr.SeriesLines(names=names, colors=colors, widths=[1.0]), static=True)
+        stream.log(tagged(entity, tag), rr.SeriesLines(names=[name + n for n in names],
+                                                       colors=colors, widths=[1.0]), static=True)
 
 
 def rotor_radii(omega: np.ndarray, arm_length_m: float, omega_max: float) -> np.ndarray:
@@ -160,9 +218,11 @@ def _ts(origin: str, name: str) -> rrb.TimeSeriesView:
     return rrb.TimeSeriesView(origin=origin, name=name)
 
 
-def blueprint(*, with_map: bool = False, with_setpoints: bool = False) -> rrb.Blueprint:
-    """The default layout: 3D scene and events on the left; Figure 1's six panels (top), and tabs
-    of rotor speeds, thrust, moments and PID terms (bottom) on the right."""
+def blueprint(*, with_map: bool = False, with_setpoints: bool = False,
+              track: str = VEHICLE) -> rrb.Blueprint:
+    """The default layout: 3D scene, the map in metres (and the GPS map of replays with GPS) and
+    events on the left; Figure 1's six panels (top), and tabs of rotor speeds, thrust, moments and
+    PID terms (bottom) on the right. track: the entity the 3D eye follows."""
     figure1 = rrb.Grid(
         _ts("plots/roll", "roll φ (deg)"),
         _ts("plots/pitch", "pitch θ (deg)"),
@@ -188,13 +248,15 @@ def blueprint(*, with_map: bool = False, with_setpoints: bool = False) -> rrb.Bl
         rrb.Spatial3DView(
             origin=WORLD,
             name="3D (NED, z down)",
-            eye_controls=rrb.EyeControls3D(tracking_entity=VEHICLE),
+            eye_controls=rrb.EyeControls3D(tracking_entity=track),
         ),
     ]
+    maps = [rrb.Spatial2DView(origin=PLAN, name="map (m over home, north up)")]
     if with_map:
-        left.append(rrb.MapView(origin="map", name="map"))
+        maps.append(rrb.MapView(origin="map", name="GPS map"))
+    left.append(rrb.Tabs(*maps) if len(maps) > 1 else maps[0])
     left.append(rrb.TextLogView(origin=EVENTS, name="events"))
-    shares = [3, 2, 1] if with_map else [3, 1]
+    shares = [3, 2, 1]
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(*left, row_shares=shares),

@@ -26,6 +26,7 @@ from quadsitl.core import record as rec
 from quadsitl.core.params import Plant
 from quadsitl.scenario.result import RunResult
 from quadsitl.viz import layout as L
+from quadsitl.viz import plan as plan_mod
 from quadsitl.viz.geometry import euler_to_quat, wxyz_to_xyzw
 
 APP_ID = "quadsitl"
@@ -56,12 +57,26 @@ class _Trail:
 
 
 class _Logger:
-    def __init__(self, stream: rr.RecordingStream, arm_length_m: float, omega_max: float) -> None:
+    """One vehicle's entities. tag, color, name: its tag, colour and series prefix in a fleet
+    (layout.tagged); offset_ne: where its home is, in metres north and east of the run's home."""
+
+    def __init__(self, stream: rr.RecordingStream, arm_length_m: float, omega_max: float,
+                 tag: str | None = None, color: tuple[int, int, int] | None = None, name: str = "",
+                 offset_ne: tuple[float, float] = (0.0, 0.0), grid: bool = True) -> None:
         self.stream = stream
         self.arm_length_m = float(arm_length_m)
         self.omega_max = float(omega_max)
         self.trail = _Trail()
-        L.log_static(stream, self.arm_length_m)
+        self.tag = tag
+        self.color = color
+        self.label = name.strip(" []") or None
+        self.offset = np.array([offset_ne[0], offset_ne[1], 0.0])
+        self.grid = _Grid(stream) if grid else None
+        self.plan: plan_mod.Plan | None = None
+        L.log_static(stream, self.arm_length_m, tag, color, name)
+
+    def path(self, entity: str) -> str:
+        return L.tagged(entity, self.tag)
 
     def send_block(self, t: np.ndarray, rows: np.ndarray) -> None:
         """Send rows (n, VIZ_WIDTH) at times t (n,) in seconds."""
@@ -72,23 +87,78 @@ class _Logger:
         idx = [rr.TimeColumn(L.TIMELINE, duration=np.asarray(t, dtype=float))]
         for entity, cols, scale, _names, _colors in L.SERIES:
             values = rows[:, cols] * scale if scale != 1.0 else rows[:, cols]
-            s.send_columns(entity, idx, rr.Scalars.columns(scalars=values))
-        s.send_columns(L.VEHICLE, idx, rr.Transform3D.columns(translation=rows[:, 0:3]))
+            s.send_columns(self.path(entity), idx, rr.Scalars.columns(scalars=values))
+        s.send_columns(self.path(L.VEHICLE), idx,
+                       rr.Transform3D.columns(translation=rows[:, 0:3] + self.offset))
         q = euler_to_quat(rows[:, 6], rows[:, 7], rows[:, 8])
-        s.send_columns(L.BODY, idx, rr.Transform3D.columns(quaternion=wxyz_to_xyzw(q)))
+        s.send_columns(self.path(L.BODY), idx, rr.Transform3D.columns(quaternion=wxyz_to_xyzw(q)))
         qc = euler_to_quat(rows[:, 12], rows[:, 13], rows[:, 14])
-        s.send_columns(L.GHOST, idx, rr.Transform3D.columns(quaternion=wxyz_to_xyzw(qc)))
+        s.send_columns(self.path(L.GHOST), idx, rr.Transform3D.columns(quaternion=wxyz_to_xyzw(qc)))
         radii = L.rotor_radii(rows[:, L.V_W : L.V_W + 4], self.arm_length_m, self.omega_max)
         s.send_columns(
-            L.ROTORS, idx, rr.Cylinders3D.columns(radii=radii.ravel()).partition([4] * n)
+            self.path(L.ROTORS), idx, rr.Cylinders3D.columns(radii=radii.ravel()).partition([4] * n)
         )
-        self.trail.extend(rows[:, 0:3])
+        self.trail.extend(rows[:, 0:3] + self.offset)
         s.set_time(L.TIMELINE, duration=float(t[-1]))
-        s.log(L.TRAIL, rr.LineStrips3D([self.trail.points], colors=[(230, 120, 30)], radii=0.01))
+        color = self.color or L.TRAIL_COLOR
+        s.log(self.path(L.TRAIL), rr.LineStrips3D([self.trail.points], colors=[color], radii=0.01))
+        plan_mod.log_track(s, self.trail.points[:, :2], color, self.tag, self.label)
+        if self.grid is not None:
+            self.grid.cover(self.trail.points[-n:, :2])
+
+    def set_plan(self, t: float, plan: plan_mod.Plan) -> None:
+        """The mission and fence the vehicle holds, drawn from t on (only when they changed)."""
+        if plan.same_as(self.plan):
+            return
+        self.plan = plan
+        self.stream.set_time(L.TIMELINE, duration=float(t))
+        plan_mod.log_plan(self.stream, plan, self.tag)
+        if self.grid is not None:
+            self.grid.cover(plan_mod.extent(np.empty((0, 2)), plan))
 
     def event(self, t: float, text: str, level: str = "INFO") -> None:
         self.stream.set_time(L.TIMELINE, duration=float(t))
         self.stream.log(L.EVENTS, rr.TextLog(text, level=level))
+
+
+class _Grid:
+    """The map's grid and scale, re-drawn larger whenever the flight or its plan leaves it."""
+
+    def __init__(self, stream: rr.RecordingStream, half_span_m: float = 10.0) -> None:
+        self.stream = stream
+        self.half = half_span_m
+        plan_mod.log_grid(stream, self.half)
+
+    def cover(self, points) -> None:
+        reach = float(np.max(np.abs(np.asarray(points, dtype=float)), initial=0.0))
+        if np.isfinite(reach) and reach > self.half:
+            while self.half < reach:
+                self.half *= 2
+            plan_mod.log_grid(self.stream, self.half)
+
+
+class _FleetView:
+    """Every vehicle of a large fleet as a labelled point with its trail, in 3D and on the map."""
+
+    def __init__(self, stream: rr.RecordingStream, sysids: list[int], offsets_ne: np.ndarray) -> None:
+        self.stream = stream
+        self.labels = [str(s) for s in sysids]
+        self.offset = np.column_stack([offsets_ne, np.zeros(len(sysids))])
+        self.colors = [L.VEHICLE_COLORS[k % len(L.VEHICLE_COLORS)] for k in range(len(sysids))]
+        self.trails = [_Trail(500) for _ in sysids]
+
+    def send(self, t: float, positions: np.ndarray) -> None:
+        """positions: (n ticks, vehicles, 3) NED of each vehicle over its own home."""
+        pos = positions + self.offset
+        for k, trail in enumerate(self.trails):
+            trail.extend(pos[:, k])
+        s = self.stream
+        s.set_time(L.TIMELINE, duration=float(t))
+        s.log(L.FLEET, rr.Points3D(pos[-1], colors=self.colors, labels=self.labels, radii=0.15))
+        s.log(L.FLEET_TRAILS, rr.LineStrips3D([tr.points for tr in self.trails], colors=self.colors,
+                                              radii=0.01))
+        s.log(L.PLAN_FLEET, rr.Points2D(plan_mod.to_view(pos[-1, :, :2]), colors=self.colors,
+                                        labels=self.labels, radii=0.4, draw_order=7.0))
 
 
 def result_rows(result: RunResult) -> np.ndarray:
@@ -178,9 +248,15 @@ def _viewer_executable() -> str | None:
 
 
 def open_stream(stream: rr.RecordingStream, mode: str, target, default_blueprint) -> str:
-    """Attach stream to a file ("save", target a path), a viewer it starts ("spawn", target a port)
-    or a running viewer ("connect", target a URL). Raises with a clear message when no viewer can
-    be reached, before anything is queued for it. Returns where the data goes."""
+    """Attach stream to a file ("save", target a path), a viewer it starts ("spawn", target a port),
+    a running viewer ("connect", target a URL) or a served web viewer ("web", target a
+    `quadsitl.viz.web.WebViewer`). Raises with a clear message when no viewer can be reached,
+    before anything is queued for it. Returns where the data goes."""
+    if mode == "web":
+        if not target.running():
+            raise ConnectionError("the web viewer's server has stopped")
+        stream.connect_grpc(target.grpc_url, default_blueprint=default_blueprint)
+        return target.url
     if mode == "save":
         path = Path(target)
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -219,17 +295,24 @@ class RerunSink:
     mode "save": target is the .rrd path (always works, headless).
     mode "spawn": start a viewer (target: port, default 9876) and stream to it.
     mode "connect": stream to a running viewer (target: URL, default DEFAULT_URL).
+    mode "web": stream to a served web viewer (target: a `quadsitl.viz.web.WebViewer`).
 
     every: log every k-th tick only (throttle). block: logged ticks per send; each send costs about
-    2 ms whatever its size, so block trades viewer latency (block·every·dt) against CPU.
+    2 ms per vehicle drawn, whatever its size, so block trades viewer latency (block·every·dt)
+    against CPU.
     fallback_save: where to record if the viewer cannot be reached (None: just stop logging).
     vehicle: the Fleet index logged when on_tick is not given one.
+    vehicles, sysids, offsets_ne: a fleet — its Fleet indices, their system ids and where each
+    vehicle's home is (m north, east of the first's). Up to layout.MAX_DRAWN are drawn in full,
+    each in its own colour; a larger fleet gets the fleet view and the first vehicle in full.
+    plan_source: `plan_source(i)` returns the `plan.Plan` (mission, fence) Fleet vehicle i holds,
+    over the run's home; asked once a send, drawn when it changed.
     """
 
     def __init__(
         self,
         mode: str = "save",
-        target: str | os.PathLike | int | None = None,
+        target=None,
         *,
         every: int = 1,
         block: int = 20,
@@ -238,15 +321,26 @@ class RerunSink:
         fallback_save: str | os.PathLike | None = None,
         messages: TextIO | None = None,
         vehicle: int = 0,
+        vehicles: list[int] | None = None,
+        sysids: list[int] | None = None,
+        offsets_ne=None,
+        plan_source=None,
     ) -> None:
-        if mode not in ("save", "spawn", "connect"):
-            raise ValueError(f"rerun sink mode: {mode!r} is not one of save, spawn, connect")
+        if mode not in ("save", "spawn", "connect", "web"):
+            raise ValueError(f"rerun sink mode: {mode!r} is not one of save, spawn, connect, web")
         if mode == "save" and target is None:
             raise ValueError("rerun sink mode save: needs a file path")
         if int(every) < 1 or int(block) < 1:
             raise ValueError("rerun sink: every and block must be at least 1")
         self.mode = mode
         self.vehicle = int(vehicle)
+        self.vehicles = list(vehicles) if vehicles else [self.vehicle]
+        self.sysids = list(sysids) if sysids else [1 + i for i in self.vehicles]
+        self.offsets_ne = (np.zeros((len(self.vehicles), 2)) if offsets_ne is None
+                           else np.asarray(offsets_ne, dtype=float).reshape(-1, 2))
+        self.fleet_view = len(self.vehicles) > L.MAX_DRAWN
+        self.drawn = self.vehicles[:1] if self.fleet_view else self.vehicles
+        self.plan_source = plan_source
         self.every = int(every)
         self.block = int(block)
         self.ok = False
@@ -254,9 +348,11 @@ class RerunSink:
         self.ticks_seen = 0
         self.ticks_logged = 0
         self._messages = messages if messages is not None else sys.stderr
-        self._log: _Logger | None = None
+        self._logs: list[_Logger] = []
+        self._fleet: _FleetView | None = None
         self._buf_t = np.empty(self.block)
-        self._buf = np.empty((self.block, L.VIZ_WIDTH))
+        self._buf = np.empty((self.block, len(self.drawn), L.VIZ_WIDTH))
+        self._pos = np.empty((self.block, len(self.vehicles), 3)) if self.fleet_view else None
         self._n = 0
         self._pending_events: list[tuple[float, str, str]] = []
         self.stream = new_stream(app_id, recording_id)
@@ -275,7 +371,12 @@ class RerunSink:
                     self._fail(f"fallback save failed: {exc2}")
 
     def _open(self, mode: str, target) -> None:
-        self.where = open_stream(self.stream, mode, target, L.blueprint())
+        one = len(self.drawn) == 1 and not self.fleet_view
+        track = L.VEHICLE if one or self.fleet_view else L.tagged(L.VEHICLE, self._tag(0))
+        self.where = open_stream(self.stream, mode, target, L.blueprint(track=track))
+
+    def _tag(self, k: int) -> str | None:
+        return None if len(self.drawn) == 1 else L.vehicle_tag(self.sysids[k], len(self.drawn))
 
     def _say(self, text: str) -> None:
         try:
@@ -288,24 +389,38 @@ class RerunSink:
         self.error = why
         self._say(f"{why}; the simulator continues without rerun logging")
 
+    def _start(self, arm_omega: list[tuple[float, float]]) -> None:
+        """The loggers, once the first tick tells the airframes; then the events kept till now."""
+        n = len(self.drawn)
+        for k, (arm, omega_max) in enumerate(arm_omega):
+            name = "" if n == 1 else f"[{self.sysids[k]}] "
+            self._logs.append(_Logger(self.stream, arm, omega_max, self._tag(k),
+                                      L.vehicle_color(k, n), name, tuple(self.offsets_ne[k]),
+                                      grid=k == 0))
+        if self.fleet_view:
+            self._fleet = _FleetView(self.stream, self.sysids, self.offsets_ne)
+        for te, text, level in self._pending_events:
+            self._logs[0].event(te, text, level)
+        self._pending_events.clear()
+
     # --- the simulator's side ----------------------------------------------------------------
     def on_tick(self, t: float, fleet, i: int | None = None) -> None:
         """Called after each physics tick with the simulated time t (s) and the Fleet; logs vehicle
-        i (default: the sink's `vehicle`)."""
+        i (default: the sink's vehicles)."""
         if not self.ok:
             return
         self.ticks_seen += 1
         if (self.ticks_seen - 1) % self.every:
             return
         try:
-            row = fleet.ws[self.vehicle if i is None else i]
-            if self._log is None:
-                self._log = _Logger(self.stream, row[rec.K_ARM], row[rec.K_OMEGA_MAX])
-                for te, text, level in self._pending_events:
-                    self._log.event(te, text, level)
-                self._pending_events.clear()
+            drawn = self.drawn if i is None else [i]
+            if not self._logs:
+                self._start([(fleet.ws[j, rec.K_ARM], fleet.ws[j, rec.K_OMEGA_MAX]) for j in drawn])
             self._buf_t[self._n] = t
-            self._buf[self._n] = row[L.FLEET_COLS]
+            for k, j in enumerate(drawn):
+                self._buf[self._n, k] = fleet.ws[j, L.FLEET_COLS]
+            if self._pos is not None:
+                self._pos[self._n] = fleet.ws[self.vehicles, 0:3]
             self._n += 1
             self.ticks_logged += 1
             if self._n == self.block:
@@ -318,16 +433,25 @@ class RerunSink:
         if not self.ok:
             return
         try:
-            if self._log is None:
+            if not self._logs:
                 self._pending_events.append((t, text, level))
             else:
-                self._log.event(t, text, level)
+                self._logs[0].event(t, text, level)
         except Exception as exc:  # noqa: BLE001
             self._fail(f"logging failed: {exc!r}")
 
     def _send(self) -> None:
-        if self._n and self._log is not None:
-            self._log.send_block(self._buf_t[: self._n].copy(), self._buf[: self._n].copy())
+        n = self._n
+        if n and self._logs:
+            t = self._buf_t[:n].copy()
+            for k, log in enumerate(self._logs):
+                log.send_block(t, self._buf[:n, k].copy())
+                if self.plan_source is not None:
+                    plan = self.plan_source(self.drawn[k])
+                    if plan is not None:
+                        log.set_plan(float(t[-1]), plan)
+            if self._fleet is not None:
+                self._fleet.send(float(t[-1]), self._pos[:n].copy())
         self._n = 0
 
     def flush(self) -> None:
@@ -341,12 +465,10 @@ class RerunSink:
 
     def close(self) -> None:
         """Send what is buffered and close the file or connection (safe to call twice)."""
-        if self.ok and self._log is None and self._pending_events:
+        if self.ok and not self._logs and self._pending_events:
             try:  # events but no tick: draw the default airframe so the events are not lost
                 plant = Plant()
-                self._log = _Logger(self.stream, plant.arm_length_m, plant.omega_max_rad_s)
-                for te, text, level in self._pending_events:
-                    self._log.event(te, text, level)
+                self._start([(plant.arm_length_m, plant.omega_max_rad_s)] * len(self.drawn))
             except Exception as exc:  # noqa: BLE001
                 self._fail(f"logging failed: {exc!r}")
         if self.ok:
