@@ -108,8 +108,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true",
                    help="no start-up banner and no flight-event lines (reports and errors still go to stderr)")
     from quadsitl.viz.rerun_log import add_rerun_option
+    from quadsitl.viz.web import add_web_options
 
     add_rerun_option(p)
+    add_web_options(p)
 
 
 def connect_hints(ep) -> list[str]:
@@ -129,7 +131,7 @@ def connect_hints(ep) -> list[str]:
             f"pymavlink: mavutil.mavlink_connection(\"udpout:{host}:{port}\")"]
 
 
-def banner(args, endpoints, sim) -> str:
+def banner(args, endpoints, sim, web=None) -> str:
     v = sim.vehicles[0]
     speed = "max" if math.isinf(args.speed) else f"{args.speed:g}×"
     ids = f"{v.sysid}" if len(sim.vehicles) == 1 else f"{v.sysid}..{sim.vehicles[-1].sysid}"
@@ -148,6 +150,8 @@ def banner(args, endpoints, sim) -> str:
         lines.append(f"  parameter storage {args.eeprom} ({len(sim.storages[0].saved)} stored)")
     if args.tlog:
         lines.append(f"  recording to {args.tlog}")
+    if web is not None:
+        lines.append(f"  web viewer: {web.url}")
     if getattr(args, "signing_key", None):
         lines.append("  MAVLink 2 signing: " + ("required on every link" if args.require_signing
                                                  else "sending signed, accepting unsigned"))
@@ -219,16 +223,6 @@ def run(args) -> int:
     except ValueError as exc:
         print(f"quadsitl sim: {exc}", file=sys.stderr)
         return 2
-    sink = None
-    if getattr(args, "rerun", None):
-        from quadsitl.viz.rerun_log import sink_from_option
-
-        try:
-            sink = sink_from_option(args.rerun)
-        except ValueError as exc:
-            print(f"quadsitl sim: {exc}", file=sys.stderr)
-            return 2
-        sim.sinks.append(sink)
     try:
         tlog = TlogWriter(args.tlog, epoch) if args.tlog else None
     except OSError as exc:
@@ -238,12 +232,42 @@ def run(args) -> int:
     if not _save_params(args, sim):
         return 2
 
+    if args.web is None and args.web_host != "127.0.0.1":
+        print("quadsitl sim: --web-host needs --web", file=sys.stderr)
+        return 2
+    sinks = []
+    if getattr(args, "rerun", None):
+        from quadsitl.viz.rerun_log import sink_from_option
+
+        try:
+            sinks.append(sink_from_option(args.rerun, **_fleet_view(sim)))
+        except ValueError as exc:
+            print(f"quadsitl sim: {exc}", file=sys.stderr)
+            return 2
+    web = None
+    if args.web is not None:
+        from quadsitl.viz.rerun_log import RerunSink
+        from quadsitl.viz.web import WebViewer, WebViewerError
+
+        try:
+            web = WebViewer(args.web, args.web_host)
+        except WebViewerError as exc:
+            print(f"quadsitl sim: {exc}", file=sys.stderr)
+            return 1
+        if web.warning():
+            print(web.warning(), file=sys.stderr, flush=True)
+        # block 50: a browser's viewer keeps up with fewer, larger sends (0.5 s behind at 100 Hz)
+        sinks.append(RerunSink("web", web, block=50, **_fleet_view(sim)))
+    sim.sinks.extend(sinks)
+    if web is not None and args.quiet:  # the banner is off, the way to the viewer is not
+        print(f"quadsitl sim: web viewer: {web.url}", flush=True)
+
     def say(text: str) -> None:  # stdout: the banner, then the flight events
         print(text, flush=True)
 
     server = Server(sim, endpoints, args.speed, tlog, lockstep=args.lockstep,
                     console=None if args.quiet else Console(say),
-                    on_ready=None if args.quiet else lambda: say(banner(args, endpoints, sim)))
+                    on_ready=None if args.quiet else lambda: say(banner(args, endpoints, sim, web)))
     freeze_heap()
     try:
         serve(server, args.duration)
@@ -253,10 +277,36 @@ def run(args) -> int:
     except KeyboardInterrupt:
         pass
     finally:
-        if sink is not None:
+        for sink in sinks:
             sink.close()
+        if web is not None:
+            web.close()
     print(server.summary(), file=sys.stderr, flush=True)
     return 0 if _save_params(args, sim) else 1
+
+
+def _fleet_view(sim) -> dict:
+    """What a rerun sink needs to draw the whole fleet: indices, system ids, where each vehicle's
+    home is, and the mission and fence each holds (as the map's Plan, over the first home)."""
+    from quadsitl.sitl.mission_protocol import FENCE, MISSION
+    from quadsitl.sitl.simulator import VEHICLE_SPACING_M
+    from quadsitl.viz.plan import plan_from_items
+
+    home = sim.opts.home
+    cache: dict[int, tuple] = {}  # vehicle → (mission list, fence list, their Plan)
+
+    def plan_source(i: int):
+        protocol = sim.missions[i]
+        lists = (protocol.lists[MISSION], protocol.lists[FENCE])
+        seen = cache.get(i)  # a stored list is replaced whole on every change
+        if seen is None or seen[0] is not lists[0] or seen[1] is not lists[1]:
+            cache[i] = (*lists, plan_from_items(*lists, home.lat_deg, home.lon_deg,
+                                                skip_home_item=protocol.rules.home_is_item_0))
+        return cache[i][2]
+
+    n = len(sim.vehicles)
+    return dict(vehicles=list(range(n)), sysids=[v.sysid for v in sim.vehicles],
+                offsets_ne=[(0.0, VEHICLE_SPACING_M * i) for i in range(n)], plan_source=plan_source)
 
 
 def _parameters(args):

@@ -154,7 +154,7 @@ def log_grid(stream, half_span_m: float = 50.0) -> None:
     lines += [[[-n * step, t], [n * step, t]] for t in ticks]
     stream.log(L.PLAN_GRID, rr.LineStrips2D(lines, colors=[(200, 200, 200, 120)], radii=0.02 * step,
                                             draw_order=0.0), static=True)
-    x0, y0 = -n * step, n * step + 0.6 * step
+    x0, y0 = -n * step + 0.1 * step, -n * step + 0.35 * step  # inside the top-left cell
     stream.log(L.PLAN_SCALE, rr.LineStrips2D([[[x0, y0], [x0 + step, y0]]], colors=[HOME],
                                              radii=0.06 * step, labels=[f"{step:g} m"],
                                              show_labels=True, draw_order=5.0), static=True)

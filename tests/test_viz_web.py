@@ -1,0 +1,201 @@
+"""`quadsitl sim --web` / `quadsitl view FILE --web`: the rerun web viewer, served on loopback, opened
+in headless Chromium, shows the vehicle and the plots (not its loading screen)."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from quadsitl.sitl.testing import SimProcess, free_udp_ports
+from quadsitl.viz.web import WebViewer, WebViewerError
+
+pytestmark = pytest.mark.network
+
+CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+VIEWPORT = {"width": 1600, "height": 900}
+URL = re.compile(r"web viewer: (http://\S+)")
+
+
+def free_tcp_pair() -> int:
+    """A port p with p and p + 1 free on 127.0.0.1 a moment ago."""
+    import socket
+
+    for _ in range(50):
+        with socket.socket() as a:
+            a.bind(("127.0.0.1", 0))
+            p = a.getsockname()[1]
+            if p < 65535:
+                with socket.socket() as b:
+                    try:
+                        b.bind(("127.0.0.1", p + 1))
+                        return p
+                    except OSError:
+                        continue
+    raise RuntimeError("no two adjacent free TCP ports")
+
+
+def _listening(port: int) -> list[str]:
+    """The local addresses (hex, as /proc/net/tcp writes them) listening on port."""
+    found = []
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            lines = Path(table).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            local, state = line.split()[1], line.split()[3]
+            addr, hexport = local.rsplit(":", 1)
+            if state == "0A" and int(hexport, 16) == port:
+                found.append(addr)
+    return found
+
+
+# --- the browser ------------------------------------------------------------------------------
+
+def _need(what: str, hint: str):
+    if os.environ.get("CI") == "true":
+        pytest.fail(f"{what} is missing on this CI machine: {hint} (.ci/run installs it)")
+    pytest.skip(f"{what} is not installed: {hint}")
+
+
+def _chromium() -> str:
+    for name in ("chromium", "chromium-browser"):
+        found = shutil.which(name)
+        if found:
+            return found
+    _need("chromium", "apt-get install -y chromium")
+
+
+def _playwright():
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        _need("playwright (python)", "pip install -e '.[test]'")
+    return sync_playwright
+
+
+def _rgb(png: bytes) -> np.ndarray:
+    import io
+
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(io.BytesIO(png), format="png")
+    return (img[..., :3] * 255).astype(int)
+
+
+def _near(img: np.ndarray, color, tol: int = 40) -> np.ndarray:
+    return (np.abs(img - np.array(color)).max(axis=-1) <= tol)
+
+
+def viewer_shows_data(png: bytes) -> tuple[bool, str]:
+    """Does the screenshot show the layout with data? The 3D view (left column, top) must show
+    the airframe's coloured rotors, each column of the Figure-1 grid (right, top half) a
+    response line in the series blue. The loading and welcome screens show neither."""
+    from quadsitl.viz.geometry import rotor_colors
+    from quadsitl.viz.layout import VEHICLE_COLORS
+
+    img = _rgb(png)
+    h, w, _ = img.shape
+    view3d = img[int(0.05 * h) : int(0.36 * h), : int(0.38 * w)]
+    rotors = sum(int(_near(view3d, c[:3]).sum()) for c in rotor_colors())
+    figure1 = img[int(0.06 * h) : int(0.5 * h), int(0.41 * w) :]
+    columns = np.array_split(_near(figure1, VEHICLE_COLORS[0], tol=30), 3, axis=1)
+    lines = [int(c.sum()) for c in columns]
+    ok = rotors >= 200 and min(lines) >= 150
+    return ok, f"rotor pixels in the 3D view {rotors} (want ≥ 200), response pixels per Figure-1 column {lines} (want ≥ 150)"
+
+
+def open_and_wait(url: str, shot: Path, timeout_s: float = 150.0) -> tuple[bool, str, list[bytes]]:
+    """Load url in headless Chromium and take a screenshot every 3 s until the viewer shows data
+    or timeout_s passes. Returns (shown, why, screenshots); the last one is written to shot."""
+    sync_playwright = _playwright()
+    exe = _chromium()
+    shots: list[bytes] = []
+    ok, why = False, "no screenshot taken"
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=exe, headless=True, args=CHROMIUM_FLAGS,
+                                    timeout=60_000)
+        try:
+            page = browser.new_page(viewport=VIEWPORT)
+            page.goto(url, timeout=60_000, wait_until="load")
+            shots.append(page.screenshot())  # the loading screen, for the checker's own test
+            deadline = time.monotonic() + timeout_s
+            while time.monotonic() < deadline:
+                page.wait_for_timeout(3000)
+                shots.append(page.screenshot())
+                ok, why = viewer_shows_data(shots[-1])
+                if ok:
+                    break
+        finally:
+            browser.close()
+    shot.write_bytes(shots[-1])
+    return ok, why, shots
+
+
+# --- tests ------------------------------------------------------------------------------------
+
+def test_web_viewer_listens_on_loopback_only_and_refuses_a_busy_port():
+    port = free_tcp_pair()
+    with WebViewer(port) as web:
+        assert web.url == (f"http://127.0.0.1:{port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A"
+                           f"{port + 1}%2Fproxy")
+        assert web.warning() is None
+        for p in (port, port + 1):
+            assert _listening(p) == ["0100007F"], f"port {p} listens on {_listening(p)}"
+        with pytest.raises(WebViewerError, match=f"port {port} on 127.0.0.1 is in use"):
+            WebViewer(port)
+    assert _listening(port) == [] and _listening(port + 1) == []
+
+
+def test_sim_web_without_a_free_port_says_so(tmp_path):
+    port = free_tcp_pair()
+    (udp,) = free_udp_ports(1)
+    with WebViewer(port):
+        out = subprocess.run([sys.executable, "-m", "quadsitl", "sim", "--web", str(port),
+                              "--mavlink", f"udpin:127.0.0.1:{udp}", "--duration", "1"],
+                             capture_output=True, text=True, timeout=120)
+    assert out.returncode == 1
+    assert f"quadsitl sim: --web: port {port} on 127.0.0.1 is in use" in out.stderr
+
+
+def test_web_host_needs_web(capsys):
+    from quadsitl.cli import main
+
+    assert main(["sim", "--web-host", "0.0.0.0", "--duration", "0.1"]) == 2
+    assert "--web-host needs --web" in capsys.readouterr().err
+
+
+@pytest.mark.clients
+def test_sim_web_shows_the_vehicle_and_the_plots_in_headless_chromium(tmp_path):
+    port = free_tcp_pair()
+    (udp,) = free_udp_ports(1)
+    with SimProcess("--web", str(port), "--start-altitude", "5",
+                    "--mavlink", f"udpin:127.0.0.1:{udp}") as sim:
+        banner = sim.wait_banner(timeout=120)
+        m = URL.search(banner)
+        assert m, f"no web viewer URL in the banner:\n{banner}"
+        url = m.group(1)
+        assert url.startswith(f"http://127.0.0.1:{port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A")
+        ok, why, shots = open_and_wait(url, tmp_path / "viewer.png")
+        sim.stop()
+    assert ok, f"the viewer did not show the vehicle and the plots: {why}; see {tmp_path / 'viewer.png'}"
+    # The checker itself: the loading screen the page first shows does not pass.
+    first_ok, first_why = viewer_shows_data(shots[0])
+    assert not first_ok, f"the loading screen passed the check: {first_why}"
+
+
+@pytest.mark.clients
+def test_the_checker_fails_on_the_viewer_without_data(tmp_path):
+    port = free_tcp_pair()
+    with WebViewer(port) as web:  # the viewer with a recording that never comes
+        ok, why, _ = open_and_wait(web.url, tmp_path / "empty.png", timeout_s=20)
+    assert not ok, f"an empty viewer passed the check: {why}"
