@@ -252,7 +252,7 @@ def write_map(path: str | os.PathLike, tracks: Sequence[tuple[str, np.ndarray]],
         ax.set_ylabel("north of home (m)")
         ax.grid(True, alpha=0.3)
         _scale_bar(ax, e0, e1, n0, n1)
-        ax.legend(loc="upper right", fontsize=8)
+        ax.legend(loc="best", fontsize=8, framealpha=0.9)
         ax.set_title(title or "flight over home (m), north up")
         fig.tight_layout()
         fig.savefig(path, dpi=MAP_DPI)

@@ -8,8 +8,10 @@ message that carried `time_boot_ms`.
 
 What is read, from the vehicle (its system id; by default the first autopilot heartbeat's):
 ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, ATTITUDE_TARGET, POSITION_TARGET_LOCAL_NED,
-HEARTBEAT (arming and mode changes) and STATUSTEXT; from anyone: SET_ATTITUDE_TARGET and
-SET_POSITION_TARGET_LOCAL_NED addressed to the vehicle.
+HEARTBEAT (arming and mode changes), STATUSTEXT and HOME_POSITION; from anyone: SET_ATTITUDE_TARGET
+and SET_POSITION_TARGET_LOCAL_NED addressed to the vehicle; from either side of a mission transfer
+(upload or download): MISSION_COUNT, MISSION_ITEM_INT / MISSION_ITEM and MISSION_CLEAR_ALL, of the
+mission and the fence lists — the last list transferred of each is the one the map draws.
 """
 
 from __future__ import annotations
@@ -37,7 +39,10 @@ _SEVERITY = {0: "CRITICAL", 1: "CRITICAL", 2: "CRITICAL", 3: "ERROR", 4: "WARN",
 _TIMED = {"ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "ATTITUDE_TARGET",
           "POSITION_TARGET_LOCAL_NED"}
 _SETPOINTS = {"SET_ATTITUDE_TARGET", "SET_POSITION_TARGET_LOCAL_NED"}
-_WANTED = sorted(_TIMED | _SETPOINTS | {"HEARTBEAT", "STATUSTEXT"})
+_MISSION = {"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_CLEAR_ALL"}
+_WANTED = sorted(_TIMED | _SETPOINTS | _MISSION | {"HEARTBEAT", "STATUSTEXT", "HOME_POSITION"})
+_MISSION_TYPE, _FENCE_TYPE, _ALL_TYPES = 0, 1, 255  # MAV_MISSION_TYPE_MISSION, _FENCE, _ALL
+_ARDUPILOT = 3  # MAV_AUTOPILOT_ARDUPILOTMEGA: mission item 0 is home
 
 
 @dataclass
@@ -55,6 +60,44 @@ class Telemetry:
     """t, lat, lon (deg), alt (m AMSL)"""
     events: list[tuple[float, str, str]] = field(default_factory=list)  # t, text, level
     counts: dict[str, int] = field(default_factory=dict)
+    autopilot: int | None = None  # MAV_AUTOPILOT of the vehicle's first heartbeat
+    home: tuple[float, float, float, float, float] | None = None
+    """the last HOME_POSITION: lat, lon (deg), alt (m AMSL), and x, y of home in the local frame (m)"""
+    items: dict[int, list] = field(default_factory=lambda: {_MISSION_TYPE: [], _FENCE_TYPE: []})
+    """mission type → the items (mission_protocol.Item) of the last list transferred, by seq"""
+
+    def home_geo(self) -> tuple[float, float, float, float] | None:
+        """(lat, lon, x, y) of home: HOME_POSITION, else where the local origin was by the first
+        GLOBAL_POSITION_INT and LOCAL_POSITION_NED, else ArduPilot's mission item 0."""
+        if self.home is not None:
+            return self.home[0], self.home[1], self.home[3], self.home[4]
+        if len(self.global_position) and len(self.position):
+            from quadsitl.sitl.telemetry import Home
+
+            g = self.global_position[0]
+            k = int(np.argmin(np.abs(self.position[:, 0] - g[0])))
+            origin = Home(g[1], g[2], g[3]).offset(-self.position[k, 1], -self.position[k, 2])
+            return origin.lat_deg, origin.lon_deg, 0.0, 0.0
+        first = next((i for i in self.items[_MISSION_TYPE] if i.seq == 0 and (i.x or i.y)), None)
+        if first is not None and self.autopilot == _ARDUPILOT:
+            return first.x * 1e-7, first.y * 1e-7, 0.0, 0.0
+        return None
+
+    def track_ne(self) -> np.ndarray:
+        """The track (north, east) over home, (n, 2) m."""
+        geo = self.home_geo()
+        hx, hy = (geo[2], geo[3]) if geo else (0.0, 0.0)
+        return self.position[:, 1:3] - [hx, hy]
+
+    def plan(self):
+        """The map's Plan (waypoints, fence) over home; empty without a way to place them."""
+        from quadsitl.viz.plan import Plan, plan_from_items
+
+        geo = self.home_geo()
+        if geo is None:
+            return Plan()
+        return plan_from_items(self.items[_MISSION_TYPE], self.items[_FENCE_TYPE], geo[0], geo[1],
+                               skip_home_item=self.autopilot == _ARDUPILOT)
 
     @property
     def t_range(self) -> tuple[float, float] | None:
@@ -104,6 +147,9 @@ def read_tlog(path: str | os.PathLike, sysid: int | None = None) -> Telemetry:
         else:
             sysid = next((m.get_srcSystem() for m in msgs if m.get_type() in _TIMED), None)
     tel = Telemetry(sysid=sysid, counts=counts)
+    tel.autopilot = next((m.autopilot for m in msgs if m.get_type() == "HEARTBEAT"
+                          and m.get_srcSystem() == sysid), None)
+    _read_lists(tel, msgs)
 
     # Anchors pair a log timestamp with the vehicle's boot clock, to place untimed messages.
     first_anchor = next(
@@ -160,6 +206,30 @@ def read_tlog(path: str | os.PathLike, sysid: int | None = None) -> Telemetry:
     return tel
 
 
+def _read_lists(tel: Telemetry, msgs: list) -> None:
+    """The mission and fence lists of the last transfer of each (either direction), and home."""
+    from quadsitl.sitl.mission_protocol import item_from_message
+
+    lists: dict[int, dict[int, object]] = {_MISSION_TYPE: {}, _FENCE_TYPE: {}}
+    for m in msgs:
+        kind = m.get_type()
+        ours = m.get_srcSystem() == tel.sysid or getattr(m, "target_system", None) == tel.sysid
+        if kind == "HOME_POSITION" and m.get_srcSystem() == tel.sysid:
+            tel.home = (m.latitude * 1e-7, m.longitude * 1e-7, m.altitude * 1e-3, m.x, m.y)
+        if kind not in _MISSION or not ours:
+            continue
+        mtype = getattr(m, "mission_type", _MISSION_TYPE)
+        if kind == "MISSION_COUNT" and mtype in lists:
+            lists[mtype] = {}
+        elif kind == "MISSION_CLEAR_ALL":
+            for t in lists:
+                if mtype in (t, _ALL_TYPES):
+                    lists[t] = {}
+        elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM") and mtype in lists:
+            lists[mtype][m.seq] = item_from_message(m)
+    tel.items = {t: [items[k] for k in sorted(items)] for t, items in lists.items()}
+
+
 def _scalars(stream: rr.RecordingStream, entity: str, t: np.ndarray, v: np.ndarray) -> None:
     ok = np.isfinite(v)
     if ok.any():
@@ -169,8 +239,17 @@ def _scalars(stream: rr.RecordingStream, entity: str, t: np.ndarray, v: np.ndarr
 
 def log_telemetry(stream: rr.RecordingStream, tel: Telemetry, trail_period_s: float = 0.1) -> None:
     """Log Telemetry into the recording layout (the static content included)."""
+    from quadsitl.viz import plan as plan_mod
+
     plant = Plant()
     L.log_static(stream, plant.arm_length_m)
+    plan = tel.plan()
+    track = tel.track_ne()
+    half = max(10.0, 1.1 * np.abs(plan_mod.extent(track, plan)).max())
+    plan_mod.log_grid(stream, half)
+    if tel.t_range is not None:
+        stream.set_time(L.TIMELINE, duration=tel.t_range[0])
+    plan_mod.log_plan(stream, plan)
     deg = 180.0 / math.pi
     if len(tel.attitude):
         t = tel.attitude[:, 0]
@@ -190,11 +269,11 @@ def log_telemetry(stream: rr.RecordingStream, tel: Telemetry, trail_period_s: fl
         next_t = -math.inf
         for k in range(len(t)):
             if t[k] >= next_t or k == len(t) - 1:
-                pts = tel.position[: k + 1, 1:4]
-                if len(pts) > 2000:
-                    pts = pts[:: math.ceil(len(pts) / 2000)]
+                thin = math.ceil((k + 1) / 2000)
                 stream.set_time(L.TIMELINE, duration=float(t[k]))
-                stream.log(L.TRAIL, rr.LineStrips3D([pts], colors=[(230, 120, 30)], radii=0.01))
+                stream.log(L.TRAIL, rr.LineStrips3D([tel.position[: k + 1 : thin, 1:4]],
+                                                    colors=[L.TRAIL_COLOR], radii=0.01))
+                plan_mod.log_track(stream, track[: k + 1 : thin], L.TRAIL_COLOR)
                 next_t = t[k] + trail_period_s
     if len(tel.attitude_sp):
         sp = tel.attitude_sp
@@ -229,9 +308,11 @@ def replay(
     spawn: bool = False,
     connect: str | None = None,
     sysid: int | None = None,
+    web=None,
 ) -> tuple[Telemetry, list[str]]:
-    """Read a .tlog and log it to an .rrd (out), a spawned viewer, and/or a running one.
-    Returns the telemetry and where it went. Raises on an unreadable log or unreachable viewer."""
+    """Read a .tlog and log it to an .rrd (out), a spawned viewer, a running one and/or a served
+    web viewer (web: a `quadsitl.viz.web.WebViewer`). Returns the telemetry and where it went.
+    Raises on an unreadable log or unreachable viewer."""
     tel = read_tlog(tlog, sysid=sysid)
     bp = L.blueprint(with_map=len(tel.global_position) > 0,
                      with_setpoints=bool(np.isfinite(tel.attitude_sp[:, 5]).any())
@@ -243,6 +324,8 @@ def replay(
         targets.append(("spawn", None))
     if connect:
         targets.append(("connect", connect))
+    if web is not None:
+        targets.append(("web", web))
     where = []
     for mode, target in targets:
         stream = new_stream(recording_id=f"tlog-{Path(tlog).stem}")
