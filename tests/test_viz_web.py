@@ -117,6 +117,11 @@ def viewer_shows_data(png: bytes) -> tuple[bool, str]:
 def open_and_wait(url: str, shot: Path, timeout_s: float = 150.0) -> tuple[bool, str, list[bytes]]:
     """Load url in headless Chromium and take a screenshot every 3 s until the viewer shows data
     or timeout_s passes. Returns (shown, why, screenshots); the last one is written to shot."""
+    return _open_until(url, shot, viewer_shows_data, timeout_s)
+
+
+def _open_until(url: str, shot: Path, check, timeout_s: float = 150.0) -> tuple[bool, str, list[bytes]]:
+    """open_and_wait with another check of the screenshot."""
     sync_playwright = _playwright()
     exe = _chromium()
     shots: list[bytes] = []
@@ -132,7 +137,7 @@ def open_and_wait(url: str, shot: Path, timeout_s: float = 150.0) -> tuple[bool,
             while time.monotonic() < deadline:
                 page.wait_for_timeout(3000)
                 shots.append(page.screenshot())
-                ok, why = viewer_shows_data(shots[-1])
+                ok, why = check(shots[-1])
                 if ok:
                     break
         finally:
@@ -179,12 +184,17 @@ def test_sim_web_shows_the_vehicle_and_the_plots_in_headless_chromium(tmp_path):
     port = free_tcp_pair()
     (udp,) = free_udp_ports(1)
     with SimProcess("--web", str(port), "--start-altitude", "5",
-                    "--mavlink", f"udpin:127.0.0.1:{udp}") as sim:
+                    "--mavlink", f"udpout:127.0.0.1:{udp}") as sim:
         banner = sim.wait_banner(timeout=120)
         m = URL.search(banner)
         assert m, f"no web viewer URL in the banner:\n{banner}"
         url = m.group(1)
         assert url.startswith(f"http://127.0.0.1:{port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A")
+        # The paper's steps, so every Figure-1 panel has a response apart from its command.
+        flown = subprocess.run([sys.executable, "-m", "quadsitl", "mission", "paper",
+                                "--connect", f"udpin:127.0.0.1:{udp}"],
+                               capture_output=True, text=True, timeout=120)
+        assert flown.returncode == 0, flown.stdout + flown.stderr
         ok, why, shots = open_and_wait(url, tmp_path / "viewer.png")
         sim.stop()
     assert ok, f"the viewer did not show the vehicle and the plots: {why}; see {tmp_path / 'viewer.png'}"
@@ -199,3 +209,55 @@ def test_the_checker_fails_on_the_viewer_without_data(tmp_path):
     with WebViewer(port) as web:  # the viewer with a recording that never comes
         ok, why, _ = open_and_wait(web.url, tmp_path / "empty.png", timeout_s=20)
     assert not ok, f"an empty viewer passed the check: {why}"
+
+
+def map_shows_plan(png: bytes) -> tuple[bool, str]:
+    """Does the map view (left column, middle) show the mission's waypoints and the fence?"""
+    from quadsitl.viz import plan as plan_mod
+
+    img = _rgb(png)
+    h, w, _ = img.shape
+    view = img[int(0.40 * h) : int(0.63 * h), : int(0.38 * w)]
+    wp, fence = int(_near(view, plan_mod.WAYPOINT).sum()), int(_near(view, plan_mod.FENCE_IN).sum())
+    return wp >= 30 and fence >= 100, f"waypoint pixels in the map {wp} (want ≥ 30), fence pixels {fence} (want ≥ 100)"
+
+
+def _line_with(proc: subprocess.Popen, text: str, timeout_s: float) -> str:
+    """The first stdout line of proc containing text, read in a thread so the wait is bounded."""
+    import queue
+    import threading
+
+    lines: queue.Queue[str] = queue.Queue()
+    threading.Thread(target=lambda: [lines.put(x) for x in proc.stdout], daemon=True).start()
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            line = lines.get(timeout=0.2)
+        except queue.Empty:
+            if proc.poll() is not None:
+                raise RuntimeError(f"exited early: {proc.stderr.read()}") from None
+            continue
+        if text in line:
+            return line
+    raise TimeoutError(f"no line with {text!r} within {timeout_s:g} s")
+
+
+@pytest.mark.clients
+def test_view_web_serves_a_tlog_with_its_map_in_headless_chromium(tmp_path):
+    from test_viz_map import _tlog
+
+    log = _tlog(tmp_path / "flight.tlog")
+    port = free_tcp_pair()
+    proc = subprocess.Popen([sys.executable, "-m", "quadsitl", "view", str(log), "--web", str(port)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        m = URL.search(_line_with(proc, "web viewer:", 120))
+        assert m, "no web viewer URL printed"
+        shot = tmp_path / "view.png"
+        ok, why, shots = _open_until(m.group(1), shot, map_shows_plan)
+    finally:
+        proc.terminate()
+        rc = proc.wait(20)
+    assert ok, f"the map did not show the mission and the fence: {why}; see {shot}"
+    assert not map_shows_plan(shots[0])[0], "the loading screen passed the map check"
+    assert rc == 0 and _listening(port) == [] and _listening(port + 1) == []

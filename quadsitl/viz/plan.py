@@ -129,6 +129,7 @@ def extent(track: np.ndarray, plan: Plan) -> tuple[float, float, float, float]:
 
 # --- the rerun view -------------------------------------------------------------------------
 # A Spatial2DView has x right and y down: a point (north, east) is drawn at (east, −north).
+# Negative radii are rerun's UI points: lines and markers keep their size at any zoom.
 
 def to_view(ne: np.ndarray) -> np.ndarray:
     ne = np.asarray(ne, dtype=float).reshape(-1, 2)
@@ -152,16 +153,16 @@ def log_grid(stream, half_span_m: float = 50.0) -> None:
     ticks = np.arange(-n, n + 1) * step
     lines = [[[t, -n * step], [t, n * step]] for t in ticks]
     lines += [[[-n * step, t], [n * step, t]] for t in ticks]
-    stream.log(L.PLAN_GRID, rr.LineStrips2D(lines, colors=[(200, 200, 200, 120)], radii=0.02 * step,
+    stream.log(L.PLAN_GRID, rr.LineStrips2D(lines, colors=[(200, 200, 200, 120)], radii=-0.5,
                                             draw_order=0.0), static=True)
     x0, y0 = -n * step + 0.1 * step, -n * step + 0.35 * step  # inside the top-left cell
     stream.log(L.PLAN_SCALE, rr.LineStrips2D([[[x0, y0], [x0 + step, y0]]], colors=[HOME],
-                                             radii=0.06 * step, labels=[f"{step:g} m"],
+                                             radii=-2.0, labels=[f"{step:g} m"],
                                              show_labels=True, draw_order=5.0), static=True)
     stream.log(L.PLAN_NORTH, rr.Arrows2D(origins=[[n * step, n * step]], vectors=[[0, -step]],
                                          colors=[HOME], labels=["N"], show_labels=True,
-                                         radii=0.05 * step, draw_order=5.0), static=True)
-    stream.log(L.PLAN_HOME, rr.Points2D([[0.0, 0.0]], colors=[HOME], radii=0.15 * step,
+                                         radii=-1.5, draw_order=5.0), static=True)
+    stream.log(L.PLAN_HOME, rr.Points2D([[0.0, 0.0]], colors=[HOME], radii=-5.0,
                                         labels=["home"], show_labels=True, draw_order=6.0),
                static=True)
 
@@ -175,18 +176,18 @@ def log_plan(stream, plan: Plan, tag: str | None = None) -> None:
 
     wp = to_view(plan.waypoints)
     stream.log(L.tagged(L.PLAN_MISSION, tag),
-               rr.LineStrips2D([wp] if len(wp) > 1 else [], colors=[WAYPOINT], radii=0.08,
+               rr.LineStrips2D([wp] if len(wp) > 1 else [], colors=[WAYPOINT], radii=-1.0,
                                draw_order=2.0))
     stream.log(L.tagged(L.PLAN_WAYPOINTS, tag),
-               rr.Points2D(wp, colors=[WAYPOINT], radii=0.5, labels=plan.labels,
+               rr.Points2D(wp, colors=[WAYPOINT], radii=-4.0, labels=plan.labels,
                            show_labels=True, draw_order=3.0))
     strips = [to_view(outline(s)) for s in plan.fence]
     colors = [FENCE_IN if s.inclusion else FENCE_OUT for s in plan.fence]
     stream.log(L.tagged(L.PLAN_FENCE, tag),
-               rr.LineStrips2D(strips, colors=colors or [FENCE_IN], radii=0.12, draw_order=1.0))
+               rr.LineStrips2D(strips, colors=colors or [FENCE_IN], radii=-1.5, draw_order=1.0))
     rp = [] if plan.return_point is None else to_view(plan.return_point)
     stream.log(L.tagged(L.PLAN_RETURN, tag),
-               rr.Points2D(rp, colors=[FENCE_IN], radii=0.5, labels=["fence return"] if len(rp) else [],
+               rr.Points2D(rp, colors=[FENCE_IN], radii=-4.0, labels=["fence return"] if len(rp) else [],
                            show_labels=True, draw_order=3.0))
 
 
@@ -198,10 +199,10 @@ def log_track(stream, track_ne: np.ndarray, color: Sequence[int], tag: str | Non
     from quadsitl.viz import layout as L
 
     pts = to_view(track_ne)
-    stream.log(L.tagged(L.PLAN_TRACK, tag), rr.LineStrips2D([pts], colors=[color], radii=0.1,
+    stream.log(L.tagged(L.PLAN_TRACK, tag), rr.LineStrips2D([pts], colors=[color], radii=-1.5,
                                                            draw_order=4.0))
     stream.log(L.tagged(L.PLAN_VEHICLE, tag),
-               rr.Points2D(pts[-1:], colors=[color], radii=0.6, labels=[label] if label else None,
+               rr.Points2D(pts[-1:], colors=[color], radii=-5.0, labels=[label] if label else None,
                            show_labels=bool(label), draw_order=7.0))
 
 

@@ -158,7 +158,7 @@ class _FleetView:
         s.log(L.FLEET_TRAILS, rr.LineStrips3D([tr.points for tr in self.trails], colors=self.colors,
                                               radii=0.01))
         s.log(L.PLAN_FLEET, rr.Points2D(plan_mod.to_view(pos[-1, :, :2]), colors=self.colors,
-                                        labels=self.labels, radii=0.4, draw_order=7.0))
+                                        labels=self.labels, radii=-4.0, draw_order=7.0))
 
 
 def result_rows(result: RunResult) -> np.ndarray:
