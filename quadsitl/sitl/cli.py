@@ -257,7 +257,7 @@ def run(args) -> int:
         if web.warning():
             print(web.warning(), file=sys.stderr, flush=True)
         # block 50: a browser's viewer keeps up with fewer, larger sends (0.5 s behind at 100 Hz)
-        sinks.append(RerunSink("web", web, block=50, **_fleet_view(sim)))
+        sinks.append(RerunSink("web", web, block=200, **_fleet_view(sim)))
     sim.sinks.extend(sinks)
     if web is not None and args.quiet:  # the banner is off, the way to the viewer is not
         print(f"quadsitl sim: web viewer: {web.url}", flush=True)
