@@ -256,8 +256,8 @@ def run(args) -> int:
             return 1
         if web.warning():
             print(web.warning(), file=sys.stderr, flush=True)
-        # block 50: a browser's viewer keeps up with fewer, larger sends (0.5 s behind at 100 Hz)
-        sinks.append(RerunSink("web", web, block=200, **_fleet_view(sim)))
+        sinks.append(RerunSink("web", web, block=web_block(args.rate, args.speed),
+                               **_fleet_view(sim)))
     sim.sinks.extend(sinks)
     if web is not None and args.quiet:  # the banner is off, the way to the viewer is not
         print(f"quadsitl sim: web viewer: {web.url}", flush=True)
@@ -283,6 +283,13 @@ def run(args) -> int:
             web.close()
     print(server.summary(), file=sys.stderr, flush=True)
     return 0 if _save_params(args, sim) else 1
+
+
+def web_block(rate_hz: float, speed: float) -> int:
+    """Ticks per send to a browser's viewer: about one send a wall-clock second. A browser ingests
+    a few dozen sends (one per entity) a second, fewer without a GPU, and falls ever further behind
+    when sent more; a second behind the simulator is the price."""
+    return int(min(2000, max(20, round(rate_hz * min(speed, 1e6)))))
 
 
 def _fleet_view(sim) -> dict:
