@@ -20,7 +20,7 @@ COMMANDS = {
     "sim": ("quadsitl.sitl.cli", "run the MAVLink SITL server (the main job)"),
     "scenario": ("quadsitl.scenario.cli", "run an offline scenario (`paper` or a TOML file)"),
     "mission": ("quadsitl.mission.cli", "fly a mission file against a simulator over MAVLink"),
-    "view": ("quadsitl.viz.cli", "turn a MAVLink .tlog into a rerun recording"),
+    "view": ("quadsitl.viz.cli", "turn a MAVLink .tlog into a rerun recording, a web view or a map"),
     "montecarlo": ("quadsitl.montecarlo.cli",
                    "Monte-Carlo over sampled parameters (`paper` or a study file)"),
 }

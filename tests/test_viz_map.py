@@ -61,14 +61,18 @@ def _check_plan(waypoints, strips):
     assert np.allclose(radius, 5.0, atol=0.01)
 
 
-def test_the_live_map_shows_the_mission_and_fence_the_vehicle_holds(tmp_path):
-    sim, net, c = make(start_altitude_m=5.0)
+@pytest.mark.parametrize("personality", ["px4", "ardupilot"])
+def test_the_live_map_shows_the_mission_and_fence_the_vehicle_holds(tmp_path, personality):
+    sim, net, c = make(personality, start_altitude_m=5.0)
     path = tmp_path / "live.rrd"
     sink = RerunSink("save", path, block=10, **_fleet_view(sim))
     sim.sinks.append(sink)
     net.run(0.5)
     t_upload = sim.t
-    items = [wp(sim, k, n, e) for k, (n, e) in enumerate(WAYPOINTS)]
+    # ArduPilot's item 0 is home (what a ground station uploads there), not a waypoint.
+    first = 1 if personality == "ardupilot" else 0
+    items = [wp(sim, 0, 0.0, 0.0)] * first + [wp(sim, first + k, n, e)
+                                              for k, (n, e) in enumerate(WAYPOINTS)]
     assert upload(c, items)[0].type == M.MAV_MISSION_ACCEPTED
     assert upload(c, _fence_items(sim), mission_type=M.MAV_MISSION_TYPE_FENCE)[0].type == 0
     net.run(0.5)
@@ -76,6 +80,8 @@ def test_the_live_map_shows_the_mission_and_fence_the_vehicle_holds(tmp_path):
     assert sink.error is None and verify(path).returncode == 0
     t, wps = _positions(path, "plan/waypoints")
     assert len(wps[0]) == 0 and t[0] < t_upload  # nothing before the upload
+    _t, labels = component(path, "plan/waypoints", "Points2D:labels")
+    assert list(labels[-1]) == [str(first + k) for k in range(len(WAYPOINTS))]
     _ts, fences = _strips(path, "plan/fence")
     _check_plan(wps[-1], fences[-1])
     _t, track = _strips(path, "plan/track")

@@ -224,7 +224,7 @@ def write_map(path: str | os.PathLike, tracks: Sequence[tuple[str, np.ndarray]],
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     all_track = np.vstack([t.reshape(-1, 2) for _, t in tracks]) if tracks else np.empty((0, 2))
-    n0, n1, e0, e1 = extent(all_track, plan)
+    n0, n1, e0, e1 = _square(*extent(all_track, plan))
     fig, ax = plt.subplots(figsize=MAP_SIZE_IN, dpi=MAP_DPI)
     try:
         for shape in plan.fence:
@@ -248,7 +248,7 @@ def write_map(path: str | os.PathLike, tracks: Sequence[tuple[str, np.ndarray]],
         ax.plot(0, 0, "k^", ms=10, label="home")
         ax.set_xlim(e0, e1)
         ax.set_ylim(n0, n1)
-        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_aspect("equal", adjustable="box")
         ax.set_xlabel("east of home (m)")
         ax.set_ylabel("north of home (m)")
         ax.grid(True, alpha=0.3)
@@ -260,6 +260,13 @@ def write_map(path: str | os.PathLike, tracks: Sequence[tuple[str, np.ndarray]],
     finally:
         plt.close(fig)
     return path
+
+
+def _square(n0: float, n1: float, e0: float, e1: float) -> tuple[float, float, float, float]:
+    """The extent grown to a square about its centre, so equal axes fill the square figure."""
+    half = max(n1 - n0, e1 - e0) / 2
+    nc, ec = (n0 + n1) / 2, (e0 + e1) / 2
+    return nc - half, nc + half, ec - half, ec + half
 
 
 def _scale_bar(ax, e0: float, e1: float, n0: float, n1: float) -> None:
