@@ -20,7 +20,9 @@ from quadsitl.viz.web import WebViewer, WebViewerError
 pytestmark = pytest.mark.network
 
 CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                  # loopback only: no name resolves (the viewer's page asks for a web font)
+                  "--host-resolver-rules=MAP * ~NOTFOUND , EXCLUDE 127.0.0.1"]
 VIEWPORT = {"width": 1600, "height": 900}
 URL = re.compile(r"web viewer: (http://\S+)")
 
@@ -83,6 +85,16 @@ def _playwright():
     return sync_playwright
 
 
+def _loopback_only(route) -> None:
+    from urllib.parse import urlparse
+
+    host = urlparse(route.request.url).hostname
+    if host in ("127.0.0.1", "localhost") or route.request.url.startswith(("data:", "blob:")):
+        route.continue_()
+    else:
+        route.abort()
+
+
 def _rgb(png: bytes) -> np.ndarray:
     import io
 
@@ -138,6 +150,7 @@ def _open_until(url: str, shot: Path, check, timeout_s: float = 150.0) -> tuple[
                                     timeout=60_000)
         try:
             page = browser.new_page(viewport=VIEWPORT)
+            page.route("**/*", _loopback_only)
             page.goto(url, timeout=60_000, wait_until="load")
             shots.append(page.screenshot())  # the loading screen, for the checker's own test
             deadline = time.monotonic() + timeout_s
