@@ -181,6 +181,32 @@ def test_web_viewer_listens_on_loopback_only_and_refuses_a_busy_port():
     assert _listening(port) == [] and _listening(port + 1) == []
 
 
+def test_a_viewer_on_every_interface_is_named_by_host_and_warned_about():
+    import socket
+
+    web = WebViewer.__new__(WebViewer)  # its addresses only: binding beyond loopback is not for tests
+    web.host, web.port, web.grpc_port = "0.0.0.0", 9090, 9091
+    name = socket.gethostname()
+    assert web.url == f"http://{name}:9090/?url=rerun%2Bhttp%3A%2F%2F{name}%3A9091%2Fproxy"
+    assert web.grpc_url == "rerun+http://127.0.0.1:9091/proxy"
+    assert "listens on 0.0.0.0 (ports 9090, 9091)" in web.warning()
+
+
+def test_the_viewer_stops_when_its_owner_dies_without_closing_it():
+    port = free_tcp_pair()
+    code = ("import os; from quadsitl.viz.web import WebViewer; w = WebViewer(%d); "
+            "print(w.proc.pid, flush=True); os._exit(0)" % port)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    pid = int(out.stdout.split()[0])
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and Path(f"/proc/{pid}").exists():
+        time.sleep(0.1)
+    alive = Path(f"/proc/{pid}").exists()
+    if alive:  # the test's own leftover: stop it before failing
+        os.kill(pid, 15)
+    assert not alive and _listening(port) == []
+
+
 def test_sim_web_without_a_free_port_says_so(tmp_path):
     port = free_tcp_pair()
     (udp,) = free_udp_ports(1)

@@ -15,6 +15,7 @@ import os
 import signal
 import socket
 import subprocess
+import sys
 import tempfile
 import time
 from urllib.parse import quote
@@ -68,9 +69,10 @@ class WebViewer:
             cmd += ["--cors-allow-origin", f"http://{self.public_host}:{self.port}"]
         self._log = tempfile.TemporaryFile()
         # Its own process group: the `rerun` script runs the binary as a child, and close() must
-        # stop both.
+        # stop both. On Linux it also stops when this process dies without closing it.
         self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=self._log,
-                                     stderr=subprocess.STDOUT, start_new_session=True)
+                                     stderr=subprocess.STDOUT, start_new_session=True,
+                                     preexec_fn=_die_with_parent if sys.platform == "linux" else None)
         try:
             self._wait_listening(timeout_s)
         except WebViewerError:
@@ -143,6 +145,13 @@ class WebViewer:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _die_with_parent() -> None:
+    """In the child, before exec: SIGTERM when the parent dies (prctl PR_SET_PDEATHSIG)."""
+    import ctypes
+
+    ctypes.CDLL(None).prctl(1, signal.SIGTERM)
 
 
 def _viewer_binary() -> str | None:
