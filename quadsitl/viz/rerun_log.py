@@ -298,7 +298,7 @@ class RerunSink:
     mode "web": stream to a served web viewer (target: a `quadsitl.viz.web.WebViewer`).
 
     every: log every k-th tick only (throttle). block: logged ticks per send; each send costs about
-    2 ms per vehicle drawn, whatever its size, so block trades viewer latency (block·every·dt)
+    3 ms per vehicle drawn, whatever its size, so block trades viewer latency (block·every·dt)
     against CPU.
     fallback_save: where to record if the viewer cannot be reached (None: just stop logging).
     vehicle: the Fleet index logged when on_tick is not given one.
