@@ -59,6 +59,7 @@ class Vehicle:
         self._leg: legs.Leg | None = None  # the straight flight under way (RTL, a goto), if any
         # The ground, as the autopilot infers it (land_detector.py), and as the physics has it.
         self.detector = ld.LandDetector(landed=fleet.landed(index))
+        self._limits: tuple[Config, tuple[ld.Limits, float]] | None = None  # _ground_limits' cache
         self._crash = ld.CrashCheck()
         self._in_contact = fleet.landed(index)
         self._descent_m_s = 0.0  # vertical speed on the last tick before touchdown
@@ -426,8 +427,16 @@ class Vehicle:
 
     # --- the ground ------------------------------------------------------------------------
     def _ground_limits(self) -> tuple[ld.Limits, float]:
-        """The land detector's limits for this personality, and the low-thrust level (N)."""
+        """The land detector's limits for this personality, and the low-thrust level (N): derived
+        from the configuration, so computed again only when it changes (a Config is immutable)."""
         cfg = self.config
+        cached = self._limits
+        if cached is not None and cached[0] is cfg:
+            return cached[1]
+        self._limits = (cfg, self._limits_of(cfg))
+        return self._limits[1]
+
+    def _limits_of(self, cfg: Config) -> tuple[ld.Limits, float]:
         if self.p.name == "px4":
             limits = ld.Limits(cfg.landing.z_vel_max, ld.PX4_XY_VEL_MAX, cfg.landing.trigger_s)
         else:
@@ -451,7 +460,8 @@ class Vehicle:
             self.detector.force(contact)
             return
         limits, low = self._ground_limits()
-        quiet = ld.quiet(limits, w[rec.VZ], math.hypot(w[rec.VX], w[rec.VY]), w[rec.U_T], low)
+        thrust = float(w[rec.U_T])  # in flight the thrust alone says "not quiet": read the rest only then
+        quiet = thrust <= low and ld.quiet(limits, w[rec.VZ], math.hypot(w[rec.VX], w[rec.VY]), thrust, low)
         if self.detector.update(t, quiet, limits.trigger_s):
             if self.detector.landed:
                 self._landed_t = t
