@@ -174,11 +174,11 @@ def test_fire_and_forget_messages_are_consumed_unimplemented_ones_counted_by_nam
     c.send(M.MAVLink_system_time_message(1_700_000_000_000_000, 0))
     c.send(M.MAVLink_gps_rtcm_data_message(0, 3, [0] * 180))
     for _ in range(3):
-        c.send(M.MAVLink_manual_control_message(1, 0, 0, 500, 0, 0))
-    c.send(M.MAVLink_rc_channels_override_message(1, 1, *[1500] * 8))
+        c.send(M.MAVLink_set_gps_global_origin_message(1, 0, 0, 0))
+    c.send(M.MAVLink_set_home_position_message(1, 0, 0, 0, 0, 0, 0, [1, 0, 0, 0], 0, 0, 0))
     c.send(M.MAVLink_debug_message(0, 1, 2.0))  # in no list
     net.run(1.0)
-    assert sim.counters.dropped == {"MANUAL_CONTROL": 3, "RC_CHANNELS_OVERRIDE": 1}
+    assert sim.counters.dropped == {"SET_GPS_GLOBAL_ORIGIN": 3, "SET_HOME_POSITION": 1}
     assert sim.counters.unhandled == {"DEBUG": 1}
     assert not {k: n for k, n in sim.health.counts().items() if n}  # none of it is rejected input
     assert not texts(c, reports=True)

@@ -35,14 +35,14 @@ def test_log_list_calibration_and_dropped_messages_in_the_exit_report():
         assert [t for t in cal if "progress" in t] == [f"[cal] progress <{p}>" for p in range(0, 101, 5)]
 
         for _ in range(5):
-            m.mav.manual_control_send(1, 0, 0, 500, 0, 0)
+            m.mav.set_gps_global_origin_send(1, 0, 0, 0)
         for _ in range(2):
-            m.mav.rc_channels_override_send(1, 1, *[1500] * 8)
+            m.mav.set_home_position_send(1, 0, 0, 0, 0, 0, 0, [1, 0, 0, 0], 0, 0, 0)
         m.mav.play_tune_send(1, 1, b"MFT200L16")  # consumed: not in the report
         m.mav.ping_send(0, 7, 0, 0)  # answered after everything above, which arrived on the same socket
         wait(m, "PING", 3, lambda p: p.seq == 7)
         m.close()
         assert sim.stop() == 0
     line = next(x for x in sim.stderr.splitlines() if "dropped on purpose" in x)
-    assert line.endswith("dropped on purpose (not implemented): MANUAL_CONTROL 5, RC_CHANNELS_OVERRIDE 2; "
+    assert line.endswith("dropped on purpose (not implemented): SET_GPS_GLOBAL_ORIGIN 5, SET_HOME_POSITION 2; "
                          "not handled: none"), line

@@ -315,6 +315,87 @@ class Landing:
 
 
 @dataclass(frozen=True)
+class Manual:
+    """How the sticks (MANUAL_CONTROL, RC_CHANNELS_OVERRIDE) fly the manual modes (docs/sitl.md,
+    "Manual control"): the autopilots' names and defaults (PX4 v1.15 mc_pos_control and
+    mc_rate_control parameters, ArduCopter 4.5). ArduCopter's lean angle is ANGLE_MAX (the outer
+    loop's tilt limit) and its climb rate PILOT_SPEED_UP/DN; PX4's climb rate is MPC_Z_VEL_MAX_UP/DN."""
+
+    tilt_max_deg: float = _p("MPC_MAN_TILT_MAX", 35.0, "deg",
+                             "px4: tilt at full roll/pitch stick in Stabilized and Altitude", 1.0, 70.0)
+    yaw_rate_deg_s: float = _p("MPC_MAN_Y_MAX", 150.0, "deg/s",
+                               "yaw rate at full yaw stick (not Acro)", 0.0, 400.0,
+                               ardupilot=Name("PILOT_Y_RATE", lo=1.0, hi=500.0),
+                               defaults={"ardupilot": 202.5})
+    vel_manual_m_s: float = _p("MPC_VEL_MANUAL", 10.0, "m/s",
+                               "horizontal speed at full stick in Position (ardupilot: LOITER)", 0.2, 20.0,
+                               px4=Name("MPC_VEL_MANUAL", lo=3.0),
+                               ardupilot=Name("LOIT_SPEED", 100.0, "cm/s", lo=20.0, hi=3500.0),
+                               defaults={"ardupilot": 12.5})
+    hold_dz: float = _p("MPC_HOLD_DZ", 0.1, "norm",
+                        "px4: stick deadzone of Position and Altitude (fraction of the half range)",
+                        0.0, 1.0)
+    xy_expo: float = _p("MPC_XY_MAN_EXPO", 0.6, "norm", "px4: horizontal stick expo (0 linear, 1 cubic)",
+                        0.0, 1.0)
+    z_expo: float = _p("MPC_Z_MAN_EXPO", 0.6, "norm", "px4: throttle stick expo (0 linear, 1 cubic)",
+                       0.0, 1.0)
+    yaw_expo: float = _p("MPC_YAW_EXPO", 0.6, "norm", "px4: yaw stick expo (0 linear, 1 cubic)", 0.0, 1.0)
+    pilot_speed_up_m_s: float = _p("PILOT_SPEED_UP", 2.5, "m/s",
+                                   "ardupilot: climb rate at full throttle (ALT_HOLD, LOITER)", 0.5, 5.0,
+                                   px4=None, ardupilot=Name("PILOT_SPEED_UP", 100.0, "cm/s"))
+    pilot_speed_dn_m_s: float = _p("PILOT_SPEED_DN", 0.0, "m/s",
+                                   "ardupilot: descent rate at zero throttle (0: PILOT_SPEED_UP)", 0.0, 5.0,
+                                   px4=None, ardupilot=Name("PILOT_SPEED_DN", 100.0, "cm/s"))
+    thr_dz_pwm: float = _p("THR_DZ", 100.0, "PWM",
+                           "ardupilot: throttle deadzone above and below mid-stick (ALT_HOLD, LOITER)",
+                           0.0, 300.0, px4=None, ardupilot=Name("THR_DZ", kind=int))
+    rp_dz_pwm: float = _p("RC1_DZ", 20.0, "PWM", "ardupilot: roll and pitch stick deadzone", 0.0, 200.0,
+                          px4=None, ardupilot=(Name("RC1_DZ", kind=int), Name("RC2_DZ", kind=int)))
+    yaw_dz_pwm: float = _p("RC4_DZ", 20.0, "PWM", "ardupilot: yaw stick deadzone", 0.0, 200.0, px4=None,
+                           ardupilot=Name("RC4_DZ", kind=int))
+    acro_roll_deg_s: float = _p("MC_ACRO_R_MAX", 720.0, "deg/s",
+                                "Acro roll rate at full stick (ardupilot: roll and pitch)", 0.0, 1800.0,
+                                ardupilot=Name("ACRO_RP_RATE", lo=1.0),
+                                defaults={"ardupilot": 360.0})
+    acro_pitch_deg_s: float = _p("MC_ACRO_P_MAX", 720.0, "deg/s",
+                                 "px4: Acro pitch rate at full stick", 0.0, 1800.0)
+    acro_yaw_deg_s: float = _p("MC_ACRO_Y_MAX", 540.0, "deg/s", "Acro yaw rate at full stick", 0.0,
+                               1800.0, ardupilot=Name("ACRO_Y_RATE", lo=1.0),
+                               defaults={"ardupilot": 202.5})
+    acro_expo: float = _p("MC_ACRO_EXPO", 0.69, "norm", "Acro roll/pitch expo", 0.0, 1.0,
+                          ardupilot=Name("ACRO_RP_EXPO", hi=0.95), defaults={"ardupilot": 0.3})
+    acro_expo_y: float = _p("MC_ACRO_EXPO_Y", 0.69, "norm", "Acro yaw expo", 0.0, 1.0,
+                            ardupilot=Name("ACRO_Y_EXPO", hi=0.95), defaults={"ardupilot": 0.0})
+    acro_trainer: int = _p("ACRO_TRAINER", 2, "enum",
+                           "ardupilot ACRO: 0 off, 1 self-levelling, 2 self-levelling and lean limited "
+                           "to ANGLE_MAX", 0, 2, kind=int, px4=None, ardupilot=SAME)
+    manthr_min: float = _p("MPC_MANTHR_MIN", 0.08, "norm",
+                           "px4: collective thrust at zero throttle in Stabilized", 0.0, 1.0)
+    acro_superexpo: float = _p("MC_ACRO_SUPEXPO", 0.7, "norm", "px4: Acro roll/pitch super-expo",
+                               0.0, 0.95)
+    acro_superexpo_y: float = _p("MC_ACRO_SUPEXPOY", 0.7, "norm", "px4: Acro yaw super-expo", 0.0, 0.95)
+    loss_s: float = _p("COM_RC_LOSS_T", 0.5, "s",
+                       "manual input counts as lost this long after the last stick message", 0.0,
+                       35.0, lo_open=True, ardupilot=Name("RC_FS_TIMEOUT", lo=0.1, hi=3.0),
+                       defaults={"ardupilot": 1.0})
+    override_s: float = _p("RC_OVERRIDE_TIME", 3.0, "s",
+                           "ardupilot: an RC override (RC_CHANNELS_OVERRIDE, MANUAL_CONTROL) holds this "
+                           "long after its message", 0.1, 120.0, px4=None, ardupilot=SAME)
+    in_mode: int = _p("COM_RC_IN_MODE", 3, "enum",
+                      "px4: stick source: 0 RC (RC_CHANNELS_OVERRIDE) only, 1 joystick (MANUAL_CONTROL) "
+                      "only, 2 either with fallback, 3 the first seen, 4 none", 0, 4, kind=int)
+    map_roll: int = _p("RC_MAP_ROLL", 1, "channel", "RC_CHANNELS_OVERRIDE channel of the roll stick",
+                       1, 18, kind=int, ardupilot="RCMAP_ROLL")
+    map_pitch: int = _p("RC_MAP_PITCH", 2, "channel", "RC_CHANNELS_OVERRIDE channel of the pitch stick",
+                        1, 18, kind=int, ardupilot="RCMAP_PITCH")
+    map_throttle: int = _p("RC_MAP_THROTTLE", 3, "channel",
+                           "RC_CHANNELS_OVERRIDE channel of the throttle stick", 1, 18, kind=int,
+                           ardupilot="RCMAP_THROTTLE")
+    map_yaw: int = _p("RC_MAP_YAW", 4, "channel", "RC_CHANNELS_OVERRIDE channel of the yaw stick",
+                      1, 18, kind=int, ardupilot="RCMAP_YAW")
+
+
+@dataclass(frozen=True)
 class Config:
     """Everything that defines one vehicle's physics and control, in the simulator's units."""
 
@@ -324,6 +405,7 @@ class Config:
     nav: Navigation = field(default_factory=Navigation)
     setpoints: Setpoints = field(default_factory=Setpoints)
     landing: Landing = field(default_factory=Landing)
+    manual: Manual = field(default_factory=Manual)
     # The quantities set by name (a file, a TOML table, PARAM_SET): for_personality keeps them.
     user_set: frozenset[str] = field(default=frozenset(), compare=False, repr=False)
 
@@ -449,7 +531,8 @@ class ParamName:
 
 
 _GROUPS = {"plant": Plant, "gains": Gains, "outer": OuterLoop, "nav": Navigation,
-           "setpoints": Setpoints, "landing": Landing}
+           "setpoints": Setpoints, "landing": Landing,
+           "manual": Manual}
 
 
 def _bind(spec: ParamSpec, n: Name) -> ParamName:

@@ -2,8 +2,8 @@
 
 A vehicle has a *mode* (what the heartbeat reports, in the personality's encoding) and an
 *activity* (what the outer loop is doing: holding, following external setpoints, taking off,
-landing, returning). Several modes share an activity: with no RC in a simulator, PX4's manual
-modes and ArduCopter's STABILIZE/ALT_HOLD hold position like Hold does (docs/sitl.md). PX4's
+landing, returning). Several modes share an activity: the manual modes hold position like Hold
+does until stick input arrives, and then fly the sticks (manual_control.py, docs/sitl.md). PX4's
 AUTO_MISSION and ArduCopter's AUTO fly the stored mission.
 """
 
@@ -30,6 +30,7 @@ class Mode:
     custom_mode: int
     activity: Activity
     autonomous: bool = True  # reported with the AUTO/GUIDED base_mode flags
+    sticks: str = ""  # how it flies manual input (manual_control.py): position, altitude, stabilized, acro
 
 
 def _px4(main: int, sub: int = 0) -> int:
@@ -85,16 +86,17 @@ PX4 = Personality(
     name="px4",
     autopilot=mavlink.MAV_AUTOPILOT_PX4,
     modes=(
-        Mode("MANUAL", _px4(1), Activity.HOLD, autonomous=False),
-        Mode("ALTCTL", _px4(2), Activity.HOLD, autonomous=False),
-        Mode("POSCTL", _px4(3), Activity.HOLD, autonomous=False),
+        Mode("MANUAL", _px4(1), Activity.HOLD, autonomous=False, sticks="stabilized"),
+        Mode("ALTCTL", _px4(2), Activity.HOLD, autonomous=False, sticks="altitude"),
+        Mode("POSCTL", _px4(3), Activity.HOLD, autonomous=False, sticks="position"),
+        Mode("ACRO", _px4(5), Activity.HOLD, autonomous=False, sticks="acro"),
         Mode("AUTO_TAKEOFF", _px4(4, 2), Activity.TAKEOFF),
         Mode("AUTO_LOITER", _px4(4, 3), Activity.HOLD),
         Mode("AUTO_MISSION", _px4(4, 4), Activity.MISSION),
         Mode("AUTO_RTL", _px4(4, 5), Activity.RTL),
         Mode("AUTO_LAND", _px4(4, 6), Activity.LAND),
         Mode("OFFBOARD", _px4(6), Activity.OFFBOARD),
-        Mode("STABILIZED", _px4(7), Activity.HOLD, autonomous=False),
+        Mode("STABILIZED", _px4(7), Activity.HOLD, autonomous=False, sticks="stabilized"),
     ),
     start_mode="AUTO_LOITER",
     takeoff_mode="AUTO_TAKEOFF",
@@ -115,15 +117,15 @@ ARDUPILOT = Personality(
     name="ardupilot",
     autopilot=mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
     modes=(
-        Mode("STABILIZE", 0, Activity.HOLD, autonomous=False),
-        Mode("ACRO", 1, Activity.HOLD, autonomous=False),
-        Mode("ALT_HOLD", 2, Activity.HOLD, autonomous=False),
+        Mode("STABILIZE", 0, Activity.HOLD, autonomous=False, sticks="stabilized"),
+        Mode("ACRO", 1, Activity.HOLD, autonomous=False, sticks="acro"),
+        Mode("ALT_HOLD", 2, Activity.HOLD, autonomous=False, sticks="altitude"),
         Mode("AUTO", 3, Activity.MISSION),
         Mode("GUIDED", 4, Activity.OFFBOARD),
-        Mode("LOITER", 5, Activity.HOLD),
+        Mode("LOITER", 5, Activity.HOLD, sticks="position"),
         Mode("RTL", 6, Activity.RTL),
         Mode("LAND", 9, Activity.LAND),
-        Mode("POSHOLD", 16, Activity.HOLD, autonomous=False),
+        Mode("POSHOLD", 16, Activity.HOLD, autonomous=False, sticks="position"),
         Mode("BRAKE", 17, Activity.HOLD),
         Mode("GUIDED_NOGPS", 20, Activity.OFFBOARD),
         Mode("SMART_RTL", 21, Activity.RTL),

@@ -64,7 +64,6 @@ CONSUMED = frozenset({
 # Messages that ask for something the simulator does not do (yet): dropped on purpose and counted
 # by name in the exit report, so a client that relies on one can be seen to.
 NOT_IMPLEMENTED = frozenset({
-    "MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE",  # manual flight, a future feature
     "LANDING_TARGET",  # precision landing
     "SET_ACTUATOR_CONTROL_TARGET", "SET_HOME_POSITION", "SET_GPS_GLOBAL_ORIGIN",
     "VISION_POSITION_ESTIMATE", "VISION_SPEED_ESTIMATE", "ODOMETRY", "ATT_POS_MOCAP",  # external navigation

@@ -151,6 +151,8 @@ class Simulator:
             "MISSION_ITEM": self._on_mission_item, "MISSION_ITEM_INT": self._on_mission_item,
             "MISSION_SET_CURRENT": self._on_mission_set_current,
             "SETUP_SIGNING": self._on_setup_signing,
+            "MANUAL_CONTROL": self._on_manual_control,
+            "RC_CHANNELS_OVERRIDE": lambda li, rx, v: v.manual.on_rc_override(rx.msg, self.t),
             "LOG_REQUEST_LIST": lambda li, rx, v: self._reply(li, rx, v, services.log_entry_reply(rx.msg)),
         }
         if self.personality.name == "ardupilot":  # ArduCopter's accel calibration reads a GCS's ACKs
@@ -459,6 +461,11 @@ class Simulator:
             pv = table.value_message(name)
             for link in self.links:  # PX4 broadcasts a changed value so every GCS stays in step
                 link.send(pv, v.sysid, self.t, compid=COMPID)
+
+    def _on_manual_control(self, li: int, rx: Received, v: Vehicle) -> None:
+        """MANUAL_CONTROL names its vehicle in `target` (no target_system field)."""
+        if rx.msg.target in (0, v.sysid):
+            v.manual.on_manual_control(rx.msg, self.t)
 
     def _on_setup_signing(self, li: int, rx: Received, v: Vehicle) -> None:
         """Refused: the key comes only from --signing-key (a key sent over the link would travel

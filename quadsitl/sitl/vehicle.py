@@ -16,6 +16,7 @@ from quadsitl.core.params import Config
 from quadsitl.sitl import land_detector as ld
 from quadsitl.sitl import legs
 from quadsitl.sitl import setpoints as sp
+from quadsitl.sitl.manual_control import ManualControl
 from quadsitl.sitl.modes import Activity, Mode, Personality
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
@@ -67,6 +68,7 @@ class Vehicle:
         self._landed_t: float | None = None  # when landing was detected, armed
         self.home_ned = (0.0, 0.0, 0.0)  # where home is in the local frame (DO_SET_HOME moves it)
         self.mission = None  # its MissionExecutor (mission_exec.py), attached by the simulator
+        self.manual = ManualControl(self)  # the sticks and how the manual modes fly them
         self._hold()
 
     # --- views ---------------------------------------------------------------------------
@@ -185,6 +187,7 @@ class Vehicle:
         self.mode = mode
         self.activity = activity or mode.activity
         self._leg = None
+        self.manual.reset()
         w = self.row
         if self.activity is Activity.OFFBOARD:
             fresh = self.setpoint is not None and self._fresh(t)
@@ -202,6 +205,10 @@ class Vehicle:
             self._hold()
         elif self.activity is Activity.MISSION:
             self.mission.enter(t)
+
+    def hold_position(self) -> None:
+        """Hold where it is, in the current mode (the sticks stopped flying it)."""
+        self._hold()
 
     def _hold(self) -> None:
         """Hold where it is; on the ground that means idle, not hovering at z = 0 (which would
@@ -345,7 +352,8 @@ class Vehicle:
                 w[rec.C_PSI] = math.remainder(w[rec.C_PSI] + self.setpoint.yaw_rate * dt, 2 * math.pi)
             self._fly_leg(dt)
         elif act is Activity.HOLD:
-            self._fly_leg(dt)
+            if not self.manual.fly(t, dt):
+                self._fly_leg(dt)
         elif act is Activity.TAKEOFF:
             self._fly_leg(dt, climb=self._takeoff_speed())
             if abs(w[rec.Z] - self._takeoff_z) < TAKEOFF_DONE_M:
