@@ -396,6 +396,42 @@ class Manual:
 
 
 @dataclass(frozen=True)
+class Failsafe:
+    """The manual-input and GCS-link failsafes (docs/sitl.md, "Failsafes"): what each autopilot
+    does when stick input or the ground station goes quiet, with its names and defaults (PX4 v1.15
+    commander, ArduCopter 4.5). The manual-input timeouts are Manual's COM_RC_LOSS_T / RC_FS_TIMEOUT."""
+
+    rc_loss_act: int = _p("NAV_RCL_ACT", 2, "enum",
+                          "px4: on manual-input loss 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm",
+                          1, 6, kind=int)
+    rc_loss_except: int = _p("COM_RCL_EXCEPT", 0, "bitmask",
+                             "px4: no manual-input failsafe in bit 0 Mission, 1 Hold/Takeoff/Land/Return, "
+                             "2 Offboard", 0, 31, kind=int)
+    fs_thr_enable: int = _p("FS_THR_ENABLE", 1, "enum",
+                            "ardupilot: on manual-input loss 0 nothing, 1 RTL, 3 LAND, 4 SmartRTL or RTL, "
+                            "5 SmartRTL or LAND, 6 RTL, 7 BRAKE or LAND", 0, 7, kind=int, px4=None,
+                            ardupilot=SAME)
+    dl_loss_act: int = _p("NAV_DLL_ACT", 0, "enum",
+                          "px4: on GCS link loss 0 nothing, 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm",
+                          0, 6, kind=int)
+    dl_loss_except: int = _p("COM_DLL_EXCEPT", 0, "bitmask",
+                             "px4: no GCS-link failsafe in bit 0 Mission, 1 Hold, 2 Offboard", 0, 7, kind=int)
+    dl_loss_s: float = _p("COM_DL_LOSS_T", 10.0, "s",
+                          "the GCS link counts as lost this long after the GCS's last heartbeat "
+                          "(ardupilot: its last message)", 1.0, 300.0, lo_open=False,
+                          px4=Name("COM_DL_LOSS_T", lo=5.0, hi=300.0),
+                          ardupilot=Name("FS_GCS_TIMEOUT", lo=2.0, hi=120.0), defaults={"ardupilot": 5.0})
+    fs_gcs_enable: int = _p("FS_GCS_ENABLE", 0, "enum",
+                            "ardupilot: on GCS link loss 0 nothing, 1 RTL, 3 SmartRTL or RTL, 4 SmartRTL "
+                            "or LAND, 5 LAND, 6 RTL", 0, 7, kind=int, px4=None, ardupilot=SAME)
+    gcs_sysid: int = _p("SYSID_MYGCS", 255, "sysid",
+                        "ardupilot: the system id whose messages keep the GCS link alive", 1, 255,
+                        kind=int, px4=None, ardupilot=SAME)
+    action_delay_s: float = _p("COM_FAIL_ACT_T", 5.0, "s",
+                               "px4: Hold this long before a failsafe's action (0: at once)", 0.0, 25.0)
+
+
+@dataclass(frozen=True)
 class Config:
     """Everything that defines one vehicle's physics and control, in the simulator's units."""
 
@@ -406,6 +442,7 @@ class Config:
     setpoints: Setpoints = field(default_factory=Setpoints)
     landing: Landing = field(default_factory=Landing)
     manual: Manual = field(default_factory=Manual)
+    failsafe: Failsafe = field(default_factory=Failsafe)
     # The quantities set by name (a file, a TOML table, PARAM_SET): for_personality keeps them.
     user_set: frozenset[str] = field(default=frozenset(), compare=False, repr=False)
 
@@ -532,7 +569,7 @@ class ParamName:
 
 _GROUPS = {"plant": Plant, "gains": Gains, "outer": OuterLoop, "nav": Navigation,
            "setpoints": Setpoints, "landing": Landing,
-           "manual": Manual}
+           "manual": Manual, "failsafe": Failsafe}
 
 
 def _bind(spec: ParamSpec, n: Name) -> ParamName:

@@ -309,6 +309,8 @@ class Simulator:
         kind = dialects.name(msg)
         if kind is None:  # an id outside the dialect: counted by the link (rx_unknown), not acted on
             return
+        for v in self.vehicles:  # what keeps the GCS link alive (failsafe.py)
+            v.failsafe.heard(msg, self.t)
         if kind == "PING":
             self._reply_any(li, rx, services.ping_reply(msg))
             return

@@ -16,6 +16,7 @@ from quadsitl.core.params import Config
 from quadsitl.sitl import land_detector as ld
 from quadsitl.sitl import legs
 from quadsitl.sitl import setpoints as sp
+from quadsitl.sitl.failsafe import Failsafe
 from quadsitl.sitl.manual_control import ManualControl
 from quadsitl.sitl.modes import Activity, Mode, Personality
 
@@ -69,6 +70,7 @@ class Vehicle:
         self.home_ned = (0.0, 0.0, 0.0)  # where home is in the local frame (DO_SET_HOME moves it)
         self.mission = None  # its MissionExecutor (mission_exec.py), attached by the simulator
         self.manual = ManualControl(self)  # the sticks and how the manual modes fly them
+        self.failsafe = Failsafe(self)  # manual-input and GCS-link loss
         self._hold()
 
     # --- views ---------------------------------------------------------------------------
@@ -343,6 +345,7 @@ class Vehicle:
         """Advance the mode logic to time t, before the physics step from t to t + dt."""
         w = self.row
         self._watch_ground(w, t, dt)
+        self.failsafe.update(t)
         act = self.activity
         if act is Activity.OFFBOARD:
             if self.setpoint is not None and not self._stale and self._expired(t):
