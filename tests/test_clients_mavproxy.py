@@ -4,6 +4,7 @@ commands from a pipe; the verdict comes from its output (as a user reads it)."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import queue
 import re
@@ -157,14 +158,14 @@ def _wait_position(m, cond, timeout: float):
     raise TimeoutError(f"the vehicle never got there; last {last}")
 
 
-def test_mavproxy_arducopter_guided_flight(tmp_path):
-    """ArduCopter habits in MAVProxy: `mode guided`, `arm throttle`, `takeoff 10`, then `guided LAT LON
-    15` (COMMAND_INT DO_REPOSITION in GLOBAL_RELATIVE_ALT) climbs to 15 m above home, and `velocity
-    2 0 0` (type_mask 4039, FORCE_SET) flies; positions are read by pymavlink on a second link."""
+@contextlib.contextmanager
+def ardupilot_with_api(tmp_path, speed: str):
+    """An ardupilot simulator at --speed, MAVProxy connected on one link and pymavlink on another
+    (which has seen a heartbeat); yields (MAVProxy console, pymavlink connection, HOME_POSITION)."""
     from pymavlink import mavutil
 
     mp_port, api_port = free_udp_ports(2)
-    with SimProcess("--speed", "4", "--personality", "ardupilot", "--mavlink", f"udpout:127.0.0.1:{mp_port}",
+    with SimProcess("--speed", speed, "--personality", "ardupilot", "--mavlink", f"udpout:127.0.0.1:{mp_port}",
                     "--mavlink", f"udpout:127.0.0.1:{api_port}") as sim:
         sim.wait_banner()
         api = mavutil.mavlink_connection(f"udpin:127.0.0.1:{api_port}", source_system=254, source_component=190)
@@ -174,20 +175,29 @@ def test_mavproxy_arducopter_guided_flight(tmp_path):
             api.mav.command_long_send(1, 1, 512, 0, 242, 0, 0, 0, 0, 0, 0)
             home = api.recv_match(type="HOME_POSITION", blocking=True, timeout=5)
             connected(mp)
-            armed_in_guided(mp)
-            mp.send("takeoff 10")
-            _wait_position(api, lambda g: g.relative_alt > 9800, 20)
-            lat, lon = (home.latitude + 450) / 1e7, (home.longitude + 300) / 1e7  # 5 m N, 2.3 m E
-            mp.send(f"guided {lat:.7f} {lon:.7f} 15")
-            try:
-                there = _wait_position(api, lambda g: abs(g.relative_alt - 15000) < 200
-                                       and abs(g.lat - lat * 1e7) < 30 and abs(g.lon - lon * 1e7) < 30, 30)
-            except TimeoutError as exc:
-                raise TimeoutError(f"{exc}; MAVProxy said:\n{mp.output()[-3000:]}") from None
-            assert there.alt == pytest.approx(home.altitude + 15000, abs=200)
-            mp.send("velocity 2 0 0")
-            _wait_position(api, lambda g: g.vx > 100, 10)  # cm/s: forward is north here
-            assert "rejected" not in mp.output()
+            yield mp, api, home
         finally:
             mp.close()
             api.close()
+
+
+def test_mavproxy_arducopter_guided_flight(tmp_path):
+    """ArduCopter habits in MAVProxy: `mode guided`, `arm throttle`, `takeoff 10`, then `guided LAT LON
+    15` (COMMAND_INT DO_REPOSITION in GLOBAL_RELATIVE_ALT) climbs to 15 m above home, and `velocity
+    2 0 0` (type_mask 4039, FORCE_SET) flies; positions are read by pymavlink on a second link."""
+    with ardupilot_with_api(tmp_path, "4") as (mp, api, home):
+        armed_in_guided(mp)
+        mp.send("takeoff 10")
+        _wait_position(api, lambda g: g.relative_alt > 9800, 20)
+        lat, lon = (home.latitude + 450) / 1e7, (home.longitude + 300) / 1e7  # 5 m N, 2.3 m E
+        mp.send(f"guided {lat:.7f} {lon:.7f} 15")
+        try:
+            there = _wait_position(api, lambda g: abs(g.relative_alt - 15000) < 200
+                                   and abs(g.lat - lat * 1e7) < 30 and abs(g.lon - lon * 1e7) < 30, 30)
+        except TimeoutError as exc:
+            raise TimeoutError(f"{exc}; MAVProxy said:\n{mp.output()[-3000:]}") from None
+        assert there.alt == pytest.approx(home.altitude + 15000, abs=200)
+        mp.send("velocity 2 0 0")
+        _wait_position(api, lambda g: g.vx > 100, 10)  # cm/s: forward is north here
+        assert "rejected" not in mp.output()
+

@@ -9,8 +9,7 @@ import time
 
 import pytest
 
-from quadsitl.sitl.testing import SimProcess, free_udp_ports
-from test_clients_mavproxy import Console, _wait_position, armed_in_guided, connected
+from test_clients_mavproxy import _wait_position, ardupilot_with_api, armed_in_guided
 
 pytestmark = [pytest.mark.network, pytest.mark.clients]
 
@@ -23,37 +22,24 @@ def latest_attitude(m):
 
 
 def test_mavproxy_rc_overrides_fly_alt_hold_and_loiter(tmp_path):
-    from pymavlink import mavutil
-
-    mp_port, api_port = free_udp_ports(2)
-    with SimProcess("--speed", "2", "--personality", "ardupilot", "--mavlink", f"udpout:127.0.0.1:{mp_port}",
-                    "--mavlink", f"udpout:127.0.0.1:{api_port}") as sim:
-        sim.wait_banner()
-        api = mavutil.mavlink_connection(f"udpin:127.0.0.1:{api_port}", source_system=254, source_component=190)
-        mp = Console(mp_port, tmp_path)
-        try:
-            assert api.wait_heartbeat(timeout=10) is not None
-            connected(mp)
-            armed_in_guided(mp)
-            mp.send("takeoff 5")
-            _wait_position(api, lambda g: g.relative_alt > 4900, 20)
-            mp.send("rc 3 1500")
-            mp.send("mode ALT_HOLD")
-            mp.expect(r"Mode ALT_HOLD|ALT_HOLD>", 15)
-            mp.send("rc 3 2000")  # full throttle: PILOT_SPEED_UP, 2.5 m/s
-            g = _wait_position(api, lambda g: g.relative_alt > 12000, 15)
-            assert g.vz == pytest.approx(-250, abs=10)  # cm/s, down positive
-            mp.send("rc 3 1500")
-            _wait_position(api, lambda g: abs(g.vz) < 5, 10)
-            mp.send("mode LOITER")
-            mp.expect(r"Mode LOITER|LOITER>", 15)
-            mp.send("rc 4 2000")  # full yaw right: PILOT_Y_RATE, 202.5 deg/s
-            time.sleep(1.5)
-            assert math.degrees(latest_attitude(api).yawspeed) == pytest.approx(202.5, abs=3.0)
-            mp.send("rc 4 1500")
-            time.sleep(1.5)
-            assert abs(math.degrees(latest_attitude(api).yawspeed)) < 3.0
-            assert "ailsafe" not in mp.output()
-        finally:
-            mp.close()
-            api.close()
+    with ardupilot_with_api(tmp_path, "2") as (mp, api, home):
+        armed_in_guided(mp)
+        mp.send("takeoff 5")
+        _wait_position(api, lambda g: g.relative_alt > 4900, 20)
+        mp.send("rc 3 1500")
+        mp.send("mode ALT_HOLD")
+        mp.expect(r"Mode ALT_HOLD|ALT_HOLD>", 15)
+        mp.send("rc 3 2000")  # full throttle: PILOT_SPEED_UP, 2.5 m/s
+        g = _wait_position(api, lambda g: g.relative_alt > 12000, 15)
+        assert g.vz == pytest.approx(-250, abs=10)  # cm/s, down positive
+        mp.send("rc 3 1500")
+        _wait_position(api, lambda g: abs(g.vz) < 5, 10)
+        mp.send("mode LOITER")
+        mp.expect(r"Mode LOITER|LOITER>", 15)
+        mp.send("rc 4 2000")  # full yaw right: PILOT_Y_RATE, 202.5 deg/s
+        time.sleep(1.5)
+        assert math.degrees(latest_attitude(api).yawspeed) == pytest.approx(202.5, abs=3.0)
+        mp.send("rc 4 1500")
+        time.sleep(1.5)
+        assert abs(math.degrees(latest_attitude(api).yawspeed)) < 3.0
+        assert "ailsafe" not in mp.output()

@@ -34,6 +34,14 @@ HELPERS = textwrap.dedent('''
                     return item
         return await asyncio.wait_for(scan(), timeout)
 
+    async def ready(sdk, telemetry_cls):
+        """Connected as a ground station to the autopilot, its health good: (drone, telemetry)."""
+        await sdk.add_any_connection(f"udpin://127.0.0.1:{PORT}")
+        drone = await sdk.first_autopilot(timeout_s=15.0)
+        tel = telemetry_cls(drone)
+        await first(tel.subscribe_health(), lambda h: h.is_global_position_ok and h.is_home_position_ok, 15)
+        return drone, tel
+
     async def settle(gen, target, timeout):
         """The first attitude sample within tolerance of target (roll, pitch, yaw in degrees), or
         the last one seen when timeout seconds of wall clock have passed."""
@@ -167,6 +175,29 @@ GRPC_CLIENT = textwrap.dedent('''
 
     asyncio.run(main())
 ''')
+
+
+def gcs_script(imports: str, body: str) -> str:
+    """A client script: MAVSDK's asyncio API and the telemetry plugin, `imports`, HELPERS, then
+    `body` run inside `async with Mavsdk(...) as sdk:` with `drone` and `tel` ready (connected,
+    healthy), then the RESULT line."""
+    head = textwrap.dedent('''
+        import asyncio, json, math, sys
+        from mavsdk.asyncio import Mavsdk, Configuration, ComponentType
+        from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+    ''') + textwrap.dedent(imports)
+    main = textwrap.dedent('''
+
+        async def main():
+            cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+            async with Mavsdk(cfg) as sdk:
+                drone, tel = await ready(sdk, TelemetryAsync)
+    ''') + textwrap.indent(textwrap.dedent(body), " " * 8) + textwrap.dedent('''
+            print("RESULT " + json.dumps(out), flush=True)
+
+        asyncio.run(main())
+    ''')
+    return head + HELPERS + main
 
 
 def run_client(tmp_path, source: str, speed: str = "4") -> dict:

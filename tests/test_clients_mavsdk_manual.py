@@ -5,61 +5,47 @@ through MAVSDK's own telemetry. The client runs in its own process, every step b
 from __future__ import annotations
 
 import math
-import textwrap
 
 import pytest
 
-from test_clients_mavsdk import HELPERS, run_client
+from test_clients_mavsdk import gcs_script, run_client
 
 pytestmark = [pytest.mark.network, pytest.mark.clients]
 mavsdk = pytest.importorskip("mavsdk")
 
-CLIENT = textwrap.dedent('''
-    import asyncio, json, sys
-    from mavsdk.asyncio import Mavsdk, Configuration, ComponentType
+CLIENT = gcs_script('''
     from mavsdk.asyncio.plugins.action import ActionAsync
     from mavsdk.asyncio.plugins.manual_control import ManualControlAsync
-    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
-''') + HELPERS + textwrap.dedent('''
+''', '''
+    action, manual = ActionAsync(drone), ManualControlAsync(drone)
+    await asyncio.wait_for(action.arm(), 10)
+    await asyncio.wait_for(action.set_takeoff_altitude(TAKEOFF_M), 10)
+    await asyncio.wait_for(action.takeoff(), 10)
+    await first(tel.subscribe_position(), lambda p: p.relative_altitude_m > TAKEOFF_M - 0.5, 20)
+    log("took_off")
+    sticks = [0.0, 0.0, 0.5, 0.0]  # x, y, z (throttle, 0.5 mid), r
 
-    async def main():
-        cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-        async with Mavsdk(cfg) as sdk:
-            await sdk.add_any_connection(f"udpin://127.0.0.1:{PORT}")
-            drone = await sdk.first_autopilot(timeout_s=15.0)
-            action, manual, tel = ActionAsync(drone), ManualControlAsync(drone), TelemetryAsync(drone)
-            await first(tel.subscribe_health(), lambda h: h.is_global_position_ok and h.is_home_position_ok, 15)
-            await asyncio.wait_for(action.arm(), 10)
-            await asyncio.wait_for(action.set_takeoff_altitude(TAKEOFF_M), 10)
-            await asyncio.wait_for(action.takeoff(), 10)
-            await first(tel.subscribe_position(), lambda p: p.relative_altitude_m > TAKEOFF_M - 0.5, 20)
-            log("took_off")
-            sticks = [0.0, 0.0, 0.5, 0.0]  # x, y, z (throttle, 0.5 mid), r
-
-            async def send():
-                while True:  # 50 Hz of wall clock, as the MAVSDK example's loop
-                    await manual.set_manual_control_input(*sticks)
-                    await asyncio.sleep(0.02)
-            sender = asyncio.ensure_future(send())
-            await asyncio.sleep(0.5)
-            await asyncio.wait_for(manual.start_position_control(), 10)
-            log("position_control")
-            sticks[:] = [0.0, 0.0, 1.0, 1.0]  # full throttle, full yaw right
-            await asyncio.sleep(3.0)  # 6 s simulated at --speed 2: on the rates by then
-            pv = await first(tel.subscribe_position_velocity_ned(), lambda p: True, 5)
-            av = await first(tel.subscribe_attitude_angular_velocity_body(), lambda a: True, 5)
-            log("climb_m_s", -pv.velocity.down_m_s)
-            log("yaw_rate_rad_s", av.yaw_rad_s)
-            sticks[:] = [0.0, 0.0, 0.5, 0.0]
-            await asyncio.sleep(3.0)
-            pv = await first(tel.subscribe_position_velocity_ned(), lambda p: True, 5)
-            log("centred_climb_m_s", -pv.velocity.down_m_s)
-            mode = await first(tel.subscribe_flight_mode(), lambda m: True, 5)
-            log("mode", mode.name)
-            sender.cancel()
-        print("RESULT " + json.dumps(out), flush=True)
-
-    asyncio.run(main())
+    async def send():
+        while True:  # 50 Hz of wall clock, as the MAVSDK example's loop
+            await manual.set_manual_control_input(*sticks)
+            await asyncio.sleep(0.02)
+    sender = asyncio.ensure_future(send())
+    await asyncio.sleep(0.5)
+    await asyncio.wait_for(manual.start_position_control(), 10)
+    log("position_control")
+    sticks[:] = [0.0, 0.0, 1.0, 1.0]  # full throttle, full yaw right
+    await asyncio.sleep(3.0)  # 6 s simulated at --speed 2: on the rates by then
+    pv = await first(tel.subscribe_position_velocity_ned(), lambda p: True, 5)
+    av = await first(tel.subscribe_attitude_angular_velocity_body(), lambda a: True, 5)
+    log("climb_m_s", -pv.velocity.down_m_s)
+    log("yaw_rate_rad_s", av.yaw_rad_s)
+    sticks[:] = [0.0, 0.0, 0.5, 0.0]
+    await asyncio.sleep(3.0)
+    pv = await first(tel.subscribe_position_velocity_ned(), lambda p: True, 5)
+    log("centred_climb_m_s", -pv.velocity.down_m_s)
+    mode = await first(tel.subscribe_flight_mode(), lambda m: True, 5)
+    log("mode", mode.name)
+    sender.cancel()
 ''')
 
 

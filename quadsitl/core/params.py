@@ -432,6 +432,47 @@ class Failsafe:
 
 
 @dataclass(frozen=True)
+class Geofence:
+    """The geofence (docs/sitl.md, "Geofence"): the uploaded fence list and the circle and ceiling
+    about home, with each autopilot's names and defaults (PX4 v1.15 navigator, ArduCopter 4.5 AC_Fence)."""
+
+    action: int = _p("GF_ACTION", 2, "enum",
+                     "px4: on a breach 0 nothing, 1 warn, 2 Hold, 3 Return, 4 Terminate, 5 Land", 0, 5,
+                     kind=int)
+    max_hor_m: float = _p("GF_MAX_HOR_DIST", 0.0, "m",
+                          "largest horizontal distance from home (0: none; ardupilot: FENCE_TYPE bit 1)",
+                          0.0, 10000.0, ardupilot=Name("FENCE_RADIUS", lo=30.0),
+                          defaults={"ardupilot": 150.0})
+    max_ver_m: float = _p("GF_MAX_VER_DIST", 0.0, "m",
+                          "largest height above home (0: none; ardupilot: FENCE_TYPE bit 0)", 0.0, 1000.0,
+                          ardupilot=Name("FENCE_ALT_MAX", lo=10.0), defaults={"ardupilot": 100.0})
+    enable: int = _p("FENCE_ENABLE", 0, "bool", "ardupilot: 1 the fence is on", 0, 1, kind=int, px4=None,
+                     ardupilot=SAME)
+    types: int = _p("FENCE_TYPE", 7, "bitmask",
+                    "ardupilot: 1 ceiling (FENCE_ALT_MAX), 2 circle (FENCE_RADIUS), 4 the uploaded "
+                    "polygons and circles", 0, 15, kind=int, px4=None, ardupilot=SAME)
+    fence_action: int = _p("FENCE_ACTION", 1, "enum",
+                           "ardupilot: on a breach 0 report, 1 RTL or LAND, 2 LAND, 3 SmartRTL or RTL, "
+                           "4 BRAKE or LAND, 5 SmartRTL or LAND", 0, 5, kind=int, px4=None, ardupilot=SAME)
+
+
+@dataclass(frozen=True)
+class Orbit:
+    """Circling a point (docs/sitl.md, "Orbit and CIRCLE"): PX4's DO_ORBIT limits and default yaw
+    (mc_pos_control), ArduCopter's CIRCLE mode."""
+
+    radius_max_m: float = _p("MC_ORBIT_RAD_MAX", 1000.0, "m", "px4: largest DO_ORBIT radius", 1.0, 10000.0)
+    yaw_mode: int = _p("MC_ORBIT_YAW_MOD", 0, "enum",
+                       "px4: DO_ORBIT yaw when param3 is not given: 0 front to centre, 1 initial "
+                       "heading, 2 uncontrolled, 3 front tangent, 4 RC", 0, 4, kind=int)
+    circle_radius_m: float = _p("CIRCLE_RADIUS", 10.0, "m", "ardupilot: CIRCLE's radius (0: turn on the spot)",
+                                0.0, 2000.0, px4=None, ardupilot=Name("CIRCLE_RADIUS", 100.0, "cm"))
+    circle_rate_deg_s: float = _p("CIRCLE_RATE", 20.0, "deg/s",
+                                  "ardupilot: CIRCLE's turn rate, positive clockwise", -90.0, 90.0,
+                                  px4=None, ardupilot=SAME)
+
+
+@dataclass(frozen=True)
 class Config:
     """Everything that defines one vehicle's physics and control, in the simulator's units."""
 
@@ -443,6 +484,8 @@ class Config:
     landing: Landing = field(default_factory=Landing)
     manual: Manual = field(default_factory=Manual)
     failsafe: Failsafe = field(default_factory=Failsafe)
+    geofence: Geofence = field(default_factory=Geofence)
+    orbit: Orbit = field(default_factory=Orbit)
     # The quantities set by name (a file, a TOML table, PARAM_SET): for_personality keeps them.
     user_set: frozenset[str] = field(default=frozenset(), compare=False, repr=False)
 
@@ -569,7 +612,8 @@ class ParamName:
 
 _GROUPS = {"plant": Plant, "gains": Gains, "outer": OuterLoop, "nav": Navigation,
            "setpoints": Setpoints, "landing": Landing,
-           "manual": Manual, "failsafe": Failsafe}
+           "manual": Manual, "failsafe": Failsafe,
+           "geofence": Geofence, "orbit": Orbit}
 
 
 def _bind(spec: ParamSpec, n: Name) -> ParamName:

@@ -88,6 +88,22 @@ def _params_point(c: CommandContext, p: list[float], what: str):
     return _point(c, what, frame, p[4] * scale, p[5] * scale, p[6])
 
 
+def _orbit(c: CommandContext, p: list[float]) -> int:
+    """DO_ORBIT (px4; MAVSDK do_orbit, QGC "orbit"): radius, speed, yaw behaviour, and the centre in
+    params 5-7 (NaN: where the vehicle is), flown in Orbit (orbit.py). ArduCopter does not take it."""
+    v = c.vehicle
+    if v.p.name != "px4":
+        return UNSUPPORTED
+    if not v.armed or v.landed:
+        v.emit(M.MAV_SEVERITY_WARNING, "Orbit denied: not flying")
+        return TEMP_REJECTED
+    centre = _params_point(c, p, "DO_ORBIT")
+    if centre is None:
+        return DENIED
+    v.orbit.px4_command(p[0], p[1], p[2], centre)
+    return v.set_mode(v.p.mode("ORBIT"), c.t)
+
+
 def _takeoff(c: CommandContext, p: list[float]) -> int:
     """NAV_TAKEOFF to param 7. PX4 reads it AMSL whatever the frame (as PX4 does); ArduCopter reads
     it above home and takes a COMMAND_INT takeoff only in GLOBAL_RELATIVE_ALT(_INT). Vehicle.takeoff
@@ -316,6 +332,8 @@ HANDLERS: dict[int, Callable[[CommandContext, list[float]], int]] = {
     M.MAV_CMD_ACCELCAL_VEHICLE_POS: _accelcal_vehicle_pos,
     M.MAV_CMD_MISSION_START: _mission_start,
     M.MAV_CMD_DO_SET_MISSION_CURRENT: _set_mission_current,
+    M.MAV_CMD_DO_FENCE_ENABLE: lambda c, p: c.vehicle.geofence.do_fence_enable(p[0]),
+    M.MAV_CMD_DO_ORBIT: _orbit,
 }
 
 

@@ -28,7 +28,8 @@ PX4_ACTIONS = {1: HOLD, 2: RETURN, 3: LAND, 5: TERMINATE, 6: DISARM}  # NAV_RCL_
 ARDU_RC_ACTIONS = {1: RETURN, 2: RETURN, 3: LAND, 4: SMART_RTL, 5: SMART_RTL, 6: RETURN, 7: BRAKE}
 ARDU_GCS_ACTIONS = {1: RETURN, 2: RETURN, 3: SMART_RTL, 4: SMART_RTL, 5: LAND, 6: RETURN, 7: RETURN}
 # COM_RCL_EXCEPT / COM_DLL_EXCEPT bits: the activities they exempt
-RCL_EXCEPT = {0: (Activity.MISSION,), 1: (Activity.HOLD, Activity.TAKEOFF, Activity.LAND, Activity.RTL),
+RCL_EXCEPT = {0: (Activity.MISSION,), 1: (Activity.HOLD, Activity.TAKEOFF, Activity.LAND, Activity.RTL,
+                                           Activity.ORBIT),
               2: (Activity.OFFBOARD,)}
 DLL_EXCEPT = {0: (Activity.MISSION,), 1: (Activity.HOLD,), 2: (Activity.OFFBOARD,)}
 
@@ -76,7 +77,7 @@ class Failsafe:
         if self._pending is not None and t >= self._pending[0] - 1e-9:
             _, action, cause = self._pending
             self._pending = None
-            self._act(action, cause, t)
+            self.act(action, cause, t)
 
     def _watch_manual(self, t: float) -> None:
         manual = self.v.manual
@@ -142,25 +143,31 @@ class Failsafe:
             v.set_mode(v.p.mode(v.p.hold_mode), t)
             self._pending = (t + delay, action, cause)
             return
-        self._act(action, cause, t)
+        self.act(action, cause, t)
 
-    def _act(self, action: str, cause: str, t: float) -> None:
+    def act(self, action: str, cause: str, t: float, say=None) -> None:
+        """Take a failsafe action now; say(what) reports it (default: the failsafe's wording)."""
         v = self.v
+        say = say or (lambda what: self._say(cause, what))
         if not v.armed:
             return
         if v.landed or action in (DISARM, TERMINATE):
-            what = "Terminate" if action == TERMINATE else "Disarm"
-            self._say(cause, what)
+            say("Terminate" if action == TERMINATE else "Disarm")
             v.disarm(f"Failsafe: disarmed ({cause})")
             return
         if v.activity is Activity.LAND:  # already landing: both autopilots go on landing
-            self._say(cause, "continue landing")
+            say("continue landing")
             return
-        self._say(cause, action)
+        if v.activity is Activity.RTL and action in (RETURN, SMART_RTL):
+            say("continue returning")
+            return
+        say(action)
         mode = {HOLD: v.p.hold_mode, RETURN: v.p.rtl_mode, LAND: v.p.land_mode,
                 SMART_RTL: "SMART_RTL", BRAKE: "BRAKE"}[action]
         if v.set_mode(v.p.mode(mode), t) != mavlink.MAV_RESULT_ACCEPTED:
             v.set_mode(v.p.mode(v.p.land_mode), t)
+        elif action == HOLD:  # here, even if it was in the Hold mode already flying a goto
+            v.hold_position()
 
     def _say(self, cause: str, action: str) -> None:
         text = f"Failsafe: {cause}: {action}" if self._px4 else f"{cause} Failsafe: {action}"

@@ -22,6 +22,7 @@ class Activity(enum.Enum):
     LAND = "land"
     RTL = "rtl"
     MISSION = "mission"  # flying the stored mission (mission_exec.py)
+    ORBIT = "orbit"  # circling a point (orbit.py: PX4 Orbit, ArduCopter CIRCLE)
 
 
 @dataclass(frozen=True)
@@ -89,6 +90,7 @@ PX4 = Personality(
         Mode("MANUAL", _px4(1), Activity.HOLD, autonomous=False, sticks="stabilized"),
         Mode("ALTCTL", _px4(2), Activity.HOLD, autonomous=False, sticks="altitude"),
         Mode("POSCTL", _px4(3), Activity.HOLD, autonomous=False, sticks="position"),
+        Mode("ORBIT", _px4(3, 1), Activity.ORBIT),  # PX4 reports Orbit as POSCTL's sub-mode 1
         Mode("ACRO", _px4(5), Activity.HOLD, autonomous=False, sticks="acro"),
         Mode("AUTO_TAKEOFF", _px4(4, 2), Activity.TAKEOFF),
         Mode("AUTO_LOITER", _px4(4, 3), Activity.HOLD),
@@ -123,6 +125,7 @@ ARDUPILOT = Personality(
         Mode("AUTO", 3, Activity.MISSION),
         Mode("GUIDED", 4, Activity.OFFBOARD),
         Mode("LOITER", 5, Activity.HOLD, sticks="position"),
+        Mode("CIRCLE", 7, Activity.ORBIT),
         Mode("RTL", 6, Activity.RTL),
         Mode("LAND", 9, Activity.LAND),
         Mode("POSHOLD", 16, Activity.HOLD, autonomous=False, sticks="position"),

@@ -25,6 +25,7 @@ from quadsitl.core.params import Config, paper
 from quadsitl.mavlink import dialects
 from quadsitl.mavlink.protocol import Link, Received
 from quadsitl.sitl import calibration, commands, params_protocol, services
+from quadsitl.sitl.geofence import Geofence
 from quadsitl.sitl.health import Health
 from quadsitl.sitl.mission_exec import MissionExecutor
 from quadsitl.sitl.mission_protocol import Item, MissionProtocol
@@ -178,6 +179,7 @@ class Simulator:
             self.personality.name, lambda sev, text, console: self.event(sev, text, i, console),
             lambda li, msg: self._send_safely(self.links[li], lambda: msg, v.sysid))
         v.mission = MissionExecutor(v, self.missions[i], self.telemetry[i].to_ned)
+        v.geofence = Geofence(v, self.missions[i], self.telemetry[i].to_ned)
 
     def reboot(self, i: int) -> None:
         """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: back to the start condition, with the stored
@@ -412,9 +414,13 @@ class Simulator:
         self._send_mission_news()
 
     def _send_mission_news(self) -> None:
-        """MISSION_CURRENT and MISSION_ITEM_REACHED from the mission executors, to every link."""
-        for v in self.vehicles:
+        """MISSION_CURRENT and MISSION_ITEM_REACHED from the mission executors, and ORBIT_EXECUTION_STATUS
+        from an orbit, to every link."""
+        for v, tel in zip(self.vehicles, self.telemetry):
             news, v.mission.outbox = v.mission.outbox, []
+            status = v.orbit.status_message(self.t, tel)  # ORBIT_EXECUTION_STATUS while orbiting
+            if status is not None:
+                news.append(status)
             for msg in news:
                 for link in self.links:
                     self._send_safely(link, lambda m=msg: m, v.sysid)

@@ -52,9 +52,9 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
 }
 
-# SYS_STATUS sensor bits: what the simulated vehicle has (present, enabled, and healthy). There is no
-# geofence: its bit is only set in the health word, meaning "no fault", because MAVProxy's fence module
-# announces "fence breach" when the health bit is clear, present or not.
+# SYS_STATUS sensor bits: what the simulated vehicle has (present, enabled, and healthy). The geofence
+# bit is present and enabled only while the fence is on (geofence.py); its health bit is set unless
+# the fence is breached, because MAVProxy's fence module announces "fence breach" when it is clear.
 _SENSORS = (
     M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG
     | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | M.MAV_SYS_STATUS_SENSOR_GPS
@@ -63,7 +63,7 @@ _SENSORS = (
     | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
     | M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_SENSOR_BATTERY | M.MAV_SYS_STATUS_PREARM_CHECK
 )
-_HEALTH = _SENSORS | M.MAV_SYS_STATUS_GEOFENCE
+_FENCE = M.MAV_SYS_STATUS_GEOFENCE
 # AUTOPILOT_VERSION capabilities: what the vehicle serves. Not MISSION_INT / MISSION_FLOAT (no mission
 # is stored: MAVSDK then refuses mission transfers at once instead of uploading into a refusal), not
 # FTP (every file operation is answered NAK), no fence, rally, terrain or flight termination.
@@ -195,7 +195,8 @@ class Telemetry:
 
     def sys_status_fields(self, t: float) -> tuple:
         errors = self.errors() if self.errors is not None else (0, 0, 0, 0, 0, 0)
-        return (_SENSORS, _SENSORS, _HEALTH, 0, BATTERY_MV, -1, 100, *errors)
+        fence = self.v.geofence.sys_status_bits() if self.v.geofence is not None else (0, 0, _FENCE)
+        return (_SENSORS | fence[0], _SENSORS | fence[1], _SENSORS | fence[2], 0, BATTERY_MV, -1, 100, *errors)
 
     def sys_status(self, t: float):
         return M.MAVLink_sys_status_message(*self.sys_status_fields(t))

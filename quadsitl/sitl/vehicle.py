@@ -18,6 +18,7 @@ from quadsitl.sitl import legs
 from quadsitl.sitl import setpoints as sp
 from quadsitl.sitl.failsafe import Failsafe
 from quadsitl.sitl.manual_control import ManualControl
+from quadsitl.sitl.orbit import Orbit
 from quadsitl.sitl.modes import Activity, Mode, Personality
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
@@ -71,6 +72,8 @@ class Vehicle:
         self.mission = None  # its MissionExecutor (mission_exec.py), attached by the simulator
         self.manual = ManualControl(self)  # the sticks and how the manual modes fly them
         self.failsafe = Failsafe(self)  # manual-input and GCS-link loss
+        self.geofence = None  # its Geofence (geofence.py), attached by the simulator
+        self.orbit = Orbit(self)  # the circle of PX4's Orbit and ArduCopter's CIRCLE
         self._hold()
 
     # --- views ---------------------------------------------------------------------------
@@ -137,6 +140,11 @@ class Vehicle:
             if self.activity in not_armable and not force:
                 self.emit(mavlink.MAV_SEVERITY_WARNING, f"Arming denied: not armable in {self.mode.name}")
                 return TEMP_REJECTED
+            fence = self.geofence.arming_refusal() if self.geofence is not None and not force else None
+            if fence is not None:
+                prefix = "Arming denied: " if self.p.name == "px4" else "PreArm: "
+                self.emit(mavlink.MAV_SEVERITY_CRITICAL, prefix + fence)
+                return DENIED
             self.fleet.arm(self.i, True)
             self._taken_off = not self.landed
             self._landed_t = t if self.landed else None
@@ -172,7 +180,7 @@ class Vehicle:
             return TEMP_REJECTED
         if mode.activity is Activity.TAKEOFF:
             return self.takeoff(None, t)
-        if mode.activity is Activity.RTL and self.landed:
+        if mode.activity in (Activity.RTL, Activity.ORBIT) and self.landed:
             self.emit(mavlink.MAV_SEVERITY_WARNING, f"{mode.name} rejected: landed")
             return TEMP_REJECTED
         if mode.activity is Activity.MISSION and self.mission is not None:
@@ -207,6 +215,8 @@ class Vehicle:
             self._hold()
         elif self.activity is Activity.MISSION:
             self.mission.enter(t)
+        elif self.activity is Activity.ORBIT:
+            self.orbit.enter()
 
     def hold_position(self) -> None:
         """Hold where it is, in the current mode (the sticks stopped flying it)."""
@@ -346,6 +356,8 @@ class Vehicle:
         w = self.row
         self._watch_ground(w, t, dt)
         self.failsafe.update(t)
+        if self.geofence is not None:
+            self.geofence.update(t)
         act = self.activity
         if act is Activity.OFFBOARD:
             if self.setpoint is not None and not self._stale and self._expired(t):
@@ -375,6 +387,8 @@ class Vehicle:
             self._land_step(t, dt)
         elif act is Activity.MISSION:
             self.mission.step(t, dt)
+        elif act is Activity.ORBIT:
+            self.orbit.step(t, dt)
 
     def _auto_speeds(self) -> tuple[float, float, float]:
         """Horizontal, climb and descent speed of auto flight: MPC_XY_CRUISE, MPC_Z_V_AUTO_UP/DN
