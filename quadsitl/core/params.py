@@ -473,6 +473,21 @@ class Orbit:
 
 
 @dataclass(frozen=True)
+class RallyPoints:
+    """Where RTL goes when rally points are stored (docs/sitl.md, "Rally points")."""
+
+    rtl_type: int = _p("RTL_TYPE", 0, "enum",
+                       "px4: RTL to 0 the closest of home and the rally points, 1 the closest rally "
+                       "point, 2 home, 3 as 0", 0, 3, kind=int)
+    include_home: int = _p("RALLY_INCL_HOME", 1, "bool",
+                           "ardupilot: home counts as a rally point for RTL", 0, 1, kind=int, px4=None,
+                           ardupilot=SAME)
+    limit_km: float = _p("RALLY_LIMIT_KM", 0.3, "km",
+                         "ardupilot: a closest rally point farther than this loses to a closer home "
+                         "(0: no limit)", 0.0, 1000.0, px4=None, ardupilot=SAME)
+
+
+@dataclass(frozen=True)
 class Config:
     """Everything that defines one vehicle's physics and control, in the simulator's units."""
 
@@ -486,6 +501,7 @@ class Config:
     failsafe: Failsafe = field(default_factory=Failsafe)
     geofence: Geofence = field(default_factory=Geofence)
     orbit: Orbit = field(default_factory=Orbit)
+    rally: RallyPoints = field(default_factory=RallyPoints)
     # The quantities set by name (a file, a TOML table, PARAM_SET): for_personality keeps them.
     user_set: frozenset[str] = field(default=frozenset(), compare=False, repr=False)
 
@@ -613,7 +629,7 @@ class ParamName:
 _GROUPS = {"plant": Plant, "gains": Gains, "outer": OuterLoop, "nav": Navigation,
            "setpoints": Setpoints, "landing": Landing,
            "manual": Manual, "failsafe": Failsafe,
-           "geofence": Geofence, "orbit": Orbit}
+           "geofence": Geofence, "orbit": Orbit, "rally": RallyPoints}
 
 
 def _bind(spec: ParamSpec, n: Name) -> ParamName:

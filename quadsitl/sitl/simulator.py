@@ -32,6 +32,7 @@ from quadsitl.sitl.mission_protocol import Item, MissionProtocol
 from quadsitl.sitl.modes import PERSONALITIES
 from quadsitl.sitl.param_files import ParamStorage
 from quadsitl.sitl.params_protocol import ParamTable
+from quadsitl.sitl.rally import Rally
 from quadsitl.sitl.messages import Table
 from quadsitl.sitl.telemetry import Home, StreamGroup, Telemetry
 from quadsitl.sitl.telemetry_batch import Streamer
@@ -180,6 +181,7 @@ class Simulator:
             lambda li, msg: self._send_safely(self.links[li], lambda: msg, v.sysid))
         v.mission = MissionExecutor(v, self.missions[i], self.telemetry[i].to_ned)
         v.geofence = Geofence(v, self.missions[i], self.telemetry[i].to_ned)
+        v.rally = Rally(v, self.missions[i], self.telemetry[i].to_ned)
 
     def reboot(self, i: int) -> None:
         """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: back to the start condition, with the stored

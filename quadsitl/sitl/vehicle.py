@@ -73,6 +73,8 @@ class Vehicle:
         self.manual = ManualControl(self)  # the sticks and how the manual modes fly them
         self.failsafe = Failsafe(self)  # manual-input and GCS-link loss
         self.geofence = None  # its Geofence (geofence.py), attached by the simulator
+        self.rally = None  # its Rally points (rally.py), attached by the simulator
+        self._rtl_target, self._rtl_label = (0.0, 0.0), "home"  # where RTL is going
         self.orbit = Orbit(self)  # the circle of PX4's Orbit and ArduCopter's CIRCLE
         self._hold()
 
@@ -531,9 +533,11 @@ class Vehicle:
             self.fleet.arm(self.i, False)
 
     def _start_rtl(self) -> None:
-        """RTL: climb to RTL_RETURN_ALT / RTL_ALT above home if lower, fly home at the auto speed,
-        land there (navigator rtl_direct.cpp, ArduCopter mode_rtl.cpp; without their cones)."""
+        """RTL: climb to RTL_RETURN_ALT / RTL_ALT above home if lower, fly home (or to the rally
+        point rally.py picks) at the auto speed, land there (navigator rtl_direct.cpp, ArduCopter mode_rtl.cpp; without their cones)."""
         w = self.row
+        self._rtl_target, self._rtl_label = self.rally.rtl_destination() if self.rally is not None \
+            else ((self.home_ned[0], self.home_ned[1]), "home")
         return_z = self.home_ned[2] - self.config.nav.return_alt_m
         if w[rec.Z] > return_z:
             self._rtl_phase = "climb"
@@ -543,7 +547,7 @@ class Vehicle:
 
     def _rtl_return(self, z: float) -> None:
         self._rtl_phase = "return"
-        self._leg = legs.leg_to(self.row, (self.home_ned[0], self.home_ned[1], z), self._leg)
+        self._leg = legs.leg_to(self.row, (*self._rtl_target, z), self._leg)
 
     def _rtl_step(self, t: float, dt: float) -> None:
         """Climb, then return; home is reached within the acceptance radius (NAV_ACC_RAD /
@@ -553,9 +557,9 @@ class Vehicle:
         if self._rtl_phase == "climb":
             if self._leg.done and abs(w[rec.Z] - self._leg.goal[2]) < ALT_REACHED_M:
                 self._rtl_return(self._leg.goal[2])
-        elif math.hypot(w[rec.X] - self.home_ned[0], w[rec.Y] - self.home_ned[1]) \
+        elif math.hypot(w[rec.X] - self._rtl_target[0], w[rec.Y] - self._rtl_target[1]) \
                 < self.config.nav.acceptance_radius_m:
             self._rtl_phase = "land"
             self.activity = Activity.LAND
             self._descend()
-            self.emit(mavlink.MAV_SEVERITY_INFO, "RTL: landing at home")
+            self.emit(mavlink.MAV_SEVERITY_INFO, f"RTL: landing at {self._rtl_label}")
