@@ -141,7 +141,8 @@ def _unsigned_twin(signed: bytes) -> bytes:
 
 # Sent outside the streams: events, health, and the mission executor's progress reports.
 _NOT_STREAMED = {M.MAVLINK_MSG_ID_STATUSTEXT, M.MAVLINK_MSG_ID_NAMED_VALUE_INT,
-                 M.MAVLINK_MSG_ID_MISSION_CURRENT, M.MAVLINK_MSG_ID_MISSION_ITEM_REACHED}
+                 M.MAVLINK_MSG_ID_MISSION_CURRENT, M.MAVLINK_MSG_ID_MISSION_ITEM_REACHED,
+                 M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS}
 
 
 class _Reference:
@@ -149,8 +150,8 @@ class _Reference:
     every vehicle's on every link, asked at the same ticks), each built by Telemetry.build and packed
     by pymavlink, numbered consecutively for that sender on that link. Besides the streams a tick may
     send events (STATUSTEXT, health's NAMED_VALUE_INT, a mission's MISSION_CURRENT and
-    MISSION_ITEM_REACHED) and, before the streams, the HEARTBEAT that announces a change of mode or
-    arming."""
+    MISSION_ITEM_REACHED, an orbit's ORBIT_EXECUTION_STATUS) and, before the streams, the HEARTBEAT
+    that announces a change of mode or arming."""
 
     def __init__(self, sim: Simulator) -> None:
         self.sim = sim
