@@ -278,7 +278,7 @@ class ManualControl:
             return -down * (0.5 - dz - s.throttle) / (0.5 - dz)
         return 0.0
 
-    def _vertical(self, w, s: Sticks) -> None:
+    def _vertical(self, w, s: Sticks) -> int:
         """Climb at the stick's rate, or hold the altitude where the stick was centred; on the
         ground with no climb asked, rest at idle."""
         climb = self._climb_rate(s)
