@@ -26,12 +26,14 @@ from quadsitl.mavlink import dialects
 from quadsitl.mavlink.protocol import Link, Received
 from quadsitl.mavlink.signing import now_timestamp
 from quadsitl.autopilot import calibration, commands, params_protocol, services
+from quadsitl.autopilot.geofence import Geofence
 from quadsitl.autopilot.health import Health
 from quadsitl.autopilot.mission_exec import MissionExecutor
 from quadsitl.autopilot.mission_protocol import Item, MissionProtocol
 from quadsitl.autopilot.modes import PERSONALITIES
 from quadsitl.autopilot.param_files import ParamStorage
 from quadsitl.autopilot.params_protocol import ParamTable
+from quadsitl.autopilot.rally import Rally
 from quadsitl.autopilot.messages import Table
 from quadsitl.autopilot.telemetry import Home, StreamGroup, Telemetry
 from quadsitl.autopilot.telemetry_batch import Streamer
@@ -154,6 +156,8 @@ class Simulator:
             "MISSION_ITEM": self._on_mission_item, "MISSION_ITEM_INT": self._on_mission_item,
             "MISSION_SET_CURRENT": self._on_mission_set_current,
             "SETUP_SIGNING": self._on_setup_signing,
+            "MANUAL_CONTROL": self._on_manual_control,
+            "RC_CHANNELS_OVERRIDE": lambda li, rx, v: v.manual.on_rc_override(rx.msg, self.t),
             "LOG_REQUEST_LIST": lambda li, rx, v: self._reply(li, rx, v, services.log_entry_reply(rx.msg)),
         }
         if self.personality.name == "ardupilot":  # ArduCopter's accel calibration reads a GCS's ACKs
@@ -179,6 +183,8 @@ class Simulator:
             self.personality.name, lambda sev, text, console: self.event(sev, text, i, console),
             lambda li, msg: self._send_safely(self.links[li], lambda: msg, v.sysid))
         v.mission = MissionExecutor(v, self.missions[i], self.telemetry[i].to_ned)
+        v.geofence = Geofence(v, self.missions[i], self.telemetry[i].to_ned)
+        v.rally = Rally(v, self.missions[i], self.telemetry[i].to_ned)
 
     def reboot(self, i: int) -> None:
         """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: back to the start condition, with the stored
@@ -310,6 +316,8 @@ class Simulator:
         kind = dialects.name(msg)
         if kind is None:  # an id outside the dialect: counted by the link (rx_unknown), not acted on
             return
+        for v in self.vehicles:  # what keeps the GCS link alive (failsafe.py)
+            v.failsafe.heard(msg, self.t)
         if kind == "PING":
             self._reply_any(li, rx, services.ping_reply(msg))
             return
@@ -411,9 +419,13 @@ class Simulator:
         self._send_mission_news()
 
     def _send_mission_news(self) -> None:
-        """MISSION_CURRENT and MISSION_ITEM_REACHED from the mission executors, to every link."""
-        for v in self.vehicles:
+        """MISSION_CURRENT and MISSION_ITEM_REACHED from the mission executors, and ORBIT_EXECUTION_STATUS
+        from an orbit, to every link."""
+        for v, tel in zip(self.vehicles, self.telemetry):
             news, v.mission.outbox = v.mission.outbox, []
+            status = v.orbit.status_message(self.t, tel)  # ORBIT_EXECUTION_STATUS while orbiting
+            if status is not None:
+                news.append(status)
             for msg in news:
                 for link in self.links:
                     self._send_safely(link, lambda m=msg: m, v.sysid)
@@ -462,6 +474,11 @@ class Simulator:
             pv = table.value_message(name)
             for link in self.links:  # PX4 broadcasts a changed value so every GCS stays in step
                 link.send(pv, v.sysid, self.t, compid=COMPID)
+
+    def _on_manual_control(self, li: int, rx: Received, v: Vehicle) -> None:
+        """MANUAL_CONTROL names its vehicle in `target` (no target_system field)."""
+        if rx.msg.target in (0, v.sysid):
+            v.manual.on_manual_control(rx.msg, self.t)
 
     def _on_setup_signing(self, li: int, rx: Received, v: Vehicle) -> None:
         """Refused: the key comes only from --signing-key (a key sent over the link would travel

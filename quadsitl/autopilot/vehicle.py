@@ -16,6 +16,9 @@ from quadsitl.core.params import Config
 from quadsitl.autopilot import land_detector as ld
 from quadsitl.autopilot import legs
 from quadsitl.autopilot import setpoints as sp
+from quadsitl.autopilot.failsafe import Failsafe
+from quadsitl.autopilot.manual_control import ManualControl
+from quadsitl.autopilot.orbit import Orbit
 from quadsitl.autopilot.modes import Activity, Mode, Personality
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
@@ -68,6 +71,12 @@ class Vehicle:
         self._landed_t: float | None = None  # when landing was detected, armed
         self.home_ned = (0.0, 0.0, 0.0)  # where home is in the local frame (DO_SET_HOME moves it)
         self.mission = None  # its MissionExecutor (mission_exec.py), attached by the simulator
+        self.manual = ManualControl(self)  # the sticks and how the manual modes fly them
+        self.failsafe = Failsafe(self)  # manual-input and GCS-link loss
+        self.geofence = None  # its Geofence (geofence.py), attached by the simulator
+        self.rally = None  # its Rally points (rally.py), attached by the simulator
+        self._rtl_target, self._rtl_label = (0.0, 0.0), "home"  # where RTL is going
+        self.orbit = Orbit(self)  # the circle of PX4's Orbit and ArduCopter's CIRCLE
         self._hold()
 
     # --- views ---------------------------------------------------------------------------
@@ -134,6 +143,11 @@ class Vehicle:
             if self.activity in not_armable and not force:
                 self.emit(mavlink.MAV_SEVERITY_WARNING, f"Arming denied: not armable in {self.mode.name}")
                 return TEMP_REJECTED
+            fence = self.geofence.arming_refusal() if self.geofence is not None and not force else None
+            if fence is not None:
+                prefix = "Arming denied: " if self.p.name == "px4" else "PreArm: "
+                self.emit(mavlink.MAV_SEVERITY_CRITICAL, prefix + fence)
+                return DENIED
             self.fleet.arm(self.i, True)
             self._taken_off = not self.landed
             self._landed_t = t if self.landed else None
@@ -169,7 +183,7 @@ class Vehicle:
             return TEMP_REJECTED
         if mode.activity is Activity.TAKEOFF:
             return self.takeoff(None, t)
-        if mode.activity is Activity.RTL and self.landed:
+        if mode.activity in (Activity.RTL, Activity.ORBIT) and self.landed:
             self.emit(mavlink.MAV_SEVERITY_WARNING, f"{mode.name} rejected: landed")
             return TEMP_REJECTED
         if mode.activity is Activity.MISSION and self.mission is not None:
@@ -186,6 +200,7 @@ class Vehicle:
         self.mode = mode
         self.activity = activity or mode.activity
         self._leg = None
+        self.manual.reset()
         w = self.row
         if self.activity is Activity.OFFBOARD:
             fresh = self.setpoint is not None and self._fresh(t)
@@ -203,6 +218,12 @@ class Vehicle:
             self._hold()
         elif self.activity is Activity.MISSION:
             self.mission.enter(t)
+        elif self.activity is Activity.ORBIT:
+            self.orbit.enter()
+
+    def hold_position(self) -> None:
+        """Hold where it is, in the current mode (the sticks stopped flying it)."""
+        self._hold()
 
     def _hold(self) -> None:
         """Hold where it is; on the ground that means idle, not hovering at z = 0 (which would
@@ -337,6 +358,9 @@ class Vehicle:
         """Advance the mode logic to time t, before the physics step from t to t + dt."""
         w = self.row
         self._watch_ground(w, t, dt)
+        self.failsafe.update(t)
+        if self.geofence is not None:
+            self.geofence.update(t)
         act = self.activity
         if act is Activity.OFFBOARD:
             if self.setpoint is not None and not self._stale and self._expired(t):
@@ -346,7 +370,8 @@ class Vehicle:
                 w[rec.C_PSI] = math.remainder(w[rec.C_PSI] + self.setpoint.yaw_rate * dt, 2 * math.pi)
             self._fly_leg(dt)
         elif act is Activity.HOLD:
-            self._fly_leg(dt)
+            if not self.manual.fly(t, dt):
+                self._fly_leg(dt)
         elif act is Activity.TAKEOFF:
             self._fly_leg(dt, climb=self._takeoff_speed())
             if abs(w[rec.Z] - self._takeoff_z) < TAKEOFF_DONE_M:
@@ -365,6 +390,8 @@ class Vehicle:
             self._land_step(t, dt)
         elif act is Activity.MISSION:
             self.mission.step(t, dt)
+        elif act is Activity.ORBIT:
+            self.orbit.step(t, dt)
 
     def _auto_speeds(self) -> tuple[float, float, float]:
         """Horizontal, climb and descent speed of auto flight: MPC_XY_CRUISE, MPC_Z_V_AUTO_UP/DN
@@ -516,9 +543,11 @@ class Vehicle:
             self.fleet.arm(self.i, False)
 
     def _start_rtl(self) -> None:
-        """RTL: climb to RTL_RETURN_ALT / RTL_ALT above home if lower, fly home at the auto speed,
-        land there (navigator rtl_direct.cpp, ArduCopter mode_rtl.cpp; without their cones)."""
+        """RTL: climb to RTL_RETURN_ALT / RTL_ALT above home if lower, fly home (or to the rally
+        point rally.py picks) at the auto speed, land there (navigator rtl_direct.cpp, ArduCopter mode_rtl.cpp; without their cones)."""
         w = self.row
+        self._rtl_target, self._rtl_label = self.rally.rtl_destination() if self.rally is not None \
+            else ((self.home_ned[0], self.home_ned[1]), "home")
         return_z = self.home_ned[2] - self.config.nav.return_alt_m
         if w[rec.Z] > return_z:
             self._rtl_phase = "climb"
@@ -528,7 +557,7 @@ class Vehicle:
 
     def _rtl_return(self, z: float) -> None:
         self._rtl_phase = "return"
-        self._leg = legs.leg_to(self.row, (self.home_ned[0], self.home_ned[1], z), self._leg)
+        self._leg = legs.leg_to(self.row, (*self._rtl_target, z), self._leg)
 
     def _rtl_step(self, t: float, dt: float) -> None:
         """Climb, then return; home is reached within the acceptance radius (NAV_ACC_RAD /
@@ -538,9 +567,9 @@ class Vehicle:
         if self._rtl_phase == "climb":
             if self._leg.done and abs(w[rec.Z] - self._leg.goal[2]) < ALT_REACHED_M:
                 self._rtl_return(self._leg.goal[2])
-        elif math.hypot(w[rec.X] - self.home_ned[0], w[rec.Y] - self.home_ned[1]) \
+        elif math.hypot(w[rec.X] - self._rtl_target[0], w[rec.Y] - self._rtl_target[1]) \
                 < self.config.nav.acceptance_radius_m:
             self._rtl_phase = "land"
             self.activity = Activity.LAND
             self._descend()
-            self.emit(mavlink.MAV_SEVERITY_INFO, "RTL: landing at home")
+            self.emit(mavlink.MAV_SEVERITY_INFO, f"RTL: landing at {self._rtl_label}")

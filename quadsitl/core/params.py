@@ -332,6 +332,179 @@ class Landing:
 
 
 @dataclass(frozen=True)
+class Manual:
+    """How the sticks (MANUAL_CONTROL, RC_CHANNELS_OVERRIDE) fly the manual modes (docs/sitl.md,
+    "Manual control"): the autopilots' names and defaults (PX4 v1.15 mc_pos_control and
+    mc_rate_control parameters, ArduCopter 4.5). ArduCopter's lean angle is ANGLE_MAX (the outer
+    loop's tilt limit) and its climb rate PILOT_SPEED_UP/DN; PX4's climb rate is MPC_Z_VEL_MAX_UP/DN."""
+
+    tilt_max_deg: float = _p("MPC_MAN_TILT_MAX", 35.0, "deg",
+                             "px4: tilt at full roll/pitch stick in Stabilized and Altitude", 1.0, 70.0)
+    yaw_rate_deg_s: float = _p("MPC_MAN_Y_MAX", 150.0, "deg/s",
+                               "yaw rate at full yaw stick (not Acro)", 0.0, 400.0,
+                               ardupilot=Name("PILOT_Y_RATE", lo=1.0, hi=500.0),
+                               defaults={"ardupilot": 202.5})
+    vel_manual_m_s: float = _p("MPC_VEL_MANUAL", 10.0, "m/s",
+                               "horizontal speed at full stick in Position (ardupilot: LOITER)", 0.2, 20.0,
+                               px4=Name("MPC_VEL_MANUAL", lo=3.0),
+                               ardupilot=Name("LOIT_SPEED", 100.0, "cm/s", lo=20.0, hi=3500.0),
+                               defaults={"ardupilot": 12.5})
+    hold_dz: float = _p("MPC_HOLD_DZ", 0.1, "norm",
+                        "px4: stick deadzone of Position and Altitude (fraction of the half range)",
+                        0.0, 1.0)
+    xy_expo: float = _p("MPC_XY_MAN_EXPO", 0.6, "norm", "px4: horizontal stick expo (0 linear, 1 cubic)",
+                        0.0, 1.0)
+    z_expo: float = _p("MPC_Z_MAN_EXPO", 0.6, "norm", "px4: throttle stick expo (0 linear, 1 cubic)",
+                       0.0, 1.0)
+    yaw_expo: float = _p("MPC_YAW_EXPO", 0.6, "norm", "px4: yaw stick expo (0 linear, 1 cubic)", 0.0, 1.0)
+    pilot_speed_up_m_s: float = _p("PILOT_SPEED_UP", 2.5, "m/s",
+                                   "ardupilot: climb rate at full throttle (ALT_HOLD, LOITER)", 0.5, 5.0,
+                                   px4=None, ardupilot=Name("PILOT_SPEED_UP", 100.0, "cm/s"))
+    pilot_speed_dn_m_s: float = _p("PILOT_SPEED_DN", 0.0, "m/s",
+                                   "ardupilot: descent rate at zero throttle (0: PILOT_SPEED_UP)", 0.0, 5.0,
+                                   px4=None, ardupilot=Name("PILOT_SPEED_DN", 100.0, "cm/s"))
+    thr_dz_pwm: float = _p("THR_DZ", 100.0, "PWM",
+                           "ardupilot: throttle deadzone above and below mid-stick (ALT_HOLD, LOITER)",
+                           0.0, 300.0, px4=None, ardupilot=Name("THR_DZ", kind=int))
+    rp_dz_pwm: float = _p("RC1_DZ", 20.0, "PWM", "ardupilot: roll and pitch stick deadzone", 0.0, 200.0,
+                          px4=None, ardupilot=(Name("RC1_DZ", kind=int), Name("RC2_DZ", kind=int)))
+    yaw_dz_pwm: float = _p("RC4_DZ", 20.0, "PWM", "ardupilot: yaw stick deadzone", 0.0, 200.0, px4=None,
+                           ardupilot=Name("RC4_DZ", kind=int))
+    acro_roll_deg_s: float = _p("MC_ACRO_R_MAX", 720.0, "deg/s",
+                                "Acro roll rate at full stick (ardupilot: roll and pitch)", 0.0, 1800.0,
+                                ardupilot=Name("ACRO_RP_RATE", lo=1.0),
+                                defaults={"ardupilot": 360.0})
+    acro_pitch_deg_s: float = _p("MC_ACRO_P_MAX", 720.0, "deg/s",
+                                 "px4: Acro pitch rate at full stick", 0.0, 1800.0)
+    acro_yaw_deg_s: float = _p("MC_ACRO_Y_MAX", 540.0, "deg/s", "Acro yaw rate at full stick", 0.0,
+                               1800.0, ardupilot=Name("ACRO_Y_RATE", lo=1.0),
+                               defaults={"ardupilot": 202.5})
+    acro_expo: float = _p("MC_ACRO_EXPO", 0.69, "norm", "Acro roll/pitch expo", 0.0, 1.0,
+                          ardupilot=Name("ACRO_RP_EXPO", hi=0.95), defaults={"ardupilot": 0.3})
+    acro_expo_y: float = _p("MC_ACRO_EXPO_Y", 0.69, "norm", "Acro yaw expo", 0.0, 1.0,
+                            ardupilot=Name("ACRO_Y_EXPO", hi=0.95), defaults={"ardupilot": 0.0})
+    acro_trainer: int = _p("ACRO_TRAINER", 2, "enum",
+                           "ardupilot ACRO: 0 off, 1 self-levelling, 2 self-levelling and lean limited "
+                           "to ANGLE_MAX", 0, 2, kind=int, px4=None, ardupilot=SAME)
+    manthr_min: float = _p("MPC_MANTHR_MIN", 0.08, "norm",
+                           "px4: collective thrust at zero throttle in Stabilized", 0.0, 1.0)
+    acro_superexpo: float = _p("MC_ACRO_SUPEXPO", 0.7, "norm", "px4: Acro roll/pitch super-expo",
+                               0.0, 0.95)
+    acro_superexpo_y: float = _p("MC_ACRO_SUPEXPOY", 0.7, "norm", "px4: Acro yaw super-expo", 0.0, 0.95)
+    loss_s: float = _p("COM_RC_LOSS_T", 0.5, "s",
+                       "manual input counts as lost this long after the last stick message", 0.0,
+                       35.0, lo_open=True, ardupilot=Name("RC_FS_TIMEOUT", lo=0.1, hi=3.0),
+                       defaults={"ardupilot": 1.0})
+    override_s: float = _p("RC_OVERRIDE_TIME", 3.0, "s",
+                           "ardupilot: an RC override (RC_CHANNELS_OVERRIDE, MANUAL_CONTROL) holds this "
+                           "long after its message", 0.1, 120.0, px4=None, ardupilot=SAME)
+    in_mode: int = _p("COM_RC_IN_MODE", 3, "enum",
+                      "px4: stick source: 0 RC (RC_CHANNELS_OVERRIDE) only, 1 joystick (MANUAL_CONTROL) "
+                      "only, 2 either with fallback, 3 the first seen, 4 none", 0, 4, kind=int)
+    map_roll: int = _p("RC_MAP_ROLL", 1, "channel", "RC_CHANNELS_OVERRIDE channel of the roll stick",
+                       1, 18, kind=int, ardupilot="RCMAP_ROLL")
+    map_pitch: int = _p("RC_MAP_PITCH", 2, "channel", "RC_CHANNELS_OVERRIDE channel of the pitch stick",
+                        1, 18, kind=int, ardupilot="RCMAP_PITCH")
+    map_throttle: int = _p("RC_MAP_THROTTLE", 3, "channel",
+                           "RC_CHANNELS_OVERRIDE channel of the throttle stick", 1, 18, kind=int,
+                           ardupilot="RCMAP_THROTTLE")
+    map_yaw: int = _p("RC_MAP_YAW", 4, "channel", "RC_CHANNELS_OVERRIDE channel of the yaw stick",
+                      1, 18, kind=int, ardupilot="RCMAP_YAW")
+
+
+@dataclass(frozen=True)
+class Failsafe:
+    """The manual-input and GCS-link failsafes (docs/sitl.md, "Failsafes"): what each autopilot
+    does when stick input or the ground station goes quiet, with its names and defaults (PX4 v1.15
+    commander, ArduCopter 4.5). The manual-input timeouts are Manual's COM_RC_LOSS_T / RC_FS_TIMEOUT."""
+
+    rc_loss_act: int = _p("NAV_RCL_ACT", 2, "enum",
+                          "px4: on manual-input loss 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm",
+                          1, 6, kind=int)
+    rc_loss_except: int = _p("COM_RCL_EXCEPT", 0, "bitmask",
+                             "px4: no manual-input failsafe in bit 0 Mission, 1 Hold/Takeoff/Land/Return, "
+                             "2 Offboard", 0, 31, kind=int)
+    fs_thr_enable: int = _p("FS_THR_ENABLE", 1, "enum",
+                            "ardupilot: on manual-input loss 0 nothing, 1 RTL, 3 LAND, 4 SmartRTL or RTL, "
+                            "5 SmartRTL or LAND, 6 RTL, 7 BRAKE or LAND", 0, 7, kind=int, px4=None,
+                            ardupilot=SAME)
+    dl_loss_act: int = _p("NAV_DLL_ACT", 0, "enum",
+                          "px4: on GCS link loss 0 nothing, 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm",
+                          0, 6, kind=int)
+    dl_loss_except: int = _p("COM_DLL_EXCEPT", 0, "bitmask",
+                             "px4: no GCS-link failsafe in bit 0 Mission, 1 Hold, 2 Offboard", 0, 7, kind=int)
+    dl_loss_s: float = _p("COM_DL_LOSS_T", 10.0, "s",
+                          "the GCS link counts as lost this long after the GCS's last heartbeat "
+                          "(ardupilot: its last message)", 1.0, 300.0, lo_open=False,
+                          px4=Name("COM_DL_LOSS_T", lo=5.0, hi=300.0),
+                          ardupilot=Name("FS_GCS_TIMEOUT", lo=2.0, hi=120.0), defaults={"ardupilot": 5.0})
+    fs_gcs_enable: int = _p("FS_GCS_ENABLE", 0, "enum",
+                            "ardupilot: on GCS link loss 0 nothing, 1 RTL, 3 SmartRTL or RTL, 4 SmartRTL "
+                            "or LAND, 5 LAND, 6 RTL", 0, 7, kind=int, px4=None, ardupilot=SAME)
+    gcs_sysid: int = _p("SYSID_MYGCS", 255, "sysid",
+                        "ardupilot: the system id whose messages keep the GCS link alive", 1, 255,
+                        kind=int, px4=None, ardupilot=SAME)
+    action_delay_s: float = _p("COM_FAIL_ACT_T", 5.0, "s",
+                               "px4: Hold this long before a failsafe's action (0: at once)", 0.0, 25.0)
+
+
+@dataclass(frozen=True)
+class Geofence:
+    """The geofence (docs/sitl.md, "Geofence"): the uploaded fence list and the circle and ceiling
+    about home, with each autopilot's names and defaults (PX4 v1.15 navigator, ArduCopter 4.5 AC_Fence)."""
+
+    action: int = _p("GF_ACTION", 2, "enum",
+                     "px4: on a breach 0 nothing, 1 warn, 2 Hold, 3 Return, 4 Terminate, 5 Land", 0, 5,
+                     kind=int)
+    max_hor_m: float = _p("GF_MAX_HOR_DIST", 0.0, "m",
+                          "largest horizontal distance from home (0: none; ardupilot: FENCE_TYPE bit 1)",
+                          0.0, 10000.0, ardupilot=Name("FENCE_RADIUS", lo=30.0),
+                          defaults={"ardupilot": 150.0})
+    max_ver_m: float = _p("GF_MAX_VER_DIST", 0.0, "m",
+                          "largest height above home (0: none; ardupilot: FENCE_TYPE bit 0)", 0.0, 1000.0,
+                          ardupilot=Name("FENCE_ALT_MAX", lo=10.0), defaults={"ardupilot": 100.0})
+    enable: int = _p("FENCE_ENABLE", 0, "bool", "ardupilot: 1 the fence is on", 0, 1, kind=int, px4=None,
+                     ardupilot=SAME)
+    types: int = _p("FENCE_TYPE", 7, "bitmask",
+                    "ardupilot: 1 ceiling (FENCE_ALT_MAX), 2 circle (FENCE_RADIUS), 4 the uploaded "
+                    "polygons and circles", 0, 15, kind=int, px4=None, ardupilot=SAME)
+    fence_action: int = _p("FENCE_ACTION", 1, "enum",
+                           "ardupilot: on a breach 0 report, 1 RTL or LAND, 2 LAND, 3 SmartRTL or RTL, "
+                           "4 BRAKE or LAND, 5 SmartRTL or LAND", 0, 5, kind=int, px4=None, ardupilot=SAME)
+
+
+@dataclass(frozen=True)
+class Orbit:
+    """Circling a point (docs/sitl.md, "Orbit and CIRCLE"): PX4's DO_ORBIT limits and default yaw
+    (mc_pos_control), ArduCopter's CIRCLE mode."""
+
+    radius_max_m: float = _p("MC_ORBIT_RAD_MAX", 1000.0, "m", "px4: largest DO_ORBIT radius", 1.0, 10000.0)
+    yaw_mode: int = _p("MC_ORBIT_YAW_MOD", 0, "enum",
+                       "px4: DO_ORBIT yaw when param3 is not given: 0 front to centre, 1 initial "
+                       "heading, 2 uncontrolled, 3 front tangent, 4 RC", 0, 4, kind=int)
+    circle_radius_m: float = _p("CIRCLE_RADIUS", 10.0, "m", "ardupilot: CIRCLE's radius (0: turn on the spot)",
+                                0.0, 2000.0, px4=None, ardupilot=Name("CIRCLE_RADIUS", 100.0, "cm"))
+    circle_rate_deg_s: float = _p("CIRCLE_RATE", 20.0, "deg/s",
+                                  "ardupilot: CIRCLE's turn rate, positive clockwise", -90.0, 90.0,
+                                  px4=None, ardupilot=SAME)
+
+
+@dataclass(frozen=True)
+class RallyPoints:
+    """Where RTL goes when rally points are stored (docs/sitl.md, "Rally points")."""
+
+    rtl_type: int = _p("RTL_TYPE", 0, "enum",
+                       "px4: RTL to 0 the closest of home and the rally points, 1 the closest rally "
+                       "point, 2 home, 3 as 0", 0, 3, kind=int)
+    include_home: int = _p("RALLY_INCL_HOME", 1, "bool",
+                           "ardupilot: home counts as a rally point for RTL", 0, 1, kind=int, px4=None,
+                           ardupilot=SAME)
+    limit_km: float = _p("RALLY_LIMIT_KM", 0.3, "km",
+                         "ardupilot: a closest rally point farther than this loses to a closer home "
+                         "(0: no limit)", 0.0, 1000.0, px4=None, ardupilot=SAME)
+
+
+@dataclass(frozen=True)
 class Config:
     """Everything that defines one vehicle's physics and control, in the simulator's units."""
 
@@ -341,6 +514,11 @@ class Config:
     nav: Navigation = field(default_factory=Navigation)
     setpoints: Setpoints = field(default_factory=Setpoints)
     landing: Landing = field(default_factory=Landing)
+    manual: Manual = field(default_factory=Manual)
+    failsafe: Failsafe = field(default_factory=Failsafe)
+    geofence: Geofence = field(default_factory=Geofence)
+    orbit: Orbit = field(default_factory=Orbit)
+    rally: RallyPoints = field(default_factory=RallyPoints)
     # The quantities set by name (a file, a TOML table, PARAM_SET): for_personality keeps them.
     user_set: frozenset[str] = field(default=frozenset(), compare=False, repr=False)
 
@@ -466,7 +644,9 @@ class ParamName:
 
 
 _GROUPS = {"plant": Plant, "gains": Gains, "outer": OuterLoop, "nav": Navigation,
-           "setpoints": Setpoints, "landing": Landing}
+           "setpoints": Setpoints, "landing": Landing,
+           "manual": Manual, "failsafe": Failsafe,
+           "geofence": Geofence, "orbit": Orbit, "rally": RallyPoints}
 
 
 def _bind(spec: ParamSpec, n: Name) -> ParamName:
