@@ -57,7 +57,12 @@ def aux_records(ws: np.ndarray) -> np.ndarray:
     auxs[:, rec.RING_0 : rec.RING_IDX] = np.tile(ws[:, rec.MOTOR], (1, rec.RING_LEN))
     for w, aux in zip(ws, auxs):
         attitude_from_euler(w, aux)
+    auxs[:, rec.ENV_VEHICLE] = np.arange(ws.shape[0])  # the key of its environment's streams
     return auxs
+
+
+def _gust(config: Config) -> tuple[float, float, float]:
+    return config.air.gust_speed, config.air.gust_dir_deg, config.air.gust_time_s
 
 
 class Fleet:
@@ -120,10 +125,13 @@ class Fleet:
         """Replace vehicle i's parameters; they take effect at the next tick."""
         if config.plant.body and not self.configs[i].plant.body:
             attitude_from_euler(self.ws[i], self.aux[i])  # the Euler body left it behind
+        gust = _gust(self.configs[i]) != _gust(config)
         write_params(self.ws[i], config, self.dt)
         self.configs[i] = config
         if self.aux.shape[1] == 0 and needs_aux(self.ws[i : i + 1]):
             self.aux = aux_records(self.ws)  # the first to need one: every vehicle gets one
+        if gust and self.aux.shape[1]:
+            self.aux[i, rec.ENV_GUST_T] = 0.0  # a gust set is a gust started
 
     def set_param(self, i: int, name: str, value: float) -> Config:
         """Change one MAVLink-named parameter of vehicle i (validated; ConfigError if refused)."""
@@ -140,7 +148,11 @@ class Fleet:
         aux = self.aux[i]
         aux[:] = 0.0
         attitude_from_euler(w, aux)
+        if aux.shape[0]:
+            aux[rec.ENV_VEHICLE] = i
         w[rec.MEMORY] = 0.0
+        w[rec.OUTER_MEMORY] = 0.0
+        w[rec.AIR] = 0.0
         w[rec.COMMANDS] = 0.0
         w[rec.OUTPUTS] = 0.0
         w[rec.MOTOR] = 0.0

@@ -2,6 +2,7 @@
 
 One tick of one vehicle, on its record row (core/record.py), in this order:
 
+0. environment model/environment.py, with an auxiliary record: the wind (steady, turbulence, gust)
 1. estimation  estimation/truth.py: the state the controller acts on (the true state: the
                paper measures all twelve; a filter goes here, reading the sensors)
 2. outer loop  control/outer_loop.py, with a position/velocity target: attitude, ż references
@@ -10,12 +11,14 @@ One tick of one vehicle, on its record row (core/record.py), in this order:
                → the thrust and moments applied (ideal actuators: A·A⁻¹ is the identity)
 5. rigid body  one explicit-Euler or RK4 step of section 2.4, inputs held, by the row's SIM_BODY:
                model/rigid_body.py (0: Euler angles, the paper's) or model/rigid_body_quat.py
-               (1: a unit quaternion, every attitude)
+               (1: a unit quaternion, every attitude; with body drag on the air-relative
+               velocity, model/aerodynamics.py, inside its derivatives)
 6. contact     model/contact.py: the non-finite guard, the Euler-singularity guard (Euler body
                only), the ground
 
 Everything is a pure function of the row (and the vehicle's auxiliary record, when it has one) and
-dt; no clock, no I/O, no random numbers. One implementation serves one vehicle (the SITL) and 10⁶
+dt; no clock, no I/O; the environment's random draws are counter-based (core/streams.py), a pure
+function of the seed, the vehicle and the tick. One implementation serves one vehicle (the SITL) and 10⁶
 (batches): `advance(w, aux, dt, integrator, n)` runs n ticks of one row, and `step` runs it over
 every row of a batch. Within a call, what one tick hands the next (state, controller memory, the
 references it moves, rotor speeds) is kept in locals and written back once, and the outputs no later
@@ -35,14 +38,14 @@ from numba import njit
 from quadsitl.control import outer_loop, paper_pid
 from quadsitl.core import jit_cache
 from quadsitl.core.record import (
-    C_MODE, C_P, C_PHI, C_PSI, C_THETA, C_ZDOT, E_PITCH, E_ROLL, E_YAW, E_ZVEL, G_AWU, G_M_MAX,
+    AIRSPEED, I_VX, I_VY, WIND_D, WIND_E, WIND_N, C_MODE, C_P, C_PHI, C_PSI, C_THETA, C_ZDOT, E_PITCH, E_ROLL, E_YAW, E_ZVEL, G_AWU, G_M_MAX,
     G_MZ_MAX, I_PITCH, I_ROLL, I_YAW, I_ZVEL, K_BODY, K_G, K_MASS, K_TILT_GUARD, MODE_POS_XY,
     MODE_POS_Z, MODE_VEL_XY, MODE_VEL_Z, MOT_W, P, PHI, PID_ROLL, PSI, Q_W, Q_X, Q_Y, Q_Z, RING_IDX,
     AUX_WIDTH, S_ARMED, S_LANDED, S_STATUS, STATUS_NONFINITE, STATUS_SINGULAR, THETA, U_M1, U_M2,
     U_M3, U_T, VX, VY, VZ, WIDTH, X, Y, Z,
 )
 from quadsitl.estimation import truth
-from quadsitl.model import actuators, contact, rigid_body, rigid_body_quat
+from quadsitl.model import aerodynamics, actuators, contact, environment, rigid_body, rigid_body_quat
 
 jit_cache.drop_if_stale()
 
@@ -65,6 +68,10 @@ def _run(w, aux, dt, integrator, n_steps, armed, mode, awu, ideal, quat):
     has_aux = aux.shape[0] == AUX_WIDTH
     qa = (aux[Q_W], aux[Q_X], aux[Q_Y], aux[Q_Z]) if quat else (1.0, 0.0, 0.0, 0.0)
     idx = int(aux[RING_IDX]) if has_aux else 0
+    ivel = (w[I_VX], w[I_VY])  # the outer loop's velocity integrals
+    drag = aerodynamics.coefficients(w)
+    air = quat and aerodynamics.any_drag(drag)  # (the Euler body is the paper's: no air)
+    wind = (0.0, 0.0, 0.0)
     landed = w[S_LANDED]
     mmax = w[G_M_MAX]
     mzmax = w[G_MZ_MAX]
@@ -77,17 +84,22 @@ def _run(w, aux, dt, integrator, n_steps, armed, mode, awu, ideal, quat):
     cu = u  # what the controller asked for (the ideal mixer's rotor speeds come from it)
     terms = zero
     for _ in range(n_steps):
+        if has_aux:
+            wind = environment.wind(w, aux, dt, x, landed != 0.0)
         xe = truth.estimate(x)  # what the controller and the outer loop act on
         if armed:
             if mode & _OUTER:
                 c4 = outer_loop.references(w, mode, xe[X], xe[Y], xe[Z], xe[VX], xe[VY], xe[PSI],
-                                           cmd[0], cmd[1], cmd[3], cmd[4])
+                                           cmd[0], cmd[1], cmd[3], cmd[4], ivel[0], ivel[1], dt,
+                                           landed != 0.0)
                 cmd = (c4[0], c4[1], cmd[2], c4[2], c4[3])
+                ivel = (c4[4], c4[5])
             thrust, m1, m2, m3, terms, mem, cmd = paper_pid.control(
                 w, dt, mode, awu, mmax, mzmax, gains, mg, xe[PHI], xe[THETA], xe[PSI], xe[P], xe[VZ],
                 mem, cmd, landed != 0.0)
         else:
             mem = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            ivel = (0.0, 0.0)
             thrust, m1, m2, m3, terms = 0.0, 0.0, 0.0, 0.0, zero
         cu = (thrust, m1, m2, m3)
         if ideal:
@@ -95,7 +107,12 @@ def _run(w, aux, dt, integrator, n_steps, armed, mode, awu, ideal, quat):
         else:
             t_, a_, b_, c_, mot, idx = actuators.motors(w, aux, dt, thrust, m1, m2, m3, mot, idx)
             u = (t_, a_, b_, c_)
-        if quat:
+        if air:
+            if integrator == EULER:
+                n, qn = rigid_body_quat.euler_step(body, dt, x, qa, u, (drag, wind))
+            else:
+                n, qn = rigid_body_quat.rk4_step(body, dt, x, qa, u, (drag, wind))
+        elif quat:
             if integrator == EULER:
                 n, qn = rigid_body_quat.euler_step(body, dt, x, qa, u)
             else:
@@ -125,6 +142,12 @@ def _run(w, aux, dt, integrator, n_steps, armed, mode, awu, ideal, quat):
         aux[Q_Z] = qa[3]
     for j in range(8):
         w[I_ROLL + j] = mem[j]
+    w[I_VX] = ivel[0]
+    w[I_VY] = ivel[1]
+    w[WIND_N] = wind[0]
+    w[WIND_E] = wind[1]
+    w[WIND_D] = wind[2]
+    w[AIRSPEED] = environment.airspeed(x, wind)
     w[C_PHI] = cmd[0]
     w[C_THETA] = cmd[1]
     w[C_PSI] = cmd[2]

@@ -237,6 +237,10 @@ class OuterLoop:
                            0.3, 5.0, px4=Name("MPC_LAND_SPEED", lo=0.6),
                            ardupilot=Name("LAND_SPEED", 100.0, "cm/s", hi=200.0, kind=int),
                            defaults={"ardupilot": 0.5})
+    xy_vel_i: float = _p("MPC_XY_VEL_I_ACC", 0.0, "1/s²",
+                         "horizontal velocity error integral → acceleration (what holds position "
+                         "against wind and drag; 0 in the paper airframe, which has no air)", 0.0, 60.0,
+                         state="O_XY_VEL_I", ardupilot="PSC_VELXY_I")
     takeoff_speed: float = _p("MPC_TKO_SPEED", 1.5, "m/s",
                               "climb rate during takeoff (ardupilot: WPNAV_SPEED_UP)", 1.0, 5.0)
 
@@ -315,6 +319,72 @@ class Landing:
 
 
 @dataclass(frozen=True)
+class Air:
+    """The air (model/aerodynamics.py, model/environment.py; docs/environment.md): body drag on the
+    air-relative velocity, and the wind in ArduPilot SITL's terms (SIM_WIND_*), with Dryden
+    turbulence and scheduled 1-cosine gusts. The paper airframe has no drag, so wind moves it not."""
+
+    drag_lin_xy: float = _sim("SIM_DRAG_LIN_XY", 0.0, "N·s/m",
+                              "linear body drag along body x and y (quaternion body only)", 0.0, 100.0,
+                              state="K_DRAG_LIN_XY")
+    drag_lin_z: float = _sim("SIM_DRAG_LIN_Z", 0.0, "N·s/m",
+                             "linear body drag along body z (quaternion body only)", 0.0, 100.0,
+                             state="K_DRAG_LIN_Z")
+    drag_quad_xy: float = _sim("SIM_DRAG_QUAD_XY", 0.0, "N·s²/m²",
+                               "quadratic body drag along body x and y (½ρ·Cd·A)", 0.0, 100.0,
+                               state="K_DRAG_QUAD_XY")
+    drag_quad_z: float = _sim("SIM_DRAG_QUAD_Z", 0.0, "N·s²/m²",
+                              "quadratic body drag along body z (½ρ·Cd·A)", 0.0, 100.0,
+                              state="K_DRAG_QUAD_Z")
+    wind_speed: float = _sim("SIM_WIND_SPD", 0.0, "m/s", "steady wind speed (ArduPilot SITL's)",
+                             0.0, 100.0, state="K_WIND_SPD")
+    wind_dir_deg: float = _sim("SIM_WIND_DIR", 180.0, "deg",
+                               "direction the wind comes FROM (true, ArduPilot SITL's)", -360.0, 360.0,
+                               state="K_WIND_DIR", to_state="rad")
+    wind_dir_z_deg: float = _sim("SIM_WIND_DIR_Z", 0.0, "deg",
+                                 "vertical direction of the wind (ArduPilot SITL's: positive blows "
+                                 "upward)", -90.0, 90.0, state="K_WIND_DIR_Z", to_state="rad")
+    wind_turb: float = _sim("SIM_WIND_TURB", 0.0, "m/s",
+                            "random wind variation, its standard deviation (SIM_TURB_MODEL 0)",
+                            0.0, 50.0, state="K_WIND_TURB")
+    wind_tc_s: float = _sim("SIM_WIND_TC", 5.0, "s",
+                            "time constant over which a change of the steady wind takes effect "
+                            "(ArduPilot SITL's; at least 0.1 s)", 0.0, 3600.0, state="K_WIND_TC")
+    turb_model: int = _sim("SIM_TURB_MODEL", 0, "enum",
+                           "turbulence: 0 ArduPilot SITL's (SIM_WIND_TURB), 1 Dryden (MIL-F-8785C, "
+                           "intensity from SIM_WIND_SPD)", 0, 1, kind=int, state="K_TURB_MODEL")
+    gust_speed: float = _sim("SIM_GUST_SPD", 0.0, "m/s",
+                             "peak of a 1-cosine gust; setting it (or SIM_GUST_DIR, SIM_GUST_T) "
+                             "starts one", 0.0, 50.0, state="K_GUST_SPD")
+    gust_dir_deg: float = _sim("SIM_GUST_DIR", 0.0, "deg", "direction the gust comes FROM (true)",
+                               -360.0, 360.0, state="K_GUST_DIR", to_state="rad")
+    gust_time_s: float = _sim("SIM_GUST_T", 2.0, "s", "duration of the 1-cosine gust", 0.0, 600.0,
+                              lo_open=True, state="K_GUST_T")
+    wind_seed: int = _sim("SIM_WIND_SEED", 0, "", "seed of the turbulence's random streams", 0,
+                          2**31 - 1, kind=int, state="K_WIND_SEED")
+
+    @property
+    def has_drag(self) -> bool:
+        return any((self.drag_lin_xy, self.drag_lin_z, self.drag_quad_xy, self.drag_quad_z))
+
+    @property
+    def has_wind(self) -> bool:
+        return any((self.wind_speed, self.wind_turb, self.gust_speed))
+
+
+def wind_without_effect(config: Config) -> str | None:
+    """Why a wind set on this vehicle moves it not (None: it does, or none is set): the paper's
+    equations are drag-free, and the Euler-angle body has no air at all."""
+    if not config.air.has_wind:
+        return None
+    if not config.plant.body:
+        return "Wind has no effect: SIM_BODY 0 has no drag"
+    if not config.air.has_drag:
+        return "Wind has no effect: SIM_DRAG_* all 0"
+    return None
+
+
+@dataclass(frozen=True)
 class Config:
     """Everything that defines one vehicle's physics and control, in the simulator's units."""
 
@@ -324,6 +394,7 @@ class Config:
     nav: Navigation = field(default_factory=Navigation)
     setpoints: Setpoints = field(default_factory=Setpoints)
     landing: Landing = field(default_factory=Landing)
+    air: Air = field(default_factory=Air)
     # The quantities set by name (a file, a TOML table, PARAM_SET): for_personality keeps them.
     user_set: frozenset[str] = field(default=frozenset(), compare=False, repr=False)
 
@@ -450,6 +521,7 @@ class ParamName:
 
 _GROUPS = {"plant": Plant, "gains": Gains, "outer": OuterLoop, "nav": Navigation,
            "setpoints": Setpoints, "landing": Landing}
+_GROUPS["air"] = Air
 
 
 def _bind(spec: ParamSpec, n: Name) -> ParamName:
@@ -541,10 +613,13 @@ def paper() -> Config:
 
 def realistic() -> Config:
     """The paper's vehicle with real actuators: rotor-speed limits, 30 ms lag, 10 ms delay,
-    moment limits with anti-windup, and the quaternion body, valid at every attitude."""
+    moment limits with anti-windup, the quaternion body, valid at every attitude, body drag
+    (docs/environment.md) and the velocity integral that holds position against it."""
     return Config(
         plant=Plant(omega_limit=1, motor_tau_s=0.03, motor_delay_s=0.01, body=1),
         gains=Gains(moment_max_nm=1.5, yaw_moment_max_nm=0.3, anti_windup=1),
+        outer=OuterLoop(xy_vel_i=0.4),
+        air=Air(drag_lin_xy=0.10, drag_lin_z=0.10, drag_quad_xy=0.03, drag_quad_z=0.06),
     )
 
 

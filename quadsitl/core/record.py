@@ -66,6 +66,11 @@ LAYOUT = Layout((
                    for term in ("", "_I", "_D")))),
     # The motor model's lag state: the four rotor speeds.
     ("MOTOR", ("MOT_W", "MOT_W_2", "MOT_W_3", "MOT_W_4")),
+    # The outer loop's memory: the horizontal velocity errors' integrals (m), NED.
+    ("OUTER_MEMORY", ("I_VX", "I_VY")),
+    # The air at the last tick (model/environment.py): the true wind (NED, m/s; the velocity of the
+    # air) and the airspeed, the air-relative speed (zero wind without an auxiliary record).
+    ("AIR", ("WIND_N", "WIND_E", "WIND_D", "AIRSPEED")),
 ))
 
 # The motors' transport delay: a ring of the last RING_LEN commanded rotor speeds (4 each, slot
@@ -79,6 +84,12 @@ AUX = Layout((
     # whenever Python writes the attitude (Fleet.reset, a switch to SIM_BODY 1); the Euler body
     # neither reads nor updates it.
     ("ATTITUDE_Q", ("Q_W", "Q_X", "Q_Y", "Q_Z")),
+    # The environment stage's memory (model/environment.py): the steady wind as filtered by
+    # SIM_WIND_TC (NED), ArduPilot's turbulence (horizontal, vertical speed), the Dryden states
+    # (along the mean wind, across it, down), the time since the gust started, the tick count the
+    # random draws are numbered by, and the vehicle's index in its batch (its streams' key).
+    ("ENV", ("ENV_SN", "ENV_SE", "ENV_SD", "ENV_TH", "ENV_TV", "ENV_DU", "ENV_DV", "ENV_DW",
+             "ENV_GUST_T", "ENV_TICK", "ENV_VEHICLE")),
 ))
 """The auxiliary record: per-vehicle state that only some airframes use, in an array of its own
 (N × AUX_WIDTH), allocated only when some vehicle needs it (else N × 0), so that the paper
@@ -102,9 +113,9 @@ def column(name: str) -> int:
     return LAYOUT.index[name] if name in LAYOUT.index else WIDTH + AUX.index[name]
 
 
-AUX_USERS = (K_DELAY_STEPS, K_BODY)  # noqa: F821 (made from LAYOUT above)
+AUX_USERS = (K_DELAY_STEPS, K_BODY, K_WIND_SPD, K_WIND_TURB, K_GUST_SPD)  # noqa: F821 (made from LAYOUT above)
 """The parameter columns that put a vehicle on the auxiliary record: any non-zero means it needs
-one (a motor delay uses RING, the quaternion body ATTITUDE_Q)."""
+one (a motor delay uses RING, the quaternion body ATTITUDE_Q, the wind ENV)."""
 STATE_NAMES = tuple(n.lower() for n in LAYOUT.names("STATE"))  # the CSV header: x, y, …, r
 
 # C_MODE flags.

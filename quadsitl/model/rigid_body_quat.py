@@ -13,6 +13,9 @@ renormalise theirs). This keeps RK4 fourth-order: the step's result is the exact
 error keeps its order. Within the step the stages use q as it comes; R(q) below is the rotation
 of a unit q, which the exact solution is, so the stages' error is the method's own.
 
+With air (the realistic airframe's SIM_DRAG_*), the body drag on the air-relative velocity of
+model/aerodynamics.py is a force of the derivatives, seen by every RK4 stage.
+
 Every consumer of the state (controller, outer loop, telemetry) reads the twelve-state columns:
 PHI, THETA, PSI are derived from the quaternion after each step (3-2-1, as core/attitude.py's
 euler_from_quat). φ and θ are its principal values; ψ is kept continuous with the previous ψ
@@ -28,6 +31,7 @@ from numba import njit
 from quadsitl.core.attitude import euler_from_quat_compiled, quat_from_euler_compiled
 from quadsitl.core.record import PSI
 from quadsitl.core.scalar import wrap_pi
+from quadsitl.model import aerodynamics
 from quadsitl.model.rigid_body import rate_derivatives
 
 
@@ -51,9 +55,17 @@ def derivatives(body, vx, vy, vz, qw, qx, qy, qz, p, q, r, T, M1, M2, M3):
 
 
 @njit(cache=True, inline="always")
-def _slope(body, s, u):
-    return derivatives(body, s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10], s[11], s[12],
-                       u[0], u[1], u[2], u[3])
+def _slope(body, s, u, air):
+    """The derivatives of the thirteen states s; with air = (drag coefficients, wind) not None, the
+    body drag of model/aerodynamics.py added to the translational ones (at every RK4 stage)."""
+    d = derivatives(body, s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10], s[11], s[12],
+                    u[0], u[1], u[2], u[3])
+    if air is None:
+        return d
+    ax, ay, az = aerodynamics.drag_accel(air[0], air[1], body[0], s[3], s[4], s[5], s[6], s[7],
+                                         s[8], s[9])
+    return (d[0], d[1], d[2], d[3] + ax, d[4] + ay, d[5] + az, d[6], d[7], d[8], d[9], d[10], d[11],
+            d[12])
 
 
 @njit(cache=True, inline="always")
@@ -95,22 +107,23 @@ def _twelve(psi_before, s):
 
 
 @njit(cache=True, inline="always")
-def euler_step(body, dt, x, qa, u):
+def euler_step(body, dt, x, qa, u, air=None):
     """One explicit-Euler step from the twelve states x (their φ, θ, ψ unread) and the quaternion qa
-    with inputs u held: the new twelve states and quaternion."""
+    with inputs u held: the new twelve states and quaternion. air: (drag coefficients, wind), or
+    None for the drag-free body."""
     s = _thirteen(x, qa)
-    return _twelve(x[PSI], _add(s, dt, _slope(body, s, u)))
+    return _twelve(x[PSI], _add(s, dt, _slope(body, s, u, air)))
 
 
 @njit(cache=True, inline="always")
-def rk4_step(body, dt, x, qa, u):
+def rk4_step(body, dt, x, qa, u, air=None):
     """One classic RK4 step, as euler_step."""
     s = _thirteen(x, qa)
     h = 0.5 * dt
-    k1 = _slope(body, s, u)
-    k2 = _slope(body, _add(s, h, k1), u)
-    k3 = _slope(body, _add(s, h, k2), u)
-    k4 = _slope(body, _add(s, dt, k3), u)
+    k1 = _slope(body, s, u, air)
+    k2 = _slope(body, _add(s, h, k1), u, air)
+    k3 = _slope(body, _add(s, h, k2), u, air)
+    k4 = _slope(body, _add(s, dt, k3), u, air)
     return _twelve(x[PSI], _add(s, dt / 6.0, _rk4_slope(k1, k2, k3, k4)))
 
 

@@ -168,6 +168,7 @@ class Simulator:
         self.fleet.reset(i, [0, 0, -opts.start_altitude_m] + [0] * 9, armed=opts.start_altitude_m > 0)
         v = Vehicle(self.fleet, i, opts.sysid + i, self.personality, self._emitter(i))
         self.vehicles[i] = v
+        v.tell_air()  # a wind its parameters set that cannot move it: say so
         self.telemetry[i] = Telemetry(v, opts.home.offset(0.0, VEHICLE_SPACING_M * i), opts.epoch_s,
                                       opts.messages)
         self.telemetry[i].errors = self.health.sys_status_fields

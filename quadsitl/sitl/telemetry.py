@@ -284,7 +284,7 @@ MESSAGES = Table(
             **{f"servo{j}_raw": f"round(1000 + 1000 * min(max(w_{j} / omega_max, 0.0), 1.0))" for j in range(1, 5)},
             **{f"servo{j}_raw": "0" for j in range(5, 9)}}),
         Message(M.MAVLink_vfr_hud_message, {
-            "airspeed": "ground_speed", "groundspeed": "ground_speed", "heading": "heading_cdeg // 100",
+            "airspeed": "airspeed", "groundspeed": "ground_speed", "heading": "heading_cdeg // 100",
             "throttle": "max(0, min(round(100 * u_t / thrust_max), 100))", "alt": "origin_alt - z",
             "climb": "-vz"}),
     ),

@@ -12,7 +12,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core import record as rec
 from quadsitl.core.fleet import Fleet
-from quadsitl.core.params import Config
+from quadsitl.core.params import Config, wind_without_effect
 from quadsitl.sitl import land_detector as ld
 from quadsitl.sitl import legs
 from quadsitl.sitl import setpoints as sp
@@ -67,6 +67,7 @@ class Vehicle:
         self._landed_t: float | None = None  # when landing was detected, armed
         self.home_ned = (0.0, 0.0, 0.0)  # where home is in the local frame (DO_SET_HOME moves it)
         self.mission = None  # its MissionExecutor (mission_exec.py), attached by the simulator
+        self._air_note: str | None = None  # the last "wind has no effect" said (tell_air)
         self._hold()
 
     # --- views ---------------------------------------------------------------------------
@@ -327,9 +328,18 @@ class Vehicle:
         self._leg = leg
 
     def params_changed(self, t: float) -> None:
-        """Re-map the current setpoint, so e.g. a new ATT_THR_MODE applies at once."""
+        """Re-map the current setpoint, so e.g. a new ATT_THR_MODE applies at once; say when a wind
+        set has no effect on this airframe."""
+        self.tell_air()
         if self.activity is Activity.OFFBOARD and self.setpoint is not None and not self._stale:
             self._apply_setpoint()
+
+    def tell_air(self) -> None:
+        """STATUSTEXT when a wind is set that cannot move this airframe (once per reason)."""
+        note = wind_without_effect(self.config)
+        if note is not None and note != self._air_note:
+            self.emit(mavlink.MAV_SEVERITY_WARNING, note)
+        self._air_note = note
 
     # --- per tick --------------------------------------------------------------------------
     def update(self, t: float, dt: float) -> None:

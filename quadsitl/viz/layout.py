@@ -19,6 +19,7 @@ opens any of them:
     plots/thrust                   Scalars, N;      plots/moments  Scalars ×3 (M1, M2, M3), N·m
     plots/pid/<roll|pitch|yaw|zvel>  Scalars ×3 (P, I, D), N·m (N for zvel)
     plots/setpoint/thrust          Scalars, normalised 0..1 (replayed setpoints only)
+    plots/wind                     Scalars ×3, the true wind N, E, D (m/s; the simulator's sink only)
     map/vehicle                    GeoPoints (replayed GLOBAL_POSITION_INT only)
     events                         TextLog
 
@@ -52,6 +53,7 @@ GHOST_ARMS = "world/vehicle/ghost/arms"
 EVENTS = "events"
 MAP = "map/vehicle"
 THRUST_SETPOINT = "plots/setpoint/thrust"
+WIND = "plots/wind"  # the true wind (NED, m/s), from the simulator's live sink
 
 # viz row layout
 V_STATE, V_CMD, V_U, V_W, V_PID = 0, 12, 16, 20, 24
@@ -99,6 +101,7 @@ EXTRA_SERIES = (
     ("plots/x/command", ["X setpoint (m)"], [_COMMAND]),
     ("plots/y/command", ["Y setpoint (m)"], [_COMMAND]),
     (THRUST_SETPOINT, ["thrust setpoint (0..1)"], [_ACTUAL]),
+    (WIND, ["wind north (m/s)", "wind east (m/s)", "wind down (m/s)"], _PID),
 )
 
 PROP_RADIUS_AT_MAX = 0.45
@@ -181,6 +184,7 @@ def blueprint(*, with_map: bool = False, with_setpoints: bool = False) -> rrb.Bl
         _ts("plots/pid/pitch", "PID pitch (N·m)"),
         _ts("plots/pid/yaw", "PID yaw (N·m)"),
         _ts("plots/pid/zvel", "PID ż (N)"),
+        _ts(WIND, "true wind (m/s, NED)"),
     ]
     if with_setpoints:
         tabs.append(_ts("plots/setpoint", "thrust setpoint (0..1)"))

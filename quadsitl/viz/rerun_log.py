@@ -63,13 +63,15 @@ class _Logger:
         self.trail = _Trail()
         L.log_static(stream, self.arm_length_m)
 
-    def send_block(self, t: np.ndarray, rows: np.ndarray) -> None:
-        """Send rows (n, VIZ_WIDTH) at times t (n,) in seconds."""
+    def send_block(self, t: np.ndarray, rows: np.ndarray, wind: np.ndarray | None = None) -> None:
+        """Send rows (n, VIZ_WIDTH) at times t (n,) in seconds, and the true wind (n, 3) if given."""
         n = len(t)
         if n == 0:
             return
         s = self.stream
         idx = [rr.TimeColumn(L.TIMELINE, duration=np.asarray(t, dtype=float))]
+        if wind is not None:
+            s.send_columns(L.WIND, idx, rr.Scalars.columns(scalars=wind))
         for entity, cols, scale, _names, _colors in L.SERIES:
             values = rows[:, cols] * scale if scale != 1.0 else rows[:, cols]
             s.send_columns(entity, idx, rr.Scalars.columns(scalars=values))
@@ -257,6 +259,7 @@ class RerunSink:
         self._log: _Logger | None = None
         self._buf_t = np.empty(self.block)
         self._buf = np.empty((self.block, L.VIZ_WIDTH))
+        self._wind = np.empty((self.block, 3))
         self._n = 0
         self._pending_events: list[tuple[float, str, str]] = []
         self.stream = new_stream(app_id, recording_id)
@@ -306,6 +309,7 @@ class RerunSink:
                 self._pending_events.clear()
             self._buf_t[self._n] = t
             self._buf[self._n] = row[L.FLEET_COLS]
+            self._wind[self._n] = row[rec.WIND_N : rec.WIND_D + 1]
             self._n += 1
             self.ticks_logged += 1
             if self._n == self.block:
@@ -327,7 +331,8 @@ class RerunSink:
 
     def _send(self) -> None:
         if self._n and self._log is not None:
-            self._log.send_block(self._buf_t[: self._n].copy(), self._buf[: self._n].copy())
+            self._log.send_block(self._buf_t[: self._n].copy(), self._buf[: self._n].copy(),
+                                 self._wind[: self._n].copy())
         self._n = 0
 
     def flush(self) -> None:

@@ -1,0 +1,153 @@
+"""The environment stage, first in the tick: the wind the vehicle flies in (docs/environment.md).
+
+wind = steady (SIM_WIND_SPD, SIM_WIND_DIR from, SIM_WIND_DIR_Z; a change takes effect over
+SIM_WIND_TC, as ArduPilot SITL filters it) + turbulence (SIM_TURB_MODEL 0: ArduPilot SITL's
+SIM_WIND_TURB; 1: Dryden, MIL-F-8785C low altitude) + a 1-cosine gust (SIM_GUST_*). The stage keeps
+its memory in the auxiliary record's ENV section; its noise comes from core/streams.py, one stream
+per model keyed by (SIM_WIND_SEED, vehicle, stage), draw numbers by tick, so a vehicle's air does not
+depend on the batch it flies in."""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from quadsitl.core import streams
+from quadsitl.core.record import (
+    ENV_DU, ENV_DV, ENV_DW, ENV_GUST_T, ENV_SD, ENV_SE, ENV_SN, ENV_TH, ENV_TICK, ENV_TV, ENV_VEHICLE,
+    K_GUST_DIR, K_GUST_SPD, K_GUST_T, K_TURB_MODEL, K_WIND_DIR, K_WIND_DIR_Z, K_WIND_SEED, K_WIND_SPD,
+    K_WIND_TC, K_WIND_TURB, VX, VY, VZ, Z,
+)
+
+# ArduPilot SITL's turbulence is a low-pass of white noise with coefficient 0.98 per physics step
+# at its 1200 Hz multicopter rate: in continuous time a first-order process of this correlation time,
+# discretised exactly here at any dt.
+AP_TURB_TAU_S = -1.0 / (1200.0 * math.log(0.98))  # ≈ 0.041 s
+WIND_TC_MIN_S = 0.1  # ArduPilot's floor on SIM_WIND_TC
+DRYDEN_V_MIN = 2.0  # m/s: the speed through the air the Dryden scales are divided by, at least
+FT = 0.3048
+DRYDEN_H_MIN_FT, DRYDEN_H_MAX_FT = 10.0, 1000.0  # MIL-F-8785C's low-altitude model holds between
+
+STAGE_AP_TURB = streams.stage_id("environment.ardupilot_turbulence")
+STAGE_AP_AZIMUTH = streams.stage_id("environment.ardupilot_turbulence_azimuth")
+STAGE_DRYDEN = streams.stage_id("environment.dryden")
+
+
+@njit(cache=True, inline="always")
+def steady_target(w):
+    """The steady wind the parameters set, as the air's NED velocity: ArduPilot's
+    (cos d·cos dz, sin d·cos dz, sin dz)·speed, negated (d the direction it comes from)."""
+    spd = w[K_WIND_SPD]
+    d = w[K_WIND_DIR]
+    dz = w[K_WIND_DIR_Z]
+    h = spd * math.cos(dz)
+    return -h * math.cos(d), -h * math.sin(d), -spd * math.sin(dz)
+
+
+@njit(cache=True, inline="always")
+def _markov(x, a, sigma, n):
+    """One exact step of a first-order Gauss-Markov process of standard deviation sigma and
+    step correlation a = e^(−dt/τ), driven by the standard normal draw n."""
+    return a * x + sigma * math.sqrt(1.0 - a * a) * n
+
+
+@njit(cache=True, inline="always")
+def _ardupilot_turbulence(w, aux, dt, tick):
+    """ArduPilot SITL's SIM_WIND_TURB: a horizontal and a vertical speed, each of standard
+    deviation SIM_WIND_TURB, the horizontal one along a random azimuth drawn every tick."""
+    sigma = w[K_WIND_TURB]
+    if sigma <= 0.0:
+        return 0.0, 0.0, 0.0
+    seed = int(w[K_WIND_SEED])
+    vehicle = int(aux[ENV_VEHICLE])
+    k = streams.key(seed, vehicle, STAGE_AP_TURB)
+    a = math.exp(-dt / AP_TURB_TAU_S)
+    th = _markov(aux[ENV_TH], a, sigma, streams.normal(k, 2 * tick))
+    tv = _markov(aux[ENV_TV], a, sigma, streams.normal(k, 2 * tick + 1))
+    aux[ENV_TH] = th
+    aux[ENV_TV] = tv
+    az = 2.0 * math.pi * streams.uniform(streams.key(seed, vehicle, STAGE_AP_AZIMUTH), tick)
+    return math.cos(az) * th, math.sin(az) * th, tv
+
+
+@njit(cache=True, inline="always")
+def dryden_scales(height_m, w20):
+    """MIL-F-8785C low altitude: (σ_u, σ_w, L_u, L_w) in m/s and m at height_m above the ground,
+    for the wind w20 at 20 ft; σ_v = σ_u, L_v = L_u. The height is held within 10–1000 ft."""
+    h = min(max(height_m / FT, DRYDEN_H_MIN_FT), DRYDEN_H_MAX_FT)
+    d = 0.177 + 0.000823 * h
+    sigma_w = 0.1 * w20
+    return sigma_w / d**0.4, sigma_w, h / d**1.2 * FT, h * FT
+
+
+@njit(cache=True, inline="always")
+def _dryden(w, aux, dt, tick, x, sn, se):
+    """Dryden turbulence along the mean wind (u), across it (v) and down (w), each a first-order
+    process of the Dryden intensity and correlation time L/V (the u-axis form on all three axes)."""
+    w20 = w[K_WIND_SPD]
+    if w20 <= 0.0:
+        return 0.0, 0.0, 0.0
+    su, sw, lu, lw = dryden_scales(-x[Z], w20)
+    ux = x[VX] - sn
+    uy = x[VY] - se
+    v = max(math.sqrt(ux * ux + uy * uy + x[VZ] * x[VZ]), DRYDEN_V_MIN)
+    k = streams.key(int(w[K_WIND_SEED]), int(aux[ENV_VEHICLE]), STAGE_DRYDEN)
+    au = math.exp(-dt * v / lu)
+    aw = math.exp(-dt * v / lw)
+    du = _markov(aux[ENV_DU], au, su, streams.normal(k, 3 * tick))
+    dv = _markov(aux[ENV_DV], au, su, streams.normal(k, 3 * tick + 1))
+    dw = _markov(aux[ENV_DW], aw, sw, streams.normal(k, 3 * tick + 2))
+    aux[ENV_DU] = du
+    aux[ENV_DV] = dv
+    aux[ENV_DW] = dw
+    m = math.sqrt(sn * sn + se * se)
+    c, s = (sn / m, se / m) if m > 0.0 else (1.0, 0.0)
+    return c * du - s * dv, s * du + c * dv, dw
+
+
+@njit(cache=True, inline="always")
+def _gust(w, aux, dt):
+    """The 1-cosine gust, ½·A·(1 − cos 2πt/T) for 0 ≤ t ≤ T since it started, from SIM_GUST_DIR."""
+    t = aux[ENV_GUST_T]
+    aux[ENV_GUST_T] = t + dt
+    amp = w[K_GUST_SPD]
+    dur = w[K_GUST_T]
+    if amp <= 0.0 or t > dur:
+        return 0.0, 0.0
+    g = 0.5 * amp * (1.0 - math.cos(2.0 * math.pi * t / dur))
+    d = w[K_GUST_DIR]
+    return -g * math.cos(d), -g * math.sin(d)
+
+
+@njit(cache=True, inline="always")
+def wind(w, aux, dt, x, landed):
+    """The wind (the air's NED velocity) over the tick from state x, and the stage's memory moved on
+    in aux. No turbulence on the ground (as ArduPilot SITL)."""
+    tn, te, td = steady_target(w)
+    a = 1.0 - math.exp(-dt / max(w[K_WIND_TC], WIND_TC_MIN_S))
+    sn = aux[ENV_SN] + a * (tn - aux[ENV_SN])
+    se = aux[ENV_SE] + a * (te - aux[ENV_SE])
+    sd = aux[ENV_SD] + a * (td - aux[ENV_SD])
+    aux[ENV_SN] = sn
+    aux[ENV_SE] = se
+    aux[ENV_SD] = sd
+    tick = int(aux[ENV_TICK])
+    aux[ENV_TICK] = tick + 1
+    tn = te = td = 0.0
+    if not landed:
+        if w[K_TURB_MODEL] == 0.0:
+            tn, te, td = _ardupilot_turbulence(w, aux, dt, tick)
+        else:
+            tn, te, td = _dryden(w, aux, dt, tick, x, sn, se)
+    gn, ge = _gust(w, aux, dt)
+    return sn + tn + gn, se + te + ge, sd + td
+
+
+@njit(cache=True, inline="always")
+def airspeed(x, wind):
+    """The speed through the air, |v − v_wind| (what a simulated airspeed sensor measures)."""
+    ux = x[VX] - wind[0]
+    uy = x[VY] - wind[1]
+    uz = x[VZ] - wind[2]
+    return math.sqrt(ux * ux + uy * uy + uz * uz)

@@ -1,0 +1,240 @@
+"""The air (docs/environment.md): body drag on the realistic airframe, inside the quaternion body's
+derivatives, and the wind in ArduPilot SITL's terms. Physics checked against the drag law, each
+with its tolerance stated; each checker also shown to tell the law from its absence."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from quadsitl.core import record as rec
+from quadsitl.core.fleet import Fleet
+from quadsitl.core.params import paper, realistic
+from quadsitl.model import environment
+from tests.test_sitl_core import att_target, cmd, make, set_param
+
+G = 9.81
+
+
+def terminal_speed(lin, quad, force):
+    """The speed at which c1·v + c2·v² balances force."""
+    return (-lin + math.sqrt(lin * lin + 4.0 * quad * force)) / (2.0 * quad)
+
+
+def collective(config, thrust_fraction, seconds, state=None, integrator="rk4"):
+    """A vehicle level at 50 m flown at collective thrust (the attitude loop holding level): its
+    row after `seconds`."""
+    f = Fleet(config, dt=0.01, integrator=integrator)
+    f.reset(0, state or [0, 0, -50, 0, 0, 0, 0, 0, 0, 0, 0, 0], armed=True)
+    w = f.ws[0]
+    w[rec.C_MODE] = rec.MODE_COLLECTIVE
+    w[rec.C_THRUST] = thrust_fraction * config.plant.thrust_max_n
+    f.step(round(seconds / 0.01))
+    return w
+
+
+def test_terminal_climb_speed_is_the_drag_law():
+    """Thrust 0.75 (MAVSDK's offboard_attitude example): T − m·g = c1·v + c2·v² at the terminal
+    climb speed; within 0.5 % after 15 s. Without drag the same climb keeps accelerating."""
+    c = realistic()
+    v_law = terminal_speed(c.air.drag_lin_z, c.air.drag_quad_z,
+                           0.75 * c.plant.thrust_max_n - c.plant.mass_kg * G)
+    w = collective(c, 0.75, 15.0)
+    assert -w[rec.VZ] == pytest.approx(v_law, rel=0.005)
+    assert w[rec.AIRSPEED] == pytest.approx(v_law, rel=0.005)  # still air: airspeed is the speed
+    no_drag = c.replace_param("SIM_DRAG_LIN_Z", 0.0).replace_param("SIM_DRAG_QUAD_Z", 0.0)
+    assert -collective(no_drag, 0.75, 15.0)[rec.VZ] > 3 * v_law  # the checker fails there
+
+
+def test_offboard_attitude_thrust_075_saturates_over_mavlink():
+    """As MAVSDK's offboard_attitude example flies it (OFFBOARD, level, thrust 0.75, 12 s): the
+    climb rate levels off at the drag law's, instead of 52 m/s."""
+    sim, net, c = make(config=realistic(), start_altitude_m=5, integrator="rk4")
+    cfg = sim.vehicles[0].config
+    v_law = terminal_speed(cfg.air.drag_lin_z, cfg.air.drag_quad_z,
+                           0.75 * cfg.plant.thrust_max_n - cfg.plant.mass_kg * G)
+    c.send(att_target(thrust=0.75))
+    assert cmd(c, 176, 129, 6, 0) == 0
+    speeds = []
+    for _ in range(12 * 20):
+        c.send(att_target(thrust=0.75))
+        net.run(0.05)
+        speeds.append(-sim.vehicles[0].row[rec.VZ])
+    assert speeds[-1] == pytest.approx(v_law, rel=0.02)  # 2 %: 12 s is ~5 time constants
+    assert abs(speeds[-1] - speeds[-40]) < 0.1  # levelled off (the last 2 s)
+
+
+def test_paper_airframe_has_no_drag_and_wind_moves_it_not():
+    """The paper's equations are drag-free: a wind set on the paper airframe changes no bit of its
+    flight (and the simulator says so, test_wind_on_the_paper_airframe_is_reported)."""
+    still = collective(paper(), 0.6, 3.0, integrator="euler")
+    windy = collective(paper().replace_param("SIM_WIND_SPD", 8.0), 0.6, 3.0, integrator="euler")
+    assert (still[rec.STATE] == windy[rec.STATE]).all()
+    assert windy[rec.WIND_N] == pytest.approx(8.0 * (1 - math.exp(-3.0 / 5.0)), rel=0.01)
+
+
+def wind_config(speed=5.0, from_deg=0.0, **params):
+    c = realistic().replace_param("SIM_WIND_SPD", speed).replace_param("SIM_WIND_DIR", from_deg)
+    for name, value in params.items():
+        c = c.replace_param(name, value)
+    return c
+
+
+def test_wind_direction_is_where_it_comes_from():
+    """ArduPilot's SIM_WIND_DIR: the direction the wind comes from. 90 (from the east) moves the air
+    west; SIM_WIND_DIR_Z 90 moves it up. After 10 SIM_WIND_TC the steady wind is the set one."""
+    f = Fleet(wind_config(4.0, 90.0, SIM_WIND_TC=1.0))
+    f.step(1000)
+    assert f.ws[0, rec.WIND_N] == pytest.approx(0.0, abs=1e-9)
+    assert f.ws[0, rec.WIND_E] == pytest.approx(-4.0, rel=1e-4)
+    f = Fleet(wind_config(4.0, 90.0, SIM_WIND_TC=1.0, SIM_WIND_DIR_Z=90.0))
+    f.step(1000)
+    assert f.ws[0, rec.WIND_D] == pytest.approx(-4.0, rel=1e-4)
+
+
+def test_level_attitude_without_outer_loop_drifts_downwind_to_the_wind_speed():
+    """Level, altitude held by the ż loop, no position loop, 5 m/s from the north: the drag carries
+    the vehicle south until it moves with the air; within 2 % of 5 m/s after 90 s (the slowest time
+    constant, m/c1 = 12.5 s, leaves 0.1 %). With no drag it does not move at all."""
+    f = Fleet(wind_config(), dt=0.01, integrator="rk4")
+    f.reset(0, [0, 0, -30, 0, 0, 0, 0, 0, 0, 0, 0, 0], armed=True)
+    f.step(9000)
+    w = f.ws[0]
+    assert w[rec.VX] == pytest.approx(-5.0, rel=0.02)
+    assert abs(w[rec.VY]) < 0.05 and w[rec.AIRSPEED] < 0.1
+    f = Fleet(wind_config(SIM_DRAG_LIN_XY=0.0, SIM_DRAG_QUAD_XY=0.0), dt=0.01, integrator="rk4")
+    f.reset(0, [0, 0, -30, 0, 0, 0, 0, 0, 0, 0, 0, 0], armed=True)
+    f.step(9000)
+    assert abs(f.ws[0, rec.VX]) < 0.05  # the checker fails there
+
+
+def drag_tilt(config, wind):
+    """The tilt that holds a vehicle still in a steady wind: the thrust balances weight and the
+    drag on the air moving past it, D = c1·V + c2·V² (the body-x law at this small tilt)."""
+    a = config.air
+    return math.atan((a.drag_lin_xy * wind + a.drag_quad_xy * wind**2) / (config.plant.mass_kg * G))
+
+
+def test_hover_in_hold_under_steady_wind_holds_position_and_tilts_into_it():
+    """Hold at 10 m in 5 m/s from the north (set over the parameter protocol): after 60 s within 1 m
+    of where it started, and pitched nose-down into the wind by the drag's angle (±20 %)."""
+    sim, net, c = make(config=realistic(), start_altitude_m=10, integrator="rk4")
+    w = sim.vehicles[0].row
+    set_param(c, "SIM_WIND_DIR", 0.0)
+    set_param(c, "SIM_WIND_SPD", 5.0)
+    net.run(60.0)
+    pitches, worst = [], 0.0
+    for _ in range(200):
+        net.run(0.1)
+        pitches.append(w[rec.THETA])
+        worst = max(worst, math.hypot(w[rec.X], w[rec.Y]), abs(w[rec.Z] + 10))
+    assert worst < 1.0
+    assert w[rec.WIND_N] == pytest.approx(-5.0, rel=1e-3)
+    expected = drag_tilt(sim.vehicles[0].config, 5.0)
+    assert -np.mean(pitches) == pytest.approx(expected, rel=0.2)
+
+
+def test_hold_without_the_velocity_integral_is_blown_off_station():
+    """The checker of the hover test fails on the P-P loop alone: the drag then needs a standing
+    position error of D/(m·K_pos·K_vel) ≈ 2.5 m."""
+    sim, net, c = make(config=realistic().replace_param("MPC_XY_VEL_I_ACC", 0.0), start_altitude_m=10,
+                       integrator="rk4")
+    set_param(c, "SIM_WIND_DIR", 0.0)
+    set_param(c, "SIM_WIND_SPD", 5.0)
+    net.run(60.0)
+    assert math.hypot(sim.vehicles[0].row[rec.X], sim.vehicles[0].row[rec.Y]) > 1.0
+
+
+def test_turbulence_has_the_set_deviation_and_is_reproducible():
+    """SIM_WIND_TURB (ArduPilot's) is the standard deviation of the vertical variation (±10 % over
+    60 s of draws); the same seed gives the same air, another seed other air."""
+    def vertical(seed):
+        f = Fleet(wind_config(0.0, SIM_WIND_TURB=2.0, SIM_WIND_SEED=seed), dt=0.01)
+        f.reset(0, [0, 0, -30, 0, 0, 0, 0, 0, 0, 0, 0, 0], armed=True)
+        cols = [rec.column("WIND_D")]
+        return f.record(6000, cols)[1:, 0, 0]
+    a, b, other = vertical(1), vertical(1), vertical(2)
+    assert np.std(a) == pytest.approx(2.0, rel=0.1)
+    assert (a == b).all() and not (a == other).all()
+
+
+def test_dryden_scales_are_mil_f_8785c():
+    """At 1000 ft the low-altitude model meets the high-altitude one: σ_u = σ_w, L_u = L_w = 1000 ft;
+    at 100 ft L_w = 100 ft, σ_w = 0.1·W20."""
+    su, sw, lu, lw = environment.dryden_scales(1000 * 0.3048, 10.0)
+    assert su == pytest.approx(sw) and lu == pytest.approx(304.8) and lw == pytest.approx(304.8)
+    su, sw, lu, lw = environment.dryden_scales(100 * 0.3048, 10.0)
+    assert sw == pytest.approx(1.0) and lw == pytest.approx(30.48)
+    assert su == pytest.approx(1.0 / (0.177 + 0.0823) ** 0.4)
+    assert lu == pytest.approx(30.48 / (0.177 + 0.0823) ** 1.2)
+
+
+def test_dryden_turbulence_has_its_intensity():
+    """SIM_TURB_MODEL 1, holding position at 30 m in 10 m/s: the vertical gusts' deviation is
+    σ_w = 0.1·W20 = 1 m/s (±15 % over 600 s, some 200 correlation times L_w/V = 3 s); the horizontal
+    ones' larger, σ_u = σ_w/(0.177 + 0.000823·h)^0.4."""
+    f = Fleet(wind_config(10.0, SIM_TURB_MODEL=1, SIM_WIND_TC=0.1), dt=0.01, integrator="rk4")
+    f.reset(0, [0, 0, -30, 0, 0, 0, 0, 0, 0, 0, 0, 0], armed=True)
+    f.ws[0, rec.C_MODE] = rec.MODE_POS_XY | rec.MODE_POS_Z
+    f.ws[0, rec.C_Z] = -30.0
+    out = f.record(60000, [rec.column("WIND_D"), rec.column("WIND_E")])[1:, 0]
+    assert np.std(out[:, 0]) == pytest.approx(1.0, rel=0.15)
+    su = environment.dryden_scales(30.0, 10.0)[0]
+    assert np.std(out[:, 1]) == pytest.approx(su, rel=0.25)  # across the wind, L_u/V ≈ 15 s
+
+
+def test_gust_is_one_minus_cosine_and_starts_when_set():
+    """SIM_GUST_SPD set at some time: the wind then follows ½·A·(1 − cos 2πt/T) and is gone after T."""
+    f = Fleet(realistic(), dt=0.01)
+    f.reset(0, [0, 0, -30, 0, 0, 0, 0, 0, 0, 0, 0, 0], armed=True)
+    f.step(300)
+    f.set_param(0, "SIM_GUST_T", 2.0)
+    f.set_param(0, "SIM_GUST_DIR", 270.0)  # from the west: the air moves east
+    f.set_param(0, "SIM_GUST_SPD", 6.0)
+    east = f.record(300, [rec.column("WIND_E")])[1:, 0, 0]
+    t = np.arange(300) * 0.01
+    law = np.where(t <= 2.0, 3.0 * (1 - np.cos(np.pi * t)), 0.0)
+    assert np.abs(east - law).max() < 1e-9
+
+
+def test_the_rerun_recording_carries_the_true_wind(tmp_path):
+    from quadsitl.viz.readback import series
+    from quadsitl.viz.rerun_log import RerunSink
+    f = Fleet(wind_config(3.0, 270.0, SIM_WIND_TC=0.1), dt=0.01)
+    f.reset(0, [0, 0, -10, 0, 0, 0, 0, 0, 0, 0, 0, 0], armed=True)
+    path = tmp_path / "wind.rrd"
+    east = []
+    with RerunSink("save", path, block=7) as sink:
+        for k in range(1, 51):
+            f.step()
+            sink.on_tick(k * f.dt, f, 0)
+            east.append(f.ws[0, rec.WIND_E])
+    _t, wind = series(path, "plots/wind")
+    assert wind.shape == (50, 3) and np.array_equal(wind[:, 1], east) and east[-1] > 2.9
+
+
+def test_vfr_hud_airspeed_is_the_air_relative_speed():
+    """Hovering in Hold in 5 m/s: VFR_HUD airspeed ≈ 5 m/s while groundspeed ≈ 0."""
+    sim, net, c = make(config=realistic(), start_altitude_m=10, integrator="rk4")
+    set_param(c, "SIM_WIND_TC", 0.1)
+    set_param(c, "SIM_WIND_SPD", 5.0)
+    net.run(30.0)
+    c.take()
+    net.run(1.0)
+    hud = c.take("VFR_HUD")[-1]
+    assert hud.airspeed == pytest.approx(5.0, abs=0.2) and hud.groundspeed < 0.2
+
+
+def test_wind_on_the_paper_airframe_is_reported():
+    """The paper airframe has no drag: a wind set on it is said to have no effect (STATUSTEXT),
+    once; on the realistic airframe nothing is said."""
+    sim, net, c = make()
+    set_param(c, "SIM_WIND_SPD", 5.0)
+    set_param(c, "SIM_WIND_DIR", 90.0)
+    texts = [m.text for m in c.take("STATUSTEXT")]
+    assert texts.count("Wind has no effect: SIM_BODY 0 has no drag") == 1
+    sim, net, c = make(config=realistic())
+    set_param(c, "SIM_WIND_SPD", 5.0)
+    assert not [m.text for m in c.take("STATUSTEXT") if "Wind" in m.text]
