@@ -170,6 +170,17 @@ class Fleet:
             if aux.shape[0]:
                 aux[rec.RING_0 : rec.RING_IDX] = hover
 
+    def fail_motor(self, i: int, motor: int, kind: int) -> None:
+        """Vehicle i's motor (0..3) healthy, off or stuck at its present speed (record.MOTOR_*), as
+        the actuator stage reads it from the auxiliary record (given to every vehicle if none had
+        one); until the next reset."""
+        if kind not in (rec.MOTOR_OK, rec.MOTOR_OFF, rec.MOTOR_STUCK) or not 0 <= motor < 4:
+            raise ValueError(f"motor {motor}: no failure kind {kind}")
+        if self.aux.shape[1] == 0:
+            self.aux = aux_records(self.ws)
+        self.aux[i, rec.MF_1 + motor] = kind
+        self.aux[i, rec.MF_STUCK_1 + motor] = self.ws[i, rec.MOT_W + motor]
+
     def arm(self, i: int, armed: bool = True) -> None:
         self.ws[i, rec.S_ARMED] = 1.0 if armed else 0.0
 

@@ -7,8 +7,10 @@ One tick of one vehicle, on its record row (core/record.py), in this order:
                paper measures all twelve; a filter goes here, reading the sensors)
 2. outer loop  control/outer_loop.py, with a position/velocity target: attitude, ż references
 3. controller  control/paper_pid.py: the four PID laws of paper section 3 → T, M1, M2, M3
-4. actuators   model/actuators.py: mixer A⁻¹ → rotor speeds, motor model (limits, delay, lag)
-               → the thrust and moments applied (ideal actuators: A·A⁻¹ is the identity)
+4. actuators   model/actuators.py: mixer A⁻¹ → rotor speeds, motor model (limits, delay, lag,
+               failed motors) → the thrust and moments applied (ideal actuators: A·A⁻¹ is the
+               identity); model/battery.py, with a battery: the rotors' power drawn, the voltage
+               whose sag limits the next tick's rotor speeds
 5. rigid body  one explicit-Euler or RK4 step of section 2.4, inputs held, by the row's SIM_BODY:
                model/rigid_body.py (0: Euler angles, the paper's) or model/rigid_body_quat.py
                (1: a unit quaternion, every attitude; with body drag on the air-relative
@@ -45,7 +47,7 @@ from quadsitl.core.record import (
     U_M3, U_T, VX, VY, VZ, WIDTH, X, Y, Z,
 )
 from quadsitl.estimation import truth
-from quadsitl.model import aerodynamics, actuators, contact, environment, rigid_body, rigid_body_quat
+from quadsitl.model import aerodynamics, actuators, battery, contact, environment, rigid_body, rigid_body_quat
 
 jit_cache.drop_if_stale()
 
@@ -72,6 +74,7 @@ def _run(w, aux, dt, integrator, n_steps, armed, mode, awu, ideal, quat):
     drag = aerodynamics.coefficients(w)
     air = quat and aerodynamics.any_drag(drag)  # (the Euler body is the paper's: no air)
     wind = (0.0, 0.0, 0.0)
+    bat = has_aux and battery.on(w)
     landed = w[S_LANDED]
     mmax = w[G_M_MAX]
     mzmax = w[G_MZ_MAX]
@@ -104,9 +107,15 @@ def _run(w, aux, dt, integrator, n_steps, armed, mode, awu, ideal, quat):
         cu = (thrust, m1, m2, m3)
         if ideal:
             u = cu
+            if bat:
+                mot = actuators.rotor_commands(w, thrust, m1, m2, m3)
         else:
-            t_, a_, b_, c_, mot, idx = actuators.motors(w, aux, dt, thrust, m1, m2, m3, mot, idx)
+            vscale = battery.speed_scale(w, aux) if bat else 1.0
+            t_, a_, b_, c_, mot, idx = actuators.motors(w, aux, dt, thrust, m1, m2, m3, mot, idx,
+                                                        vscale)
             u = (t_, a_, b_, c_)
+        if bat:
+            battery.step(w, aux, dt, mot)  # the rotors' power drawn over the tick
         if air:
             if integrator == EULER:
                 n, qn = rigid_body_quat.euler_step(body, dt, x, qa, u, (drag, wind))
@@ -184,7 +193,7 @@ def advance(w, aux, dt, integrator, n_steps):
     written for the last tick run: every column ends exactly as after n_steps single calls."""
     if w[S_STATUS] != 0.0 or n_steps <= 0:
         return
-    ideal = actuators.ideal(w)
+    ideal = actuators.ideal(w, aux)
     # Fleet gives a vehicle on the quaternion body an auxiliary record; one without stays Euler.
     quat = w[K_BODY] != 0.0 and aux.shape[0] == AUX_WIDTH
     if (integrator == EULER and ideal and not quat and w[S_ARMED] != 0.0 and int(w[C_MODE]) == 0

@@ -372,6 +372,57 @@ class Air:
         return any((self.wind_speed, self.wind_turb, self.gust_speed))
 
 
+@dataclass(frozen=True)
+class Battery:
+    """The battery (model/battery.py; docs/environment.md), and each autopilot's thresholds and
+    failsafe actions on it (sitl/battery_failsafe.py): PX4's on the remaining charge, ArduCopter's
+    on the voltage."""
+
+    capacity_ah: float = _sim("SIM_BATT_CAP_AH", 0.0, "Ah",
+                              "battery capacity (0: no battery model, an ideal supply)", 0.0, 1000.0,
+                              state="K_BATT_CAP")
+    cells: int = _sim("SIM_BATT_CELLS", 4, "", "LiPo cells in series", 1, 14, kind=int,
+                      state="K_BATT_CELLS")
+    resistance_ohm: float = _sim("SIM_BATT_RES", 0.03, "Ω", "the pack's internal resistance", 0.0,
+                                 10.0, state="K_BATT_RES")
+    efficiency: float = _sim("SIM_BATT_EFF", 0.7, "", "motors' and ESCs' efficiency: shaft power / "
+                             "electrical power", 0.05, 1.0, state="K_BATT_EFF")
+    low_thr: float = _p("BAT_LOW_THR", 0.15, "", "px4: remaining charge of the low warning", 0.12,
+                        0.5)
+    crit_thr: float = _p("BAT_CRIT_THR", 0.07, "", "px4: remaining charge of the critical failsafe",
+                         0.05, 0.25)
+    emergency_thr: float = _p("BAT_EMERGEN_THR", 0.05, "",
+                              "px4: remaining charge of the emergency failsafe", 0.03, 0.1)
+    low_action: int = _p("COM_LOW_BAT_ACT", 0, "enum",
+                         "px4: 0 warn, 1 return (critical and emergency), 2 land, 3 return at "
+                         "critical, land at emergency", 0, 3, kind=int)
+    low_volt: float = _p("BATT_LOW_VOLT", 10.5, "V",
+                         "ardupilot: voltage of the low failsafe, BATT_LOW_TIMER (10 s) below (0: off)",
+                         0.0, 100.0, px4=None, ardupilot=SAME)
+    crit_volt: float = _p("BATT_CRT_VOLT", 0.0, "V", "ardupilot: voltage of the critical failsafe "
+                          "(0: off)", 0.0, 100.0, px4=None, ardupilot=SAME)
+    fs_low_act: int = _p("BATT_FS_LOW_ACT", 0, "enum",
+                         "ardupilot: low failsafe action: 0 none, 1 land, 2 RTL, 3 SmartRTL or RTL, "
+                         "4 SmartRTL or land, 5 terminate", 0, 5, kind=int, px4=None, ardupilot=SAME)
+    fs_crt_act: int = _p("BATT_FS_CRT_ACT", 0, "enum", "ardupilot: critical failsafe action (as "
+                         "BATT_FS_LOW_ACT)", 0, 5, kind=int, px4=None, ardupilot=SAME)
+
+
+@dataclass(frozen=True)
+class Failures:
+    """Motor failures the physics reads (model/actuators.py; docs/environment.md): ArduPilot SITL's
+    SIM_ENGINE_FAIL / SIM_ENGINE_MUL, and PX4's switch for MAV_CMD_INJECT_FAILURE
+    (sitl/motor_failures.py). The mixer knows of none of them."""
+
+    engine_fail: int = _sim("SIM_ENGINE_FAIL", 0, "bitmask",
+                            "motors degraded to SIM_ENGINE_MUL of their thrust: bit k is motor k + 1 "
+                            "(1 front, 2 left, 3 back, 4 right)", 0, 15, kind=int, state="K_ENGINE_FAIL")
+    engine_mul: float = _sim("SIM_ENGINE_MUL", 1.0, "", "thrust fraction of the motors SIM_ENGINE_FAIL "
+                             "names", 0.0, 1.0, state="K_ENGINE_MUL")
+    injection: int = _p("SYS_FAILURE_EN", 0, "bool",
+                        "px4: 1 accepts MAV_CMD_INJECT_FAILURE", 0, 1, kind=int)
+
+
 def wind_without_effect(config: Config) -> str | None:
     """Why a wind set on this vehicle moves it not (None: it does, or none is set): the paper's
     equations are drag-free, and the Euler-angle body has no air at all."""
@@ -395,6 +446,8 @@ class Config:
     setpoints: Setpoints = field(default_factory=Setpoints)
     landing: Landing = field(default_factory=Landing)
     air: Air = field(default_factory=Air)
+    battery: Battery = field(default_factory=Battery)
+    failures: Failures = field(default_factory=Failures)
     # The quantities set by name (a file, a TOML table, PARAM_SET): for_personality keeps them.
     user_set: frozenset[str] = field(default=frozenset(), compare=False, repr=False)
 
@@ -522,6 +575,8 @@ class ParamName:
 _GROUPS = {"plant": Plant, "gains": Gains, "outer": OuterLoop, "nav": Navigation,
            "setpoints": Setpoints, "landing": Landing}
 _GROUPS["air"] = Air
+_GROUPS["battery"] = Battery
+_GROUPS["failures"] = Failures
 
 
 def _bind(spec: ParamSpec, n: Name) -> ParamName:
@@ -614,12 +669,14 @@ def paper() -> Config:
 def realistic() -> Config:
     """The paper's vehicle with real actuators: rotor-speed limits, 30 ms lag, 10 ms delay,
     moment limits with anti-windup, the quaternion body, valid at every attitude, body drag
-    (docs/environment.md) and the velocity integral that holds position against it."""
+    (docs/environment.md) and the velocity integral that holds position against it, and a 4S
+5 Ah battery."""
     return Config(
         plant=Plant(omega_limit=1, motor_tau_s=0.03, motor_delay_s=0.01, body=1),
         gains=Gains(moment_max_nm=1.5, yaw_moment_max_nm=0.3, anti_windup=1),
         outer=OuterLoop(xy_vel_i=0.4),
         air=Air(drag_lin_xy=0.10, drag_lin_z=0.10, drag_quad_xy=0.03, drag_quad_z=0.06),
+        battery=Battery(capacity_ah=5.0),
     )
 
 

@@ -90,6 +90,12 @@ AUX = Layout((
     # random draws are numbered by, and the vehicle's index in its batch (its streams' key).
     ("ENV", ("ENV_SN", "ENV_SE", "ENV_SD", "ENV_TH", "ENV_TV", "ENV_DU", "ENV_DV", "ENV_DW",
              "ENV_GUST_T", "ENV_TICK", "ENV_VEHICLE")),
+    # The battery (model/battery.py): charge used (A·s), terminal voltage (V), current (A).
+    ("BATTERY", ("BAT_USED", "BAT_V", "BAT_I")),
+    # Motor failures injected (sitl/motor_failures.py), per motor: 0 healthy, 1 off, 2 stuck (MOTOR_*
+    # below), and the speed a stuck motor keeps (rad/s).
+    ("MOTOR_FAIL", ("MF_1", "MF_2", "MF_3", "MF_4", "MF_STUCK_1", "MF_STUCK_2", "MF_STUCK_3",
+                    "MF_STUCK_4")),
 ))
 """The auxiliary record: per-vehicle state that only some airframes use, in an array of its own
 (N × AUX_WIDTH), allocated only when some vehicle needs it (else N × 0), so that the paper
@@ -113,9 +119,9 @@ def column(name: str) -> int:
     return LAYOUT.index[name] if name in LAYOUT.index else WIDTH + AUX.index[name]
 
 
-AUX_USERS = (K_DELAY_STEPS, K_BODY, K_WIND_SPD, K_WIND_TURB, K_GUST_SPD)  # noqa: F821 (made from LAYOUT above)
+AUX_USERS = (K_DELAY_STEPS, K_BODY, K_WIND_SPD, K_WIND_TURB, K_GUST_SPD, K_BATT_CAP)  # noqa: F821 (made from LAYOUT above)
 """The parameter columns that put a vehicle on the auxiliary record: any non-zero means it needs
-one (a motor delay uses RING, the quaternion body ATTITUDE_Q, the wind ENV)."""
+one (a motor delay uses RING, the quaternion body ATTITUDE_Q, the wind ENV, a battery BATTERY)."""
 STATE_NAMES = tuple(n.lower() for n in LAYOUT.names("STATE"))  # the CSV header: x, y, …, r
 
 # C_MODE flags.
@@ -125,6 +131,9 @@ MODE_POS_XY = 4  # outer loop: horizontal position target
 MODE_VEL_XY = 8  # outer loop: horizontal velocity target (feed-forward with POS_XY)
 MODE_POS_Z = 16  # outer loop: vertical position target → C_ZDOT
 MODE_VEL_Z = 32  # vertical velocity feed-forward with POS_Z
+
+# MF_* values.
+MOTOR_OK, MOTOR_OFF, MOTOR_STUCK = 0, 1, 2
 
 # S_STATUS values.
 STATUS_OK, STATUS_SINGULAR, STATUS_NONFINITE = 0, 1, 2

@@ -1,6 +1,7 @@
 """The actuators: the mixer (Ω² = A⁻¹·u, from the Quad(+) layout of core/airframe.py) and the motor
-model (rotor-speed limit, transport delay in the vehicle's ring buffer, first-order lag), and
-A·Ω² back to the thrust and moments the rotors produce. With ideal actuators (the paper's) the
+model (rotor-speed limit, transport delay in the vehicle's ring buffer, first-order lag, failed
+motors: SIM_ENGINE_FAIL/MUL and injected ones, of which the mixer knows nothing), and A·Ω² back to
+the thrust and moments the rotors produce. With ideal actuators (the paper's) the
 mixer only reports rotor speeds: A·A⁻¹ is the identity."""
 
 from __future__ import annotations
@@ -11,15 +12,25 @@ from numba import njit
 
 from quadsitl.core.airframe import GEOMETRY, GEOMETRY_INV
 from quadsitl.core.record import (
-    AUX_WIDTH, K_ARM, K_DELAY_STEPS, K_KQ, K_KT, K_MOT_TAU, K_OMEGA_LIM, K_OMEGA_MAX, MOT_W, RING_0, W_1,
+    AUX_WIDTH, K_ARM, K_DELAY_STEPS, K_ENGINE_FAIL, K_ENGINE_MUL, K_KQ, K_KT, K_MOT_TAU, K_OMEGA_LIM,
+    K_OMEGA_MAX, MF_1, MF_STUCK_1, MOT_W, MOTOR_OFF, MOTOR_STUCK, RING_0, W_1,
 )
 
 
 @njit(cache=True, inline="always")
-def ideal(w):
-    """No rotor-speed limit, no delay, no lag: u is applied as the controller computed it, and the
-    rotor speeds are outputs only — nothing in the tick reads them back."""
-    return int(w[K_DELAY_STEPS]) == 0 and w[K_MOT_TAU] == 0.0 and w[K_OMEGA_LIM] == 0.0
+def ideal(w, aux):
+    """No rotor-speed limit, no delay, no lag, no motor failed: u is applied as the controller
+    computed it, and the rotor speeds are outputs only — nothing in the tick reads them back."""
+    return (int(w[K_DELAY_STEPS]) == 0 and w[K_MOT_TAU] == 0.0 and w[K_OMEGA_LIM] == 0.0
+            and w[K_ENGINE_FAIL] == 0.0 and not injected(aux))
+
+
+@njit(cache=True, inline="always")
+def injected(aux):
+    """Whether a motor failure is injected (sitl/motor_failures.py) in this auxiliary record."""
+    if aux.shape[0] != AUX_WIDTH:
+        return False
+    return aux[MF_1] != 0.0 or aux[MF_1 + 1] != 0.0 or aux[MF_1 + 2] != 0.0 or aux[MF_1 + 3] != 0.0
 
 
 @njit(cache=True, inline="always")
@@ -43,36 +54,54 @@ def rotor_commands(w, thrust, m1, m2, m3):
 
 
 @njit(cache=True, inline="always")
-def _motor(aux, i, omega, speed, limit, omax, delay, idx, alpha):
+def _motor(aux, i, omega, speed, limit, omax, delay, idx, alpha, fail):
     """Rotor i: speed limit, transport delay (the ring buffer in the vehicle's auxiliary record),
-    first-order lag."""
+    first-order lag; an injected failure (fail) cuts its command (off: it spins down with the lag)
+    or holds the speed it had (stuck)."""
     if limit:
         omega = min(omega, omax)
+    if fail and aux[MF_1 + i] == MOTOR_OFF:
+        omega = 0.0
     if delay > 0:
         slot = RING_0 + 4 * idx + i
         delayed = aux[slot]
         aux[slot] = omega
         omega = delayed
+    if fail and aux[MF_1 + i] == MOTOR_STUCK:
+        return aux[MF_STUCK_1 + i]
     return speed + alpha * (omega - speed)
 
 
 @njit(cache=True, inline="always")
-def motors(w, aux, dt, thrust, m1, m2, m3, mot, idx):
-    """Mixer and motor model (not ideal). Returns the thrust and moments the rotors produce, the
-    rotor speeds and the ring buffer's next index."""
+def _degraded(w, i, q):
+    """Rotor i's Ω² as it acts: SIM_ENGINE_MUL of it if SIM_ENGINE_FAIL names the rotor (its thrust
+    and drag torque both scale with Ω²)."""
+    if int(w[K_ENGINE_FAIL]) & (1 << i):
+        return q * w[K_ENGINE_MUL]
+    return q
+
+
+@njit(cache=True, inline="always")
+def motors(w, aux, dt, thrust, m1, m2, m3, mot, idx, vscale=1.0):
+    """Mixer and motor model (not ideal), the rotors' top speed vscale × Ω_max (the battery's sag).
+    Returns the thrust and moments the rotors produce, the rotor speeds and the ring buffer's next
+    index."""
     c0, c1, c2, c3 = rotor_commands(w, thrust, m1, m2, m3)
     # A vehicle without an auxiliary record has no delay (Fleet gives every vehicle one when any
     # needs it).
     delay = int(w[K_DELAY_STEPS]) if aux.shape[0] == AUX_WIDTH else 0
     tau = w[K_MOT_TAU]
     limit = w[K_OMEGA_LIM] != 0.0
-    omax = w[K_OMEGA_MAX]
+    omax = w[K_OMEGA_MAX] * vscale
     alpha = 1.0 - math.exp(-dt / tau) if tau > 0.0 else 1.0
-    w0 = _motor(aux, 0, c0, mot[0], limit, omax, delay, idx, alpha)
-    w1 = _motor(aux, 1, c1, mot[1], limit, omax, delay, idx, alpha)
-    w2 = _motor(aux, 2, c2, mot[2], limit, omax, delay, idx, alpha)
-    w3 = _motor(aux, 3, c3, mot[3], limit, omax, delay, idx, alpha)
+    fail = injected(aux)
+    w0 = _motor(aux, 0, c0, mot[0], limit, omax, delay, idx, alpha, fail)
+    w1 = _motor(aux, 1, c1, mot[1], limit, omax, delay, idx, alpha, fail)
+    w2 = _motor(aux, 2, c2, mot[2], limit, omax, delay, idx, alpha, fail)
+    w3 = _motor(aux, 3, c3, mot[3], limit, omax, delay, idx, alpha, fail)
     q0, q1, q2, q3 = w0 * w0, w1 * w1, w2 * w2, w3 * w3
+    if w[K_ENGINE_FAIL] != 0.0:
+        q0, q1, q2, q3 = _degraded(w, 0, q0), _degraded(w, 1, q1), _degraded(w, 2, q2), _degraded(w, 3, q3)
     if delay > 0:
         idx = (idx + 1) % delay
     kt = w[K_KT]

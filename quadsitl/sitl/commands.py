@@ -16,6 +16,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core import record as rec
 from quadsitl.core.params import ConfigError
+from quadsitl.sitl import motor_failures
 from quadsitl.sitl.setpoints import MAX_POSITION
 from quadsitl.sitl.modes import Activity
 from quadsitl.sitl.telemetry import ALT_ABOVE_HOME, GLOBAL_FRAMES, Streams, Telemetry
@@ -316,6 +317,7 @@ HANDLERS: dict[int, Callable[[CommandContext, list[float]], int]] = {
     M.MAV_CMD_ACCELCAL_VEHICLE_POS: _accelcal_vehicle_pos,
     M.MAV_CMD_MISSION_START: _mission_start,
     M.MAV_CMD_DO_SET_MISSION_CURRENT: _set_mission_current,
+    M.MAV_CMD_INJECT_FAILURE: lambda c, p: motor_failures.inject_failure(c.vehicle, p),
 }
 
 

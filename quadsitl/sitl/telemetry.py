@@ -21,6 +21,7 @@ from numba import njit
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core import record as rec
+from quadsitl.sitl import battery_failsafe
 from quadsitl.sitl.messages import Message, Table, encoders
 from quadsitl.sitl.modes import base_mode
 from quadsitl.sitl.vehicle import Vehicle
@@ -76,9 +77,14 @@ CAPABILITIES = (
     | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
     | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
 )
-BATTERY_MV = 16200  # a 4S pack at rest; the simulated battery does not drain
-_BATTERY_FIELDS = (0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 2500, (BATTERY_MV,) + (65535,) * 9,
-                   -1, -1, -1, 100)
+
+
+def _centiamps(current_a: float) -> int:
+    return -1 if current_a < 0 else min(round(current_a * 100), 32767)
+
+
+def _percent(fraction: float) -> int:
+    return round(100 * fraction)
 
 
 def lat_of(lat_deg: float, north_m: float) -> float:
@@ -195,7 +201,9 @@ class Telemetry:
 
     def sys_status_fields(self, t: float) -> tuple:
         errors = self.errors() if self.errors is not None else (0, 0, 0, 0, 0, 0)
-        return (_SENSORS, _SENSORS, _HEALTH, 0, BATTERY_MV, -1, 100, *errors)
+        b = battery_failsafe.pack(self.v)
+        return (_SENSORS, _SENSORS, _HEALTH, 0, round(b.voltage_v * 1e3), _centiamps(b.current_a),
+                _percent(b.remaining), *errors)
 
     def sys_status(self, t: float):
         return M.MAVLink_sys_status_message(*self.sys_status_fields(t))
@@ -221,7 +229,12 @@ class Telemetry:
         return M.MAVLink_system_time_message(*self.system_time_fields(t))
 
     def battery_status_fields(self, t: float) -> tuple:
-        return _BATTERY_FIELDS
+        b = battery_failsafe.pack(self.v)
+        used = -1 if b.used_mah < 0 else round(b.used_mah)
+        state = battery_failsafe.CHARGE_STATE[self.v.battery.level]
+        return (0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 2500,
+                (min(round(b.voltage_v * 1e3), 65534),) + (65535,) * 9, _centiamps(b.current_a), used,
+                -1, _percent(b.remaining), round(b.time_remaining_s), state)
 
     def battery_status(self, t: float):
         return M.MAVLink_battery_status_message(*self.battery_status_fields(t))

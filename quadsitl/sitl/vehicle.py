@@ -13,6 +13,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from quadsitl.core import record as rec
 from quadsitl.core.fleet import Fleet
 from quadsitl.core.params import Config, wind_without_effect
+from quadsitl.sitl.battery_failsafe import BatteryFailsafe
 from quadsitl.sitl import land_detector as ld
 from quadsitl.sitl import legs
 from quadsitl.sitl import setpoints as sp
@@ -68,6 +69,7 @@ class Vehicle:
         self.home_ned = (0.0, 0.0, 0.0)  # where home is in the local frame (DO_SET_HOME moves it)
         self.mission = None  # its MissionExecutor (mission_exec.py), attached by the simulator
         self._air_note: str | None = None  # the last "wind has no effect" said (tell_air)
+        self.battery = BatteryFailsafe(self)  # the battery's failsafe levels and actions
         self._hold()
 
     # --- views ---------------------------------------------------------------------------
@@ -346,6 +348,7 @@ class Vehicle:
         """Advance the mode logic to time t, before the physics step from t to t + dt."""
         w = self.row
         self._watch_ground(w, t, dt)
+        self.battery.update(t)
         act = self.activity
         if act is Activity.OFFBOARD:
             if self.setpoint is not None and not self._stale and self._expired(t):
