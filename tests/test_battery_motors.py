@@ -120,15 +120,14 @@ def test_px4_battery_failsafe_returns_at_critical_and_lands_at_emergency():
     said = [t for t in texts if "battery" in t.lower()]
     assert said == ["Low battery level, return advised", "Critical battery level",
                     "Emergency battery level, land now"]
-    first = {m: modes.index(m) for m in dict.fromkeys(modes)}
-    assert list(first) == ["HOLD", "RTL", "LAND"] or list(first)[:3] == ["HOLD", "RTL", "LAND"]
+    assert list(dict.fromkeys(modes)) == ["AUTO_LOITER", "AUTO_RTL", "AUTO_LAND"]
 
 
 def test_px4_battery_warns_only_by_default():
     sim, net, c = make(config=realistic(), start_altitude_m=10, integrator="rk4")
     set_param(c, "SIM_BATT_CAP_AH", 0.25)
     modes, texts = _flight_log(c, net, sim, 80)
-    assert "Emergency battery level, land now" in texts and set(modes) == {"HOLD"}
+    assert "Emergency battery level, land now" in texts and set(modes) == {"AUTO_LOITER"}
 
 
 def test_ardupilot_low_voltage_failsafe_lands_after_its_timer():
