@@ -238,3 +238,18 @@ def test_wind_on_the_paper_airframe_is_reported():
     sim, net, c = make(config=realistic())
     set_param(c, "SIM_WIND_SPD", 5.0)
     assert not [m.text for m in c.take("STATUSTEXT") if "Wind" in m.text]
+
+
+def test_a_scenario_timeline_schedules_a_gust():
+    """A gust is a timeline entry like any parameter: from t = 1 s, 4 m/s from the west for 2 s
+    pushes the level realistic vehicle east; before it, nothing moves, and without it nothing does."""
+    from quadsitl.scenario import definition, runner
+
+    def fly(*entries):
+        table = {"duration": 4.0, "dt": 0.01, "airframe": "realistic", "integrator": "rk4",
+                 "setpoint": [{"t": 0.0, "roll_deg": 0.0}, *entries]}
+        return runner.run(definition.from_table(table, name="gust"))
+    calm = fly()
+    gust = fly({"t": 1.0, "SIM_GUST_T": 2.0, "SIM_GUST_DIR": 270.0, "SIM_GUST_SPD": 4.0})
+    assert np.array_equal(calm.state[:101], gust.state[:101])
+    assert gust.state[-1, 4] > 0.3 and abs(calm.state[-1, 4]) < 1e-6  # vy, m/s

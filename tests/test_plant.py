@@ -103,7 +103,8 @@ def test_kernel_mixer_equals_the_inverse_allocation_matrix():
 
 
 def test_rotor_speed_limits_and_first_order_lag_with_delay():
-    cfg = realistic()  # tau = 0.03 s, delay = 0.01 s (1 step), limit on
+    cfg = realistic().replace_param("SIM_BATT_CAP_AH", 0.0)  # tau = 0.03 s, delay = 0.01 s (1 step),
+    # limit on; the motor model alone: no battery sag lowering the top speed (test_battery_motors.py)
     f = Fleet(cfg)
     f.reset(0, [0, 0, -5] + [0] * 9, armed=False)
     f.arm(0)

@@ -49,20 +49,24 @@ def needs_aux(ws: np.ndarray) -> bool:
     return bool((ws[:, list(rec.AUX_USERS)] != 0.0).any())
 
 
-def aux_records(ws: np.ndarray) -> np.ndarray:
+def aux_records(ws: np.ndarray, first: int = 0) -> np.ndarray:
     """Auxiliary records for the rows ws, primed from what each row holds now: the delay ring with
     the rotor speeds (so that switching a delay on does not drop the motors), the quaternion with
-    the Euler angles."""
+    the Euler angles; row k is vehicle first + k (its environment's random streams)."""
     auxs = np.zeros((ws.shape[0], rec.AUX_WIDTH))
     auxs[:, rec.RING_0 : rec.RING_IDX] = np.tile(ws[:, rec.MOTOR], (1, rec.RING_LEN))
     for w, aux in zip(ws, auxs):
         attitude_from_euler(w, aux)
-    auxs[:, rec.ENV_VEHICLE] = np.arange(ws.shape[0])  # the key of its environment's streams
+    auxs[:, rec.ENV_VEHICLE] = first + np.arange(ws.shape[0])  # its environment streams' key
     return auxs
 
 
-def _gust(config: Config) -> tuple[float, float, float]:
-    return config.air.gust_speed, config.air.gust_dir_deg, config.air.gust_time_s
+GUST_PARAMS = ("SIM_GUST_SPD", "SIM_GUST_DIR", "SIM_GUST_T")
+"""Setting any of these starts a gust (the environment's ENV_GUST_T back to 0)."""
+
+
+def _gust(config: Config) -> tuple[float, ...]:
+    return tuple(config.get_param(name) for name in GUST_PARAMS)
 
 
 class Fleet:

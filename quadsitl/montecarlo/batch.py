@@ -19,7 +19,7 @@ from numba import njit, prange
 
 from quadsitl.core import kernel
 from quadsitl.core import record as rec
-from quadsitl.core.fleet import Fleet, aux_records, needs_aux
+from quadsitl.core.fleet import GUST_PARAMS, Fleet, aux_records, needs_aux
 from quadsitl.core.params import PARAMS
 from quadsitl.montecarlo import sampling
 from quadsitl.montecarlo.study import Study, paper_study
@@ -72,21 +72,23 @@ def build_rows(params: np.ndarray, template: np.ndarray, names: tuple[str, ...] 
     return ws
 
 
-def _auxs(ws: np.ndarray, auxs: np.ndarray | None = None) -> np.ndarray:
+def _auxs(ws: np.ndarray, auxs: np.ndarray | None = None, first: int = 0) -> np.ndarray:
     """The rows' auxiliary records (Fleet's rule): auxs if allocated, new ones if a row needs them
     now, else none."""
     if auxs is not None and auxs.shape[1]:
         return auxs
-    return aux_records(ws) if needs_aux(ws) else np.zeros((ws.shape[0], 0))
+    return aux_records(ws, first) if needs_aux(ws) else np.zeros((ws.shape[0], 0))
 
 
-def _apply(action: Action, ws: np.ndarray, auxs: np.ndarray, dt: float) -> np.ndarray:
+def _apply(action: Action, ws: np.ndarray, auxs: np.ndarray, dt: float, first: int = 0) -> np.ndarray:
     """A timeline entry for every row: its parameters (as Fleet.set_param writes them), then its
     setpoints. Returns the auxiliary records, allocated if the entry switched on what needs them."""
     for name, value in action.params:
         spec = PARAMS[name]
         ws[:, rec.LAYOUT.index[spec.state]] = spec.state_value(value, dt)
-    auxs = _auxs(ws, auxs)
+    auxs = _auxs(ws, auxs, first)
+    if auxs.shape[1] and any(name in GUST_PARAMS for name, _ in action.params):
+        auxs[:, rec.ENV_GUST_T] = 0.0  # a gust set is a gust started (as Fleet.set_config)
     timeline.apply(action, ws)
     return auxs
 
@@ -165,7 +167,7 @@ def fly_chunk(study: Study, start: int, stop: int) -> dict[str, np.ndarray]:
     params = sampling.draw_sampled(study.seed, study.sampled, start, stop)
     ws = build_rows(params, _start(scenario), study.names, scenario.dt)
     n = ws.shape[0]
-    auxs = _auxs(ws)
+    auxs = _auxs(ws, first=start)  # vehicle numbers of the whole study: the chunking changes no draw
     plan = study.plan()
     cmd, k0, k1 = _windows(plan)
     acc = np.zeros((n, 4, 4))
@@ -173,7 +175,7 @@ def fly_chunk(study: Study, start: int, stop: int) -> dict[str, np.ndarray]:
     integrator = kernel.INTEGRATORS[scenario.integrator]
     for k_start, k_stop, actions in plan.segments():
         for action in actions:
-            auxs = _apply(action, ws, auxs, scenario.dt)
+            auxs = _apply(action, ws, auxs, scenario.dt, start)
         fly(ws, auxs, scenario.dt, integrator, k_start, k_stop, cmd, k0, k1, acc)
     t = np.arange(scenario.n_steps + 1) * scenario.dt
     metrics = _metrics(acc, cmd, k0, k1, t)
