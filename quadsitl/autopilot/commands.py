@@ -16,6 +16,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core import record as rec
 from quadsitl.core.params import ConfigError
+from quadsitl.autopilot import motor_failures
 from quadsitl.autopilot.setpoints import MAX_POSITION
 from quadsitl.autopilot.modes import Activity
 from quadsitl.autopilot.telemetry import ALT_ABOVE_HOME, GLOBAL_FRAMES, Streams, Telemetry
@@ -334,6 +335,7 @@ HANDLERS: dict[int, Callable[[CommandContext, list[float]], int]] = {
     M.MAV_CMD_DO_SET_MISSION_CURRENT: _set_mission_current,
     M.MAV_CMD_DO_FENCE_ENABLE: lambda c, p: c.vehicle.geofence.do_fence_enable(p[0]),
     M.MAV_CMD_DO_ORBIT: _orbit,
+    M.MAV_CMD_INJECT_FAILURE: lambda c, p: motor_failures.inject_failure(c.vehicle, p),
 }
 
 

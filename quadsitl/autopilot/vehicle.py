@@ -12,7 +12,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core import record as rec
 from quadsitl.core.fleet import Fleet
-from quadsitl.core.params import Config
+from quadsitl.core.params import Config, wind_without_effect
+from quadsitl.autopilot.battery_failsafe import BatteryFailsafe
 from quadsitl.autopilot import land_detector as ld
 from quadsitl.autopilot import legs
 from quadsitl.autopilot import setpoints as sp
@@ -77,6 +78,8 @@ class Vehicle:
         self.rally = None  # its Rally points (rally.py), attached by the simulator
         self._rtl_target, self._rtl_label = (0.0, 0.0), "home"  # where RTL is going
         self.orbit = Orbit(self)  # the circle of PX4's Orbit and ArduCopter's CIRCLE
+        self._air_note: str | None = None  # the last "wind has no effect" said (tell_air)
+        self.battery = BatteryFailsafe(self)  # the battery's failsafe levels and actions
         self._hold()
 
     # --- views ---------------------------------------------------------------------------
@@ -349,9 +352,18 @@ class Vehicle:
         self._leg = leg
 
     def params_changed(self, t: float) -> None:
-        """Re-map the current setpoint, so e.g. a new ATT_THR_MODE applies at once."""
+        """Re-map the current setpoint, so e.g. a new ATT_THR_MODE applies at once; say when a wind
+        set has no effect on this airframe."""
+        self.tell_air()
         if self.activity is Activity.OFFBOARD and self.setpoint is not None and not self._stale:
             self._apply_setpoint()
+
+    def tell_air(self) -> None:
+        """STATUSTEXT when a wind is set that cannot move this airframe (once per reason)."""
+        note = wind_without_effect(self.config)
+        if note is not None and note != self._air_note:
+            self.emit(mavlink.MAV_SEVERITY_WARNING, note)
+        self._air_note = note
 
     # --- per tick --------------------------------------------------------------------------
     def update(self, t: float, dt: float) -> None:
@@ -361,6 +373,7 @@ class Vehicle:
         self.failsafe.update(t)
         if self.geofence is not None:
             self.geofence.update(t)
+        self.battery.update(t)
         act = self.activity
         if act is Activity.OFFBOARD:
             if self.setpoint is not None and not self._stale and self._expired(t):

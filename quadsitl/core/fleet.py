@@ -49,15 +49,24 @@ def needs_aux(ws: np.ndarray) -> bool:
     return bool((ws[:, list(rec.AUX_USERS)] != 0.0).any())
 
 
-def aux_records(ws: np.ndarray) -> np.ndarray:
+def aux_records(ws: np.ndarray, first: int = 0) -> np.ndarray:
     """Auxiliary records for the rows ws, primed from what each row holds now: the delay ring with
     the rotor speeds (so that switching a delay on does not drop the motors), the quaternion with
-    the Euler angles."""
+    the Euler angles; row k is vehicle first + k (its environment's random streams)."""
     auxs = np.zeros((ws.shape[0], rec.AUX_WIDTH))
     auxs[:, rec.RING_0 : rec.RING_IDX] = np.tile(ws[:, rec.MOTOR], (1, rec.RING_LEN))
     for w, aux in zip(ws, auxs):
         attitude_from_euler(w, aux)
+    auxs[:, rec.ENV_VEHICLE] = first + np.arange(ws.shape[0])  # its environment streams' key
     return auxs
+
+
+GUST_PARAMS = ("SIM_GUST_SPD", "SIM_GUST_DIR", "SIM_GUST_T")
+"""Setting any of these starts a gust (the environment's ENV_GUST_T back to 0)."""
+
+
+def _gust(config: Config) -> tuple[float, ...]:
+    return tuple(config.get_param(name) for name in GUST_PARAMS)
 
 
 class Fleet:
@@ -120,10 +129,13 @@ class Fleet:
         """Replace vehicle i's parameters; they take effect at the next tick."""
         if config.plant.body and not self.configs[i].plant.body:
             attitude_from_euler(self.ws[i], self.aux[i])  # the Euler body left it behind
+        gust = _gust(self.configs[i]) != _gust(config)
         write_params(self.ws[i], config, self.dt)
         self.configs[i] = config
         if self.aux.shape[1] == 0 and needs_aux(self.ws[i : i + 1]):
             self.aux = aux_records(self.ws)  # the first to need one: every vehicle gets one
+        if gust and self.aux.shape[1]:
+            self.aux[i, rec.ENV_GUST_T] = 0.0  # a gust set is a gust started
 
     def set_param(self, i: int, name: str, value: float) -> Config:
         """Change one MAVLink-named parameter of vehicle i (validated; ConfigError if refused)."""
@@ -140,7 +152,11 @@ class Fleet:
         aux = self.aux[i]
         aux[:] = 0.0
         attitude_from_euler(w, aux)
+        if aux.shape[0]:
+            aux[rec.ENV_VEHICLE] = i
         w[rec.MEMORY] = 0.0
+        w[rec.OUTER_MEMORY] = 0.0
+        w[rec.AIR] = 0.0
         w[rec.COMMANDS] = 0.0
         w[rec.OUTPUTS] = 0.0
         w[rec.MOTOR] = 0.0
@@ -157,6 +173,17 @@ class Fleet:
             w[rec.MOTOR] = hover
             if aux.shape[0]:
                 aux[rec.RING_0 : rec.RING_IDX] = hover
+
+    def fail_motor(self, i: int, motor: int, kind: int) -> None:
+        """Vehicle i's motor (0..3) healthy, off or stuck at its present speed (record.MOTOR_*), as
+        the actuator stage reads it from the auxiliary record (given to every vehicle if none had
+        one); until the next reset."""
+        if kind not in (rec.MOTOR_OK, rec.MOTOR_OFF, rec.MOTOR_STUCK) or not 0 <= motor < 4:
+            raise ValueError(f"motor {motor}: no failure kind {kind}")
+        if self.aux.shape[1] == 0:
+            self.aux = aux_records(self.ws)
+        self.aux[i, rec.MF_1 + motor] = kind
+        self.aux[i, rec.MF_STUCK_1 + motor] = self.ws[i, rec.MOT_W + motor]
 
     def arm(self, i: int, armed: bool = True) -> None:
         self.ws[i, rec.S_ARMED] = 1.0 if armed else 0.0

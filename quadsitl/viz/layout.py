@@ -19,6 +19,7 @@ opens any of them:
     plots/thrust                   Scalars, N;      plots/moments  Scalars ×3 (M1, M2, M3), N·m
     plots/pid/<roll|pitch|yaw|zvel>  Scalars ×3 (P, I, D), N·m (N for zvel)
     plots/setpoint/thrust          Scalars, normalised 0..1 (replayed setpoints only)
+    plots/wind                     Scalars ×3, the true wind N, E, D (m/s; the simulator's sink only)
     map/vehicle                    GeoPoints (replayed GLOBAL_POSITION_INT only)
     plan/...                       the map in metres over home (plan.py): grid, scale, home,
                                    mission, waypoints, fence, track, vehicle (2D, x east, y south)
@@ -78,6 +79,7 @@ MAX_DRAWN = 4
 """Vehicles drawn in full (airframe, trail, every plot), each in its own colour; beyond: a fleet view."""
 VEHICLE_COLORS = [(30, 90, 200), (220, 60, 60), (40, 160, 60), (150, 60, 200)]
 TRAIL_COLOR = (230, 120, 30)  # a single vehicle's trail and track
+WIND = "plots/wind"  # the true wind (NED, m/s), from the simulator's live sink
 
 # viz row layout
 V_STATE, V_CMD, V_U, V_W, V_PID = 0, 12, 16, 20, 24
@@ -125,6 +127,7 @@ EXTRA_SERIES = (
     ("plots/x/command", ["X setpoint (m)"], [_COMMAND]),
     ("plots/y/command", ["Y setpoint (m)"], [_COMMAND]),
     (THRUST_SETPOINT, ["thrust setpoint (0..1)"], [_ACTUAL]),
+    (WIND, ["wind north (m/s)", "wind east (m/s)", "wind down (m/s)"], _PID),
 )
 
 PROP_RADIUS_AT_MAX = 0.45
@@ -241,6 +244,7 @@ def blueprint(*, with_map: bool = False, with_setpoints: bool = False,
         _ts("plots/pid/pitch", "PID pitch (N·m)"),
         _ts("plots/pid/yaw", "PID yaw (N·m)"),
         _ts("plots/pid/zvel", "PID ż (N)"),
+        _ts(WIND, "true wind (m/s, NED)"),
     ]
     if with_setpoints:
         tabs.append(_ts("plots/setpoint", "thrust setpoint (0..1)"))

@@ -78,13 +78,15 @@ class _Logger:
     def path(self, entity: str) -> str:
         return L.tagged(entity, self.tag)
 
-    def send_block(self, t: np.ndarray, rows: np.ndarray) -> None:
-        """Send rows (n, VIZ_WIDTH) at times t (n,) in seconds."""
+    def send_block(self, t: np.ndarray, rows: np.ndarray, wind: np.ndarray | None = None) -> None:
+        """Send rows (n, VIZ_WIDTH) at times t (n,) in seconds, and the true wind (n, 3) if given."""
         n = len(t)
         if n == 0:
             return
         s = self.stream
         idx = [rr.TimeColumn(L.TIMELINE, duration=np.asarray(t, dtype=float))]
+        if wind is not None:
+            s.send_columns(self.path(L.WIND), idx, rr.Scalars.columns(scalars=wind))
         for entity, cols, scale, _names, _colors in L.SERIES:
             values = rows[:, cols] * scale if scale != 1.0 else rows[:, cols]
             s.send_columns(self.path(entity), idx, rr.Scalars.columns(scalars=values))
@@ -353,6 +355,7 @@ class RerunSink:
         self._buf_t = np.empty(self.block)
         self._buf = np.empty((self.block, len(self.drawn), L.VIZ_WIDTH))
         self._pos = np.empty((self.block, len(self.vehicles), 3)) if self.fleet_view else None
+        self._wind = np.empty((self.block, len(self.drawn), 3))
         self._n = 0
         self._pending_events: list[tuple[float, str, str]] = []
         self.stream = new_stream(app_id, recording_id)
@@ -419,6 +422,7 @@ class RerunSink:
             self._buf_t[self._n] = t
             for k, j in enumerate(drawn):
                 self._buf[self._n, k] = fleet.ws[j, L.FLEET_COLS]
+                self._wind[self._n, k] = fleet.ws[j, rec.WIND_N : rec.WIND_D + 1]
             if self._pos is not None:
                 self._pos[self._n] = fleet.ws[self.vehicles, 0:3]
             self._n += 1
@@ -445,7 +449,7 @@ class RerunSink:
         if n and self._logs:
             t = self._buf_t[:n].copy()
             for k, log in enumerate(self._logs):
-                log.send_block(t, self._buf[:n, k].copy())
+                log.send_block(t, self._buf[:n, k].copy(), self._wind[:n, k].copy())
                 if self.plan_source is not None:
                     plan = self.plan_source(self.drawn[k])
                     if plan is not None:
