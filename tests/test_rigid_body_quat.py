@@ -6,6 +6,8 @@ body it flies through ±90° of pitch, keeps |q| = 1, and conserves what a torqu
 
 from __future__ import annotations
 
+import dataclasses
+
 import math
 
 import numpy as np
@@ -14,7 +16,7 @@ import pytest
 from quadsitl.core import record as rec
 from quadsitl.core.attitude import quat_from_euler
 from quadsitl.core.fleet import Fleet, write_params
-from quadsitl.core.params import Config, Gains, paper, realistic
+from quadsitl.core.params import Config, Gains, Sensors, paper, realistic
 from quadsitl.model import rigid_body, rigid_body_quat
 
 TWO_PI = 2.0 * math.pi
@@ -234,7 +236,8 @@ def test_reset_and_a_switch_of_body_set_the_quaternion_from_the_euler_angles():
 
 
 def test_on_the_ground_the_quaternion_is_levelled_with_the_rest_of_the_state():
-    fleet = Fleet(realistic())
+    # On the truth (no sensors): the attitude it flies on is the body's, not an estimate's.
+    fleet = Fleet(dataclasses.replace(realistic(), sensors=Sensors()))
     fleet.reset(0, [0, 0, -1, 0, 0, 0, 0.2, -0.1, 1.0, 0.5, 0.3, 0.0], armed=False)
     fleet.step(100)
     assert fleet.landed(0) and fleet.status(0) == rec.STATUS_OK

@@ -16,10 +16,13 @@ import numpy as np
 from quadsitl.core import kernel
 from quadsitl.core import record as rec
 from quadsitl.core.attitude import quat_from_euler
-from quadsitl.core.params import STATE_PARAMS, Config, ConfigError
+from quadsitl.core.params import AUX_PARAMS, STATE_PARAMS, Config, ConfigError
+from quadsitl.estimation import ekf
+from quadsitl.model import sensors
 
 
 _STATE_COLUMNS = tuple((rec.LAYOUT.index[spec.state], spec) for spec in STATE_PARAMS)
+_AUX_COLUMNS = tuple((rec.AUX.index[spec.state], spec) for spec in AUX_PARAMS)
 
 
 def write_params(row: np.ndarray, config: Config, dt: float) -> None:
@@ -31,8 +34,30 @@ def write_params(row: np.ndarray, config: Config, dt: float) -> None:
             f"SIM_MOT_DELAY: {config.plant.motor_delay_s} s is {delay_steps} steps of {dt} s; "
             f"at most {rec.RING_LEN} steps are modelled"
         )
+    if config.sensors.enabled:
+        _check_sensors(config, dt)
     for col, spec in _STATE_COLUMNS:
         row[col] = spec.state_value(getattr(getattr(config, spec.group), spec.field), dt)
+
+
+def write_aux_params(aux: np.ndarray, config: Config, dt: float) -> None:
+    """Copy a Config's parameters of the auxiliary record (the sensors', the filter's) into one
+    vehicle's auxiliary record, if it has one."""
+    if aux.shape[0]:
+        for col, spec in _AUX_COLUMNS:
+            aux[col] = spec.state_value(getattr(getattr(config, spec.group), spec.field), dt)
+
+
+def _check_sensors(config: Config, dt: float) -> None:
+    """The filter's horizon and the GNSS fixes in flight fit the auxiliary record's buffers."""
+    lag = round(config.estimator.gps_delay_ms / 1000.0 / dt)
+    if lag >= rec.EKF_RING:
+        raise ConfigError(f"EKF2_GPS_DELAY: {config.estimator.gps_delay_ms} ms is {lag} steps of "
+                          f"{dt} s; at most {rec.EKF_RING - 1} steps are modelled")
+    s = config.sensors
+    if s.gps_delay_s * s.gps_rate >= rec.GPS_SLOTS - 1:
+        raise ConfigError(f"SIM_GPS_DELAY: {s.gps_delay_s} s at SIM_GPS_RATE {s.gps_rate:g} Hz puts "
+                          f"more than {rec.GPS_SLOTS - 2} fixes in flight")
 
 
 def attitude_from_euler(row: np.ndarray, aux: np.ndarray) -> None:
@@ -43,20 +68,48 @@ def attitude_from_euler(row: np.ndarray, aux: np.ndarray) -> None:
         aux[rec.ATTITUDE_Q] = quat_from_euler(row[rec.PHI], row[rec.THETA], row[rec.PSI])
 
 
+SETTLE_S = 10.0
+"""How long the filter runs on a vehicle held at its start before it flies (start_sensors)."""
+
+
+def start_sensors(row: np.ndarray, aux: np.ndarray, vehicle: int, dt: float) -> None:
+    """Power the sensors and the filter of a vehicle on (SIM_SENSORS 1): its number (the key of its
+    random streams), fresh turn-on biases, the filter started at the state of now and run for
+    SETTLE_S with the vehicle held there — as a vehicle stands before it flies — so that it starts
+    converged (docs/estimation.md, "Start")."""
+    if not aux.shape[0]:
+        return
+    aux[rec.SENSORS] = 0.0
+    aux[rec.SN_VEHICLE] = vehicle
+    sensors.turn_on(row, aux)
+    q = aux[rec.ATTITUDE_Q] if row[rec.K_BODY] else quat_from_euler(row[rec.PHI], row[rec.THETA],
+                                                                    row[rec.PSI])
+    ekf.init(row, aux, (float(q[0]), float(q[1]), float(q[2]), float(q[3])))
+    if row[rec.K_SENSORS]:
+        kernel.settle(row, aux, dt, round(SETTLE_S / dt))
+        # Held at rest while it settled: a vehicle that starts moving starts with the filter
+        # knowing its velocity.
+        aux[rec.EK_VX : rec.EK_VX + 3] = row[rec.VX : rec.VX + 3]
+        aux[rec.EO_VX : rec.EO_VX + 3] = row[rec.VX : rec.VX + 3]
+
+
 def needs_aux(ws: np.ndarray) -> bool:
     """Whether any of the rows ws (N × WIDTH, parameters written) uses state of the auxiliary record:
     a parameter column of record.AUX_USERS is non-zero."""
     return bool((ws[:, list(rec.AUX_USERS)] != 0.0).any())
 
 
-def aux_records(ws: np.ndarray) -> np.ndarray:
-    """Auxiliary records for the rows ws, primed from what each row holds now: the delay ring with
-    the rotor speeds (so that switching a delay on does not drop the motors), the quaternion with
-    the Euler angles."""
+def aux_records(ws: np.ndarray, configs: Sequence[Config], dt: float, first: int = 0) -> np.ndarray:
+    """Auxiliary records for the rows ws (vehicles first, first + 1, … of configs, one per row or
+    one for all), primed from what each row holds now: the parameters of the auxiliary record, the
+    delay ring with the rotor speeds (so that switching a delay on does not drop the motors), the
+    quaternion with the Euler angles, the sensors and the filter started."""
     auxs = np.zeros((ws.shape[0], rec.AUX_WIDTH))
     auxs[:, rec.RING_0 : rec.RING_IDX] = np.tile(ws[:, rec.MOTOR], (1, rec.RING_LEN))
-    for w, aux in zip(ws, auxs):
+    for i, (w, aux) in enumerate(zip(ws, auxs)):
+        write_aux_params(aux, configs[i if len(configs) > 1 else 0], dt)
         attitude_from_euler(w, aux)
+        start_sensors(w, aux, first + i, dt)
     return auxs
 
 
@@ -92,7 +145,8 @@ class Fleet:
             write_params(self.ws[i], c, self.dt)
             self.configs.append(c)
         # The auxiliary records (record.AUX), only if some vehicle needs one.
-        self.aux = aux_records(self.ws) if needs_aux(self.ws) else np.zeros((n, 0))
+        self.aux = (aux_records(self.ws, self.configs, self.dt) if needs_aux(self.ws)
+                    else np.zeros((n, 0)))
 
     def __len__(self) -> int:
         return self.ws.shape[0]
@@ -112,6 +166,35 @@ class Fleet:
     def armed(self, i: int = 0) -> bool:
         return bool(self.ws[i, rec.S_ARMED])
 
+    def nav_state(self, i: int = 0) -> np.ndarray:
+        """The twelve states as vehicle i's autopilot knows them: the filter's estimate of now when
+        the vehicle flies on one (SIM_SENSORS 1, SIM_EST_TRUTH 0), else the true state (a view)."""
+        if self.flies_on_estimate(i):
+            return self.aux[i, rec.EO_X : rec.EO_X + 12]
+        return self.ws[i, rec.STATE]
+
+    def flies_on_estimate(self, i: int = 0) -> bool:
+        """Whether vehicle i flies on the filter's estimate (SIM_SENSORS 1, SIM_EST_TRUTH 0)."""
+        w = self.ws[i]
+        return bool(w[rec.K_SENSORS] and not w[rec.K_EST_TRUTH] and self.aux.shape[1])
+
+    def on_estimate(self) -> np.ndarray:
+        """Which vehicles fly on the filter's estimate (SIM_SENSORS 1, SIM_EST_TRUTH 0)."""
+        if not self.aux.shape[1]:
+            return np.zeros(len(self), dtype=bool)
+        return (self.ws[:, rec.K_SENSORS] != 0.0) & (self.ws[:, rec.K_EST_TRUTH] == 0.0)
+
+    def reported_ws(self) -> np.ndarray:
+        """The rows as the autopilots report them (telemetry): those of vehicles flying on the
+        filter's estimate with the twelve states replaced by it, in a copy; the rows themselves
+        when no vehicle does."""
+        on = self.on_estimate()
+        if not on.any():
+            return self.ws
+        out = self.ws.copy()
+        out[on, : 12] = self.aux[on, rec.EO_X : rec.EO_X + 12]
+        return out
+
     def rotor_speeds(self, i: int = 0) -> np.ndarray:
         return self.ws[i, rec.W_1 : rec.W_1 + 4]
 
@@ -120,10 +203,15 @@ class Fleet:
         """Replace vehicle i's parameters; they take effect at the next tick."""
         if config.plant.body and not self.configs[i].plant.body:
             attitude_from_euler(self.ws[i], self.aux[i])  # the Euler body left it behind
+        switched_on = config.sensors.enabled and not self.configs[i].sensors.enabled
         write_params(self.ws[i], config, self.dt)
+        write_aux_params(self.aux[i], config, self.dt)
         self.configs[i] = config
         if self.aux.shape[1] == 0 and needs_aux(self.ws[i : i + 1]):
-            self.aux = aux_records(self.ws)  # the first to need one: every vehicle gets one
+            # The first to need one: every vehicle gets one.
+            self.aux = aux_records(self.ws, self.configs, self.dt)
+        elif switched_on:
+            start_sensors(self.ws[i], self.aux[i], i, self.dt)
 
     def set_param(self, i: int, name: str, value: float) -> Config:
         """Change one MAVLink-named parameter of vehicle i (validated; ConfigError if refused)."""
@@ -139,7 +227,9 @@ class Fleet:
         w[rec.STATE] = 0.0 if state is None else np.asarray(state, dtype=float)
         aux = self.aux[i]
         aux[:] = 0.0
+        write_aux_params(aux, self.configs[i], self.dt)
         attitude_from_euler(w, aux)
+        start_sensors(w, aux, i, self.dt)
         w[rec.MEMORY] = 0.0
         w[rec.COMMANDS] = 0.0
         w[rec.OUTPUTS] = 0.0

@@ -2,8 +2,9 @@
 
 One tick of one vehicle, on its record row (core/record.py), in this order:
 
-1. estimation  estimation/truth.py: the state the controller acts on (the true state: the
-               paper measures all twelve; a filter goes here, reading the sensors)
+1. estimation  the state the controller acts on: estimation/truth.py (the true state: the
+               paper measures all twelve), or the filter's estimate of it (SIM_SENSORS 1: the
+               estimate stage 8 made at the end of the last tick)
 2. outer loop  control/outer_loop.py, with a position/velocity target: attitude, ż references
 3. controller  control/paper_pid.py: the four PID laws of paper section 3 → T, M1, M2, M3
 4. actuators   model/actuators.py: mixer A⁻¹ → rotor speeds, motor model (limits, delay, lag)
@@ -13,9 +14,13 @@ One tick of one vehicle, on its record row (core/record.py), in this order:
                (1: a unit quaternion, every attitude)
 6. contact     model/contact.py: the non-finite guard, the Euler-singularity guard (Euler body
                only), the ground
+7. sensors     model/sensors.py (SIM_SENSORS 1): IMU, barometer, GNSS, magnetometer read the step
+8. filter      estimation/ekf.py (SIM_SENSORS 1): the EKF takes the readings → the estimate of
+               the new state
 
 Everything is a pure function of the row (and the vehicle's auxiliary record, when it has one) and
-dt; no clock, no I/O, no random numbers. One implementation serves one vehicle (the SITL) and 10⁶
+dt; no clock, no I/O; the sensors' noise comes from counter-based streams (core/streams.py), a
+pure function of the seed, the vehicle and the tick. One implementation serves one vehicle (the SITL) and 10⁶
 (batches): `advance(w, aux, dt, integrator, n)` runs n ticks of one row, and `step` runs it over
 every row of a batch. Within a call, what one tick hands the next (state, controller memory, the
 references it moves, rotor speeds) is kept in locals and written back once, and the outputs no later
@@ -38,11 +43,12 @@ from quadsitl.core.record import (
     C_MODE, C_P, C_PHI, C_PSI, C_THETA, C_ZDOT, E_PITCH, E_ROLL, E_YAW, E_ZVEL, G_AWU, G_M_MAX,
     G_MZ_MAX, I_PITCH, I_ROLL, I_YAW, I_ZVEL, K_BODY, K_G, K_MASS, K_TILT_GUARD, MODE_POS_XY,
     MODE_POS_Z, MODE_VEL_XY, MODE_VEL_Z, MOT_W, P, PHI, PID_ROLL, PSI, Q_W, Q_X, Q_Y, Q_Z, RING_IDX,
-    AUX_WIDTH, S_ARMED, S_LANDED, S_STATUS, STATUS_NONFINITE, STATUS_SINGULAR, THETA, U_M1, U_M2,
+    AUX_WIDTH, K_EST_TRUTH, K_SENSORS, S_ARMED, S_LANDED, S_STATUS, STATUS_NONFINITE, STATUS_SINGULAR, THETA, U_M1, U_M2,
     U_M3, U_T, VX, VY, VZ, WIDTH, X, Y, Z,
 )
-from quadsitl.estimation import truth
-from quadsitl.model import actuators, contact, rigid_body, rigid_body_quat
+from quadsitl.core.attitude import quat_from_euler_compiled
+from quadsitl.estimation import ekf, truth
+from quadsitl.model import actuators, contact, rigid_body, rigid_body_quat, sensors
 
 jit_cache.drop_if_stale()
 
@@ -53,10 +59,11 @@ _OUTER = MODE_POS_XY | MODE_VEL_XY | MODE_POS_Z | MODE_VEL_Z
 
 
 @njit(cache=True, inline="always")
-def _run(w, aux, dt, integrator, n_steps, armed, mode, awu, ideal, quat):
+def _run(w, aux, dt, integrator, n_steps, armed, mode, awu, ideal, quat, sensed):
     """advance's loop, for the flags given (constant within a call), on a vehicle not stopped: the
     chain of stages once per tick, in the order of the module docstring. quat: the quaternion
-    body, whose attitude qa is carried beside the twelve states."""
+    body, whose attitude qa is carried beside the twelve states; sensed: the sensors and the filter
+    (SIM_SENSORS), in the vehicle's auxiliary record."""
     status = 0.0
     x = (w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8], w[9], w[10], w[11])
     mem = (w[I_ROLL], w[I_PITCH], w[I_YAW], w[I_ZVEL], w[E_ROLL], w[E_PITCH], w[E_YAW], w[E_ZVEL])
@@ -76,8 +83,11 @@ def _run(w, aux, dt, integrator, n_steps, armed, mode, awu, ideal, quat):
     u = (0.0, 0.0, 0.0, 0.0)  # the applied thrust and moments of the last tick
     cu = u  # what the controller asked for (the ideal mixer's rotor speeds come from it)
     terms = zero
+    ks = sensors.keys(w, aux) if sensed else (np.uint64(0), np.uint64(0), np.uint64(0), np.uint64(0))
+    on_truth = w[K_EST_TRUTH] != 0.0
+    xf = ekf.estimate_now(aux) if sensed else zero  # the filter's estimate of the state x
     for _ in range(n_steps):
-        xe = truth.estimate(x)  # what the controller and the outer loop act on
+        xe = truth.estimate(x) if on_truth or not sensed else xf  # what the controller acts on
         if armed:
             if mode & _OUTER:
                 c4 = outer_loop.references(w, mode, xe[X], xe[Y], xe[Z], xe[VX], xe[VY], xe[PSI],
@@ -113,9 +123,16 @@ def _run(w, aux, dt, integrator, n_steps, armed, mode, awu, ideal, quat):
             x = n
             status = STATUS_SINGULAR
             break
+        x0, q0 = x, qa
         x, landed = contact.ground(n)
         if quat:
             qa = rigid_body_quat.after_contact(x, landed, qn)
+        if sensed:
+            if not quat:
+                q0 = quat_from_euler_compiled(x0[6], x0[7], x0[8])
+                qa = quat_from_euler_compiled(x[6], x[7], x[8])
+            sensors.sample(w, aux, dt, x0, q0, x, qa, ks)
+            xf = ekf.step(w, aux, dt)  # the estimate of the new state, for the next tick
     for c in range(12):
         w[c] = x[c]
     if quat:
@@ -165,13 +182,27 @@ def advance(w, aux, dt, integrator, n_steps):
     # Fleet gives a vehicle on the quaternion body an auxiliary record; one without stays Euler.
     quat = w[K_BODY] != 0.0 and aux.shape[0] == AUX_WIDTH
     if (integrator == EULER and ideal and not quat and w[S_ARMED] != 0.0 and int(w[C_MODE]) == 0
-            and w[G_AWU] == 0.0):
+            and w[G_AWU] == 0.0 and w[K_SENSORS] == 0.0):
         # The paper's setting: the same loop with these flags as constants, so that the compiler
         # drops the branches they decide (measured ≈ 10 % faster).
-        _run(w, aux, dt, EULER, n_steps, True, 0, False, True, False)
+        _run(w, aux, dt, EULER, n_steps, True, 0, False, True, False, False)
     else:
         _run(w, aux, dt, integrator, n_steps, w[S_ARMED] != 0.0, int(w[C_MODE]), w[G_AWU] != 0.0,
-             ideal, quat)
+             ideal, quat, w[K_SENSORS] != 0.0 and aux.shape[0] == AUX_WIDTH)
+
+
+@njit(cache=True, _nrt=False)
+def settle(w, aux, dt, n_steps):
+    """Run the sensors and the filter n_steps ticks on the vehicle held at its state (a vehicle
+    standing before it flies: the filter converges on what it can observe at rest)."""
+    x = (w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8], w[9], w[10], w[11])
+    q = (aux[Q_W], aux[Q_X], aux[Q_Y], aux[Q_Z]) if w[K_BODY] != 0.0 else \
+        quat_from_euler_compiled(x[6], x[7], x[8])
+    x = (x[0], x[1], x[2], 0.0, 0.0, 0.0, x[6], x[7], x[8], 0.0, 0.0, 0.0)
+    ks = sensors.keys(w, aux)
+    for _ in range(n_steps):
+        sensors.sample(w, aux, dt, x, q, x, q, ks)
+        ekf.step(w, aux, dt)
 
 
 @njit(cache=True, _nrt=False)

@@ -63,6 +63,7 @@ def _p(
     uncertainty: tuple[str, float] | None = None,
     state: str | None = None,
     to_state: str = "",
+    aux: bool = False,
     px4: Name | str | None = SAME,
     ardupilot: Name | str | tuple[Name, ...] | None = None,
     defaults: dict[str, float] | None = None,
@@ -70,9 +71,11 @@ def _p(
     """Declare one quantity: the simulator's name (PX4's where PX4 has one), default, unit, doc and
     valid range (closed, or open at lo).
 
-    state: the record column (quadsitl.core.record) the physics reads it from, if it does;
+    state: the record column (quadsitl.core.record) the physics reads it from, if it does (aux: a
+    column of the auxiliary record, for what only vehicles with one read: the sensors, the filter);
     to_state: how the value is converted on the way there ("" as it is, "rad" from degrees,
-    "steps" from seconds to whole ticks).
+    "steps" from seconds to whole ticks, "ms_steps" from milliseconds, "period" from a rate in Hz to
+    the whole ticks between samples, at least 1).
     px4, ardupilot: the personality's name(s) for it (SAME: `name`, in `unit`; None: not a parameter
     of that autopilot, the value stays at its default there); defaults: the default per personality
     where it is not `default`."""
@@ -81,7 +84,7 @@ def _p(
         metadata={
             "param": name, "unit": unit, "doc": doc, "lo": lo, "hi": hi, "lo_open": lo_open,
             "kind": kind, "uncertainty": uncertainty, "state": state, "to_state": to_state,
-            "names": {"px4": px4, "ardupilot": ardupilot}, "defaults": defaults or {},
+            "aux": aux, "names": {"px4": px4, "ardupilot": ardupilot}, "defaults": defaults or {},
         },
     )
 
@@ -315,6 +318,123 @@ class Landing:
 
 
 @dataclass(frozen=True)
+class Sensors:
+    """The simulated sensors (docs/estimation.md): what the vehicle's IMU, barometer, GNSS receiver
+    and magnetometer are, as opposed to what the filter assumes of them (Estimator). Defaults from
+    the datasheets named in docs/estimation.md (TDK ICM-42688-P, TE MS5611, u-blox M8N, Isentek
+    IST8310) where they give the figure; ours (said so there) where they do not."""
+
+    enabled: int = _sim("SIM_SENSORS", 0, "bool",
+                        "1: simulated sensors and the EKF in the loop; 0: perfect sensors, the truth "
+                        "(the paper)", 0, 1, kind=int, state="K_SENSORS")
+    truth_control: int = _sim("SIM_EST_TRUTH", 0, "bool",
+                              "with SIM_SENSORS 1: 1 flies on the truth (the filter runs beside), 0 on "
+                              "the filter's estimate", 0, 1, kind=int, state="K_EST_TRUTH")
+    seed: int = _sim("SIM_SEED", 0, "", "seed of the sensors' random streams", 0, 2**31 - 1,
+                     kind=int, state="K_SEED", aux=True)
+    gyro_noise: float = _sim("SIM_GYR_NOISE", 4.9e-5, "rad/s/√Hz", "gyro white-noise density", 0.0,
+                             0.1, state="K_GYR_ND", aux=True)
+    gyro_bias_rw: float = _sim("SIM_GYR_RW", 2.0e-5, "rad/s/√s", "gyro bias random walk", 0.0, 0.1,
+                               state="K_GYR_RW", aux=True)
+    gyro_bias_on: float = _sim("SIM_GYR_BIAS", 1.0e-3, "rad/s", "gyro turn-on bias (1σ per axis)",
+                               0.0, 0.5, state="K_GYR_B0", aux=True)
+    gyro_scale: float = _sim("SIM_GYR_SCALE", 0.005, "", "gyro scale-factor error (reading = "
+                             "(1 + this)·rate)", -0.1, 0.1, state="K_GYR_SCALE", aux=True)
+    acc_noise: float = _sim("SIM_ACC_NOISE", 6.9e-4, "m/s²/√Hz", "accelerometer white-noise density",
+                            0.0, 1.0, state="K_ACC_ND", aux=True)
+    acc_bias_rw: float = _sim("SIM_ACC_RW", 1.0e-4, "m/s²/√s", "accelerometer bias random walk",
+                              0.0, 1.0, state="K_ACC_RW", aux=True)
+    acc_bias_on: float = _sim("SIM_ACC_BIAS", 0.02, "m/s²",
+                              "accelerometer turn-on bias (1σ per axis)", 0.0, 2.0, state="K_ACC_B0", aux=True)
+    acc_scale: float = _sim("SIM_ACC_SCALE", 0.005, "", "accelerometer scale-factor error", -0.1, 0.1,
+                            state="K_ACC_SCALE", aux=True)
+    baro_noise: float = _sim("SIM_BARO_NOISE", 0.1, "m", "barometric altitude noise (1σ)", 0.0, 10.0,
+                             state="K_BARO_NOISE", aux=True)
+    baro_drift: float = _sim("SIM_BARO_DRIFT", 0.01, "m/√s", "barometric altitude random-walk drift",
+                             0.0, 1.0, state="K_BARO_DRIFT", aux=True)
+    baro_rate: float = _sim("SIM_BARO_RATE", 50.0, "Hz", "barometer sample rate", 1.0, 1000.0,
+                            state="K_BARO_STEPS", aux=True, to_state="period")
+    gps_rate: float = _sim("SIM_GPS_RATE", 10.0, "Hz", "GNSS fix rate", 1.0, 20.0,
+                           state="K_GPS_STEPS", aux=True, to_state="period")
+    gps_delay_s: float = _sim("SIM_GPS_DELAY", 0.11, "s", "GNSS latency: a fix arrives this long "
+                              "after the instant it describes", 0.0, 0.3, state="K_GPS_LAG", aux=True,
+                              to_state="steps")
+    gps_h_noise: float = _sim("SIM_GPS_H_NOISE", 0.5, "m", "GNSS horizontal position noise (1σ per "
+                              "axis)", 0.0, 50.0, state="K_GPS_H", aux=True)
+    gps_v_noise: float = _sim("SIM_GPS_V_NOISE", 0.8, "m", "GNSS vertical position noise (1σ)", 0.0,
+                              50.0, state="K_GPS_V", aux=True)
+    gps_vel_noise: float = _sim("SIM_GPS_VEL_NSE", 0.05, "m/s", "GNSS velocity noise (1σ per "
+                                "axis)", 0.0, 10.0, state="K_GPS_VEL", aux=True)
+    gps_sats: int = _sim("SIM_GPS_NSATS", 12, "", "satellites the receiver reports", 0, 40, kind=int,
+                         state="K_GPS_SATS", aux=True)
+    gps_hdop: float = _sim("SIM_GPS_HDOP", 0.8, "", "horizontal dilution of precision reported", 0.0,
+                           99.0, state="K_GPS_HDOP", aux=True)
+    gps_vdop: float = _sim("SIM_GPS_VDOP", 1.2, "", "vertical dilution of precision reported", 0.0,
+                           99.0, state="K_GPS_VDOP", aux=True)
+    mag_noise: float = _sim("SIM_MAG_NOISE", 0.003, "gauss", "magnetometer noise (1σ per axis)", 0.0,
+                            1.0, state="K_MAG_NOISE", aux=True)
+    mag_rate: float = _sim("SIM_MAG_RATE", 50.0, "Hz", "magnetometer sample rate", 1.0, 1000.0,
+                           state="K_MAG_STEPS", aux=True, to_state="period")
+    mag_decl_deg: float = _sim("SIM_MAG_DEC", 3.3, "deg", "magnetic declination at home (east "
+                               "positive)", -180.0, 180.0, state="K_MAG_DEC", aux=True, to_state="rad")
+    mag_incl_deg: float = _sim("SIM_MAG_INC", 63.5, "deg", "magnetic inclination at home (down "
+                               "positive)", -90.0, 90.0, state="K_MAG_INC", aux=True, to_state="rad")
+    failure_injection: int = _p("SYS_FAILURE_EN", 0, "bool",
+                                "px4: 1 accepts MAV_CMD_INJECT_FAILURE (sitl/failure_injection.py)",
+                                0, 1, kind=int)
+    mag_strength: float = _sim("SIM_MAG_STR", 0.48, "gauss", "magnetic field strength at home", 0.0,
+                               2.0, lo_open=True, state="K_MAG_STR", aux=True)
+
+
+@dataclass(frozen=True)
+class Estimator:
+    """The filter's tuning (docs/estimation.md): what the EKF assumes of the sensors, by PX4's EKF2
+    names and defaults (v1.15) and ArduCopter's EK3 names and defaults (4.5). Noises are per sample,
+    as EKF2 takes them: the variance of a delta angle over dt is (EKF2_GYR_NOISE·dt)²."""
+
+    gyro_noise: float = _p("EKF2_GYR_NOISE", 0.015, "rad/s", "gyro noise for covariance prediction",
+                           0.0001, 0.1, state="F_GYR_NOISE", aux=True, ardupilot="EK3_GYRO_P_NSE")
+    acc_noise: float = _p("EKF2_ACC_NOISE", 0.35, "m/s²", "accelerometer noise for covariance "
+                          "prediction", 0.01, 1.0, state="F_ACC_NOISE", aux=True, ardupilot="EK3_ACC_P_NSE")
+    gyro_bias_noise: float = _p("EKF2_GYR_B_NOISE", 0.001, "rad/s²", "process noise of the gyro "
+                                "bias", 0.0, 0.01, state="F_GYR_B_NOISE", aux=True, ardupilot="EK3_GBIAS_P_NSE")
+    acc_bias_noise: float = _p("EKF2_ACC_B_NOISE", 0.003, "m/s³", "process noise of the "
+                               "accelerometer bias", 0.0, 0.1, state="F_ACC_B_NOISE", aux=True,
+                               px4=Name("EKF2_ACC_B_NOISE", hi=0.01), ardupilot="EK3_ABIAS_P_NSE",
+                               defaults={"ardupilot": 0.02})
+    gyro_bias_init: float = _p("EKF2_GBIAS_INIT", 0.1, "rad/s", "1σ gyro switch-on bias the filter "
+                               "starts with", 0.0, 0.2, state="F_GBIAS_INIT", aux=True)
+    acc_bias_init: float = _p("EKF2_ABIAS_INIT", 0.2, "m/s²", "1σ accelerometer switch-on bias the "
+                              "filter starts with", 0.0, 0.5, state="F_ABIAS_INIT", aux=True)
+    angle_init: float = _p("EKF2_ANGERR_INIT", 0.1, "rad", "1σ attitude uncertainty the filter "
+                           "starts with", 0.0, 0.5, state="F_ANG_INIT", aux=True)
+    gps_pos_noise: float = _p("EKF2_GPS_P_NOISE", 0.5, "m", "GNSS position measurement noise", 0.01,
+                              10.0, state="F_GPS_P_NOISE", aux=True, ardupilot="EK3_POSNE_M_NSE")
+    gps_vel_noise: float = _p("EKF2_GPS_V_NOISE", 0.3, "m/s", "GNSS velocity measurement noise",
+                              0.01, 5.0, state="F_GPS_V_NOISE", aux=True, ardupilot="EK3_VELNE_M_NSE")
+    baro_noise: float = _p("EKF2_BARO_NOISE", 3.5, "m", "barometric altitude measurement noise",
+                           0.01, 15.0, state="F_BARO_NOISE", aux=True, ardupilot="EK3_ALT_M_NSE",
+                           defaults={"ardupilot": 2.0})
+    mag_noise: float = _p("EKF2_MAG_NOISE", 0.05, "gauss", "magnetometer measurement noise", 0.001,
+                          1.0, state="F_MAG_NOISE", aux=True, ardupilot="EK3_MAG_M_NSE")
+    gps_delay_ms: float = _p("EKF2_GPS_DELAY", 110.0, "ms", "GNSS delay the filter assumes: it fuses "
+                             "a fix on the horizon this far back", 0.0, 300.0, state="F_GPS_LAG", aux=True,
+                             to_state="ms_steps")
+    gps_pos_gate: float = _p("EKF2_GPS_P_GATE", 5.0, "SD", "innovation gate of GNSS position", 1.0,
+                             100.0, state="F_GPS_P_GATE", aux=True,
+                             ardupilot=Name("EK3_POS_I_GATE", 100.0, "%", kind=int))
+    gps_vel_gate: float = _p("EKF2_GPS_V_GATE", 5.0, "SD", "innovation gate of GNSS velocity", 1.0,
+                             100.0, state="F_GPS_V_GATE", aux=True,
+                             ardupilot=Name("EK3_VEL_I_GATE", 100.0, "%", kind=int))
+    baro_gate: float = _p("EKF2_BARO_GATE", 5.0, "SD", "innovation gate of barometric height", 1.0,
+                          100.0, state="F_BARO_GATE", aux=True,
+                          ardupilot=Name("EK3_HGT_I_GATE", 100.0, "%", kind=int))
+    mag_gate: float = _p("EKF2_MAG_GATE", 3.0, "SD", "innovation gate of the magnetometer", 1.0,
+                         100.0, state="F_MAG_GATE", aux=True,
+                         ardupilot=Name("EK3_MAG_I_GATE", 100.0, "%", kind=int))
+
+
+@dataclass(frozen=True)
 class Config:
     """Everything that defines one vehicle's physics and control, in the simulator's units."""
 
@@ -324,6 +444,8 @@ class Config:
     nav: Navigation = field(default_factory=Navigation)
     setpoints: Setpoints = field(default_factory=Setpoints)
     landing: Landing = field(default_factory=Landing)
+    sensors: Sensors = field(default_factory=Sensors)
+    estimator: Estimator = field(default_factory=Estimator)
     # The quantities set by name (a file, a TOML table, PARAM_SET): for_personality keeps them.
     user_set: frozenset[str] = field(default=frozenset(), compare=False, repr=False)
 
@@ -393,7 +515,8 @@ class ParamSpec:
     default: float
     uncertainty: tuple[str, float] | None
     state: str | None  # the record column the physics reads it from
-    to_state: str  # "", "rad" or "steps": the conversion on the way there
+    aux: bool  # that column is the auxiliary record's
+    to_state: str  # "", "rad", "steps", "ms_steps" or "period": the conversion on the way there
     defaults: dict[str, float]  # per personality, where it differs from `default`
 
     def state_value(self, value: Any, dt: float) -> Any:
@@ -401,8 +524,13 @@ class ParamSpec:
         array of values (a Monte-Carlo's samples)."""
         if self.to_state == "rad":
             return value * _RAD_PER_DEG
-        if self.to_state == "steps":
+        if self.to_state == "ms_steps":
+            value = value / 1000.0
+        if self.to_state in ("steps", "ms_steps"):
             return round(value / dt) if isinstance(value, (int, float)) else (value / dt).round()
+        if self.to_state == "period":
+            ticks = 1.0 / (value * dt)
+            return max(1, round(ticks)) if isinstance(value, (int, float)) else ticks.round().clip(1)
         return value
 
     def default_for(self, personality: str) -> float:
@@ -449,7 +577,7 @@ class ParamName:
 
 
 _GROUPS = {"plant": Plant, "gains": Gains, "outer": OuterLoop, "nav": Navigation,
-           "setpoints": Setpoints, "landing": Landing}
+           "setpoints": Setpoints, "landing": Landing, "sensors": Sensors, "estimator": Estimator}
 
 
 def _bind(spec: ParamSpec, n: Name) -> ParamName:
@@ -479,7 +607,7 @@ def _build_registry() -> tuple[dict[str, ParamSpec], dict[str, dict[str, ParamNa
             m = f.metadata
             spec = specs[m["param"]] = ParamSpec(
                 m["param"], group, f.name, m["unit"], m["doc"], m["lo"], m["hi"], m["lo_open"],
-                m["kind"], f.default, m["uncertainty"], m["state"], m["to_state"], m["defaults"],
+                m["kind"], f.default, m["uncertainty"], m["state"], m["aux"], m["to_state"], m["defaults"],
             )
             for personality in PERSONALITIES:
                 for n in _names(spec, m["names"][personality]):
@@ -510,8 +638,12 @@ _validate()
 ANY_NAME: dict[str, ParamName] = {n: b for table in NAMES.values() for n, b in table.items()}
 """Every name of either personality."""
 
-STATE_PARAMS: tuple[ParamSpec, ...] = tuple(s for s in PARAMS.values() if s.state is not None)
-"""The parameters the physics reads, in declaration order: the record's PARAMS section."""
+STATE_PARAMS: tuple[ParamSpec, ...] = tuple(s for s in PARAMS.values()
+                                            if s.state is not None and not s.aux)
+"""The parameters the physics reads from the row, in declaration order: the record's PARAMS
+section."""
+AUX_PARAMS: tuple[ParamSpec, ...] = tuple(s for s in PARAMS.values() if s.state is not None and s.aux)
+"""The parameters the physics reads from the auxiliary record: its PARAMS_AUX section."""
 
 
 def iter_params(config: Config) -> Iterator[tuple[ParamSpec, float]]:
@@ -541,10 +673,12 @@ def paper() -> Config:
 
 def realistic() -> Config:
     """The paper's vehicle with real actuators: rotor-speed limits, 30 ms lag, 10 ms delay,
-    moment limits with anti-windup, and the quaternion body, valid at every attitude."""
+    moment limits with anti-windup, the quaternion body, valid at every attitude, and simulated
+    sensors with the EKF in the loop."""
     return Config(
         plant=Plant(omega_limit=1, motor_tau_s=0.03, motor_delay_s=0.01, body=1),
         gains=Gains(moment_max_nm=1.5, yaw_moment_max_nm=0.3, anti_windup=1),
+        sensors=Sensors(enabled=1),
     )
 
 

@@ -17,7 +17,7 @@ allocates only when a vehicle needs it.
 
 from __future__ import annotations
 
-from quadsitl.core.params import STATE_PARAMS
+from quadsitl.core.params import AUX_PARAMS, STATE_PARAMS
 
 
 class Layout:
@@ -71,14 +71,49 @@ LAYOUT = Layout((
 # The motors' transport delay: a ring of the last RING_LEN commanded rotor speeds (4 each, slot
 # 4·k + rotor), then the ring's next index.
 RING_LEN = 6  # longest transport delay, in steps
+GPS_SLOTS = 8  # GNSS fixes in flight at once, at most (SIM_GPS_DELAY × SIM_GPS_RATE < this)
+EKF_RING = 64  # the longest delayed horizon, in ticks (EKF2_GPS_DELAY / dt ≤ EKF_RING − 1)
+EKF_SLOT = 12  # per tick: delta angle, delta velocity, baro, its flag, magnetometer, its flag
+EKF_N = 15  # error states: attitude, velocity, position, gyro bias, accelerometer bias
 
 AUX = Layout((
+    # The parameters only vehicles with an auxiliary record read (the sensors', the filter's):
+    # core/params.py's declarations with aux=True, in their order, as PARAMS in the row.
+    ("PARAMS_AUX", tuple(spec.state for spec in AUX_PARAMS)),
     ("RING", (*(f"RING_{k}" for k in range(4 * RING_LEN)), "RING_IDX")),
     # The quaternion body's attitude, [w, x, y, z] rotating body vectors into NED: what it
     # integrates (PHI, THETA, PSI are derived from it after every step). Set from the Euler angles
     # whenever Python writes the attitude (Fleet.reset, a switch to SIM_BODY 1); the Euler body
     # neither reads nor updates it.
     ("ATTITUDE_Q", ("Q_W", "Q_X", "Q_Y", "Q_Z")),
+    # The simulated sensors (model/sensors.py): the tick count (the draw counter of the random
+    # streams, and the clock of the sample rates), the vehicle's number (its streams' key), the true
+    # specific force of the last step (body frame, what SIM_STATE reports), the
+    # biases and drift of now, the last readings (IMU of the last step, baro and magnetometer with
+    # a flag set on the tick they arrive), the GNSS fixes in flight (a queue of GPS_SLOTS fixes:
+    # the tick each arrives, position, velocity) and the one that arrived last, the injected
+    # failure of each unit (sitl/failure_injection.py).
+    ("SENSORS", ("SN_TICK", "SN_VEHICLE", "SN_F_X", "SN_F_Y", "SN_F_Z", "SN_BG_X", "SN_BG_Y", "SN_BG_Z", "SN_BA_X", "SN_BA_Y",
+                 "SN_BA_Z", "SN_BARO_DRIFT", "SN_GYR_X", "SN_GYR_Y", "SN_GYR_Z", "SN_ACC_X",
+                 "SN_ACC_Y", "SN_ACC_Z", "SN_BARO", "SN_BARO_NEW", "SN_MAG_X", "SN_MAG_Y", "SN_MAG_Z",
+                 "SN_MAG_NEW", "SN_GPS_SENT", "SN_GPS_GOT",
+                 *(f"SN_GQ_{k}_{c}" for k in range(GPS_SLOTS) for c in ("DUE", "X", "Y", "Z", "VX", "VY", "VZ")),
+                 "SN_GPS_X", "SN_GPS_Y", "SN_GPS_Z", "SN_GPS_VX", "SN_GPS_VY", "SN_GPS_VZ",
+                 "SN_GPS_NEW", "SN_GPS_FIX", "SN_GPS_SATS",
+                 "FAIL_GYRO", "FAIL_ACCEL", "FAIL_MAG", "FAIL_BARO", "FAIL_GPS")),
+    # The extended Kalman filter (estimation/ekf.py) on its delayed horizon: the nominal state
+    # (attitude quaternion, velocity, position, gyro and accelerometer biases), the error-state
+    # covariance P (15 × 15, row-major) and scratch of the same size, the ring of the last EKF_RING
+    # IMU, barometer and magnetometer samples it has yet to reach (EKF_SLOT floats each), the
+    # ring's next slot and fill, the estimate of now (the twelve states and the quaternion), the
+    # last innovation test ratios and the tick of the last GNSS fusion.
+    ("EKF", ("EK_QW", "EK_QX", "EK_QY", "EK_QZ", "EK_VX", "EK_VY", "EK_VZ", "EK_X", "EK_Y", "EK_Z",
+             "EK_BGX", "EK_BGY", "EK_BGZ", "EK_BAX", "EK_BAY", "EK_BAZ",
+             *(f"EK_P{k}" for k in range(EKF_N * EKF_N)), *(f"EK_S{k}" for k in range(EKF_N * EKF_N)),
+             *(f"EK_R{k}" for k in range(EKF_RING * EKF_SLOT)), "EK_RING_IDX", "EK_RING_N",
+             "EO_X", "EO_Y", "EO_Z", "EO_VX", "EO_VY", "EO_VZ", "EO_PHI", "EO_THETA", "EO_PSI",
+             "EO_P", "EO_Q", "EO_R", "EO_QW", "EO_QX", "EO_QY", "EO_QZ",
+             "EK_TR_POS", "EK_TR_VEL", "EK_TR_HGT", "EK_TR_MAG", "EK_GPS_TICK")),
 ))
 """The auxiliary record: per-vehicle state that only some airframes use, in an array of its own
 (N × AUX_WIDTH), allocated only when some vehicle needs it (else N × 0), so that the paper
@@ -102,9 +137,9 @@ def column(name: str) -> int:
     return LAYOUT.index[name] if name in LAYOUT.index else WIDTH + AUX.index[name]
 
 
-AUX_USERS = (K_DELAY_STEPS, K_BODY)  # noqa: F821 (made from LAYOUT above)
+AUX_USERS = (K_DELAY_STEPS, K_BODY, K_SENSORS)  # noqa: F821 (made from LAYOUT above)
 """The parameter columns that put a vehicle on the auxiliary record: any non-zero means it needs
-one (a motor delay uses RING, the quaternion body ATTITUDE_Q)."""
+one (a motor delay uses RING, the quaternion body ATTITUDE_Q, the sensors SENSORS and EKF)."""
 STATE_NAMES = tuple(n.lower() for n in LAYOUT.names("STATE"))  # the CSV header: x, y, …, r
 
 # C_MODE flags.

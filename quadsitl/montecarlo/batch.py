@@ -72,21 +72,28 @@ def build_rows(params: np.ndarray, template: np.ndarray, names: tuple[str, ...] 
     return ws
 
 
-def _auxs(ws: np.ndarray, auxs: np.ndarray | None = None) -> np.ndarray:
+def _auxs(ws: np.ndarray, scenario, first: int, auxs: np.ndarray | None = None) -> np.ndarray:
     """The rows' auxiliary records (Fleet's rule): auxs if allocated, new ones if a row needs them
-    now, else none."""
+    now (vehicles first, first + 1, …: their sensors' streams), else none."""
     if auxs is not None and auxs.shape[1]:
         return auxs
-    return aux_records(ws) if needs_aux(ws) else np.zeros((ws.shape[0], 0))
+    return (aux_records(ws, [scenario.config], scenario.dt, first) if needs_aux(ws)
+            else np.zeros((ws.shape[0], 0)))
 
 
-def _apply(action: Action, ws: np.ndarray, auxs: np.ndarray, dt: float) -> np.ndarray:
+def _apply(action: Action, ws: np.ndarray, auxs: np.ndarray, scenario, first: int) -> np.ndarray:
     """A timeline entry for every row: its parameters (as Fleet.set_param writes them), then its
     setpoints. Returns the auxiliary records, allocated if the entry switched on what needs them."""
+    dt = scenario.dt
     for name, value in action.params:
         spec = PARAMS[name]
-        ws[:, rec.LAYOUT.index[spec.state]] = spec.state_value(value, dt)
-    auxs = _auxs(ws, auxs)
+        if not spec.aux:
+            ws[:, rec.LAYOUT.index[spec.state]] = spec.state_value(value, dt)
+    auxs = _auxs(ws, scenario, first, auxs)
+    for name, value in action.params:
+        spec = PARAMS[name]
+        if spec.aux and auxs.shape[1]:
+            auxs[:, rec.AUX.index[spec.state]] = spec.state_value(value, dt)
     timeline.apply(action, ws)
     return auxs
 
@@ -165,7 +172,7 @@ def fly_chunk(study: Study, start: int, stop: int) -> dict[str, np.ndarray]:
     params = sampling.draw_sampled(study.seed, study.sampled, start, stop)
     ws = build_rows(params, _start(scenario), study.names, scenario.dt)
     n = ws.shape[0]
-    auxs = _auxs(ws)
+    auxs = _auxs(ws, scenario, start)
     plan = study.plan()
     cmd, k0, k1 = _windows(plan)
     acc = np.zeros((n, 4, 4))
@@ -173,7 +180,7 @@ def fly_chunk(study: Study, start: int, stop: int) -> dict[str, np.ndarray]:
     integrator = kernel.INTEGRATORS[scenario.integrator]
     for k_start, k_stop, actions in plan.segments():
         for action in actions:
-            auxs = _apply(action, ws, auxs, scenario.dt)
+            auxs = _apply(action, ws, auxs, scenario, start)
         fly(ws, auxs, scenario.dt, integrator, k_start, k_stop, cmd, k0, k1, acc)
     t = np.arange(scenario.n_steps + 1) * scenario.dt
     metrics = _metrics(acc, cmd, k0, k1, t)

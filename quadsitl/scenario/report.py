@@ -61,6 +61,12 @@ def table4(result: RunResult) -> str:
         line += f"   (paper: X ≈ {paper['final_position_m']['x']} m, Y ≈ {paper['final_position_m']['y']} m)"
     lines.append(line)
     lines.append(f"status: {result.status}   integrator: {result.integrator}   dt = {result.dt:g} s")
+    est = result.metrics.get("estimation")
+    if est:
+        lines.append(f"estimation error (RMS, the filter against the truth): attitude "
+                     f"{est['attitude_rms_deg']:.3f}°, horizontal position "
+                     f"{est['horizontal_position_rms_m']:.3f} m, vertical "
+                     f"{est['vertical_position_rms_m']:.3f} m, velocity {est['velocity_rms_m_s']:.3f} m/s")
     return "\n".join(lines)
 
 

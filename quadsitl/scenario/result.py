@@ -31,6 +31,10 @@ class RunResult:
     integrator: str = "euler"
     airframe: str = "paper"
     metrics: dict[str, Any] = field(default_factory=dict)
+    # With the sensors and the filter: the estimate of the twelve states (K+1, 12), its quaternion
+    # (K+1, 4: w, x, y, z); None with the truth.
+    estimate: np.ndarray | None = None
+    estimate_q: np.ndarray | None = None
 
     def column(self, name: str) -> np.ndarray:
         return self.state[:, STATE_NAMES.index(name)]

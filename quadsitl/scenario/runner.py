@@ -11,6 +11,7 @@ import numpy as np
 
 from quadsitl.core import record as rec
 from quadsitl.core.fleet import Fleet
+from quadsitl.estimation import accuracy
 from quadsitl.scenario import timeline
 from quadsitl.scenario.definition import Scenario
 from quadsitl.scenario.metrics import channel_metrics
@@ -20,6 +21,8 @@ _COMMAND_COLS = [rec.C_PHI, rec.C_THETA, rec.C_PSI, rec.C_ZDOT]
 _OUTPUT_COLS = ([rec.U_T, rec.U_M1, rec.U_M2, rec.U_M3] + list(range(rec.W_1, rec.W_1 + 4))
                 + list(range(rec.PID_ROLL, rec.PID_ZVEL + 3)))
 RECORDED = list(range(12)) + _COMMAND_COLS + _OUTPUT_COLS + [rec.S_STATUS]
+# With the sensors and the filter (SIM_SENSORS 1): the estimate of now, and its quaternion.
+ESTIMATE = [rec.WIDTH + c for c in range(rec.EO_X, rec.EO_QZ + 1)]
 
 
 def _apply(fleet: Fleet, action: timeline.Action) -> None:
@@ -38,15 +41,17 @@ def run(scenario: Scenario, initial_row: np.ndarray | None = None) -> RunResult:
         fleet.ws[0] = initial_row
     n = scenario.n_steps
     plan = timeline.plan(scenario.timeline, scenario.dt, n)
+    sensed = bool(scenario.config.sensors.enabled)
+    cols = RECORDED + ESTIMATE if sensed else RECORDED
     chunks = []
     for k0, k1, actions in plan.segments():
         for action in actions:
             _apply(fleet, action)
-        out = fleet.record(k1 - k0, RECORDED)[:, 0, :]
+        out = fleet.record(k1 - k0, cols)[:, 0, :]
         chunks.append(out if not chunks else out[1:])
     for action in plan.at_end():
         _apply(fleet, action)
-    data = np.concatenate(chunks) if chunks else fleet.record(0, RECORDED)[:, 0, :]
+    data = np.concatenate(chunks) if chunks else fleet.record(0, cols)[:, 0, :]
 
     # Row k + 1 of the recording holds what tick k computed from state k: shift it back by one.
     after = np.vstack([data[1:], data[-1:]])
@@ -66,6 +71,10 @@ def run(scenario: Scenario, initial_row: np.ndarray | None = None) -> RunResult:
         integrator=scenario.integrator,
         airframe=scenario.airframe,
     )
+    if sensed:
+        e0 = len(RECORDED)
+        result.estimate = data[:, e0 : e0 + 12].copy()
+        result.estimate_q = data[:, e0 + 12 : e0 + 16].copy()
     result.metrics = compute_metrics(result, scenario, plan)
     return result
 
@@ -79,7 +88,7 @@ def compute_metrics(result: RunResult, scenario: Scenario, plan: timeline.Plan) 
         channels[name] = channel_metrics(result.t[window.k0 : window.k1 + 1], ys, window.command,
                                          ch.unit)
     x, y, z = result.state[-1, :3]
-    return {
+    doc = {
         "scenario": scenario.name,
         "dt": scenario.dt,
         "duration_s": scenario.duration_s,
@@ -89,3 +98,6 @@ def compute_metrics(result: RunResult, scenario: Scenario, plan: timeline.Plan) 
         "channels": channels,
         "final_position_m": {"x": float(x), "y": float(y), "z": float(z)},
     }
+    if result.estimate is not None:
+        doc["estimation"] = accuracy.summary(result.state, result.estimate, result.estimate_q)
+    return doc

@@ -105,6 +105,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lockstep", action="store_true",
                    help="hold each tick until a lockstep client (quadsitl mission) has acted on the "
                         "telemetry already sent: closed-loop results then do not depend on --speed")
+    p.add_argument("--inject", action="append", metavar="UNIT:TYPE@T",
+                   help="inject a sensor failure at simulated time T s into every vehicle, e.g. "
+                        "gps:off@20s (units gyro, accel, mag, baro, gps; types ok, off, stuck, garbage, "
+                        "wrong, slow, delayed, intermittent; comma-separated or repeated; needs "
+                        "simulated sensors, SIM_SENSORS 1 / --airframe realistic)")
     p.add_argument("--quiet", action="store_true",
                    help="no start-up banner and no flight-event lines (reports and errors still go to stderr)")
     from quadsitl.viz.rerun_log import add_rerun_option
@@ -212,6 +217,13 @@ def run(args) -> int:
         except SigningKeyError as exc:
             print(f"quadsitl sim: {exc}", file=sys.stderr)
             return 2
+    from quadsitl.sitl import failure_injection
+
+    try:
+        scheduled = [s for text in args.inject or () for s in failure_injection.parse(text)]
+    except ValueError as exc:
+        print(f"quadsitl sim: --inject {exc}", file=sys.stderr)
+        return 2
     compile_with_notice(warm_up, lambda text: print(text, file=sys.stderr, flush=True))
     try:
         sim = Simulator(opts, [Link(ep.name, ep.remote, signing=Signing(key, require=args.require_signing)
@@ -219,6 +231,8 @@ def run(args) -> int:
     except ValueError as exc:
         print(f"quadsitl sim: {exc}", file=sys.stderr)
         return 2
+    if scheduled:
+        sim.sinks.append(failure_injection.Schedule(sim, scheduled))
     sink = None
     if getattr(args, "rerun", None):
         from quadsitl.viz.rerun_log import sink_from_option

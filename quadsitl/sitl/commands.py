@@ -16,6 +16,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core import record as rec
 from quadsitl.core.params import ConfigError
+from quadsitl.sitl import failure_injection
 from quadsitl.sitl.setpoints import MAX_POSITION
 from quadsitl.sitl.modes import Activity
 from quadsitl.sitl.telemetry import ALT_ABOVE_HOME, GLOBAL_FRAMES, Streams, Telemetry
@@ -308,6 +309,7 @@ HANDLERS: dict[int, Callable[[CommandContext, list[float]], int]] = {
     M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: _send(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION),
     M.MAV_CMD_GET_HOME_POSITION: _get_home_position,
     M.MAV_CMD_SET_MESSAGE_INTERVAL: _set_message_interval,
+    M.MAV_CMD_INJECT_FAILURE: lambda c, p: failure_injection.command(c.vehicle, p),
     M.MAV_CMD_GET_MESSAGE_INTERVAL: _get_message_interval,
     M.MAV_CMD_RUN_PREARM_CHECKS: lambda c, p: ACCEPTED,
     M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: _reboot,

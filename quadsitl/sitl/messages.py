@@ -436,7 +436,7 @@ class Encoders:
 
     def fields(self, tel, msg_id: int, t: float) -> tuple:
         """msg_id's constructor fields for this vehicle at t (scalar, Python floats and ints)."""
-        return self._fields[msg_id](tel.v.row.tolist(), self.constants(tel), *_times(t))
+        return self._fields[msg_id](tel.v.reported_row.tolist(), self.constants(tel), *_times(t))
 
     def build(self, tel, msg_id: int, t: float):
         """msg_id as a pymavlink message (raises what pymavlink raises for a value it cannot carry

@@ -379,8 +379,7 @@ class MissionExecutor:
             self._speed_dn = value
 
     def _set_home(self, item: Item) -> None:
-        w = self.v.row
-        here = (float(w[rec.X]), float(w[rec.Y]), float(w[rec.Z]))
+        here = self._here()
         use_current = item.param1 >= 0.5 or (item.x == 0 and item.y == 0 and (self.px4 or item.z == 0))
         self.v.home_ned = here if use_current else self._point(item, here)
 
@@ -397,8 +396,9 @@ class MissionExecutor:
         return n, e, d
 
     def _here(self) -> tuple[float, float, float]:
-        w = self.v.row
-        return float(w[rec.X]), float(w[rec.Y]), float(w[rec.Z])
+        """Where the autopilot knows the vehicle is (its estimate, with the filter in the loop)."""
+        nav = self.v.nav
+        return float(nav[rec.X]), float(nav[rec.Y]), float(nav[rec.Z])
 
     def _target(self) -> tuple[float, float, float]:
         """Where the vehicle was last sent (a leg starts there, so it continues a track)."""
@@ -483,7 +483,7 @@ class MissionExecutor:
 
     def _face(self, psi: float, within_deg: float) -> Iterator:
         """Turn to heading psi; done once the vehicle is within within_deg of it."""
-        while abs(math.remainder(float(self.v.row[rec.PSI]) - psi, 2 * math.pi)) > math.radians(within_deg):
+        while abs(math.remainder(float(self.v.nav[rec.PSI]) - psi, 2 * math.pi)) > math.radians(within_deg):
             self._turn_towards(psi)
             yield
 
@@ -527,10 +527,10 @@ class MissionExecutor:
         w = self.v.row
         sp.hold_here(w, z=float(w[rec.Z]))
         w[rec.C_MODE] = rec.MODE_POS_XY | rec.MODE_POS_Z | rec.MODE_VEL_Z
-        if w[rec.Z] <= z_goal + TAKEOFF_DONE_M:
+        if self.v.nav[rec.Z] <= z_goal + TAKEOFF_DONE_M:
             return
         self.v.emit(M.MAV_SEVERITY_INFO, f"Mission takeoff to {-z_goal:.1f} m")
-        while abs(w[rec.Z] - z_goal) >= TAKEOFF_DONE_M:
+        while abs(self.v.nav[rec.Z] - z_goal) >= TAKEOFF_DONE_M:
             up = self._speeds()[1]
             w[rec.C_Z] = max(z_goal, w[rec.C_Z] - up * self.dt)
             w[rec.C_VZ] = -up if w[rec.C_Z] > z_goal else 0.0
@@ -633,9 +633,8 @@ class MissionExecutor:
 
     def _within(self, metres: float) -> Iterator:
         """CONDITION_DISTANCE: met once within this distance of the current NAV item's target."""
-        w = self.v.row
         goal = self._point(self.items[self.seq], self._here())
-        while math.dist(goal, (float(w[rec.X]), float(w[rec.Y]), float(w[rec.Z]))) >= metres:
+        while math.dist(goal, self._here()) >= metres:
             yield
 
 

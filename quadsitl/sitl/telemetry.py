@@ -21,6 +21,9 @@ from numba import njit
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core import record as rec
+from quadsitl.core.attitude import quat_from_euler
+from quadsitl.sitl import prearm
+from quadsitl.sitl import readings as rd
 from quadsitl.sitl.messages import Message, Table, encoders
 from quadsitl.sitl.modes import base_mode
 from quadsitl.sitl.vehicle import Vehicle
@@ -145,6 +148,14 @@ class Telemetry:
         for msg_id in self.encoders.ids:
             self.builders[msg_id] = partial(self.encoders.build, self, msg_id)
             self.fields[msg_id] = partial(self.encoders.fields, self, msg_id)
+        # The sensors' and the filter's messages (off by default: SET_MESSAGE_INTERVAL streams
+        # them); GPS_RAW_INT reports the receiver's fixes when the vehicle has one.
+        status = (M.MAVLink_estimator_status_message, Telemetry.estimator_status_fields) \
+            if vehicle.p.name == "px4" else (M.MAVLink_ekf_status_report_message, Telemetry.ekf_status_report_fields)
+        self._gps_raw_int_record = self.fields.get(M.MAVLINK_MSG_ID_GPS_RAW_INT)
+        for cls, fields in SENSOR_MESSAGES + (status,):
+            self.fields[cls.id] = partial(fields, self)
+            self.builders[cls.id] = partial(self._from_fields, cls, self.fields[cls.id])
 
     def build(self, msg_id: int, t: float):
         return self.builders[msg_id](t)
@@ -166,6 +177,10 @@ class Telemetry:
         elif frame in ALT_ABOVE_GROUND:
             down = -alt_m
         return north, east, down
+
+    @staticmethod
+    def _from_fields(cls, fields, t: float):
+        return cls(*fields(t))
 
     # --- helpers ---------------------------------------------------------------------------
     @staticmethod
@@ -195,7 +210,8 @@ class Telemetry:
 
     def sys_status_fields(self, t: float) -> tuple:
         errors = self.errors() if self.errors is not None else (0, 0, 0, 0, 0, 0)
-        return (_SENSORS, _SENSORS, _HEALTH, 0, BATTERY_MV, -1, 100, *errors)
+        return (_SENSORS, _SENSORS, prearm.health(self.v, _SENSORS, _HEALTH), 0, BATTERY_MV, -1, 100,
+                *errors)
 
     def sys_status(self, t: float):
         return M.MAVLink_sys_status_message(*self.sys_status_fields(t))
@@ -226,6 +242,73 @@ class Telemetry:
     def battery_status(self, t: float):
         return M.MAVLink_battery_status_message(*self.battery_status_fields(t))
 
+    # The sensors' messages: the simulated sensors' readings with SIM_SENSORS 1 (perfect readings
+    # of the truth without), the filter's status, and the truth itself (SIM_STATE).
+    def highres_imu_fields(self, t: float) -> tuple:
+        r = rd.readings(self.v.fleet, self.v.i)
+        alt = self.origin.alt_m + r.baro_alt_m
+        return (self._us(t), *r.accel, *r.gyro, *r.mag, rd.pressure_hpa(alt), 0.0, alt,
+                rd.temperature_c(alt), _HIGHRES_ALL, 0)
+
+    def scaled_imu_fields(self, t: float) -> tuple:
+        r = rd.readings(self.v.fleet, self.v.i)
+        alt = self.origin.alt_m + r.baro_alt_m
+        return (self._ms(t), *(_int16(a / G0 * 1e3) for a in r.accel), *(_int16(g * 1e3) for g in r.gyro),
+                *(_int16(m * 1e3) for m in r.mag), _int16(rd.temperature_c(alt) * 100))
+
+    def scaled_pressure_fields(self, t: float) -> tuple:
+        r = rd.readings(self.v.fleet, self.v.i)
+        alt = self.origin.alt_m + r.baro_alt_m
+        return (self._ms(t), rd.pressure_hpa(alt), 0.0, _int16(rd.temperature_c(alt) * 100), 0)
+
+    def gps_raw_int_fields(self, t: float) -> tuple:
+        """The receiver's last fix with SIM_SENSORS 1 (its noise, its latency, its fix type); the
+        record's definition (MESSAGES) otherwise."""
+        v = self.v
+        if not (v.fleet.aux.shape[1] and v.row[rec.K_SENSORS]) and self._gps_raw_int_record:
+            return self._gps_raw_int_record(t)
+        r = rd.readings(v.fleet, v.i)
+        s = v.config.sensors
+        x, y, z, vn, ve, vd = r.gps
+        o = self.origin
+        alt_mm = round((o.alt_m - z) * 1e3)
+        return (self._us(t), r.fix_type, round(lat_of(o.lat_deg, x) * 1e7),
+                round(lon_of(o.lon_deg, o.east_radius_m, y) * 1e7), alt_mm, round(s.gps_hdop * 100),
+                round(s.gps_vdop * 100), round(math.hypot(vn, ve) * 100),
+                round(math.degrees(math.atan2(ve, vn)) * 100) % 36000, r.satellites, alt_mm,
+                round(s.gps_h_noise * 1e3), round(s.gps_v_noise * 1e3), round(s.gps_vel_noise * 1e3), 0, 0)
+
+    def sim_state_fields(self, t: float) -> tuple:
+        """The truth: attitude, specific force, rates, position, velocity."""
+        w, o = self.v.row, self.origin
+        phi, theta, psi = (float(w[c]) for c in (rec.PHI, rec.THETA, rec.PSI))
+        lat, lon = lat_of(o.lat_deg, float(w[rec.X])), lon_of(o.lon_deg, o.east_radius_m, float(w[rec.Y]))
+        return (*quat_from_euler(phi, theta, psi), phi, theta, math.remainder(psi, 2 * math.pi),
+                *rd.true_specific_force(self.v.fleet, self.v.i), *(float(w[c]) for c in (rec.P, rec.Q, rec.R)),
+                lat, lon, o.alt_m - float(w[rec.Z]), 0.0, 0.0,
+                *(float(w[c]) for c in (rec.VX, rec.VY, rec.VZ)), round(lat * 1e7), round(lon * 1e7))
+
+    def _estimator_flags(self) -> tuple[int, rd.FilterStatus]:
+        f = rd.filter_status(self.v.fleet, self.v.i)
+        flags = _ESTIMATOR_OK
+        if f.running and self.v.fleet.aux[self.v.i, rec.SN_TICK] - self.v.fleet.aux[self.v.i, rec.EK_GPS_TICK] \
+                > GNSS_TIMEOUT_S / self.v.fleet.dt:
+            flags &= ~_ESTIMATOR_GNSS  # no GNSS fused for EKF2_NOAID_TOUT: dead reckoning only
+        return flags, f
+
+    def estimator_status_fields(self, t: float) -> tuple:
+        """PX4's ESTIMATOR_STATUS: the flags of what the filter provides, its test ratios."""
+        flags, f = self._estimator_flags()
+        return (self._us(t), flags, f.vel_ratio, f.pos_ratio, f.hgt_ratio, f.mag_ratio, 0.0, 0.0,
+                f.pos_horiz_accuracy, f.pos_vert_accuracy)
+
+    def ekf_status_report_fields(self, t: float) -> tuple:
+        """ArduPilot's EKF_STATUS_REPORT: the same flags; its "variances" are the square roots of
+        the test ratios (NavEKF3 getVariances)."""
+        flags, f = self._estimator_flags()
+        return (flags, math.sqrt(f.vel_ratio), math.sqrt(f.pos_ratio), math.sqrt(f.hgt_ratio),
+                math.sqrt(f.mag_ratio), 0.0, 0.0)
+
     def mission_current(self, t: float):
         """On request; the mission executor sends it at 1 Hz and on a change (as PX4's mission
         manager does, outside the streams)."""
@@ -248,6 +331,28 @@ FROM_FIELDS = (
     (M.MAVLink_system_time_message, Telemetry.system_time_fields, Telemetry.system_time),
     (M.MAVLink_battery_status_message, Telemetry.battery_status_fields, Telemetry.battery_status),
 )
+
+
+# The sensors' and the filter's messages, from their fields (Telemetry.*_fields), not streamed by
+# default; ESTIMATOR_STATUS (px4) or EKF_STATUS_REPORT (ardupilot) beside them.
+SENSOR_MESSAGES = (
+    (M.MAVLink_highres_imu_message, Telemetry.highres_imu_fields),
+    (M.MAVLink_scaled_imu_message, Telemetry.scaled_imu_fields),
+    (M.MAVLink_scaled_pressure_message, Telemetry.scaled_pressure_fields),
+    (M.MAVLink_gps_raw_int_message, Telemetry.gps_raw_int_fields),
+    (M.MAVLink_sim_state_message, Telemetry.sim_state_fields),
+)
+G0 = 9.80665  # m/s² per g (SCALED_IMU's mG)
+GNSS_TIMEOUT_S = 5.0  # PX4's EKF2_NOAID_TOUT default: no GNSS fused this long, no absolute position
+_HIGHRES_ALL = 0x1FFF  # HIGHRES_IMU fields_updated: accel, gyro, mag, pressures, altitude, temperature
+_ESTIMATOR_GNSS = M.ESTIMATOR_POS_HORIZ_ABS | M.ESTIMATOR_PRED_POS_HORIZ_ABS
+_ESTIMATOR_OK = (M.ESTIMATOR_ATTITUDE | M.ESTIMATOR_VELOCITY_HORIZ | M.ESTIMATOR_VELOCITY_VERT
+                 | M.ESTIMATOR_POS_HORIZ_REL | M.ESTIMATOR_POS_VERT_ABS | M.ESTIMATOR_PRED_POS_HORIZ_REL
+                 | _ESTIMATOR_GNSS)
+
+
+def _int16(x: float) -> int:
+    return max(-32767, min(32767, round(x)))
 
 
 # The messages computed from the vehicle's record, each defined once: per field of the constructor,

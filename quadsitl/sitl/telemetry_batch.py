@@ -133,7 +133,7 @@ class Streamer:
             self._ends = np.zeros(need, dtype=np.int64)
         pre, pre_sizes = self._python_payloads(rows, due, d, tick) if d.python else (_NO_PAYLOADS, _NO_SIZES)
         nbytes, nframes, handed = self.enc.frames(
-            self.sim.fleet.ws, rows, tick.constants(self) if d.reads_constants else self._consts,
+            tick.reported_ws(), rows, tick.constants(self) if d.reads_constants else self._consts,
             *tick.times(), d.ids, d.extras, pre, pre_sizes, vehicles.sysids, COMPID, after, self._out,
             self._ends, handover)
         buf, ends = self._out[:nbytes].tobytes(), self._ends[:nframes].tolist()
@@ -199,13 +199,19 @@ class _Tick:
     """What one tick's telemetry computes once for every link: the times, the vehicle constants,
     the payloads packed in Python (None where a value cannot be carried), the runs of frames."""
 
-    __slots__ = ("sim", "t", "payloads", "runs", "_constants", "_times")
+    __slots__ = ("sim", "t", "payloads", "runs", "_constants", "_times", "_ws")
 
     def __init__(self, sim: Simulator) -> None:
         self.sim, self.t = sim, sim.t
         self.payloads: dict[tuple[int, int], bytes | None] = {}
         self.runs: dict[tuple, tuple] = {}
-        self._constants = self._times = None
+        self._constants = self._times = self._ws = None
+
+    def reported_ws(self) -> np.ndarray:
+        """The rows as the autopilots report them (Fleet.reported_ws), once per tick."""
+        if self._ws is None:
+            self._ws = self.sim.fleet.reported_ws()
+        return self._ws
 
     def times(self) -> tuple[int, int, int]:
         if self._times is None:

@@ -14,7 +14,7 @@ from quadsitl.core import record as rec
 from quadsitl.core.fleet import Fleet
 from quadsitl.core.params import Config
 from quadsitl.sitl import land_detector as ld
-from quadsitl.sitl import legs
+from quadsitl.sitl import legs, prearm
 from quadsitl.sitl import setpoints as sp
 from quadsitl.sitl.modes import Activity, Mode, Personality
 
@@ -75,6 +75,20 @@ class Vehicle:
         return self.fleet.ws[self.i]
 
     @property
+    def nav(self):
+        """The state as the autopilot knows it (Fleet.nav_state): what its decisions read."""
+        return self.fleet.nav_state(self.i)
+
+    @property
+    def reported_row(self):
+        """The row as the autopilot reports it: the true one, or a copy with the estimate."""
+        if not self.fleet.flies_on_estimate(self.i):
+            return self.row
+        row = self.row.copy()
+        row[rec.STATE] = self.nav
+        return row
+
+    @property
     def config(self) -> Config:
         return self.fleet.configs[self.i]
 
@@ -128,6 +142,11 @@ class Vehicle:
             if self.fleet.status(self.i) != rec.STATUS_OK:
                 self.emit(mavlink.MAV_SEVERITY_CRITICAL, "Arming denied: " + rec.STATUS_TEXT[self.fleet.status(self.i)])
                 return DENIED
+            if not force:
+                refused = prearm.failure(self)
+                if refused is not None:
+                    self.emit(mavlink.MAV_SEVERITY_CRITICAL, refused)
+                    return DENIED
             # ArduCopter AUTO is not armable either (AUTO_OPTIONS 0, ModeAuto::allows_arming)
             not_armable = (Activity.LAND, Activity.RTL) + ((Activity.MISSION,) if self.p.name != "px4" else ())
             if self.activity in not_armable and not force:
@@ -222,7 +241,7 @@ class Vehicle:
         if self.p.takeoff_mode is None and self.mode.activity is not Activity.OFFBOARD:
             self.emit(mavlink.MAV_SEVERITY_WARNING, "Takeoff denied: switch to GUIDED first")
             return TEMP_REJECTED
-        height = -float(self.row[rec.Z])
+        height = -float(self.nav[rec.Z])
         given = altitude_m if altitude_m is not None and math.isfinite(altitude_m) else -math.inf
         if self.p.name == "px4":
             alt = max(given, height + self.config.nav.takeoff_alt_m)
@@ -348,7 +367,7 @@ class Vehicle:
             self._fly_leg(dt)
         elif act is Activity.TAKEOFF:
             self._fly_leg(dt, climb=self._takeoff_speed())
-            if abs(w[rec.Z] - self._takeoff_z) < TAKEOFF_DONE_M:
+            if abs(self.nav[rec.Z] - self._takeoff_z) < TAKEOFF_DONE_M:
                 self.emit(mavlink.MAV_SEVERITY_INFO, "Takeoff complete")
                 if self.p.takeoff_mode is not None:
                     self._enter(self.p.mode(self.p.hold_mode), t)
@@ -417,7 +436,7 @@ class Vehicle:
         between (FlightTaskAuto::_prepareLandSetpoints). ArduCopter: WPNAV_SPEED_DN, braking to
         LAND_SPEED by LAND_ALT_LOW (Mode::land_run_vertical_control), never slower than LAND_SPEED."""
         o = self.config.outer
-        height = max(0.0, -float(self.row[rec.Z]))
+        height = max(0.0, -float(self.nav[rec.Z]))
         if self.p.name == "px4":
             f = min(1.0, max(0.0, (height - PX4_LAND_ALT2_M) / (PX4_LAND_ALT1_M - PX4_LAND_ALT2_M)))
             return o.land_speed + f * (o.z_auto_dn - o.land_speed)
@@ -451,7 +470,8 @@ class Vehicle:
             self.detector.force(contact)
             return
         limits, low = self._ground_limits()
-        quiet = ld.quiet(limits, w[rec.VZ], math.hypot(w[rec.VX], w[rec.VY]), w[rec.U_T], low)
+        nav = self.nav
+        quiet = ld.quiet(limits, nav[rec.VZ], math.hypot(nav[rec.VX], nav[rec.VY]), w[rec.U_T], low)
         if self.detector.update(t, quiet, limits.trigger_s):
             if self.detector.landed:
                 self._landed_t = t
@@ -492,13 +512,14 @@ class Vehicle:
             self._enter(self.p.mode(self.p.after_landing_mode), t)
 
     def _check_crash(self, w, t: float, dt: float) -> None:
-        lean = ld.lean_deg(w[rec.PHI], w[rec.THETA])
+        nav = self.nav
+        lean = ld.lean_deg(nav[rec.PHI], nav[rec.THETA])
         if lean < ld.CRASH_LEAN_MIN_DEG or self.mode.name == "ACRO":
             self._crash.reset()
             return
         error = ld.attitude_error_deg((w[rec.C_PHI], w[rec.C_THETA], w[rec.C_PSI]),
-                                      (w[rec.PHI], w[rec.THETA], w[rec.PSI]))
-        if self._crash.update(t, dt, (w[rec.VX], w[rec.VY], w[rec.VZ]), lean, error, True):
+                                      (nav[rec.PHI], nav[rec.THETA], nav[rec.PSI]))
+        if self._crash.update(t, dt, (nav[rec.VX], nav[rec.VY], nav[rec.VZ]), lean, error, True):
             self.emit(mavlink.MAV_SEVERITY_EMERGENCY,
                       f"Crash: Disarming: AngErr={error:.0f}>{ld.CRASH_ANGLE_ERROR_DEG:.0f}, "
                       f"Accel={self._crash.accel:.1f}<{ld.CRASH_ACCEL_MAX:.1f}")
@@ -508,13 +529,13 @@ class Vehicle:
     def _start_rtl(self) -> None:
         """RTL: climb to RTL_RETURN_ALT / RTL_ALT above home if lower, fly home at the auto speed,
         land there (navigator rtl_direct.cpp, ArduCopter mode_rtl.cpp; without their cones)."""
-        w = self.row
+        w, nav = self.row, self.nav
         return_z = self.home_ned[2] - self.config.nav.return_alt_m
-        if w[rec.Z] > return_z:
+        if nav[rec.Z] > return_z:
             self._rtl_phase = "climb"
-            self._leg = legs.leg_to(w, (float(w[rec.X]), float(w[rec.Y]), return_z))
+            self._leg = legs.leg_to(w, (float(nav[rec.X]), float(nav[rec.Y]), return_z))
         else:
-            self._rtl_return(float(w[rec.Z]))
+            self._rtl_return(float(nav[rec.Z]))
 
     def _rtl_return(self, z: float) -> None:
         self._rtl_phase = "return"
@@ -523,12 +544,12 @@ class Vehicle:
     def _rtl_step(self, t: float, dt: float) -> None:
         """Climb, then return; home is reached within the acceptance radius (NAV_ACC_RAD /
         WPNAV_RADIUS), where the landing begins while the leg goes on closing on home."""
-        w = self.row
+        nav = self.nav
         self._fly_leg(dt)
         if self._rtl_phase == "climb":
-            if self._leg.done and abs(w[rec.Z] - self._leg.goal[2]) < ALT_REACHED_M:
+            if self._leg.done and abs(nav[rec.Z] - self._leg.goal[2]) < ALT_REACHED_M:
                 self._rtl_return(self._leg.goal[2])
-        elif math.hypot(w[rec.X] - self.home_ned[0], w[rec.Y] - self.home_ned[1]) \
+        elif math.hypot(nav[rec.X] - self.home_ned[0], nav[rec.Y] - self.home_ned[1]) \
                 < self.config.nav.acceptance_radius_m:
             self._rtl_phase = "land"
             self.activity = Activity.LAND

@@ -1,0 +1,233 @@
+"""The sensors and the filter seen over MAVLink (in memory): the estimate in the default telemetry,
+the raw sensors and the filter's status on request, the truth as SIM_STATE, an autopilot deciding
+on the estimate."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as M
+
+from quadsitl.core import record as rec
+from quadsitl.core.params import Sensors, paper, realistic
+from quadsitl.sitl.params_protocol import int_to_bytewise_float
+from test_sitl_core import cmd, make
+
+SET_INTERVAL = M.MAV_CMD_SET_MESSAGE_INTERVAL
+
+
+def _realistic(**sensors):
+    c = realistic()
+    return dataclasses.replace(c, sensors=dataclasses.replace(c.sensors, **sensors))
+
+
+def test_default_telemetry_reports_the_estimate_and_sim_state_the_truth():
+    sim, net, c = make(config=_realistic(), start_altitude_m=5.0)
+    assert cmd(c, SET_INTERVAL, M.MAVLINK_MSG_ID_SIM_STATE, 100000) == M.MAV_RESULT_ACCEPTED
+    net.run(3.0)
+    c.take()
+    net.run(0.2)
+    lp = c.take("LOCAL_POSITION_NED")[-1]
+    att = c.take("ATTITUDE")[-1]
+    truth = c.take("SIM_STATE")[-1]
+    est = sim.fleet.aux[0, rec.EO_X : rec.EO_X + 12]
+    w = sim.fleet.ws[0]
+    assert lp.x == pytest.approx(est[0], abs=1e-3) and lp.z == pytest.approx(est[2], abs=1e-3)
+    assert att.roll == pytest.approx(est[6], abs=1e-6)
+    assert truth.roll == pytest.approx(w[rec.PHI], abs=1e-6) and truth.vd == pytest.approx(w[rec.VZ], abs=1e-6)
+    # They differ: the estimate is not the truth.
+    assert abs(lp.x - w[rec.X]) + abs(lp.y - w[rec.Y]) > 1e-4
+    assert abs(att.roll - truth.roll) > 1e-7
+
+
+def test_the_paper_vehicle_reports_the_truth():
+    sim, net, c = make(start_altitude_m=5.0)
+    net.run(1.0)
+    lp = c.take("LOCAL_POSITION_NED")[-1]
+    assert lp.z == pytest.approx(sim.fleet.ws[0, rec.Z], abs=1e-3)
+
+
+@pytest.mark.parametrize("name", ["HIGHRES_IMU", "SCALED_IMU", "SCALED_PRESSURE", "SIM_STATE"])
+def test_raw_sensor_messages_are_off_by_default_and_streamable(name):
+    msg_id = getattr(M, f"MAVLINK_MSG_ID_{name}")
+    sim, net, c = make(config=_realistic())
+    net.run(1.0)
+    assert not c.take(name)
+    assert cmd(c, SET_INTERVAL, msg_id, 50000) == M.MAV_RESULT_ACCEPTED
+    net.run(1.0)
+    assert 18 <= len(c.take(name)) <= 22
+
+
+def test_the_imu_reads_gravity_with_its_noise_and_bias():
+    sim, net, c = make(config=_realistic())
+    cmd(c, SET_INTERVAL, M.MAVLINK_MSG_ID_HIGHRES_IMU, 10000)
+    net.run(2.0)
+    imu = c.take("HIGHRES_IMU")
+    zs = [m.zacc for m in imu]
+    assert sum(zs) / len(zs) == pytest.approx(-9.81, abs=0.2)
+    assert len(set(zs)) > len(zs) // 2  # noisy
+    assert 900 < imu[-1].abs_pressure < 1000  # hPa at 488 m
+    # The magnetometer: the home field, about 0.48 gauss.
+    assert math.hypot(imu[-1].xmag, imu[-1].ymag, imu[-1].zmag) == pytest.approx(0.48, abs=0.02)
+
+
+def test_gps_raw_int_is_the_receivers_fix():
+    sim, net, c = make(config=_realistic(gps_sats=9, gps_hdop=1.3))
+    net.run(2.5)
+    gps = c.take("GPS_RAW_INT")[-1]
+    assert (gps.fix_type, gps.satellites_visible, gps.eph) == (3, 9, 130)
+
+
+@pytest.mark.parametrize("personality,name", [("px4", "ESTIMATOR_STATUS"), ("ardupilot", "EKF_STATUS_REPORT")])
+def test_the_filters_status_in_each_autopilots_message(personality, name):
+    sim, net, c = make(personality, config=_realistic())
+    assert cmd(c, SET_INTERVAL, getattr(M, f"MAVLINK_MSG_ID_{name}"), 200000) == M.MAV_RESULT_ACCEPTED
+    net.run(2.0)
+    status = c.take(name)[-1]
+    assert status.flags & M.ESTIMATOR_POS_HORIZ_ABS and status.flags & M.ESTIMATOR_ATTITUDE
+    ratio = status.pos_horiz_ratio if name == "ESTIMATOR_STATUS" else status.pos_horiz_variance
+    assert 0.0 < ratio < 1.0
+    other = "EKF_STATUS_REPORT" if personality == "px4" else "ESTIMATOR_STATUS"
+    assert cmd(c, SET_INTERVAL, getattr(M, f"MAVLINK_MSG_ID_{other}"), 200000) == M.MAV_RESULT_UNSUPPORTED
+
+
+def test_takeoff_is_complete_when_the_estimate_says_so():
+    """The autopilot decides on what it knows: takeoff ends when the estimate reaches the altitude."""
+    sim, net, c = make(config=_realistic())
+    net.run(1.0)
+    v = sim.vehicles[0]
+    assert sim.fleet.flies_on_estimate(0)
+    assert cmd(c, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    assert cmd(c, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, 5.0) == M.MAV_RESULT_ACCEPTED
+    for _ in range(200):
+        net.run(0.1)
+        if any("Takeoff complete" in m.text for m in c.take("STATUSTEXT")):
+            break
+    else:
+        pytest.fail("no takeoff complete")
+    goal = v._takeoff_z  # PX4: MIS_TAKEOFF_ALT above where it stood (5 m AMSL is below home)
+    assert abs(v.nav[rec.Z] - goal) < 0.15, (v.nav[rec.Z], goal)  # the decision's input
+    assert abs(sim.fleet.ws[0, rec.Z] - goal) < 1.0  # the truth is near
+
+
+def test_sim_est_truth_flies_and_reports_the_truth():
+    sim, net, c = make(config=_realistic(truth_control=1), start_altitude_m=5.0)
+    net.run(1.0)
+    lp = c.take("LOCAL_POSITION_NED")[-1]
+    assert lp.x == pytest.approx(sim.fleet.ws[0, rec.X], abs=1e-4)
+
+
+def test_sensors_switch_on_by_parameter():
+    sim, net, c = make(config=paper())
+    assert sim.fleet.aux.shape[1] == 0
+    c.send(M.MAVLink_param_set_message(1, 1, b"SIM_SENSORS", int_to_bytewise_float(1),
+                                       M.MAV_PARAM_TYPE_INT32))
+    net.run(1.0)
+    assert sim.fleet.aux.shape[1] == rec.AUX_WIDTH and sim.fleet.flies_on_estimate(0)
+    assert sim.fleet.aux[0, rec.SN_TICK] > 50
+    assert Sensors().enabled == 0
+
+
+# --- pre-arm checks and failure injection -----------------------------------------------------------
+INJECT = M.MAV_CMD_INJECT_FAILURE
+ARM = M.MAV_CMD_COMPONENT_ARM_DISARM
+
+
+def _texts(c):
+    return [m.text for m in c.take("STATUSTEXT")]
+
+
+def _enable_injection(c):
+    c.send(M.MAVLink_param_set_message(1, 1, b"SYS_FAILURE_EN", int_to_bytewise_float(1),
+                                       M.MAV_PARAM_TYPE_INT32))
+    c.take("PARAM_VALUE")
+
+
+def test_inject_failure_is_refused_unless_sys_failure_en():
+    sim, net, c = make(config=_realistic())
+    net.run(0.5)
+    c.take()
+    assert cmd(c, INJECT, M.FAILURE_UNIT_SENSOR_GPS, M.FAILURE_TYPE_OFF, 0) == M.MAV_RESULT_DENIED
+    assert "Failure injection disabled" in _texts(c)
+    _enable_injection(c)
+    assert cmd(c, INJECT, M.FAILURE_UNIT_SENSOR_GPS, M.FAILURE_TYPE_OFF, 0) == M.MAV_RESULT_ACCEPTED
+    assert cmd(c, INJECT, M.FAILURE_UNIT_SENSOR_GPS, M.FAILURE_TYPE_STUCK, 0) == M.MAV_RESULT_UNSUPPORTED
+    assert cmd(c, INJECT, M.FAILURE_UNIT_SYSTEM_MOTOR, M.FAILURE_TYPE_OFF, 0) == M.MAV_RESULT_UNSUPPORTED
+    sim_paper, net_paper, c_paper = make()
+    _enable_injection(c_paper)
+    assert cmd(c_paper, INJECT, M.FAILURE_UNIT_SENSOR_GPS, M.FAILURE_TYPE_OFF, 0) == M.MAV_RESULT_DENIED
+
+
+@pytest.mark.parametrize("personality,refusal", [("px4", "Preflight Fail: GPS fix too low"),
+                                                 ("ardupilot", "PreArm: GPS 1: Bad fix")])
+def test_no_3d_fix_refuses_arming_and_clears_the_gps_health_bit(personality, refusal):
+    from quadsitl.sitl import failure_injection as fi
+
+    sim, net, c = make(personality, config=_realistic())
+    sim.sinks.append(fi.Schedule(sim, fi.parse("gps:off@1s")))
+    net.run(0.5)
+    assert c.take("SYS_STATUS")[-1].onboard_control_sensors_health & M.MAV_SYS_STATUS_SENSOR_GPS
+    net.run(1.5)
+    c.take()
+    net.run(1.0)
+    assert c.take("GPS_RAW_INT")[-1].fix_type == 0
+    health = c.take("SYS_STATUS")[-1].onboard_control_sensors_health
+    assert not health & M.MAV_SYS_STATUS_SENSOR_GPS and not health & M.MAV_SYS_STATUS_PREARM_CHECK
+    assert cmd(c, ARM, 1) == M.MAV_RESULT_DENIED
+    assert refusal in _texts(c)
+    fi.inject(sim.vehicles[0], M.FAILURE_UNIT_SENSOR_GPS, M.FAILURE_TYPE_OK, 0)
+    net.run(1.0)
+    assert cmd(c, ARM, 1) == M.MAV_RESULT_ACCEPTED
+
+
+def test_a_gyro_that_is_off_refuses_arming_a_forced_arm_goes_through():
+    sim, net, c = make(config=_realistic())
+    _enable_injection(c)
+    assert cmd(c, INJECT, M.FAILURE_UNIT_SENSOR_GYRO, M.FAILURE_TYPE_OFF, 1) == M.MAV_RESULT_ACCEPTED
+    net.run(0.5)
+    c.take()
+    assert cmd(c, ARM, 1) == M.MAV_RESULT_DENIED
+    assert "Preflight Fail: Gyro Sensor 0 missing" in _texts(c)
+    assert cmd(c, ARM, 1, 21196) == M.MAV_RESULT_ACCEPTED
+
+
+def test_a_wrong_gps_is_gated_out_and_reported_unstable():
+    """50 m off: the filter's innovation gate refuses every fix (test ratio > 1), ESTIMATOR_STATUS
+    shows it and arming says why."""
+    sim, net, c = make(config=_realistic())
+    _enable_injection(c)
+    net.run(2.0)
+    assert cmd(c, INJECT, M.FAILURE_UNIT_SENSOR_GPS, M.FAILURE_TYPE_WRONG, 0) == M.MAV_RESULT_ACCEPTED
+    cmd(c, SET_INTERVAL, M.MAVLINK_MSG_ID_ESTIMATOR_STATUS, 100000)
+    net.run(1.0)
+    assert c.take("ESTIMATOR_STATUS")[-1].pos_horiz_ratio > 1.0
+    assert abs(sim.fleet.aux[0, rec.EO_X] - sim.fleet.ws[0, rec.X]) < 1.0  # not followed
+    c.take()
+    assert cmd(c, ARM, 1) == M.MAV_RESULT_DENIED
+    assert "Preflight Fail: horizontal position unstable" in _texts(c)
+
+
+@pytest.mark.parametrize("unit,kind,column", [("mag", "stuck", rec.SN_MAG_X), ("baro", "stuck", rec.SN_BARO)])
+def test_a_stuck_sensor_repeats_its_last_reading(unit, kind, column):
+    from quadsitl.sitl import failure_injection as fi
+
+    sim, net, c = make(config=_realistic())
+    sim.sinks.append(fi.Schedule(sim, fi.parse(f"{unit}:{kind}@0.5")))
+    net.run(1.0)
+    before = sim.fleet.aux[0, column]
+    net.run(1.0)
+    assert sim.fleet.aux[0, column] == before
+
+
+def test_the_inject_grammar():
+    from quadsitl.sitl import failure_injection as fi
+
+    s = fi.parse("gps:off@20s, mag:stuck@5")
+    assert [(x.t, x.unit, x.failure_type) for x in s] == [
+        (5.0, M.FAILURE_UNIT_SENSOR_MAG, M.FAILURE_TYPE_STUCK), (20.0, M.FAILURE_UNIT_SENSOR_GPS, M.FAILURE_TYPE_OFF)]
+    for bad, why in (("gps:off", "expected UNIT:TYPE@TIME"), ("sonar:off@1", "unknown unit"),
+                     ("gps:melted@1", "unknown failure type")):
+        with pytest.raises(ValueError, match=why):
+            fi.parse(bad)
