@@ -84,13 +84,13 @@ def _attitudes(sock: socket.socket, until: float):
                 yield now, sysid, struct.unpack_from("<I", payload + bytes(4))[0]
 
 
-def speed_max_factor(window_s: float = 3.0) -> dict:
-    """Simulated seconds per wall-clock second of `quadsitl sim --speed max`, one vehicle, measured
-    from its first ATTITUDE on (start-up and compilation before it: `startup_s`)."""
+def speed_max_factor(window_s: float = 3.0, airframe: str = "paper") -> dict:
+    """Simulated seconds per wall-clock second of `quadsitl sim --speed max --airframe AIRFRAME`, one
+    vehicle, measured from its first ATTITUDE on (start-up and compilation before it: `startup_s`)."""
     sock, other = _free_udp_port(), _free_udp_port()
     started = time.monotonic()
-    proc = _start(["--speed", "max", "--start-altitude", "5"], sock.getsockname()[1],
-                  other.getsockname()[1])
+    proc = _start(["--speed", "max", "--start-altitude", "5", "--airframe", airframe],
+                  sock.getsockname()[1], other.getsockname()[1])
     try:
         first = None
         last = None

@@ -7,6 +7,9 @@ Figures (through the code users run; compilation excluded and reported separatel
 - single_steps_per_s: one vehicle, the paper scenario, `Fleet.step(200)`: one call for the 200 steps;
 - single_tick_per_call_steps_per_s: `Fleet.step(1)` per tick, as a real-time loop calls it;
 - scenario_runner_steps_per_s: `quadsitl.scenario.runner.run(paper())`, trajectory and metrics included;
+- sensors_estimator_ns_per_vehicle_step: what the simulated sensors and the EKF add per vehicle-step
+  (the realistic vehicle with SIM_SENSORS 1 minus 0); sitl_speed_max_realistic_realtime_factor:
+  `--speed max` on the realistic airframe (sensors and filter), beside the paper's;
 - batch_vehicle_steps_per_s_per_core: `Fleet.step(200)` over N vehicles on one core (the slowest N);
 - montecarlo_loop_vehicle_steps_per_s_per_core: the Monte-Carlo's chunk (`run_chunk`, its parallel
   loop over every core) per core;
@@ -22,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import io
 import json
 import math
@@ -39,7 +43,7 @@ from benchmarks import mavlink_cost, pure_python, rotorpy_baseline, sitl
 from quadsitl import cli
 from quadsitl.core import record as rec
 from quadsitl.core.fleet import Fleet
-from quadsitl.core.params import paper
+from quadsitl.core.params import paper, realistic
 from quadsitl.montecarlo.batch import N_STEPS, build_rows, run_chunk, template_row
 from quadsitl.montecarlo.cli import DEFAULT_CHUNK
 from quadsitl.montecarlo.sampling import draw
@@ -207,6 +211,31 @@ def montecarlo_loop(runs: int, n: int = DEFAULT_CHUNK) -> dict:
         "call": "montecarlo.batch.run_chunk: draws, rows, the parallel loop folding the metrics"}
 
 
+def sensors_estimator(runs: int, reps: int) -> dict:
+    """What the sensors and the filter cost per vehicle-step: the realistic vehicle hovering on a
+    position hold, Fleet.step(200), with SIM_SENSORS 1 and with 0 (its truth)."""
+    def per_step(enabled: int) -> list[float]:
+        config = realistic()
+        config = dataclasses.replace(config, sensors=dataclasses.replace(config.sensors, enabled=enabled))
+        fleet = Fleet(config, dt=DT)
+        fleet.reset(0, [0.0, 0.0, -5.0] + [0.0] * 9, armed=True)
+        fleet.ws[0, rec.C_MODE] = rec.MODE_POS_XY | rec.MODE_POS_Z
+        fleet.ws[0, rec.C_Z] = -5.0
+
+        def once():
+            for _ in range(reps):
+                fleet.step(HORIZON)
+
+        _, warm = _timed(once, runs)
+        return [s / (reps * HORIZON) * 1e9 for s in warm]
+
+    with_sensors, truth = per_step(1), per_step(0)
+    cost = [a - b for a, b in zip(with_sensors, truth)]
+    return {**stats(cost, "ns per vehicle-step"),
+            "with_sensors_ns": statistics.median(with_sensors), "truth_ns": statistics.median(truth),
+            "call": "Fleet.step(200) of the realistic vehicle, SIM_SENSORS 1 minus SIM_SENSORS 0"}
+
+
 def memory() -> dict:
     fleet = _paper_fleet()
     value = fleet.ws[0].nbytes + fleet.aux[0].nbytes
@@ -226,7 +255,7 @@ def encode_seconds_per_sim_second(encode_us: float) -> float:
     return LINKS * sum(DEFAULT_RATES_HZ.values()) * encode_us * 1e-6
 
 
-def sitl_speed_max(runs: int, window_s: float, quick: bool) -> dict:
+def sitl_speed_max(runs: int, window_s: float, quick: bool, airframe: str = "paper") -> dict:
     """The SITL at --speed max, each run beside a measurement of pymavlink's encode ceiling."""
     why = sitl.available()
     if why is not None:
@@ -234,7 +263,7 @@ def sitl_speed_max(runs: int, window_s: float, quick: bool) -> dict:
     values, ceilings, startups = [], [], []
     for _ in range(runs):
         ceiling = 1.0 / encode_seconds_per_sim_second(encode_cost(quick))
-        r = sitl.speed_max_factor(window_s)
+        r = sitl.speed_max_factor(window_s, airframe)
         if r["status"] != "ok":
             return {"status": r["status"]}
         values.append(r["value"])
@@ -336,6 +365,9 @@ def measure(quick: bool, plot: Path | None = None) -> dict:
     report["montecarlo_loop_vehicle_steps_per_s_per_core"] = montecarlo_loop(RUNS)
     report["bytes_per_vehicle"] = memory()
     report["sitl_speed_max_realtime_factor"] = sitl_speed_max(RUNS, 2.0 if quick else 4.0, quick)
+    report["sitl_speed_max_realistic_realtime_factor"] = sitl_speed_max(
+        RUNS, 2.0 if quick else 4.0, quick, airframe="realistic")
+    report["sensors_estimator_ns_per_vehicle_step"] = sensors_estimator(RUNS, 20 if quick else 100)
     rt = report["realtime_250_core_fraction"] = sitl_realtime(RUNS, 250, 3.0 if quick else 6.0, quick)
     if rt.get("status") == "ok":
         report["realtime_250_vs_pymavlink_encode_floor"] = {
@@ -413,7 +445,8 @@ def _fmt(v: float | None, unit: str = "") -> str:
 FIGURES = ("montecarlo_paper_samples_per_s", "single_steps_per_s", "single_tick_per_call_steps_per_s",
            "scenario_runner_steps_per_s", "batch_vehicle_steps_per_s_per_core",
            "montecarlo_loop_vehicle_steps_per_s_per_core", "bytes_per_vehicle",
-           "sitl_speed_max_realtime_factor", "realtime_250_core_fraction",
+           "sitl_speed_max_realtime_factor", "sitl_speed_max_realistic_realtime_factor",
+           "sensors_estimator_ns_per_vehicle_step", "realtime_250_core_fraction",
            "realtime_250_vs_pymavlink_encode_floor", "realtime_250_median_lateness_ms")
 
 

@@ -78,5 +78,8 @@ def test_quick_style_report_has_every_figure_and_its_verdict(monkeypatch, tmp_pa
     assert report["bytes_per_vehicle"]["value"] <= 1024 and report["bytes_per_vehicle"]["meets_target"]
     assert report["single_steps_per_s"]["ratio"]["pure_python"] > 0
     assert report["sitl_speed_max_realtime_factor"]["status"].startswith("not available")
+    assert report["sitl_speed_max_realistic_realtime_factor"]["status"].startswith("not available")
+    sensed = report["sensors_estimator_ns_per_vehicle_step"]
+    assert sensed["with_sensors_ns"] > sensed["truth_ns"] > 0 and sensed["median"] > 0
     assert report["default_streams_hz"]["ATTITUDE"] == DEFAULT_RATES_HZ[30]
     assert "pymavlink_parse_attitude_us" in report["baselines"]

@@ -235,3 +235,18 @@ def test_the_filter_is_consistent_and_the_check_fails_with_a_gyro_noise_4x_too_s
 
 def test_the_paper_airframe_has_no_sensors():
     assert Fleet(paper()).aux.shape == (1, 0)
+
+
+def test_the_recording_shows_the_estimate_beside_the_truth(tmp_path):
+    from quadsitl.viz import layout as L
+    from quadsitl.viz.readback import series
+    from quadsitl.viz.rerun_log import write_recording
+
+    result = runner.run(definition.load("examples/paper-realistic.toml"))
+    path = write_recording(result, tmp_path / "r.rrd")
+    for entity, col, scale, _name in L.ESTIMATE_SERIES:
+        _t, v = series(path, entity)
+        assert np.allclose(v.ravel(), result.estimate[:, col] * scale), entity
+    _t, truth = series(path, "plots/roll/actual")
+    _t, est = series(path, "plots/roll/estimate")
+    assert not np.array_equal(truth.ravel(), est.ravel())

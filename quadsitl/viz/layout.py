@@ -94,11 +94,23 @@ SERIES: tuple[tuple[str, list[int], float, list[str], list[tuple[int, int, int]]
     ("plots/pid/zvel", [33, 34, 35], 1.0, ["P (N)", "I (N)", "D (N)"], _PID),
 )
 
-# Styles of the series only replayed telemetry has.
+_ESTIMATE = (230, 120, 30)
+# The filter's estimate beside the truth (runs with simulated sensors): entity, state column, scale.
+ESTIMATE_SERIES = (
+    ("plots/roll/estimate", 6, _DEG, "roll φ, estimate (deg)"),
+    ("plots/pitch/estimate", 7, _DEG, "pitch θ, estimate (deg)"),
+    ("plots/yaw/estimate", 8, _DEG, "yaw ψ, estimate (deg)"),
+    ("plots/x/estimate", 0, 1.0, "X north, estimate (m)"),
+    ("plots/y/estimate", 1, 1.0, "Y east, estimate (m)"),
+    ("plots/zdot/estimate", 5, 1.0, "ż, estimate (m/s)"),
+)
+
+# Styles of the series only replayed telemetry, or a run with the filter, has.
 EXTRA_SERIES = (
     ("plots/x/command", ["X setpoint (m)"], [_COMMAND]),
     ("plots/y/command", ["Y setpoint (m)"], [_COMMAND]),
     (THRUST_SETPOINT, ["thrust setpoint (0..1)"], [_ACTUAL]),
+    *((entity, [name], [_ESTIMATE]) for entity, _col, _scale, name in ESTIMATE_SERIES),
 )
 
 PROP_RADIUS_AT_MAX = 0.45

@@ -144,6 +144,10 @@ def log_result(
         step = max(1, round(block_s / result.dt)) if result.dt > 0 else len(t)
         for k in range(0, len(t), step):
             log.send_block(t[k : k + step], rows[k : k + step])
+        if result.estimate is not None:  # the filter's estimate beside the truth
+            idx = [rr.TimeColumn(L.TIMELINE, duration=t)]
+            for entity, col, scale, _name in L.ESTIMATE_SERIES:
+                stream.send_columns(entity, idx, rr.Scalars.columns(scalars=result.estimate[:, col] * scale))
         for te, text in events or ():
             log.event(te, text)
         if result.status != "ok" and len(t):
