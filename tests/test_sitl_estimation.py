@@ -231,3 +231,26 @@ def test_the_inject_grammar():
                      ("gps:melted@1", "unknown failure type")):
         with pytest.raises(ValueError, match=why):
             fi.parse(bad)
+
+
+def test_ardupilot_sim_gps_disable_is_the_gps_failure():
+    sim, net, c = make("ardupilot", config=_realistic())
+    net.run(0.5)
+    c.send(M.MAVLink_param_set_message(1, 1, b"SIM_GPS_DISABLE", 1.0, M.MAV_PARAM_TYPE_INT32))
+    assert c.take("PARAM_VALUE")[0].param_value == 1.0
+    assert sim.vehicles[0].config.sensors.fail_gps == M.FAILURE_TYPE_OFF
+    net.run(1.5)
+    assert c.take("GPS_RAW_INT")[-1].fix_type == 0
+    assert cmd(c, ARM, 1) == M.MAV_RESULT_DENIED
+    assert "PreArm: GPS 1: Bad fix" in _texts(c)
+
+
+def test_a_scenario_timeline_injects_a_failure_by_parameter():
+    from quadsitl.scenario import definition, runner
+
+    doc = {"airframe": "realistic", "duration": 3.0,
+           "setpoint": [{"t": 0.0, "z": -5.0, "x": 0.0}, {"t": 1.0, "SIM_FAIL_GPS": 1}]}
+    scenario = definition.from_table(doc, "gps-off")
+    result = runner.run(scenario)
+    assert result.status == "ok" and "estimation" in result.metrics
+    assert scenario.timeline[-1].params == (("SIM_FAIL_GPS", 1),)

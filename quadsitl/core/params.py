@@ -317,6 +317,16 @@ class Landing:
                                    50.0, lo_open=True)
 
 
+_FAILURE_DOC = ("the simulated {}'s failure, MAVLink's FAILURE_TYPE: 0 none, 1 off, 2 stuck, 3 "
+                "garbage, 4 wrong, 5 slow, 6 delayed, 7 intermittent (docs/estimation.md)")
+
+
+def _disable_name(name: str) -> Name:
+    """ArduPilot SITL's SIM_*_DISABLE: 1 is the unit off (FAILURE_TYPE 1), 0 working."""
+    return Name(name, unit="bool", lo=0, hi=1, kind=int, encode=lambda t: 1 if t == 1 else 0,
+                decode=lambda v: 1 if v else 0)
+
+
 @dataclass(frozen=True)
 class Sensors:
     """The simulated sensors (docs/estimation.md): what the vehicle's IMU, barometer, GNSS receiver
@@ -379,6 +389,18 @@ class Sensors:
                                "positive)", -180.0, 180.0, state="K_MAG_DEC", aux=True, to_state="rad")
     mag_incl_deg: float = _sim("SIM_MAG_INC", 63.5, "deg", "magnetic inclination at home (down "
                                "positive)", -90.0, 90.0, state="K_MAG_INC", aux=True, to_state="rad")
+    fail_gyro: int = _sim("SIM_FAIL_GYRO", 0, "enum", _FAILURE_DOC.format("gyro"), 0, 7, kind=int,
+                          state="FAIL_GYRO", aux=True)
+    fail_accel: int = _sim("SIM_FAIL_ACCEL", 0, "enum", _FAILURE_DOC.format("accelerometer"), 0, 7,
+                           kind=int, state="FAIL_ACCEL", aux=True)
+    fail_mag: int = _sim("SIM_FAIL_MAG", 0, "enum", _FAILURE_DOC.format("magnetometer"), 0, 7,
+                         kind=int, state="FAIL_MAG", aux=True)
+    fail_baro: int = _p("SIM_FAIL_BARO", 0, "enum", _FAILURE_DOC.format("barometer"), 0, 7, kind=int,
+                        state="FAIL_BARO", aux=True,
+                        ardupilot=(Name("SIM_FAIL_BARO"), _disable_name("SIM_BARO_DISABLE")))
+    fail_gps: int = _p("SIM_FAIL_GPS", 0, "enum", _FAILURE_DOC.format("GNSS receiver"), 0, 7,
+                       kind=int, state="FAIL_GPS", aux=True,
+                       ardupilot=(Name("SIM_FAIL_GPS"), _disable_name("SIM_GPS_DISABLE")))
     failure_injection: int = _p("SYS_FAILURE_EN", 0, "bool",
                                 "px4: 1 accepts MAV_CMD_INJECT_FAILURE (sitl/failure_injection.py)",
                                 0, 1, kind=int)

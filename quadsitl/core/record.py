@@ -91,16 +91,15 @@ AUX = Layout((
     # specific force of the last step (body frame, what SIM_STATE reports), the
     # biases and drift of now, the last readings (IMU of the last step, baro and magnetometer with
     # a flag set on the tick they arrive), the GNSS fixes in flight (a queue of GPS_SLOTS fixes:
-    # the tick each arrives, position, velocity) and the one that arrived last, the injected
-    # failure of each unit (sitl/failure_injection.py).
+    # the tick each arrives, position, velocity) and the one that arrived last. (The injected
+    # failures are parameters, SIM_FAIL_*, in PARAMS_AUX.)
     ("SENSORS", ("SN_TICK", "SN_VEHICLE", "SN_F_X", "SN_F_Y", "SN_F_Z", "SN_BG_X", "SN_BG_Y", "SN_BG_Z", "SN_BA_X", "SN_BA_Y",
                  "SN_BA_Z", "SN_BARO_DRIFT", "SN_GYR_X", "SN_GYR_Y", "SN_GYR_Z", "SN_ACC_X",
                  "SN_ACC_Y", "SN_ACC_Z", "SN_BARO", "SN_BARO_NEW", "SN_MAG_X", "SN_MAG_Y", "SN_MAG_Z",
                  "SN_MAG_NEW", "SN_GPS_SENT", "SN_GPS_GOT",
                  *(f"SN_GQ_{k}_{c}" for k in range(GPS_SLOTS) for c in ("DUE", "X", "Y", "Z", "VX", "VY", "VZ")),
                  "SN_GPS_X", "SN_GPS_Y", "SN_GPS_Z", "SN_GPS_VX", "SN_GPS_VY", "SN_GPS_VZ",
-                 "SN_GPS_NEW", "SN_GPS_FIX", "SN_GPS_SATS",
-                 "FAIL_GYRO", "FAIL_ACCEL", "FAIL_MAG", "FAIL_BARO", "FAIL_GPS")),
+                 "SN_GPS_NEW", "SN_GPS_FIX", "SN_GPS_SATS")),
     # The extended Kalman filter (estimation/ekf.py) on its delayed horizon: the nominal state
     # (attitude quaternion, velocity, position, gyro and accelerometer biases), the error-state
     # covariance P (15 × 15, row-major) and scratch of the same size, the ring of the last EKF_RING

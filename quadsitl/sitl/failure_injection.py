@@ -2,9 +2,10 @@
 scheduled from the command line (`--inject gps:off@20s`).
 
 `FAILURE_UNITS` maps a MAVLink FAILURE_UNIT to its handler(vehicle, failure_type, instance) →
-MAV_RESULT: a new unit (the motors, the battery) is one entry. The sensors' handlers set the unit's
-FAIL_* column of the vehicle's auxiliary record, which model/sensors.py reads every tick; type
-FAILURE_TYPE_OK clears it.
+MAV_RESULT: a new unit (the motors, the battery) is one entry. A sensor's failure is a parameter,
+SIM_FAIL_GYRO … SIM_FAIL_GPS (MAVLink's FAILURE_TYPE; ardupilot also SIM_GPS_DISABLE and
+SIM_BARO_DISABLE, as ArduPilot SITL), which model/sensors.py reads every tick: the handlers set it,
+FAILURE_TYPE_OK clears it, and a scenario's timeline or a mission's set_param sets it as any other.
 
 Which failure types each sensor models (model/sensors.py): gyro, accelerometer, magnetometer and
 barometer: off, stuck, garbage, wrong, slow, intermittent; GNSS: off, wrong (50 m north), slow,
@@ -40,14 +41,14 @@ _GNSS = frozenset(TYPES.values()) - {M.FAILURE_TYPE_STUCK, M.FAILURE_TYPE_GARBAG
 _TYPE_NAMES = {v: k for k, v in TYPES.items()}
 
 
-def _sensor(column: int, name: str, supported: frozenset[int]) -> Callable[[Vehicle, int, int], int]:
+def _sensor(param: str, name: str, supported: frozenset[int]) -> Callable[[Vehicle, int, int], int]:
     def handler(v: Vehicle, failure_type: int, instance: int) -> int:
         if failure_type not in supported or instance not in (0, 1):
             return M.MAV_RESULT_UNSUPPORTED
         if not (v.fleet.aux.shape[1] and v.row[rec.K_SENSORS]):
             v.emit(M.MAV_SEVERITY_WARNING, f"Failure injection: no simulated {name} (SIM_SENSORS 0)")
             return M.MAV_RESULT_DENIED
-        v.fleet.aux[v.i, column] = failure_type
+        v.fleet.set_param(v.i, param, failure_type)
         v.emit(M.MAV_SEVERITY_WARNING if failure_type else M.MAV_SEVERITY_INFO,
                f"Failure injection: {name} {_TYPE_NAMES[failure_type]}")
         return M.MAV_RESULT_ACCEPTED
@@ -56,11 +57,11 @@ def _sensor(column: int, name: str, supported: frozenset[int]) -> Callable[[Vehi
 
 
 FAILURE_UNITS: dict[int, Callable[[Vehicle, int, int], int]] = {
-    M.FAILURE_UNIT_SENSOR_GYRO: _sensor(rec.FAIL_GYRO, "gyro", _IMU_LIKE),
-    M.FAILURE_UNIT_SENSOR_ACCEL: _sensor(rec.FAIL_ACCEL, "accel", _IMU_LIKE),
-    M.FAILURE_UNIT_SENSOR_MAG: _sensor(rec.FAIL_MAG, "mag", _IMU_LIKE),
-    M.FAILURE_UNIT_SENSOR_BARO: _sensor(rec.FAIL_BARO, "baro", _IMU_LIKE),
-    M.FAILURE_UNIT_SENSOR_GPS: _sensor(rec.FAIL_GPS, "gps", _GNSS),
+    M.FAILURE_UNIT_SENSOR_GYRO: _sensor("SIM_FAIL_GYRO", "gyro", _IMU_LIKE),
+    M.FAILURE_UNIT_SENSOR_ACCEL: _sensor("SIM_FAIL_ACCEL", "accel", _IMU_LIKE),
+    M.FAILURE_UNIT_SENSOR_MAG: _sensor("SIM_FAIL_MAG", "mag", _IMU_LIKE),
+    M.FAILURE_UNIT_SENSOR_BARO: _sensor("SIM_FAIL_BARO", "baro", _IMU_LIKE),
+    M.FAILURE_UNIT_SENSOR_GPS: _sensor("SIM_FAIL_GPS", "gps", _GNSS),
 }
 UNIT_NAMES = {"gyro": M.FAILURE_UNIT_SENSOR_GYRO, "accel": M.FAILURE_UNIT_SENSOR_ACCEL,
               "mag": M.FAILURE_UNIT_SENSOR_MAG, "baro": M.FAILURE_UNIT_SENSOR_BARO,
