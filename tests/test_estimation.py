@@ -250,3 +250,17 @@ def test_the_recording_shows_the_estimate_beside_the_truth(tmp_path):
     _t, truth = series(path, "plots/roll/actual")
     _t, est = series(path, "plots/roll/estimate")
     assert not np.array_equal(truth.ravel(), est.ravel())
+
+
+def test_the_figure_draws_the_estimate_and_names_its_error(tmp_path, monkeypatch):
+    from quadsitl.viz import figure
+
+    labels, titles = [], []
+    real_plot, real_suptitle = figure.plt.Axes.plot, figure.plt.Figure.suptitle
+    monkeypatch.setattr(figure.plt.Axes, "plot",
+                        lambda ax, *a, **k: labels.append(k.get("label")) or real_plot(ax, *a, **k))
+    monkeypatch.setattr(figure.plt.Figure, "suptitle",
+                        lambda f, text, **k: titles.append(text) or real_suptitle(f, text, **k))
+    result = runner.run(definition.load("examples/paper-realistic.toml"))
+    assert figure.write_figure(result, tmp_path / "f.png").stat().st_size > 10_000
+    assert labels.count("estimate (EKF)") == 6 and "estimation error (RMS)" in titles[-1]

@@ -254,3 +254,10 @@ def test_a_scenario_timeline_injects_a_failure_by_parameter():
     result = runner.run(scenario)
     assert result.status == "ok" and "estimation" in result.metrics
     assert scenario.timeline[-1].params == (("SIM_FAIL_GPS", 1),)
+
+
+def test_the_cli_refuses_a_bad_inject_with_the_grammar(capsys):
+    from quadsitl.cli import main
+
+    assert main(["sim", "--inject", "gps:melted@1", "--duration", "1"]) == 2
+    assert "unknown failure type 'melted'" in capsys.readouterr().err

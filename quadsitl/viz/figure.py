@@ -54,6 +54,9 @@ def write_figure(result: RunResult, path: str | os.PathLike, paper_marks: bool =
     try:
         for ax, (key, title, ylabel, scol, ccol, scale) in zip(axes.ravel(), PANELS):
             ax.plot(t, result.state[:, scol] * scale, color="tab:blue", lw=1.8, label="response")
+            if result.estimate is not None:  # the filter's estimate beside the truth
+                ax.plot(t, result.estimate[:, scol] * scale, color="tab:orange", lw=1.2, ls=":",
+                        label="estimate (EKF)")
             if ccol is not None:
                 ax.plot(t, result.commands[:, ccol] * scale, color="k", lw=1.2, ls="--",
                         label="command")
@@ -68,6 +71,10 @@ def write_figure(result: RunResult, path: str | os.PathLike, paper_marks: bool =
         for ax in axes[1]:
             ax.set_xlabel("time t (s)")
         status = "" if result.status == "ok" else f" — {result.status}"
+        est = result.metrics.get("estimation")
+        if est:
+            status += (f"\nestimation error (RMS): attitude {est['attitude_rms_deg']:.2f}°, horizontal "
+                       f"{est['horizontal_position_rms_m']:.2f} m, velocity {est['velocity_rms_m_s']:.3f} m/s")
         fig.suptitle(f"scenario {result.name}: closed-loop response (dt = {result.dt} s, "
                      f"{result.integrator}, airframe {result.airframe}){status}")
         fig.tight_layout()
