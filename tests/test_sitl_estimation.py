@@ -261,3 +261,20 @@ def test_the_cli_refuses_a_bad_inject_with_the_grammar(capsys):
 
     assert main(["sim", "--inject", "gps:melted@1", "--duration", "1"]) == 2
     assert "unknown failure type 'melted'" in capsys.readouterr().err
+
+
+def test_rtl_and_landing_on_the_estimate_end_disarmed_at_home():
+    """Takeoff, RTL, the land detector and auto-disarm, all deciding on the filter's estimate."""
+    sim, net, c = make(config=_realistic(), start_altitude_m=10.0)
+    net.run(1.0)
+    sim.vehicles[0].home_ned = (20.0, 0.0, 0.0)  # home 20 m north: RTL has to fly there
+    assert cmd(c, M.MAV_CMD_NAV_RETURN_TO_LAUNCH) == M.MAV_RESULT_ACCEPTED
+    texts = []
+    for _ in range(90):
+        net.run(1.0)
+        texts += _texts(c)
+        if not sim.fleet.armed(0):
+            break
+    assert "RTL: landing at home" in texts and "Landing detected" in texts, texts
+    assert not sim.fleet.armed(0) and sim.fleet.landed(0)
+    assert math.hypot(sim.fleet.ws[0, rec.X] - 20.0, sim.fleet.ws[0, rec.Y]) < 3.0
