@@ -278,3 +278,31 @@ def test_rtl_and_landing_on_the_estimate_end_disarmed_at_home():
     assert "RTL: landing at home" in texts and "Landing detected" in texts, texts
     assert not sim.fleet.armed(0) and sim.fleet.landed(0)
     assert math.hypot(sim.fleet.ws[0, rec.X] - 20.0, sim.fleet.ws[0, rec.Y]) < 3.0
+
+
+def test_px4_without_gnss_for_5_s_descends_as_its_failsafe():
+    """GPS off in Hold: after EKF2_NOAID_TOUT (5 s) without a fix fused the position is lost, Hold
+    and its RTL fallback cannot run, and PX4's failsafe descends (AUTO_LAND in the HEARTBEAT)."""
+    from quadsitl.sitl import failure_injection as fi
+
+    sim, net, c = make(config=_realistic(), start_altitude_m=10.0)
+    sim.sinks.append(fi.Schedule(sim, fi.parse("gps:off@1")))
+    net.run(5.5)
+    assert "Failsafe activated" not in _texts(c)  # dead reckoning within the timeout
+    net.run(1.0)
+    assert "Failsafe activated" in _texts(c)
+    assert sim.vehicles[0].mode.name == "AUTO_LAND"
+    net.run(30.0)
+    assert sim.fleet.landed(0) and not sim.fleet.armed(0)
+
+
+def test_a_gated_out_gps_counts_as_lost_too():
+    from quadsitl.sitl import readings
+
+    sim, net, c = make(config=_realistic(), start_altitude_m=10.0)
+    _enable_injection(c)
+    assert cmd(c, INJECT, M.FAILURE_UNIT_SENSOR_GPS, M.FAILURE_TYPE_WRONG, 0) == M.MAV_RESULT_ACCEPTED
+    net.run(4.0)
+    assert not readings.gnss_lost(sim.fleet, 0)
+    net.run(2.0)
+    assert readings.gnss_lost(sim.fleet, 0)

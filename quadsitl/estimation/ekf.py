@@ -223,7 +223,8 @@ def _fuse_gps(w, aux):
         wv = max(wv, fuse(aux, 3 + j, 1.0, 0, 0.0, 0, 0.0, innov, rv, aux[F_GPS_V_GATE]))
     aux[EK_TR_POS] = wp
     aux[EK_TR_VEL] = wv
-    aux[EK_GPS_TICK] = aux[SN_TICK]
+    if wp <= 1.0:  # the position passed its gate: the filter knows where it is
+        aux[EK_GPS_TICK] = aux[SN_TICK]
 
 
 @njit(cache=True, inline="always")

@@ -14,6 +14,7 @@ from quadsitl.core import record as rec
 from quadsitl.core.attitude import quat_from_euler
 from quadsitl.model import sensors
 
+GNSS_TIMEOUT_S = 5.0  # PX4's EKF2_NOAID_TOUT default: no GNSS fused this long, no absolute position
 ISA_P0_HPA = 1013.25  # the standard atmosphere at sea level
 ISA_T0_C = 15.0
 ISA_LAPSE_K_M = 0.0065
@@ -99,3 +100,12 @@ def filter_status(fleet, i: int) -> FilterStatus:
     return FilterStatus(float(a[rec.EK_TR_VEL]), float(a[rec.EK_TR_POS]), float(a[rec.EK_TR_HGT]),
                         float(a[rec.EK_TR_MAG]), float(math.sqrt(max(0.0, p[6, 6] + p[7, 7]))),
                         float(math.sqrt(max(0.0, p[8, 8]))), True)
+
+
+def gnss_lost(fleet, i: int) -> bool:
+    """Whether vehicle i's filter has fused no GNSS fix for GNSS_TIMEOUT_S: its horizontal position
+    is dead reckoning, no longer known (PX4: the global position becomes invalid)."""
+    if not (fleet.aux.shape[1] and fleet.ws[i, rec.K_SENSORS]):
+        return False
+    a = fleet.aux[i]
+    return (a[rec.SN_TICK] - a[rec.EK_GPS_TICK]) * fleet.dt > GNSS_TIMEOUT_S

@@ -291,8 +291,7 @@ class Telemetry:
     def _estimator_flags(self) -> tuple[int, rd.FilterStatus]:
         f = rd.filter_status(self.v.fleet, self.v.i)
         flags = _ESTIMATOR_OK
-        if f.running and self.v.fleet.aux[self.v.i, rec.SN_TICK] - self.v.fleet.aux[self.v.i, rec.EK_GPS_TICK] \
-                > GNSS_TIMEOUT_S / self.v.fleet.dt:
+        if rd.gnss_lost(self.v.fleet, self.v.i):
             flags &= ~_ESTIMATOR_GNSS  # no GNSS fused for EKF2_NOAID_TOUT: dead reckoning only
         return flags, f
 
@@ -343,7 +342,6 @@ SENSOR_MESSAGES = (
     (M.MAVLink_sim_state_message, Telemetry.sim_state_fields),
 )
 G0 = 9.80665  # m/s² per g (SCALED_IMU's mG)
-GNSS_TIMEOUT_S = 5.0  # PX4's EKF2_NOAID_TOUT default: no GNSS fused this long, no absolute position
 _HIGHRES_ALL = 0x1FFF  # HIGHRES_IMU fields_updated: accel, gyro, mag, pressures, altitude, temperature
 _ESTIMATOR_GNSS = M.ESTIMATOR_POS_HORIZ_ABS | M.ESTIMATOR_PRED_POS_HORIZ_ABS
 _ESTIMATOR_OK = (M.ESTIMATOR_ATTITUDE | M.ESTIMATOR_VELOCITY_HORIZ | M.ESTIMATOR_VELOCITY_VERT

@@ -15,6 +15,7 @@ from quadsitl.core.fleet import Fleet
 from quadsitl.core.params import Config
 from quadsitl.sitl import land_detector as ld
 from quadsitl.sitl import legs, prearm
+from quadsitl.sitl import readings as rd
 from quadsitl.sitl import setpoints as sp
 from quadsitl.sitl.modes import Activity, Mode, Personality
 
@@ -355,6 +356,7 @@ class Vehicle:
         """Advance the mode logic to time t, before the physics step from t to t + dt."""
         w = self.row
         self._watch_ground(w, t, dt)
+        self._check_position(t)
         act = self.activity
         if act is Activity.OFFBOARD:
             if self.setpoint is not None and not self._stale and self._expired(t):
@@ -429,7 +431,22 @@ class Vehicle:
         w = self.row
         w[rec.C_VZ] = self._descent_speed()
         xy = int(w[rec.C_MODE]) & (rec.MODE_POS_XY | rec.MODE_VEL_XY) if self._leg else rec.MODE_POS_XY
+        if rd.gnss_lost(self.fleet, self.i):  # PX4's Descend: level, no horizontal position control
+            xy = 0
+            w[rec.C_PHI] = w[rec.C_THETA] = 0.0
         w[rec.C_MODE] = xy | rec.MODE_VEL_Z
+
+    def _check_position(self, t: float) -> None:
+        """PX4 1.15 without a position (no GNSS fused for EKF2_NOAID_TOUT): the auto modes cannot
+        run, their fallback RTL cannot either, and the failsafe descends (commander failsafe.cpp
+        checkModeFallback; framework.cpp says "Failsafe activated"). Descend reports as AUTO_LAND."""
+        needs_position = (Activity.HOLD, Activity.RTL, Activity.MISSION, Activity.TAKEOFF)
+        if (self.p.name != "px4" or not self.armed or self.landed or self.activity not in needs_position
+                or not rd.gnss_lost(self.fleet, self.i)):
+            return
+        self.emit(mavlink.MAV_SEVERITY_CRITICAL, "Failsafe activated")
+        self._enter(self.p.mode(self.p.land_mode), t)
+        self._descend()
 
     def _descent_speed(self) -> float:
         """PX4: MPC_Z_V_AUTO_DN above MPC_LAND_ALT1, MPC_LAND_SPEED below MPC_LAND_ALT2, linear
@@ -471,7 +488,10 @@ class Vehicle:
             return
         limits, low = self._ground_limits()
         nav = self.nav
-        quiet = ld.quiet(limits, nav[rec.VZ], math.hypot(nav[rec.VX], nav[rec.VY]), w[rec.U_T], low)
+        # Without a position the horizontal velocity is not valid, and PX4's land detector leaves
+        # it out (MulticopterLandDetector: v_xy_valid).
+        speed = 0.0 if rd.gnss_lost(self.fleet, self.i) else math.hypot(nav[rec.VX], nav[rec.VY])
+        quiet = ld.quiet(limits, nav[rec.VZ], speed, w[rec.U_T], low)
         if self.detector.update(t, quiet, limits.trigger_s):
             if self.detector.landed:
                 self._landed_t = t
