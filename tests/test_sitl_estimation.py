@@ -306,3 +306,17 @@ def test_a_gated_out_gps_counts_as_lost_too():
     assert not readings.gnss_lost(sim.fleet, 0)
     net.run(2.0)
     assert readings.gnss_lost(sim.fleet, 0)
+
+
+def test_inject_on_the_command_line_of_a_real_simulator():
+    """`quadsitl sim --airframe realistic --inject gps:off@1` over UDP: the failure arrives at 1 s of
+    simulated time and PX4's failsafe follows it."""
+    from quadsitl.sitl.testing import SimProcess, free_udp_ports
+
+    (port,) = free_udp_ports(1)
+    with SimProcess("--airframe", "realistic", "--start-altitude", "10", "--speed", "4",
+                    "--inject", "gps:off@1s", "--duration", "20",
+                    "--mavlink", f"udpout:127.0.0.1:{port}") as sim:
+        lines = sim.read_until("Failure injection: gps off", timeout=120)
+        lines += sim.read_until("Failsafe activated", timeout=30)
+    assert not any("Failsafe activated" in line for line in lines[:-1])
