@@ -46,7 +46,7 @@ def pack(vehicle) -> Pack:
         return Pack(IDEAL_V, -1.0, -1.0, 1.0, 0.0)
     used = aux[rec.BAT_USED]
     remaining = max(1.0 - used / (3600.0 * cap), 0.0)
-    v = aux[rec.BAT_V] or w[rec.K_BATT_CELLS] * CELL_FULL_V  # before the first tick: at rest, full
+    v = aux[rec.BAT_V] or aux[rec.K_BATT_CELLS] * CELL_FULL_V  # before the first tick: at rest, full
     i = aux[rec.BAT_I]
     return Pack(v, i, used / 3.6, remaining, remaining * 3600.0 * cap / i if i > 0.0 else 0.0)
 

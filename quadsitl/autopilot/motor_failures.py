@@ -39,18 +39,3 @@ def inject_motor(vehicle, failure_type: int, instance: int) -> int:
 
 MOTOR_FAILURE_UNITS = {M.FAILURE_UNIT_SYSTEM_MOTOR: inject_motor}
 """The failure units this module handles (unit → handler)."""
-
-
-def inject_failure(vehicle, params: list[float]) -> int:
-    """MAV_CMD_INJECT_FAILURE: p1 unit, p2 type, p3 instance. PX4 only (ArduCopter has no such
-    command: UNSUPPORTED), and only with SYS_FAILURE_EN 1 (else DENIED, as PX4's commander)."""
-    if vehicle.p.name != "px4":
-        return M.MAV_RESULT_UNSUPPORTED
-    if not vehicle.config.failures.injection:
-        vehicle.emit(M.MAV_SEVERITY_CRITICAL, "Failure injection disabled")
-        return M.MAV_RESULT_DENIED
-    unit, kind, instance = (int(p) if math.isfinite(p) else -1 for p in params[:3])
-    handler = MOTOR_FAILURE_UNITS.get(unit)
-    if handler is None:
-        return M.MAV_RESULT_UNSUPPORTED
-    return handler(vehicle, kind, instance)

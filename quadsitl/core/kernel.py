@@ -3,8 +3,9 @@
 One tick of one vehicle, on its record row (core/record.py), in this order:
 
 0. environment model/environment.py, with an auxiliary record: the wind (steady, turbulence, gust)
-1. estimation  estimation/truth.py: the state the controller acts on (the true state: the
-               paper measures all twelve; a filter goes here, reading the sensors)
+1. estimation  the state the controller acts on: estimation/truth.py (the true state: the
+               paper measures all twelve), or the filter's estimate of it (SIM_SENSORS 1: the
+               estimate stage 8 made at the end of the last tick)
 2. outer loop  control/outer_loop.py, with a position/velocity target: attitude, ż references
 3. controller  by the row's ATT_CTRL: control/paper_pid.py (0: the four PID laws of paper
                section 3) or control/geometric.py (1: on SO(3)) → T, M1, M2, M3
@@ -18,10 +19,14 @@ One tick of one vehicle, on its record row (core/record.py), in this order:
                velocity, model/aerodynamics.py, inside its derivatives)
 6. contact     model/contact.py: the non-finite guard, the Euler-singularity guard (Euler body
                only), the ground
+7. sensors     model/sensors.py (SIM_SENSORS 1): IMU, barometer, GNSS, magnetometer read the step
+8. filter      estimation/ekf.py (SIM_SENSORS 1): the EKF takes the readings → the estimate of
+               the new state
 
 Everything is a pure function of the row (and the vehicle's auxiliary record, when it has one) and
-dt; no clock, no I/O; the environment's random draws are counter-based (core/streams.py), a pure
-function of the seed, the vehicle and the tick. One implementation serves one vehicle (the SITL) and 10⁶
+dt; no clock, no I/O; the environment's random draws and the sensors' noise come from
+counter-based streams (core/streams.py), a pure function of the seed, the vehicle and the
+tick. One implementation serves one vehicle (the SITL) and 10⁶
 (batches): `advance(w, aux, dt, integrator, n)` runs n ticks of one row, and `step` runs it over
 every row of a batch. Within a call, what one tick hands the next (state, controller memory, the
 references it moves, rotor speeds) is kept in locals and written back once, and the outputs no later
@@ -44,12 +49,15 @@ from quadsitl.core.record import (
     AIRSPEED, I_VX, I_VY, WIND_D, WIND_E, WIND_N, C_MODE, C_P, C_PHI, C_PSI, C_THETA, C_ZDOT, E_PITCH, E_ROLL, E_YAW, E_ZVEL, G_AWU, G_M_MAX,
     G_MZ_MAX, I_PITCH, I_ROLL, I_YAW, I_ZVEL, K_BODY, K_G, K_MASS, K_TILT_GUARD, MODE_POS_XY,
     MODE_POS_Z, MODE_VEL_XY, MODE_VEL_Z, MOT_W, P, PHI, PID_ROLL, PSI, Q_W, Q_X, Q_Y, Q_Z, RING_IDX,
-    AUX_WIDTH, S_ARMED, S_LANDED, S_STATUS, STATUS_NONFINITE, STATUS_SINGULAR, THETA, U_M1, U_M2,
+    AUX_WIDTH, K_EST_TRUTH, K_SENSORS, S_ARMED, S_LANDED, S_STATUS, STATUS_NONFINITE, STATUS_SINGULAR, THETA, U_M1, U_M2,
     U_M3, U_T, VX, VY, VZ, WIDTH, X, Y, Z,
 )
 from quadsitl.core.record import G_CTRL  # ATT_CTRL, the controller's choice
-from quadsitl.estimation import truth
-from quadsitl.model import aerodynamics, actuators, battery, contact, environment, rigid_body, rigid_body_quat
+from quadsitl.core.attitude import quat_from_euler_compiled
+from quadsitl.estimation import ekf, truth
+from quadsitl.model import (
+    aerodynamics, actuators, battery, contact, environment, rigid_body, rigid_body_quat, sensors,
+)
 
 jit_cache.drop_if_stale()
 
@@ -60,11 +68,12 @@ _OUTER = MODE_POS_XY | MODE_VEL_XY | MODE_POS_Z | MODE_VEL_Z
 
 
 @njit(cache=True, inline="always")
-def _run(w, aux, dt, integrator, n_steps, armed, mode, awu, ideal, quat, trace):
+def _run(w, aux, dt, integrator, n_steps, armed, mode, awu, ideal, quat, sensed, trace):
     """advance's loop, for the flags given (constant within a call), on a vehicle not stopped: the
     chain of stages once per tick, in the order of the module docstring. quat: the quaternion
-    body, whose attitude qa is carried beside the twelve states. trace: empty, or 12·n_steps floats
-    that receive the twelve states after each tick (advance_traced)."""
+    body, whose attitude qa is carried beside the twelve states; sensed: the sensors and the filter
+    (SIM_SENSORS), in the vehicle's auxiliary record; trace: empty, or 12·n_steps floats that
+    receive the twelve states after each tick (advance_traced)."""
     status = 0.0
     traced = trace.shape[0] != 0
     done = 0
@@ -76,7 +85,7 @@ def _run(w, aux, dt, integrator, n_steps, armed, mode, awu, ideal, quat, trace):
     qa = (aux[Q_W], aux[Q_X], aux[Q_Y], aux[Q_Z]) if quat else (1.0, 0.0, 0.0, 0.0)
     idx = int(aux[RING_IDX]) if has_aux else 0
     ivel = (w[I_VX], w[I_VY])  # the outer loop's velocity integrals
-    drag = aerodynamics.coefficients(w)
+    drag = aerodynamics.coefficients(aux) if quat else (0.0, 0.0, 0.0, 0.0)  # (aux: the body has one)
     air = quat and aerodynamics.any_drag(drag)  # (the Euler body is the paper's: no air)
     wind = (0.0, 0.0, 0.0)
     bat = has_aux and battery.on(w)
@@ -92,10 +101,13 @@ def _run(w, aux, dt, integrator, n_steps, armed, mode, awu, ideal, quat, trace):
     u = (0.0, 0.0, 0.0, 0.0)  # the applied thrust and moments of the last tick
     cu = u  # what the controller asked for (the ideal mixer's rotor speeds come from it)
     terms = zero
+    ks = sensors.keys(w, aux) if sensed else (np.uint64(0), np.uint64(0), np.uint64(0), np.uint64(0))
+    on_truth = w[K_EST_TRUTH] != 0.0
+    xf = ekf.estimate_now(aux) if sensed else zero  # the filter's estimate of the state x
     for _ in range(n_steps):
         if has_aux:
             wind = environment.wind(w, aux, dt, x, landed != 0.0)
-        xe = truth.estimate(x)  # what the controller and the outer loop act on
+        xe = truth.estimate(x) if on_truth or not sensed else xf  # what the controller acts on
         if armed:
             if mode & _OUTER:
                 c4 = outer_loop.references(w, mode, xe[X], xe[Y], xe[Z], xe[VX], xe[VY], xe[PSI],
@@ -105,7 +117,8 @@ def _run(w, aux, dt, integrator, n_steps, armed, mode, awu, ideal, quat, trace):
                 ivel = (c4[4], c4[5])
             if geo:
                 thrust, m1, m2, m3, terms, mem, cmd = geometric.control(
-                    w, dt, mode, mmax, mzmax, gains, mg, xe, geometric.attitude(xe, qa, quat), mem,
+                    w, dt, mode, mmax, mzmax, gains, mg, xe,
+                    geometric.attitude(xe, qa, quat and (on_truth or not sensed)), mem,
                     cmd, landed != 0.0)
             else:
                 thrust, m1, m2, m3, terms, mem, cmd = paper_pid.control(
@@ -150,9 +163,16 @@ def _run(w, aux, dt, integrator, n_steps, armed, mode, awu, ideal, quat, trace):
             x = n
             status = STATUS_SINGULAR
             break
+        x0, q0 = x, qa
         x, landed = contact.ground(n)
         if quat:
             qa = rigid_body_quat.after_contact(x, landed, qn)
+        if sensed:
+            if not quat:
+                q0 = quat_from_euler_compiled(x0[6], x0[7], x0[8])
+                qa = quat_from_euler_compiled(x[6], x[7], x[8])
+            sensors.sample(w, aux, dt, x0, q0, x, qa, ks)
+            xf = ekf.step(w, aux, dt)  # the estimate of the new state, for the next tick
         if traced:
             for c in range(12):
                 trace[12 * done + c] = x[c]
@@ -234,13 +254,27 @@ def _advance(w, aux, dt, integrator, n_steps, trace):
     # Fleet gives a vehicle on the quaternion body an auxiliary record; one without stays Euler.
     quat = w[K_BODY] != 0.0 and aux.shape[0] == AUX_WIDTH
     if (integrator == EULER and ideal and not quat and w[S_ARMED] != 0.0 and int(w[C_MODE]) == 0
-            and w[G_AWU] == 0.0):
+            and w[G_AWU] == 0.0 and w[K_SENSORS] == 0.0):
         # The paper's setting: the same loop with these flags as constants, so that the compiler
         # drops the branches they decide (measured ≈ 10 % faster).
-        _run(w, aux, dt, EULER, n_steps, True, 0, False, True, False, trace)
+        _run(w, aux, dt, EULER, n_steps, True, 0, False, True, False, False, trace)
     else:
         _run(w, aux, dt, integrator, n_steps, w[S_ARMED] != 0.0, int(w[C_MODE]), w[G_AWU] != 0.0,
-             ideal, quat, trace)
+             ideal, quat, w[K_SENSORS] != 0.0 and aux.shape[0] == AUX_WIDTH, trace)
+
+
+@njit(cache=True, _nrt=False)
+def settle(w, aux, dt, n_steps):
+    """Run the sensors and the filter n_steps ticks on the vehicle held at its state (a vehicle
+    standing before it flies: the filter converges on what it can observe at rest)."""
+    x = (w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8], w[9], w[10], w[11])
+    q = (aux[Q_W], aux[Q_X], aux[Q_Y], aux[Q_Z]) if w[K_BODY] != 0.0 else \
+        quat_from_euler_compiled(x[6], x[7], x[8])
+    x = (x[0], x[1], x[2], 0.0, 0.0, 0.0, x[6], x[7], x[8], 0.0, 0.0, 0.0)
+    ks = sensors.keys(w, aux)
+    for _ in range(n_steps):
+        sensors.sample(w, aux, dt, x, q, x, q, ks)
+        ekf.step(w, aux, dt)
 
 
 @njit(cache=True, _nrt=False)

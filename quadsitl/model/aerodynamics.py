@@ -17,9 +17,9 @@ from quadsitl.core.record import K_DRAG_LIN_XY, K_DRAG_LIN_Z, K_DRAG_QUAD_XY, K_
 
 
 @njit(cache=True, inline="always")
-def coefficients(w):
-    """(c1_xy, c1_z, c2_xy, c2_z) of row w."""
-    return w[K_DRAG_LIN_XY], w[K_DRAG_LIN_Z], w[K_DRAG_QUAD_XY], w[K_DRAG_QUAD_Z]
+def coefficients(aux):
+    """(c1_xy, c1_z, c2_xy, c2_z), from the auxiliary record aux (the quaternion body always has one)."""
+    return aux[K_DRAG_LIN_XY], aux[K_DRAG_LIN_Z], aux[K_DRAG_QUAD_XY], aux[K_DRAG_QUAD_Z]
 
 
 @njit(cache=True, inline="always")

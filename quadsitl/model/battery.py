@@ -53,7 +53,7 @@ def speed_scale(w, aux):
     """The rotors' top speed as a fraction of SIM_OMEGA_MAX at the last tick's terminal voltage
     (1 before the first tick has drawn on the pack)."""
     v = aux[BAT_V]
-    return v / (w[K_BATT_CELLS] * CELL_FULL_V) if v > 0.0 else 1.0
+    return v / (aux[K_BATT_CELLS] * CELL_FULL_V) if v > 0.0 else 1.0
 
 
 @njit(cache=True, inline="always")
@@ -71,9 +71,9 @@ def step(w, aux, dt, mot):
     """Draw the rotors' power (rotor speeds mot) for dt: the pack's current, charge used and
     terminal voltage, in aux."""
     kq = w[K_KQ]
-    p = kq * (mot[0] ** 3 + mot[1] ** 3 + mot[2] ** 3 + mot[3] ** 3) / w[K_BATT_EFF]
-    e = w[K_BATT_CELLS] * cell_ocv(soc(w, aux))
-    r = w[K_BATT_RES]
+    p = kq * (mot[0] ** 3 + mot[1] ** 3 + mot[2] ** 3 + mot[3] ** 3) / aux[K_BATT_EFF]
+    e = aux[K_BATT_CELLS] * cell_ocv(soc(w, aux))
+    r = aux[K_BATT_RES]
     i = current(e, r, p)
     aux[BAT_I] = i
     aux[BAT_V] = e - i * r

@@ -35,12 +35,12 @@ STAGE_DRYDEN = streams.stage_id("environment.dryden")
 
 
 @njit(cache=True, inline="always")
-def steady_target(w):
+def steady_target(w, aux):
     """The steady wind the parameters set, as the air's NED velocity: ArduPilot's
     (cos d·cos dz, sin d·cos dz, sin dz)·speed, negated (d the direction it comes from)."""
     spd = w[K_WIND_SPD]
-    d = w[K_WIND_DIR]
-    dz = w[K_WIND_DIR_Z]
+    d = aux[K_WIND_DIR]
+    dz = aux[K_WIND_DIR_Z]
     h = spd * math.cos(dz)
     return -h * math.cos(d), -h * math.sin(d), -spd * math.sin(dz)
 
@@ -59,7 +59,7 @@ def _ardupilot_turbulence(w, aux, dt, tick):
     sigma = w[K_WIND_TURB]
     if sigma <= 0.0:
         return 0.0, 0.0, 0.0
-    seed = int(w[K_WIND_SEED])
+    seed = int(aux[K_WIND_SEED])
     vehicle = int(aux[ENV_VEHICLE])
     k = streams.key(seed, vehicle, STAGE_AP_TURB)
     a = math.exp(-dt / AP_TURB_TAU_S)
@@ -92,7 +92,7 @@ def _dryden(w, aux, dt, tick, x, sn, se):
     ux = x[VX] - sn
     uy = x[VY] - se
     v = max(math.sqrt(ux * ux + uy * uy + x[VZ] * x[VZ]), DRYDEN_V_MIN)
-    k = streams.key(int(w[K_WIND_SEED]), int(aux[ENV_VEHICLE]), STAGE_DRYDEN)
+    k = streams.key(int(aux[K_WIND_SEED]), int(aux[ENV_VEHICLE]), STAGE_DRYDEN)
     au = math.exp(-dt * v / lu)
     aw = math.exp(-dt * v / lw)
     du = _markov(aux[ENV_DU], au, su, streams.normal(k, 3 * tick))
@@ -112,11 +112,11 @@ def _gust(w, aux, dt):
     t = aux[ENV_GUST_T]
     aux[ENV_GUST_T] = t + dt
     amp = w[K_GUST_SPD]
-    dur = w[K_GUST_T]
+    dur = aux[K_GUST_T]
     if amp <= 0.0 or t > dur:
         return 0.0, 0.0
     g = 0.5 * amp * (1.0 - math.cos(2.0 * math.pi * t / dur))
-    d = w[K_GUST_DIR]
+    d = aux[K_GUST_DIR]
     return -g * math.cos(d), -g * math.sin(d)
 
 
@@ -124,8 +124,8 @@ def _gust(w, aux, dt):
 def wind(w, aux, dt, x, landed):
     """The wind (the air's NED velocity) over the tick from state x, and the stage's memory moved on
     in aux. No turbulence on the ground (as ArduPilot SITL)."""
-    tn, te, td = steady_target(w)
-    a = 1.0 - math.exp(-dt / max(w[K_WIND_TC], WIND_TC_MIN_S))
+    tn, te, td = steady_target(w, aux)
+    a = 1.0 - math.exp(-dt / max(aux[K_WIND_TC], WIND_TC_MIN_S))
     sn = aux[ENV_SN] + a * (tn - aux[ENV_SN])
     se = aux[ENV_SE] + a * (te - aux[ENV_SE])
     sd = aux[ENV_SD] + a * (td - aux[ENV_SD])
@@ -136,7 +136,7 @@ def wind(w, aux, dt, x, landed):
     aux[ENV_TICK] = tick + 1
     tn = te = td = 0.0
     if not landed:
-        if w[K_TURB_MODEL] == 0.0:
+        if aux[K_TURB_MODEL] == 0.0:
             tn, te, td = _ardupilot_turbulence(w, aux, dt, tick)
         else:
             tn, te, td = _dryden(w, aux, dt, tick, x, sn, se)
