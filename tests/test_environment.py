@@ -11,9 +11,18 @@ import pytest
 
 from quadsitl.core import record as rec
 from quadsitl.core.fleet import Fleet
-from quadsitl.core.params import paper, realistic
+from quadsitl.core.params import paper
+from quadsitl.core.params import realistic as _realistic_with_sensors
 from quadsitl.model import environment
 from tests.test_sitl_core import att_target, cmd, make, set_param
+
+
+
+def realistic():
+    """The realistic airframe flying on the truth: these tests check the air's physics, which the
+    estimator's small errors (tests/test_estimation.py) would only blur."""
+    return _realistic_with_sensors().replace_param("SIM_SENSORS", 0)
+
 
 G = 9.81
 
@@ -247,7 +256,7 @@ def test_a_scenario_timeline_schedules_a_gust():
 
     def fly(*entries):
         table = {"duration": 4.0, "dt": 0.01, "airframe": "realistic", "integrator": "rk4",
-                 "setpoint": [{"t": 0.0, "roll_deg": 0.0}, *entries]}
+                 "setpoint": [{"t": 0.0, "roll_deg": 0.0, "SIM_SENSORS": 0}, *entries]}  # on the truth
         return runner.run(definition.from_table(table, name="gust"))
     calm = fly()
     gust = fly({"t": 1.0, "SIM_GUST_T": 2.0, "SIM_GUST_DIR": 270.0, "SIM_GUST_SPD": 4.0})

@@ -154,7 +154,8 @@ def test_inject_failure_is_refused_unless_sys_failure_en():
     _enable_injection(c)
     assert cmd(c, INJECT, M.FAILURE_UNIT_SENSOR_GPS, M.FAILURE_TYPE_OFF, 0) == M.MAV_RESULT_ACCEPTED
     assert cmd(c, INJECT, M.FAILURE_UNIT_SENSOR_GPS, M.FAILURE_TYPE_STUCK, 0) == M.MAV_RESULT_UNSUPPORTED
-    assert cmd(c, INJECT, M.FAILURE_UNIT_SYSTEM_MOTOR, M.FAILURE_TYPE_OFF, 0) == M.MAV_RESULT_UNSUPPORTED
+    # The motors are a unit of the same table (autopilot/motor_failures.py).
+    assert cmd(c, INJECT, M.FAILURE_UNIT_SYSTEM_MOTOR, M.FAILURE_TYPE_OFF, 1) == M.MAV_RESULT_ACCEPTED
     sim_paper, net_paper, c_paper = make()
     _enable_injection(c_paper)
     assert cmd(c_paper, INJECT, M.FAILURE_UNIT_SENSOR_GPS, M.FAILURE_TYPE_OFF, 0) == M.MAV_RESULT_DENIED

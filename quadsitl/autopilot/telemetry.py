@@ -218,7 +218,7 @@ class Telemetry:
         errors = self.errors() if self.errors is not None else (0, 0, 0, 0, 0, 0)
         fence = self.v.geofence.sys_status_bits() if self.v.geofence is not None else (0, 0, _FENCE)
         b = battery_failsafe.pack(self.v)
-        return (_SENSORS | fence[0], _SENSORS | fence[1], prearm.health(self.v, _SENSORS, _HEALTH) | fence[2],
+        return (_SENSORS | fence[0], _SENSORS | fence[1], prearm.health(self.v, _SENSORS, _SENSORS) | fence[2],
                 0, round(b.voltage_v * 1e3), _centiamps(b.current_a), _percent(b.remaining), *errors)
 
     def sys_status(self, t: float):
