@@ -44,7 +44,7 @@ from quadsitl.montecarlo.batch import N_STEPS, build_rows, run_chunk, template_r
 from quadsitl.montecarlo.cli import DEFAULT_CHUNK
 from quadsitl.montecarlo.sampling import draw
 from quadsitl.scenario import definition, runner
-from quadsitl.sitl.telemetry import DEFAULT_RATES_HZ
+from quadsitl.autopilot.telemetry import DEFAULT_RATES_HZ
 
 HORIZON = N_STEPS  # the paper scenario: 2 s at dt = 0.01 s
 DT = 0.01
@@ -209,7 +209,7 @@ def montecarlo_loop(runs: int, n: int = DEFAULT_CHUNK) -> dict:
 
 def memory() -> dict:
     fleet = _paper_fleet()
-    value = fleet.ws[0].nbytes + fleet.rings[0].nbytes
+    value = fleet.ws[0].nbytes + fleet.aux[0].nbytes
     return {"status": "ok", "value": value, "unit": "bytes",
             "what": f"one record row of {rec.WIDTH} float64 and no motor-delay buffer (the paper's "
                     "vehicle has no delay)"}

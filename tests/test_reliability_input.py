@@ -15,10 +15,10 @@ from pymavlink.generator.mavcrc import x25crc
 
 from quadsitl.core import record as rec
 from quadsitl.mavlink.protocol import Link
-from quadsitl.sitl.fuzz import Target, mutate, seeds
-from quadsitl.sitl.health import KINDS
-from quadsitl.sitl.loopback import Loopback
-from quadsitl.sitl.simulator import SimOptions, Simulator
+from tools.fuzz import Target, mutate, seeds
+from quadsitl.autopilot.health import KINDS
+from quadsitl.autopilot.loopback import Loopback
+from quadsitl.autopilot.simulator import SimOptions, Simulator
 
 UNIT_Q = (1.0, 0.0, 0.0, 0.0)
 

@@ -1,5 +1,5 @@
 """The manual-input and GCS-link failsafes in memory, on simulated time: each fires at its timeout
-and not before, and does what its parameter says (quadsitl/sitl/failsafe.py)."""
+and not before, and does what its parameter says (quadsitl/autopilot/failsafe.py)."""
 
 from __future__ import annotations
 

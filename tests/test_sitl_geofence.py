@@ -1,5 +1,5 @@
 """The geofence in memory: fence lists uploaded with the mission protocol, the circle and ceiling
-about home, breach actions with their STATUSTEXT, arming checks and SYS_STATUS (quadsitl/sitl/geofence.py)."""
+about home, breach actions with their STATUSTEXT, arming checks and SYS_STATUS (quadsitl/autopilot/geofence.py)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """Manual flight in memory: MANUAL_CONTROL and RC_CHANNELS_OVERRIDE fly the manual modes of both
-personalities as their autopilots map the sticks (quadsitl/sitl/manual_control.py)."""
+personalities as their autopilots map the sticks (quadsitl/autopilot/manual_control.py)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """PX4's DO_ORBIT and ArduCopter's CIRCLE in memory: radius, speed, direction, yaw behaviour, centre,
-ORBIT_EXECUTION_STATUS (quadsitl/sitl/orbit.py)."""
+ORBIT_EXECUTION_STATUS (quadsitl/autopilot/orbit.py)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Rally points in memory: RTL goes to the one each autopilot picks (quadsitl/sitl/rally.py)."""
+"""Rally points in memory: RTL goes to the one each autopilot picks (quadsitl/autopilot/rally.py)."""
 
 from __future__ import annotations
 

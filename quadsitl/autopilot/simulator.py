@@ -1,0 +1,497 @@
+"""The whole simulator without I/O: a Fleet, its autopilots, and the MAVLink links they talk on.
+
+`Simulator.receive(link, datagram, addr)` handles what arrived at the current simulated time;
+`Simulator.step()` runs one fixed tick (mode logic, one kernel call for all vehicles, telemetry due);
+each `Link.datagrams_to_send()` gives the bytes to put on its socket. Time is the tick counter, so a
+wall-clock pacer (server.py), a virtual-clock runner or a test drive it the same way, and sinks with
+`on_tick(t, fleet)` / `on_event(t, text)` (every STATUSTEXT and mode change, as "[sysid] text")
+observe it without driving it.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import unicodedata
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from quadsitl.core import record as rec
+from quadsitl.core.fleet import Fleet
+from quadsitl.core.params import Config, paper
+from quadsitl.mavlink import dialects
+from quadsitl.mavlink.protocol import Link, Received
+from quadsitl.mavlink.signing import now_timestamp
+from quadsitl.autopilot import calibration, commands, params_protocol, services
+from quadsitl.autopilot.geofence import Geofence
+from quadsitl.autopilot.health import Health
+from quadsitl.autopilot.mission_exec import MissionExecutor
+from quadsitl.autopilot.mission_protocol import Item, MissionProtocol
+from quadsitl.autopilot.modes import PERSONALITIES
+from quadsitl.autopilot.param_files import ParamStorage
+from quadsitl.autopilot.params_protocol import ParamTable
+from quadsitl.autopilot.rally import Rally
+from quadsitl.autopilot.messages import Table
+from quadsitl.autopilot.telemetry import Home, StreamGroup, Telemetry
+from quadsitl.autopilot.telemetry_batch import Streamer
+from quadsitl.autopilot.vehicle import Vehicle
+
+M = mavlink
+COMPID = M.MAV_COMP_ID_AUTOPILOT1
+VEHICLE_SPACING_M = 2.0  # with --count N, vehicle i starts i·2 m east of the first
+# STATUSTEXT is ASCII on the wire: ground stations (MAVProxy among them) garble anything else.
+_ASCII = str.maketrans({"≥": ">=", "≤": "<=", "·": "*", "°": " deg", "²": "^2", "³": "^3", "±": "+/-",
+                        "−": "-", "→": "->", "×": "x", "…": "...", "–": "-", "—": "-"})
+
+
+def ascii_text(text: str) -> str:
+    """text in plain ASCII: the units and relations the simulator writes spelled out (≥ → >=,
+    · → *, ° → " deg", ² → ^2, …), accents dropped (é → e), anything else '?'."""
+    text = unicodedata.normalize("NFKD", text.translate(_ASCII))
+    return "".join(ch for ch in text if not unicodedata.combining(ch)).encode("ascii", "replace").decode()
+
+
+def warm_up() -> None:
+    """Compile (or load from the on-disk cache) everything compiled a tick runs — the physics and the
+    telemetry paths — before a clock starts."""
+    from quadsitl.core import kernel
+    from quadsitl.autopilot import telemetry_batch
+
+    kernel.warm_up()
+    telemetry_batch.warm_up()
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    personality: str = "px4"
+    config: Config = field(default_factory=paper)
+    count: int = 1
+    rate_hz: float = 100.0
+    start_altitude_m: float = 0.0
+    home: Home = field(default_factory=Home)
+    sysid: int = 1  # of the first vehicle; vehicle i is sysid + i
+    epoch_s: float = 0.0  # Unix time of simulated t = 0 (SYSTEM_TIME, .tlog stamps)
+    integrator: str = "euler"
+    messages: Table | None = None  # the definitions of the record's messages (None: telemetry.MESSAGES)
+    storage: ParamStorage | None = None  # one vehicle's parameter storage (--eeprom); None: in memory
+
+
+@dataclass
+class Counters:
+    ticks: int = 0
+    dropped: Counter = field(default_factory=Counter)  # by name: asking for what is not implemented
+    unhandled: Counter = field(default_factory=Counter)  # by name: types in no list (services.ignored)
+    handler_errors: int = 0  # messages whose handling raised (reported, never fatal)
+    telemetry_errors: int = 0  # messages that could not be encoded (e.g. a value beyond float32)
+    wrong_target: int = 0  # messages addressed to a system or component that is not ours
+    commands_rejected: int = 0  # COMMAND_ACKs other than ACCEPTED / IN_PROGRESS
+    params_rejected: int = 0  # PARAM_SETs refused
+    mission_rejected: int = 0  # mission-protocol messages answered with an error
+
+
+class Simulator:
+    def __init__(self, opts: SimOptions, links: list[Link]) -> None:
+        if opts.personality not in PERSONALITIES:
+            raise ValueError(f"unknown personality {opts.personality!r}")
+        if not (opts.count >= 1 and opts.sysid + opts.count - 1 <= 254):
+            raise ValueError(f"system ids {opts.sysid}..{opts.sysid + opts.count - 1} must stay within 1..254 "
+                             "(--instance N gives system id 1 + N; --count adds one per vehicle)")
+        self.opts = opts
+        self.personality = PERSONALITIES[opts.personality]
+        self.links = links
+        for link in links:  # each personality speaks its autopilot's dialect (mavlink/dialects.py)
+            link.use_dialect(dialects.of(opts.personality))
+            if link.signing is not None:  # the signing clock starts at the run's epoch, not the wall's
+                link.signing.timestamp = max(link.signing.timestamp, now_timestamp(opts.epoch_s))
+        self.dt = 1.0 / opts.rate_hz
+        self._dt_us = round(1e6 / opts.rate_hz)
+        self._ticks_per_s = max(1, round(opts.rate_hz))
+        if opts.storage is not None and opts.count != 1:
+            raise ValueError("a parameter storage file holds one vehicle's parameters: use it with one vehicle")
+        self.defaults = opts.config.for_personality(self.personality.name)
+        self.storages = [opts.storage or ParamStorage(self.personality.name, sysid=opts.sysid + i)
+                         for i in range(opts.count)]
+        self.fleet = Fleet(self.defaults, n=opts.count, dt=self.dt, integrator=opts.integrator)
+        self.sinks: list[Any] = []
+        self.counters = Counters()
+        self.client_time_s = -1.0  # latest simulated time a lockstep client has acknowledged
+        self.attitude_sent_t = -1.0  # time of the latest ATTITUDE sent (what lockstep waits on)
+        self.events: list[tuple[float, int, str]] = []
+        self._text_id = 0
+        self.vehicles: list[Vehicle] = []
+        self.telemetry: list[Telemetry] = []
+        self.params: list[ParamTable] = []
+        self.calibrations: list = []
+        self.missions: list[MissionProtocol] = []  # per vehicle; kept across a reboot, as PX4 keeps them
+        self._mission_peer: list[tuple[int, Any] | None] = []  # (link, address) of the last mission client
+        self.health = Health(self)
+        for i in range(opts.count):
+            self.vehicles.append(None)
+            self.telemetry.append(None)
+            self.params.append(None)
+            self.calibrations.append(None)
+            self.missions.append(MissionProtocol(opts.personality, opts.sysid + i, self._home_item(i),
+                                                 lambda mtype, i=i: self.vehicles[i].mission.mission_changed(mtype)))
+            self._mission_peer.append(None)
+            self._start_vehicle(i)
+        self.stream_groups = [StreamGroup(len(self.vehicles)) for _ in links]
+        self.streams = [g.streams for g in self.stream_groups]  # [link][vehicle]
+        self._streamer = Streamer(self)
+        self._handlers = {
+            "COMMAND_LONG": self._on_command, "COMMAND_INT": self._on_command,
+            "SET_MODE": self._on_set_mode,
+            "SET_ATTITUDE_TARGET": lambda li, rx, v: v.on_attitude_target(rx.msg, self.t),
+            "SET_POSITION_TARGET_LOCAL_NED": lambda li, rx, v: v.on_position_target(rx.msg, self.t),
+            "SET_POSITION_TARGET_GLOBAL_INT": lambda li, rx, v: v.on_global_position_target(
+                rx.msg, self.t, self.telemetry[v.i].to_ned),
+            "PARAM_REQUEST_LIST": self._on_param_list, "PARAM_REQUEST_READ": self._on_param_read,
+            "PARAM_SET": self._on_param_set,
+            "FILE_TRANSFER_PROTOCOL": lambda li, rx, v: self._reply(li, rx, v, services.ftp_reply(rx.msg)),
+            **{kind: self._on_mission for kind in (
+                "MISSION_REQUEST_LIST", "MISSION_CLEAR_ALL", "MISSION_COUNT", "MISSION_REQUEST",
+                "MISSION_REQUEST_INT", "MISSION_ACK", "MISSION_WRITE_PARTIAL_LIST")},
+            "MISSION_ITEM": self._on_mission_item, "MISSION_ITEM_INT": self._on_mission_item,
+            "MISSION_SET_CURRENT": self._on_mission_set_current,
+            "SETUP_SIGNING": self._on_setup_signing,
+            "MANUAL_CONTROL": self._on_manual_control,
+            "RC_CHANNELS_OVERRIDE": lambda li, rx, v: v.manual.on_rc_override(rx.msg, self.t),
+            "LOG_REQUEST_LIST": lambda li, rx, v: self._reply(li, rx, v, services.log_entry_reply(rx.msg)),
+        }
+        if self.personality.name == "ardupilot":  # ArduCopter's accel calibration reads a GCS's ACKs
+            self._handlers["COMMAND_ACK"] = lambda li, rx, v: self.calibrations[v.i].on_command_ack(rx.msg, self.t)
+        self._reported = [(v.mode, v.armed) for v in self.vehicles]
+        self._seen = None  # (status column, armed column, modes) when last compared
+        self._status = [rec.STATUS_OK] * len(self.vehicles)
+        self._consumed, self._not_implemented = services.ignored(opts.personality)
+
+    def _start_vehicle(self, i: int) -> None:
+        """Vehicle i in its start condition (landed and disarmed, or hovering at --start-altitude),
+        with its defaults and the parameters stored over them."""
+        opts = self.opts
+        self.fleet.set_config(i, self.storages[i].apply(self.defaults))
+        self.fleet.reset(i, [0, 0, -opts.start_altitude_m] + [0] * 9, armed=opts.start_altitude_m > 0)
+        v = Vehicle(self.fleet, i, opts.sysid + i, self.personality, self._emitter(i))
+        self.vehicles[i] = v
+        self.telemetry[i] = Telemetry(v, opts.home.offset(0.0, VEHICLE_SPACING_M * i), opts.epoch_s,
+                                      opts.messages)
+        self.telemetry[i].errors = self.health.sys_status_fields
+        self.params[i] = ParamTable(v, self.storages[i], self.defaults)
+        self.calibrations[i] = calibration.for_personality(
+            self.personality.name, lambda sev, text, console: self.event(sev, text, i, console),
+            lambda li, msg: self._send_safely(self.links[li], lambda: msg, v.sysid))
+        v.mission = MissionExecutor(v, self.missions[i], self.telemetry[i].to_ned)
+        v.geofence = Geofence(v, self.missions[i], self.telemetry[i].to_ned)
+        v.rally = Rally(v, self.missions[i], self.telemetry[i].to_ned)
+
+    def reboot(self, i: int) -> None:
+        """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: back to the start condition, with the stored
+        parameters (every change over MAVLink is stored at once, so they are kept, as in both
+        autopilots); simulated time goes on."""
+        self._start_vehicle(i)
+        self.event(M.MAV_SEVERITY_NOTICE, "Rebooted: back to the start condition", i)
+
+    # --- time ------------------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        """Simulated seconds since start (exact multiples of dt)."""
+        return self.counters.ticks * self.dt
+
+    @property
+    def now_us(self) -> int:
+        return self.counters.ticks * self._dt_us
+
+    # --- events ----------------------------------------------------------------------------
+    def _emitter(self, i: int):
+        def emit(severity: int, text: str) -> None:
+            self.event(severity, text, i)
+        return emit
+
+    def event(self, severity: int, text: str, vehicle: int = 0, console: bool = True) -> None:
+        """STATUSTEXT to every peer of every link, and (unless console is False: a calibration's
+        progress lines) to the sinks' on_event."""
+        t = self.t
+        sysid = self.vehicles[vehicle].sysid if self.vehicles else self.opts.sysid
+        self.events.append((t, sysid, text))
+        del self.events[:-200]
+        for msg in self._statustext(severity, text):
+            for link in self.links:
+                link.send(msg, sysid, t, compid=COMPID)
+        if console:
+            self._tell_sinks(sysid, text)
+
+    def _tell_sinks(self, sysid: int, text: str) -> None:
+        """An event line, "[sysid] text", for the sinks' on_event (a console, a rerun log)."""
+        for s in self.sinks:
+            if hasattr(s, "on_event"):
+                s.on_event(self.t, f"[{sysid}] {text}")
+
+    def _statustext(self, severity: int, text: str) -> list:
+        """STATUSTEXT, in 50-byte chunks sharing an id when longer (MAVLink 2 chunking; a chunk
+        shorter than 50 bytes ends the text, so a text of exactly 50·k bytes gets an empty tail).
+        The one place a STATUSTEXT is made, so nothing but ASCII reaches the wire."""
+        data = ascii_text(text).encode("ascii")
+        if len(data) <= 50:
+            return [M.MAVLink_statustext_message(severity, data)]
+        self._text_id = self._text_id % 65535 + 1
+        chunks = [data[i : i + 50] for i in range(0, len(data), 50)]
+        if len(chunks[-1]) == 50:
+            chunks.append(b"")
+        return [M.MAVLink_statustext_message(severity, c, self._text_id, k) for k, c in enumerate(chunks)]
+
+    # --- the tick --------------------------------------------------------------------------
+    def step(self) -> None:
+        """One tick: mode logic at t, one kernel call for every vehicle, then telemetry at t + dt."""
+        t = self.t
+        for v, cal in zip(self.vehicles, self.calibrations):
+            v.update(t, self.dt)
+            cal.update(t)
+        self._mission_tick(t)
+        self.fleet.step(1)
+        self.counters.ticks += 1
+        self._announce_changes()
+        self._stream()
+        self.health.on_tick()
+        for s in self.sinks:
+            if hasattr(s, "on_tick"):
+                s.on_tick(self.t, self.fleet)
+
+    def _stream(self) -> None:
+        """The telemetry due on every link, each message packed once (telemetry_batch)."""
+        self._streamer.stream()
+
+    def _send_safely(self, link: Link, build, sysid: int, to=None) -> None:
+        """Build and queue one message; a value MAVLink cannot carry (a diverged state beyond
+        float32) costs that message, counted, never the simulator."""
+        try:
+            link.send(build(), sysid, self.t, to=to, compid=COMPID)
+        except (OverflowError, struct.error, ValueError):
+            self.counters.telemetry_errors += 1
+
+    def _announce_changes(self) -> None:
+        """An extra HEARTBEAT as soon as a vehicle's mode or arming changes (clients read both only
+        from heartbeats); the 1 Hz stream carries on unchanged."""
+        # Most ticks nothing changed: one look at the status, landed and armed columns and the modes.
+        ws = self.fleet.ws
+        seen = (ws[:, rec.S_STATUS : rec.S_ARMED + 1].tobytes(), [v.mode for v in self.vehicles])
+        if seen == self._seen:
+            return
+        self._seen = seen
+        for i, v in enumerate(self.vehicles):
+            status = self.fleet.status(i)
+            if status != self._status[i]:
+                self._status[i] = status
+                self.event(M.MAV_SEVERITY_CRITICAL, "Vehicle " + rec.STATUS_TEXT[status], i)
+            now = (v.mode, v.armed)
+            if now != self._reported[i]:
+                if v.mode != self._reported[i][0]:  # no STATUSTEXT: clients read modes from heartbeats
+                    self._tell_sinks(v.sysid, f"Mode: {v.mode.name}")
+                self._reported[i] = now
+                for link in self.links:
+                    self._send_safely(link, lambda: self.telemetry[i].heartbeat(self.t), v.sysid)
+
+    def announce(self) -> None:
+        """A heartbeat from every vehicle at once (start-up: the vehicle speaks first)."""
+        for link in self.links:
+            for tel, v in zip(self.telemetry, self.vehicles):
+                link.send(tel.heartbeat(self.t), v.sysid, self.t, compid=COMPID)
+
+    # --- receiving -------------------------------------------------------------------------
+    def receive(self, link_index: int, datagram: bytes, addr) -> None:
+        link = self.links[link_index]
+        for rx in link.receive(datagram, addr, self.t):
+            self.dispatch(link_index, rx)
+
+    def _targets(self, msg) -> list[Vehicle]:
+        ts = getattr(msg, "target_system", 0)
+        tc = getattr(msg, "target_component", 0)
+        if tc not in (0, COMPID):
+            return []
+        return [v for v in self.vehicles if ts in (0, v.sysid)]
+
+    def dispatch(self, li: int, rx: Received) -> None:
+        msg = rx.msg
+        kind = dialects.name(msg)
+        if kind is None:  # an id outside the dialect: counted by the link (rx_unknown), not acted on
+            return
+        for v in self.vehicles:  # what keeps the GCS link alive (failsafe.py)
+            v.failsafe.heard(msg, self.t)
+        if kind == "PING":
+            self._reply_any(li, rx, services.ping_reply(msg))
+            return
+        if kind == "TIMESYNC":
+            if msg.tc1 == 0:
+                # A request whose ts1 is *our* clock means "acted on everything up to ts1": what a
+                # lockstep client (the mission runner) sends; see Server(lockstep=True).
+                self.client_time_s = max(self.client_time_s, msg.ts1 / 1e9)
+            self._reply_any(li, rx, services.timesync_reply(msg, self.now_us * 1000))
+            return
+        handler = self._handlers.get(kind)
+        if handler is None:
+            if kind in self._not_implemented:
+                self.counters.dropped[kind] += 1
+            elif kind not in self._consumed:
+                self.counters.unhandled[kind] += 1
+            return
+        targets = self._targets(msg)
+        if not targets:
+            self.counters.wrong_target += 1
+        for v in targets:
+            try:
+                handler(li, rx, v)
+            except Exception as exc:  # a peer's message must never stop the simulator
+                self.counters.handler_errors += 1
+                self.event(M.MAV_SEVERITY_ERROR, f"{kind} not handled: {type(exc).__name__}", v.i)
+        if kind.startswith(("MISSION", "COMMAND", "SET_MODE")):  # what can change a mission's state
+            self._send_mission_news()
+        self._announce_changes()
+
+    def _reply(self, li: int, rx: Received, v: Vehicle, msg) -> None:
+        if msg is not None:
+            self._send_safely(self.links[li], lambda: msg, v.sysid, to=rx.addr)
+
+    def _reply_any(self, li: int, rx: Received, msg) -> None:
+        if msg is not None:
+            for v in self._targets(rx.msg) or self.vehicles[:1]:
+                self._reply(li, rx, v, msg)
+
+    # --- handlers --------------------------------------------------------------------------
+    def _on_command(self, li: int, rx: Received, v: Vehicle) -> None:
+        msg = rx.msg
+        ctx = self._context(li, v, frame=msg.frame if msg.get_type() == "COMMAND_INT" else None)
+        result = commands.execute(ctx, msg)
+        if result not in (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_IN_PROGRESS):
+            self.counters.commands_rejected += 1
+        self._reply(li, rx, v, M.MAVLink_command_ack_message(
+            msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
+        for follow in ctx.followups:
+            self._reply(li, rx, v, follow)
+        if ctx.reboot_requested:
+            self.reboot(v.i)
+
+    def _context(self, li: int, v: Vehicle, frame: int | None = None) -> commands.CommandContext:
+        return commands.CommandContext(v, self.telemetry[v.i], self.streams[li][v.i], self.t, self.now_us,
+                                       frame=frame, params=self.params[v.i],
+                                       calibration=self.calibrations[v.i], link=li)
+
+    def _on_mission_item(self, li: int, rx: Received, v: Vehicle) -> None:
+        """MISSION_ITEM(_INT): an item of an upload, or (ArduCopter, current = 2 or 3, whatever the
+        protocol's state, as GCS_MAVLINK::handle_mission_item) a guided goto (commands.mission_item)."""
+        if not (self.personality.name == "ardupilot" and rx.msg.current in (2, 3)):
+            self._on_mission(li, rx, v)
+            return
+        result = commands.mission_item(self._context(li, v), rx.msg)
+        if result != M.MAV_MISSION_ACCEPTED:
+            self.counters.commands_rejected += 1
+        self._reply(li, rx, v, services.mission_ack(rx.msg, result))
+
+    def _on_mission(self, li: int, rx: Received, v: Vehicle) -> None:
+        """The mission protocol (mission_protocol.py); its STATUSTEXTs go out as events."""
+        self._mission_peer[v.i] = (li, rx.addr)
+        protocol = self.missions[v.i]
+        before = protocol.rejected
+        self._mission_replies(v, li, rx.addr, protocol.handle(rx.msg, self.t))
+        self.counters.mission_rejected += protocol.rejected - before
+
+    def _on_mission_set_current(self, li: int, rx: Received, v: Vehicle) -> None:
+        """MISSION_SET_CURRENT (no ACK: the answer is a MISSION_CURRENT, which MAVSDK waits for)."""
+        v.mission.set_current(rx.msg.seq)
+        v.mission.outbox.append(v.mission.current_message())
+
+    def _mission_replies(self, v: Vehicle, li: int, addr, replies) -> None:
+        for r in replies:
+            if r.text is not None:
+                self.event(*r.text, v.i)
+            else:
+                self._send_safely(self.links[li], lambda m=r.msg: m, v.sysid, to=addr)
+
+    def _mission_tick(self, t: float) -> None:
+        """The mission protocols' re-requests and timeouts, to each vehicle's mission client, and
+        MISSION_CURRENT once a second of simulated time (MavlinkMissionManager's 1 Hz)."""
+        for v, protocol, peer in zip(self.vehicles, self.missions, self._mission_peer):
+            if peer is not None:
+                self._mission_replies(v, *peer, protocol.tick(t))
+        if self.counters.ticks % self._ticks_per_s == 0:
+            for v in self.vehicles:
+                v.mission.outbox.append(v.mission.current_message())
+        self._send_mission_news()
+
+    def _send_mission_news(self) -> None:
+        """MISSION_CURRENT and MISSION_ITEM_REACHED from the mission executors, and ORBIT_EXECUTION_STATUS
+        from an orbit, to every link."""
+        for v, tel in zip(self.vehicles, self.telemetry):
+            news, v.mission.outbox = v.mission.outbox, []
+            status = v.orbit.status_message(self.t, tel)  # ORBIT_EXECUTION_STATUS while orbiting
+            if status is not None:
+                news.append(status)
+            for msg in news:
+                for link in self.links:
+                    self._send_safely(link, lambda m=msg: m, v.sysid)
+
+    def _home_item(self, i: int):
+        """ArduPilot's mission item 0: the current home (AMSL)."""
+        def item() -> Item:
+            h = self.telemetry[i].home
+            return Item(0, M.MAV_FRAME_GLOBAL, M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0.0, 0.0, 0.0, 0.0,
+                        round(h.lat_deg * 1e7), round(h.lon_deg * 1e7), h.alt_m, M.MAV_MISSION_TYPE_MISSION)
+        return item
+
+    def _on_set_mode(self, li: int, rx: Received, v: Vehicle) -> None:
+        msg = rx.msg
+        mode = v.p.by_custom_mode(msg.custom_mode) if msg.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED else None
+        if mode is None:
+            self.event(M.MAV_SEVERITY_WARNING, f"SET_MODE: unknown mode {msg.custom_mode}", v.i)
+            return
+        v.set_mode(mode, self.t)
+
+    def _on_param_list(self, li: int, rx: Received, v: Vehicle) -> None:
+        table = self.params[v.i]
+        for name in table.names:
+            self._reply(li, rx, v, table.value_message(name))
+
+    def _on_param_read(self, li: int, rx: Received, v: Vehicle) -> None:
+        table = self.params[v.i]
+        name = table.lookup(rx.msg.param_id, rx.msg.param_index)
+        if name is not None:  # unknown names (e.g. QGC's _HASH_CHECK) get no answer, as PX4
+            self._reply(li, rx, v, table.value_message(name))
+
+    def _on_param_set(self, li: int, rx: Received, v: Vehicle) -> None:
+        table = self.params[v.i]
+        msg = rx.msg
+        name, error = table.set(msg.param_id, msg.param_value, msg.param_type, self.t)
+        if name is None:  # a name the vehicle does not have: the autopilot's own answer
+            reply = params_protocol.unknown_name_reply(v.p, msg.param_id)
+            if reply is not None:
+                self.counters.params_rejected += 1
+                if reply:
+                    self.event(M.MAV_SEVERITY_INFO, reply, v.i)
+        elif error:
+            self.counters.params_rejected += 1
+            self.event(M.MAV_SEVERITY_WARNING, f"Param refused: {error}", v.i)
+        if name is not None:  # echo the value now in force: the ack for every client
+            pv = table.value_message(name)
+            for link in self.links:  # PX4 broadcasts a changed value so every GCS stays in step
+                link.send(pv, v.sysid, self.t, compid=COMPID)
+
+    def _on_manual_control(self, li: int, rx: Received, v: Vehicle) -> None:
+        """MANUAL_CONTROL names its vehicle in `target` (no target_system field)."""
+        if rx.msg.target in (0, v.sysid):
+            v.manual.on_manual_control(rx.msg, self.t)
+
+    def _on_setup_signing(self, li: int, rx: Received, v: Vehicle) -> None:
+        """Refused: the key comes only from --signing-key (a key sent over the link would travel
+        in clear, and anyone could turn signing off with an all-zero key)."""
+        self.event(M.MAV_SEVERITY_WARNING, "SETUP_SIGNING refused: the key is set with --signing-key", v.i)
+
+    # --- introspection ---------------------------------------------------------------------
+    def status_line(self) -> str:
+        v = self.vehicles[0]
+        w = v.row
+        return (f"t={self.t:8.2f} s  {v.mode.name:<12} {'ARMED' if v.armed else 'disarmed':<8} "
+                f"z={w[rec.Z]:7.2f} m  roll={math.degrees(w[rec.PHI]):6.1f}° "
+                f"pitch={math.degrees(w[rec.THETA]):6.1f}°")
+
+
+__all__ = ["Simulator", "SimOptions", "Counters"]

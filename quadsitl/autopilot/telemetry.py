@@ -1,0 +1,438 @@
+"""Telemetry: the messages of a vehicle and per-link stream timers on simulated time (so a stream at
+50 Hz is 50 Hz of simulated time at any --speed).
+
+The messages computed from the vehicle's record are defined once, in `MESSAGES` below: per field,
+an expression over the record's columns, the vehicle's constants and the time. Every encoder is
+derived from it (`autopilot/messages.py`): `Telemetry.build`, the compiled framer of every link, and the
+Python path of values the compiled one cannot vouch for. The messages that come from the
+autopilot's state rather than the record are `Telemetry.*_fields` methods (and AUTOPILOT_VERSION's
+builder); they too are packed from those fields on every path.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import partial
+
+import numpy as np
+from numba import njit
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from quadsitl.core import record as rec
+from quadsitl.autopilot.messages import Message, Table, encoders
+from quadsitl.autopilot.modes import base_mode
+from quadsitl.autopilot.vehicle import Vehicle
+
+M = mavlink
+EARTH_RADIUS_M = 6378137.0
+
+# How a global frame's altitude reads (COMMAND_INT, MISSION_ITEM, SET_POSITION_TARGET_GLOBAL_INT)
+ALT_AMSL = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT)
+ALT_ABOVE_HOME = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+ALT_ABOVE_GROUND = (M.MAV_FRAME_GLOBAL_TERRAIN_ALT, M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT)
+GLOBAL_FRAMES = ALT_AMSL + ALT_ABOVE_HOME + ALT_ABOVE_GROUND
+
+# Default stream rates (Hz), the same on every link; MAV_CMD_SET_MESSAGE_INTERVAL changes them per link.
+DEFAULT_RATES_HZ: dict[int, float] = {
+    M.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    M.MAVLINK_MSG_ID_ATTITUDE: 50.0,
+    M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 50.0,
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 50.0,
+    M.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0,
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 10.0,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+    M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 10.0,
+    M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
+    M.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
+    M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+}
+
+# SYS_STATUS sensor bits: what the simulated vehicle has (present, enabled, and healthy). The geofence
+# bit is present and enabled only while the fence is on (geofence.py); its health bit is set unless
+# the fence is breached, because MAVProxy's fence module announces "fence breach" when it is clear.
+_SENSORS = (
+    M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | M.MAV_SYS_STATUS_SENSOR_GPS
+    | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+    | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+    | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_SENSOR_BATTERY | M.MAV_SYS_STATUS_PREARM_CHECK
+)
+_FENCE = M.MAV_SYS_STATUS_GEOFENCE
+# AUTOPILOT_VERSION capabilities: what the vehicle serves. Not MISSION_INT / MISSION_FLOAT (no mission
+# is stored: MAVSDK then refuses mission transfers at once instead of uploading into a refusal), not
+# FTP (every file operation is answered NAK), no fence, rally, terrain or flight termination.
+CAPABILITIES = (
+    M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+    # mission_protocol.py: missions as MISSION_ITEM_INT, and the fence and rally lists (stored)
+    | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+    | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+)
+BATTERY_MV = 16200  # a 4S pack at rest; the simulated battery does not drain
+_BATTERY_FIELDS = (0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 2500, (BATTERY_MV,) + (65535,) * 9,
+                   -1, -1, -1, 100)
+
+
+def lat_of(lat_deg: float, north_m: float) -> float:
+    """The latitude north_m north of lat_deg (flat earth)."""
+    return lat_deg + math.degrees(north_m / EARTH_RADIUS_M)
+
+
+def lon_of(lon_deg: float, east_radius_m: float, east_m: float) -> float:
+    """The longitude east_m east of lon_deg, where a radian of longitude is east_radius_m."""
+    return lon_deg + math.degrees(east_m / east_radius_m)
+
+
+# The same, compiled for the compiled telemetry framer (numba's degrees multiplies by CPython's constant)
+lat_of_compiled = njit(cache=True, inline="always")(lat_of)
+lon_of_compiled = njit(cache=True, inline="always")(lon_of)
+
+
+@dataclass(frozen=True)
+class Home:
+    lat_deg: float = 47.397742  # PX4 SITL's default home (Zurich)
+    lon_deg: float = 8.545594
+    alt_m: float = 488.0  # AMSL
+
+    @property
+    def east_radius_m(self) -> float:
+        """Metres east per radian of longitude here."""
+        return EARTH_RADIUS_M * math.cos(math.radians(self.lat_deg))
+
+    def offset(self, north_m: float, east_m: float, up_m: float = 0.0) -> Home:
+        """The geodetic point north_m, east_m (and up_m) from here (flat earth, fine over km)."""
+        return Home(lat_of(self.lat_deg, north_m), lon_of(self.lon_deg, self.east_radius_m, east_m),
+                    self.alt_m + up_m)
+
+    def ned(self, lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:
+        """The inverse of offset: local NED (m) of a geodetic point, altitude AMSL."""
+        north = math.radians(lat_deg - self.lat_deg) * EARTH_RADIUS_M
+        east = math.radians(lon_deg - self.lon_deg) * EARTH_RADIUS_M * math.cos(math.radians(self.lat_deg))
+        return north, east, self.alt_m - alt_m
+
+
+class Telemetry:
+    """Builds the messages of one vehicle. `origin` is the geodetic point of the local NED origin
+    (the home at start: the vehicle's `home_ned` moves the home, never the origin); `epoch_s` is the
+    Unix time of simulated t = 0; `messages`: the definitions of the record's messages (default
+    `MESSAGES`)."""
+
+    def __init__(self, vehicle: Vehicle, origin: Home, epoch_s: float, messages: Table | None = None) -> None:
+        self.v = vehicle
+        self.origin = origin
+        self.epoch_s = epoch_s
+        self.builders = {
+            M.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
+            M.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
+            M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self.extended_sys_state,
+            M.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
+            M.MAVLINK_MSG_ID_SYSTEM_TIME: self.system_time,
+            M.MAVLINK_MSG_ID_BATTERY_STATUS: self.battery_status,
+            M.MAVLINK_MSG_ID_MISSION_CURRENT: self.mission_current,
+            M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
+        }
+        # msg id → the constructor's fields at t, where a message has them (every path packs those)
+        self.fields = {cls.id: partial(fields, self) for cls, fields, _ in FROM_FIELDS}
+        self.encoders = encoders(MESSAGES if messages is None else messages)
+        for msg_id in self.encoders.ids:
+            self.builders[msg_id] = partial(self.encoders.build, self, msg_id)
+            self.fields[msg_id] = partial(self.encoders.fields, self, msg_id)
+
+    def build(self, msg_id: int, t: float):
+        return self.builders[msg_id](t)
+
+    @property
+    def home(self) -> Home:
+        """The current home: what HOME_POSITION reports, where RTL returns and relative altitudes
+        start."""
+        north, east, down = self.v.home_ned
+        return self.origin.offset(north, east, -down)
+
+    def to_ned(self, frame: int, lat_deg: float, lon_deg: float,
+               alt_m: float) -> tuple[float, float, float]:
+        """Local NED of a global point whose altitude is in `frame` (one of GLOBAL_FRAMES): AMSL,
+        above home, or above the terrain, which is flat at the origin's altitude. NaN stays NaN."""
+        north, east, down = self.origin.ned(lat_deg, lon_deg, alt_m)
+        if frame in ALT_ABOVE_HOME:
+            down = self.v.home_ned[2] - alt_m
+        elif frame in ALT_ABOVE_GROUND:
+            down = -alt_m
+        return north, east, down
+
+    # --- helpers ---------------------------------------------------------------------------
+    @staticmethod
+    def _ms(t: float) -> int:
+        return int(round(t * 1e3)) & 0xFFFFFFFF
+
+    @staticmethod
+    def _us(t: float) -> int:
+        return int(round(t * 1e6))
+
+    # --- builders --------------------------------------------------------------------------
+    # The messages of the autopilot's state come as their fields (the constructor's arguments,
+    # extensions left at their defaults may be left out): the builder makes the pymavlink object from
+    # them, and the streamer packs them straight into a payload (fastpack.Layout.pack_fields).
+    def heartbeat_fields(self, t: float) -> tuple:
+        v = self.v
+        if v.fleet.status(v.i) != rec.STATUS_OK:
+            status = M.MAV_STATE_CRITICAL
+        else:
+            status = M.MAV_STATE_ACTIVE if v.armed else M.MAV_STATE_STANDBY
+        return (M.MAV_TYPE_QUADROTOR, v.p.autopilot, base_mode(v.mode, v.armed), v.mode.custom_mode, status, 3)
+
+    def heartbeat(self, t: float):
+        return M.MAVLink_heartbeat_message(*self.heartbeat_fields(t))
+
+    errors = None  # () → (drop_rate_comm, errors_comm, errors_count1..4); see autopilot/health.py
+
+    def sys_status_fields(self, t: float) -> tuple:
+        errors = self.errors() if self.errors is not None else (0, 0, 0, 0, 0, 0)
+        fence = self.v.geofence.sys_status_bits() if self.v.geofence is not None else (0, 0, _FENCE)
+        return (_SENSORS | fence[0], _SENSORS | fence[1], _SENSORS | fence[2], 0, BATTERY_MV, -1, 100, *errors)
+
+    def sys_status(self, t: float):
+        return M.MAVLink_sys_status_message(*self.sys_status_fields(t))
+
+    def extended_sys_state_fields(self, t: float) -> tuple:
+        return (M.MAV_VTOL_STATE_UNDEFINED, self.v.landed_state())
+
+    def extended_sys_state(self, t: float):
+        return M.MAVLink_extended_sys_state_message(*self.extended_sys_state_fields(t))
+
+    def home_position_fields(self, t: float) -> tuple:
+        h = self.home
+        return (int(round(h.lat_deg * 1e7)), int(round(h.lon_deg * 1e7)), int(round(h.alt_m * 1e3)),
+                *self.v.home_ned, (1.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, self._us(t))
+
+    def home_position(self, t: float):
+        return M.MAVLink_home_position_message(*self.home_position_fields(t))
+
+    def system_time_fields(self, t: float) -> tuple:
+        return (int((self.epoch_s + t) * 1e6), self._ms(t))
+
+    def system_time(self, t: float):
+        return M.MAVLink_system_time_message(*self.system_time_fields(t))
+
+    def battery_status_fields(self, t: float) -> tuple:
+        return _BATTERY_FIELDS
+
+    def battery_status(self, t: float):
+        return M.MAVLink_battery_status_message(*self.battery_status_fields(t))
+
+    def mission_current(self, t: float):
+        """On request; the mission executor sends it at 1 Hz and on a change (as PX4's mission
+        manager does, outside the streams)."""
+        return self.v.mission.current_message()
+
+    def autopilot_version(self, t: float):
+        v = self.v
+        return M.MAVLink_autopilot_version_message(
+            CAPABILITIES | (M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE if v.p.params_bytewise
+                            else M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST),
+            v.p.flight_sw_version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, v.sysid, [0] * 18)
+
+
+# The messages Telemetry builds from a tuple of fields: (message class, fields method, builder).
+FROM_FIELDS = (
+    (M.MAVLink_heartbeat_message, Telemetry.heartbeat_fields, Telemetry.heartbeat),
+    (M.MAVLink_sys_status_message, Telemetry.sys_status_fields, Telemetry.sys_status),
+    (M.MAVLink_extended_sys_state_message, Telemetry.extended_sys_state_fields, Telemetry.extended_sys_state),
+    (M.MAVLink_home_position_message, Telemetry.home_position_fields, Telemetry.home_position),
+    (M.MAVLink_system_time_message, Telemetry.system_time_fields, Telemetry.system_time),
+    (M.MAVLink_battery_status_message, Telemetry.battery_status_fields, Telemetry.battery_status),
+)
+
+
+# The messages computed from the vehicle's record, each defined once: per field of the constructor,
+# in order, an expression over the record's columns (lower-case names), the vehicle's constants below,
+# the time (t_ms, t_us32 wrapped to 32 bits, t_us) and the named values and derived quantities.
+# autopilot/messages.py derives every encoder from these definitions.
+MESSAGES = Table(
+    messages=(
+        Message(M.MAVLink_attitude_message, {
+            "time_boot_ms": "t_ms", "roll": "phi", "pitch": "theta", "yaw": "remainder(psi, TWO_PI)",
+            "rollspeed": "p", "pitchspeed": "q", "yawspeed": "r"}),
+        Message(M.MAVLink_attitude_quaternion_message, {
+            "time_boot_ms": "t_ms", ("q1", "q2", "q3", "q4"): "quat(phi, theta, psi)",
+            "rollspeed": "p", "pitchspeed": "q", "yawspeed": "r"}),
+        Message(M.MAVLink_local_position_ned_message, {
+            "time_boot_ms": "t_ms", "x": "x", "y": "y", "z": "z", "vx": "vx", "vy": "vy", "vz": "vz"}),
+        Message(M.MAVLink_attitude_target_message, {
+            "time_boot_ms": "t_ms", "type_mask": "0", "q": "quat(c_phi, c_theta, c_psi)",
+            "body_roll_rate": "c_p", "body_pitch_rate": "c_q", "body_yaw_rate": "c_r",
+            "thrust": "u_t / thrust_max"}),
+        Message(M.MAVLink_global_position_int_message, {
+            "time_boot_ms": "t_ms", "lat": "lat_e7", "lon": "lon_e7", "alt": "alt_mm",
+            "relative_alt": "round((home_down - z) * 1e3)",  # above home
+            "vx": "round(vx * 100)", "vy": "round(vy * 100)", "vz": "round(vz * 100)", "hdg": "heading_cdeg"}),
+        Message(M.MAVLink_gps_raw_int_message, {
+            "time_usec": "t_us", "fix_type": "GPS_FIX_TYPE_3D_FIX", "lat": "lat_e7", "lon": "lon_e7",
+            "alt": "alt_mm", "eph": "80", "epv": "120", "vel": "round(ground_speed * 100)",
+            "cog": "round(degrees(atan2(vy, vx)) * 100) % 36000", "satellites_visible": "12",
+            "alt_ellipsoid": "alt_mm", "h_acc": "500", "v_acc": "800", "vel_acc": "100", "hdg_acc": "0",
+            "yaw": "0"}),
+        # Rotor speeds as PWM: 1000 µs stopped, 2000 µs at Ω_max.
+        Message(M.MAVLink_servo_output_raw_message, {
+            "time_usec": "t_us32", "port": "0",
+            **{f"servo{j}_raw": f"round(1000 + 1000 * min(max(w_{j} / omega_max, 0.0), 1.0))" for j in range(1, 5)},
+            **{f"servo{j}_raw": "0" for j in range(5, 9)}}),
+        Message(M.MAVLink_vfr_hud_message, {
+            "airspeed": "ground_speed", "groundspeed": "ground_speed", "heading": "heading_cdeg // 100",
+            "throttle": "max(0, min(round(100 * u_t / thrust_max), 100))", "alt": "origin_alt - z",
+            "climb": "-vz"}),
+    ),
+    # The vehicle's constants, as expressions over its Telemetry `tel`.
+    constants={
+        "thrust_max": "tel.v.config.plant.thrust_max_n",
+        "omega_max": "tel.v.config.plant.omega_max_rad_s",
+        "origin_lat": "tel.origin.lat_deg",
+        "origin_lon": "tel.origin.lon_deg",
+        "origin_alt": "tel.origin.alt_m",
+        "east_radius": "tel.origin.east_radius_m",
+        "home_down": "tel.v.home_ned[2]",  # the home's NED down coordinate
+    },
+    values={"TWO_PI": 2 * math.pi, "GPS_FIX_TYPE_3D_FIX": M.GPS_FIX_TYPE_3D_FIX},
+    derived={
+        "lat_e7": "round(lat_of(origin_lat, x) * 1e7)",  # Home.offset from the origin
+        "lon_e7": "round(lon_of(origin_lon, east_radius, y) * 1e7)",
+        "alt_mm": "round((origin_alt - z) * 1e3)",  # AMSL
+        "heading_cdeg": "round(degrees(psi) * 100) % 36000",
+        "ground_speed": "hypot(vx, vy)",
+    },
+    functions={"lat_of": (lat_of, lat_of_compiled), "lon_of": (lon_of, lon_of_compiled)},
+)
+
+
+class Streams:
+    """Stream timers of one vehicle on one link, in integer microseconds of simulated time.
+
+    Created in a `StreamGroup`, the timers are the group's (shared with every other vehicle of the
+    link that has the same ones) until the first set_interval, which gives this vehicle its own copy."""
+
+    def __init__(self, group: StreamGroup | None = None, index: int = -1) -> None:
+        self._group, self._index = group, index
+        if group is None:
+            self.interval_us: dict[int, int] = {m: int(round(1e6 / hz)) for m, hz in DEFAULT_RATES_HZ.items()}
+            self._next_us: dict[int, int] = {m: 0 for m in self.interval_us}
+            self._earliest_us = 0  # no timer is due before this
+            self._cohorts = None
+
+    def __getattr__(self, name: str):  # interval_us etc. of the group, while following it
+        group = self.__dict__.get("_group")
+        if group is None or name.startswith("__"):
+            raise AttributeError(name)
+        return getattr(group.timers, name)
+
+    @property
+    def shared(self) -> bool:
+        """True while the timers are the group's."""
+        return self._group is not None
+
+    def _detach(self) -> None:
+        group, timers = self._group, self._group.timers
+        self.interval_us = dict(timers.interval_us)
+        self._next_us = dict(timers._next_us)
+        self._earliest_us = timers._earliest_us
+        self._cohorts = None
+        self._group = None
+        group.leave(self._index)
+
+    def set_interval(self, msg_id: int, interval_us: float, now_us: int) -> None:
+        """MAV_CMD_SET_MESSAGE_INTERVAL semantics: 0 = default rate, −1 = off, else µs."""
+        if self._group is not None:
+            self._detach()
+        self._cohorts = None
+        if interval_us == -1:
+            self.interval_us.pop(msg_id, None)
+            self._next_us.pop(msg_id, None)
+            return
+        if interval_us == 0:
+            if msg_id not in DEFAULT_RATES_HZ:
+                self.set_interval(msg_id, -1, now_us)
+                return
+            interval_us = 1e6 / DEFAULT_RATES_HZ[msg_id]
+        self.interval_us[msg_id] = max(1, int(round(interval_us)))
+        self._next_us[msg_id] = now_us
+        self._earliest_us = min(self._earliest_us, now_us)
+
+    def due(self, now_us: int) -> list[int] | tuple[int, ...]:
+        """Message ids due at now_us, in the order the timers were set; each timer advances by its
+        interval (no drift, no bursts)."""
+        if self._group is not None:
+            return self._group.due(now_us)
+        if now_us < self._earliest_us:
+            return []
+        # The timers in cohorts of equal interval and next time, which stay together: a tick visits
+        # a few cohorts instead of every timer (the default 14 timers make 5).
+        cohorts = self._cohorts
+        if cohorts is None:
+            cohorts = self._cohorts = self._make_cohorts()
+        out = []
+        several = False
+        earliest = None
+        next_us = self._next_us
+        for c in cohorts:
+            nxt = c[0]
+            if now_us >= nxt:
+                several = bool(out)
+                out += c[2]
+                step = c[1]
+                nxt += step
+                if nxt <= now_us:
+                    nxt = now_us + step
+                c[0] = nxt
+                for m in c[2]:
+                    next_us[m] = nxt
+            if earliest is None or nxt < earliest:
+                earliest = nxt
+        if several:
+            rank = c[3]
+            out.sort(key=rank.__getitem__)
+        self._earliest_us = now_us + 1 if earliest is None else earliest
+        return out
+
+    def _make_cohorts(self) -> list[list]:
+        """[next time, interval, message ids in timer order, every id's rank] per cohort."""
+        rank = {m: k for k, m in enumerate(self._next_us)}
+        by_key: dict[tuple[int, int], list] = {}
+        for m, nxt in self._next_us.items():
+            key = (nxt, self.interval_us[m])
+            found = by_key.get(key)
+            if found is None:
+                by_key[key] = [nxt, key[1], [m], rank]
+            else:
+                found[2].append(m)
+        return list(by_key.values())
+
+
+class StreamGroup:
+    """The default stream timers of n vehicles on one link, run once for all of them.
+
+    Every vehicle starts with the same timers, asked at the same ticks, so they stay equal until a
+    vehicle's rates are changed: until then one set of timers answers for the group (`due` advances
+    it once per time asked), and the telemetry of all followers can be packed as one batch."""
+
+    def __init__(self, n: int) -> None:
+        self.timers = Streams()
+        self.streams = [Streams(self, i) for i in range(n)]
+        self.following = np.ones(n, dtype=bool)
+        self.version = 0  # changes whenever a vehicle leaves
+        self._at = None
+        self._due: tuple[int, ...] = ()
+
+    def due(self, now_us: int) -> tuple[int, ...]:
+        if now_us != self._at:
+            self._at, self._due = now_us, tuple(self.timers.due(now_us))
+        return self._due
+
+    def leave(self, i: int) -> None:
+        self.following[i] = False
+        self.version += 1

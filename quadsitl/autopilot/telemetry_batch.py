@@ -1,0 +1,248 @@
+"""The telemetry streams of a tick: which messages are due stays per link and per vehicle (`Streams`);
+what goes on the wire is framed for many vehicles at once by the compiled framer that
+`autopilot/messages.py` generates from the message definitions.
+
+Per link and tick there is one framer call for the vehicles still on the link's shared timers
+(`StreamGroup`) and one for each vehicle with rates of its own. A call's frames are computed once per
+tick for every link whose sequence numbers for those vehicles are the same (the GCS and API links,
+normally), and a link that signs signs those same frames (`Link.send_frames`). The messages the
+compiled framer does not compute are packed in Python from their fields once per tick and vehicle,
+and framed by it; a vehicle it hands back (a value it cannot vouch for) is framed from the scalar
+encoders here, which raise or pack exactly as pymavlink does.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from quadsitl.mavlink.fastpack import ERRORS, frame, layout, payload_of
+from quadsitl.autopilot.messages import PAYLOAD_MAX, times
+
+if TYPE_CHECKING:
+    from quadsitl.autopilot.simulator import Simulator
+
+M = mavlink
+COMPID = M.MAV_COMP_ID_AUTOPILOT1
+ATTITUDE = M.MAVLINK_MSG_ID_ATTITUDE
+
+
+def payload(tel, msg_id: int, t: float) -> bytes:
+    """The untrimmed payload of msg_id for this vehicle at t, as pymavlink packs it; raises what
+    pymavlink raises for a value MAVLink cannot carry (ERRORS)."""
+    fields = tel.fields.get(msg_id)
+    if fields is not None:
+        return layout(mavlink.mavlink_map[msg_id]).pack_fields(fields(t))
+    return payload_of(tel.build(msg_id, t)).ljust(mavlink.mavlink_map[msg_id].unpacker.size, b"\0")
+
+
+class _Due:
+    """What the framer needs of one list of due messages: ids, crc_extras, which are packed in Python."""
+
+    __slots__ = ("ids", "extras", "python", "reads_constants")
+
+    def __init__(self, due: tuple[int, ...], enc) -> None:
+        self.ids = np.array(due, dtype=np.int64)
+        self.extras = np.array([mavlink.mavlink_map[m].crc_extra for m in due], dtype=np.int64)
+        self.python = [j for j, m in enumerate(due) if m not in enc.compiled]
+        self.reads_constants = not enc.reads_constants.isdisjoint(due)
+
+
+class _Set:
+    """Vehicles framed by one call on one link: indices, their encoders there, system ids, and the
+    framer's sequence-number and hand-over arrays."""
+
+    __slots__ = ("key", "n", "rows", "encoders", "sysids", "seq_bytes", "seqs", "handover")
+
+    def __init__(self, rows: list[int], encoders: list, sysids: list[int]) -> None:
+        self.rows = np.array(rows, dtype=np.int64)
+        self.key = self.rows.tobytes()
+        self.n = len(rows)
+        self.encoders = encoders
+        self.sysids = np.array(sysids, dtype=np.uint8)
+        self.seq_bytes = bytearray(self.n)
+        self.seqs = np.frombuffer(self.seq_bytes, dtype=np.uint8)  # the same memory
+        self.handover = np.zeros(self.n, dtype=np.bool_)
+
+
+class Streamer:
+    """Sends the telemetry due at the current tick on every link (Simulator._stream)."""
+
+    def __init__(self, sim: Simulator) -> None:
+        self.sim = sim
+        self.enc = sim.telemetry[0].encoders
+        self._groups: dict[int, tuple[int, _Set, list[int]]] = {}  # link → (group version, followers, others)
+        self._singles: dict[tuple[int, int], _Set] = {}
+        self._due: dict[tuple[int, ...], _Due] = {}
+        self._out = np.zeros(0, dtype=np.uint8)
+        self._ends = np.zeros(0, dtype=np.int64)
+        self._consts = np.zeros((len(sim.vehicles), self.enc.n_constants))
+
+    def stream(self) -> None:
+        sim = self.sim
+        now_us = sim.now_us
+        tick = None  # most ticks at 100 Hz have nothing due
+        for li, link in enumerate(sim.links):
+            if not link.has_peers:
+                continue
+            group = sim.stream_groups[li]
+            due = group.due(now_us)  # the timers of every vehicle that has not changed its own
+            found = self._groups.get(li)
+            if found is None or found[0] != group.version:
+                found = self._followers(li, link, group)
+            if due and found[1].n:
+                tick = tick or _Tick(sim)
+                self._send(link, found[1], due, tick)
+            for vi in found[2]:
+                own = sim.streams[li][vi].due(now_us)
+                if own:
+                    tick = tick or _Tick(sim)
+                    self._send(link, self._single(li, link, vi), tuple(own), tick)
+
+    def _send(self, link, vehicles: _Set, due: tuple[int, ...], tick: _Tick) -> None:
+        encs = vehicles.encoders
+        seqs = _SEQ[encs[0].seq] if vehicles.n == 1 else bytes([e.seq for e in encs])
+        key = (vehicles.key, due, seqs)
+        run = tick.runs.get(key)
+        if run is None:  # once per tick for every link whose sequence numbers are these
+            run = tick.runs[key] = self._frame(vehicles, due, seqs, tick)
+        buf, ends, after, refused = run
+        if vehicles.n == 1:
+            encs[0].seq = after[0]
+        else:
+            for e, s in zip(encs, after):
+                e.seq = s
+        link.send_frames(buf, ends, tick.t)
+        if refused:
+            self.sim.counters.telemetry_errors += refused
+        if ATTITUDE in due:
+            self.sim.attitude_sent_t = tick.t
+
+    def _frame(self, vehicles: _Set, due: tuple[int, ...], seqs: bytes, tick: _Tick):
+        """(frames, their end offsets, the sequence numbers after them, messages refused)."""
+        d = self._due.get(due)
+        if d is None:
+            d = self._due[due] = _Due(due, self.enc)
+        rows, after, handover = vehicles.rows, vehicles.seqs, vehicles.handover
+        vehicles.seq_bytes[:] = seqs
+        need = vehicles.n * len(due)
+        if len(self._ends) < need:
+            self._out = np.zeros(need * (12 + PAYLOAD_MAX), dtype=np.uint8)
+            self._ends = np.zeros(need, dtype=np.int64)
+        pre, pre_sizes = self._python_payloads(rows, due, d, tick) if d.python else (_NO_PAYLOADS, _NO_SIZES)
+        nbytes, nframes, handed = self.enc.frames(
+            self.sim.fleet.ws, rows, tick.constants(self) if d.reads_constants else self._consts,
+            *tick.times(), d.ids, d.extras, pre, pre_sizes, vehicles.sysids, COMPID, after, self._out,
+            self._ends, handover)
+        buf, ends = self._out[:nbytes].tobytes(), self._ends[:nframes].tolist()
+        refused = int((pre_sizes[~handover][:, d.python] < 0).sum()) if d.python else 0
+        if handed:  # a value the compiled framer cannot vouch for: the scalar encoders judge
+            parts = [buf]
+            for v in np.flatnonzero(handover).tolist():
+                vi, sysid, seq = int(rows[v]), int(vehicles.sysids[v]), int(after[v])
+                for msg_id in due:
+                    data = tick.payload(vi, msg_id)
+                    if data is None:
+                        refused += 1
+                        continue
+                    parts.append(frame(msg_id, data, seq, sysid, COMPID))
+                    ends.append(ends[-1] + len(parts[-1]) if ends else len(parts[-1]))
+                    seq = (seq + 1) & 0xFF
+                after[v] = seq
+            buf = b"".join(parts)
+        return buf, ends, list(vehicles.seq_bytes), refused
+
+    def _python_payloads(self, rows: np.ndarray, due: tuple[int, ...], d: _Due, tick: _Tick):
+        """The payloads of the due messages the framer does not compute, for each vehicle (size −1:
+        refused), as the (vehicles, due, bytes) matrix it reads."""
+        n = len(rows)
+        size = max(mavlink.mavlink_map[due[j]].unpacker.size for j in d.python)
+        pre = np.zeros((n, len(due), size), dtype=np.uint8)
+        sizes = np.zeros((n, len(due)), dtype=np.int64)
+        vis = rows.tolist()
+        for j in d.python:
+            msg_id = due[j]
+            width = mavlink.mavlink_map[msg_id].unpacker.size
+            blobs = [tick.payload(vi, msg_id) for vi in vis]
+            zero = bytes(width)
+            pre[:, j, :width] = np.frombuffer(b"".join(zero if b is None else b for b in blobs),
+                                              dtype=np.uint8).reshape(n, width)
+            sizes[:, j] = [width if b is not None else -1 for b in blobs]
+        return pre, sizes
+
+    def _followers(self, li: int, link, group) -> tuple[int, _Set, list[int]]:
+        """(group version, the vehicles on the link's shared timers, the indices of the others),
+        kept until a vehicle leaves the group."""
+        members = np.flatnonzero(group.following).tolist()
+        sysids = [self.sim.vehicles[i].sysid for i in members]
+        found = self._groups[li] = (group.version, _Set(members, link.encoders(sysids, COMPID), sysids),
+                                    np.flatnonzero(~group.following).tolist())
+        return found
+
+    def _single(self, li: int, link, vi: int) -> _Set:
+        key = (li, vi)
+        found = self._singles.get(key)
+        sysid = self.sim.vehicles[vi].sysid
+        if found is None or int(found.sysids[0]) != sysid:
+            found = self._singles[key] = _Set([vi], link.encoders([sysid], COMPID), [sysid])
+        return found
+
+
+_SEQ = [bytes((s,)) for s in range(256)]
+_NO_PAYLOADS = np.zeros((1, 1, 1), dtype=np.uint8)
+_NO_SIZES = np.full((1, 1), -1, dtype=np.int64)
+
+
+class _Tick:
+    """What one tick's telemetry computes once for every link: the times, the vehicle constants,
+    the payloads packed in Python (None where a value cannot be carried), the runs of frames."""
+
+    __slots__ = ("sim", "t", "payloads", "runs", "_constants", "_times")
+
+    def __init__(self, sim: Simulator) -> None:
+        self.sim, self.t = sim, sim.t
+        self.payloads: dict[tuple[int, int], bytes | None] = {}
+        self.runs: dict[tuple, tuple] = {}
+        self._constants = self._times = None
+
+    def times(self) -> tuple[int, int, int]:
+        if self._times is None:
+            self._times = times(self.t)
+        return self._times
+
+    def constants(self, streamer: Streamer) -> np.ndarray:
+        if self._constants is None:
+            consts = streamer._consts
+            if consts.shape[0] != len(self.sim.telemetry):
+                consts = streamer._consts = np.zeros((len(self.sim.telemetry), streamer.enc.n_constants))
+            consts[:] = [streamer.enc.constants(tel) for tel in self.sim.telemetry]
+            self._constants = consts
+        return self._constants
+
+    def payload(self, vi: int, msg_id: int) -> bytes | None:
+        key = (vi, msg_id)
+        found = self.payloads.get(key, _MISSING)
+        if found is _MISSING:
+            try:
+                found = payload(self.sim.telemetry[vi], msg_id, self.t)
+            except ERRORS:
+                found = None
+            self.payloads[key] = found
+        return found
+
+
+_MISSING = object()
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the default telemetry's framer, so that the first tick
+    does not stall the clock (several seconds on a fresh install)."""
+    from quadsitl.autopilot.messages import encoders
+    from quadsitl.autopilot.telemetry import MESSAGES
+
+    encoders(MESSAGES).warm_up()
+
+
+__all__ = ["Streamer", "payload", "warm_up"]
