@@ -5,6 +5,7 @@ is a breach, and FENCE_ACTION 1 returns. Positions are read by pymavlink on a se
 from __future__ import annotations
 
 import math
+import time
 
 import pytest
 
@@ -43,9 +44,14 @@ def test_mavproxy_fence_load_list_enable_and_breach(tmp_path):
         _wait_position(api, lambda g: g.relative_alt > 4900, 20)
         lat = home.latitude / 1e7 + 40.0 / 111320.0  # 40 m north, out of the square
         mp.send(f"guided {lat:.7f} {home.longitude / 1e7:.7f} 5")
-        mp.expect(r"Geofence breached \(inclusion zone\): Return", 30)
-        mp.expect(r"Mode RTL|RTL>", 10)
-        norths = []  # every position reported so far: the farthest is the fence's edge
-        while (g := api.recv_match(type="GLOBAL_POSITION_INT", blocking=False)) is not None:
-            norths.append((g.lat - home.latitude) / 1e7 * 111320.0)
-        assert 20.0 <= max(norths) < 23.0
+        # read every position as it comes (a backlog would overflow the socket) until the mode is RTL
+        north, at_rtl, deadline = 0.0, None, time.monotonic() + 40
+        while at_rtl is None and time.monotonic() < deadline:
+            msg = api.recv_match(type=["GLOBAL_POSITION_INT", "HEARTBEAT"], blocking=True, timeout=0.2)
+            if msg is not None and msg.get_type() == "GLOBAL_POSITION_INT":
+                north = (msg.lat - home.latitude) / 1e7 * 111320.0
+            elif msg is not None and msg.custom_mode == 6 and north > 15.0:  # RTL
+                at_rtl = north
+        mp.expect(r"Geofence breached \(inclusion zone\): Return", 10)
+        # the edge at 20 m, within one GLOBAL_POSITION_INT (10 Hz) at WPNAV_SPEED (10 m/s)
+        assert at_rtl == pytest.approx(20.0, abs=1.0), at_rtl
