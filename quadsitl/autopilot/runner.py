@@ -16,7 +16,9 @@ clock is the runtime's business (runtime/server.py), which calls `step` when a t
 
 A transport is anything with `send(datagram, addr)`; one that sets `coalesce = True` (a UDP socket)
 receives the link's messages packed into datagrams (`Link.coalesced`), others one message per
-datagram. A link without a transport drops what it sends, counted in `undelivered`.
+datagram. A link without a transport drops what it sends, counted in `undelivered`. `impair(link, ...)`
+puts a link's transport behind a bad link on purpose (autopilot/impair.py): its deliveries both ways
+are then scheduled here, on simulated time.
 """
 
 from __future__ import annotations
@@ -27,7 +29,9 @@ import math
 from collections.abc import Callable, Sequence
 from typing import Protocol
 
+from quadsitl.mavlink.impairment import LinkImpairment, parse as parse_impairment
 from quadsitl.mavlink.protocol import Addr
+from quadsitl.autopilot.impair import ImpairedTransport
 from quadsitl.autopilot.simulator import Simulator
 
 
@@ -65,8 +69,39 @@ class Runner:
             heapq.heappush(self._queue, (due, next(self._order), action))
 
     def receive(self, link: int, datagram: bytes, addr: Addr, at: float | None = None) -> None:
-        """A datagram from addr on link `link`, arriving now or at simulated time `at`."""
-        self.at(self.sim.t if at is None else at, lambda: self.sim.receive(link, datagram, addr))
+        """A datagram from addr on link `link`, arriving now or at simulated time `at` (later, or
+        never, on an impaired link)."""
+        t = self.sim.t if at is None else at
+        tr = self.transports[link]
+        for t in (tr.inbound(t, len(datagram)) if isinstance(tr, ImpairedTransport) else (t,)):
+            self.at(t, lambda: self.sim.receive(link, datagram, addr))
+
+    def deliver_at(self, t: float, action: Callable[[], None]) -> None:
+        """A transport's delivery at simulated time t: scheduled, or done now if t is not in the
+        future (without the flush `at` does: a transport may call this while being flushed)."""
+        if self._tick_of(t) <= self.sim.counters.ticks:
+            action()
+        else:
+            heapq.heappush(self._queue, (self._tick_of(t), next(self._order), action))
+
+    def impair(self, link: int, impairment: LinkImpairment | str) -> ImpairedTransport:
+        """Make link `link` bad on purpose (autopilot/impair.py), or change how bad it is: a
+        LinkImpairment, or URL-query text (`loss=20%&down.delay=100ms`) applied over its current
+        settings. Call it after the link's transport is set; it can be called at any time."""
+        tr = self.transports[link]
+        if tr is None:
+            raise ValueError(f"link {link} has no transport to impair")
+        current = tr.impairment if isinstance(tr, ImpairedTransport) else LinkImpairment()
+        if isinstance(impairment, str):
+            impairment = parse_impairment(impairment, current)
+        if isinstance(tr, ImpairedTransport):
+            tr.configure(impairment)
+            return tr
+        tr = self.transports[link] = ImpairedTransport(self, link, tr, impairment)
+        return tr
+
+    def impaired(self) -> list[ImpairedTransport]:
+        return [tr for tr in self.transports if isinstance(tr, ImpairedTransport)]
 
     def pending(self) -> int:
         """Events scheduled and not yet run."""

@@ -6,7 +6,9 @@ spoken to us. Every endpoint also answers whoever sends to it (docs/sitl.md, Lin
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+
+from quadsitl.mavlink.impairment import ImpairmentError, LinkImpairment, parse as parse_impairment
 
 GCS_LOCAL_PORT, GCS_REMOTE_PORT = 18570, 14550
 API_LOCAL_PORT, API_REMOTE_PORT = 14580, 14540
@@ -24,12 +26,13 @@ class Endpoint:
     name: str
     bind: tuple[str, int]
     remote: tuple[str, int] | None = None
+    impairment: LinkImpairment | None = None  # `?loss=…&delay=…` (mavlink/impairment.py)
 
     def describe(self) -> str:
         local = f"{self.bind[0]}:{self.bind[1] or '*'}"
-        if self.remote:
-            return f"{self.name}: {local} → {self.remote[0]}:{self.remote[1]}"
-        return f"{self.name}: listening on {local}"
+        text = (f"{self.name}: {local} → {self.remote[0]}:{self.remote[1]}" if self.remote
+                else f"{self.name}: listening on {local}")
+        return text + (f" (impaired: {self.impairment.describe()})" if self.impairment else "")
 
 
 def default_endpoints(instance: int = 0) -> list[Endpoint]:
@@ -51,8 +54,21 @@ def parse_url(url: str, name: str | None = None) -> Endpoint:
     """`udpout:HOST:PORT` (send there, reply to senders) or `udpin:HOST:PORT` (listen, reply).
 
     `udpin:0.0.0.0:PORT` listens on every interface; a bare `udpin::PORT` or a host left out binds
-    127.0.0.1, so nothing is exposed beyond this machine unless asked for.
+    127.0.0.1, so nothing is exposed beyond this machine unless asked for. A query after `?`
+    impairs the link on purpose (`?loss=5%&delay=80ms`, mavlink/impairment.py).
     """
+    url, _, query = url.partition("?")
+    endpoint = _parse_address(url, name)
+    if not query:
+        return endpoint
+    try:
+        impairment = parse_impairment(query)
+    except ImpairmentError as exc:
+        raise EndpointError(f"{url!r}: {exc}") from None
+    return replace(endpoint, impairment=impairment)
+
+
+def _parse_address(url: str, name: str | None) -> Endpoint:
     scheme, sep, rest = url.partition(":")
     scheme = scheme.lower()
     if not sep or scheme not in ("udpin", "udpout", "udp"):

@@ -80,7 +80,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--instance", type=_bounded(int, 0), default=0, metavar="N",
                    help="add N to every default port and to the system id, as PX4 SITL does (default 0)")
     p.add_argument("--mavlink", action="append", metavar="URL",
-                   help="udpout:HOST:PORT (send there) or udpin:HOST:PORT (listen); repeatable; replaces "
+                   help="udpout:HOST:PORT (send there) or udpin:HOST:PORT (listen), optionally ?loss=5%%&delay=80ms... "
+                        "(a bad link on purpose, docs/sitl.md); repeatable; replaces "
                         "the default GCS 18570→14550 and API 14580→14540 links")
     p.add_argument("--start-altitude", type=_bounded(float, 0), default=0.0, metavar="M",
                    help="start armed, hovering at M metres in Hold (default 0: landed, disarmed); "

@@ -112,6 +112,9 @@ class Server:
                     runner.receive(li, data, addr)  # dispatched and answered at once
                 self.transports.append(await open_endpoint(loop, ep, link, on_datagram))
             runner.transports = list(self.transports)
+            for li, ep in enumerate(self.endpoints):
+                if ep.impairment is not None:
+                    runner.impair(li, ep.impairment)
             if self.on_ready is not None:
                 self.on_ready()
             pacer = self.pacer = Pacer(sim.dt, self.speed, loop.time)
@@ -187,7 +190,9 @@ class Server:
                 + f"\nquadsitl sim: {sum(link.stats.rx_messages for link in sim.links)} messages accepted, "
                 + f"{sum(link.stats.tx_messages for link in sim.links)} sent"
                 + f"\nquadsitl sim: dropped on purpose (not implemented): {_by_name(sim.counters.dropped)}; "
-                + f"not handled: {_by_name(sim.counters.unhandled)}")
+                + f"not handled: {_by_name(sim.counters.unhandled)}"
+                + "".join(f"\nquadsitl sim: impaired link {sim.links[tr.link].name}: {tr.describe()}"
+                          for tr in (self.runner.impaired() if self.runner else ())))
 
 
 def _by_name(counts) -> str:

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from quadsitl.mavlink.impairment import LinkImpairment
 from quadsitl.mavlink.protocol import Link
 from quadsitl.scripted.engine import MissionClient
 from quadsitl.scripted.spec import Mission
@@ -34,7 +35,8 @@ class DeterministicRun:
 
 
 def fly_deterministic(mission: Mission, options: SimOptions | None = None,
-                      keep_rows: bool = False) -> DeterministicRun:
+                      keep_rows: bool = False, impairment: LinkImpairment | str | None = None) -> DeterministicRun:
+    """impairment: the API link made bad on purpose (mavlink/impairment.py), on the same virtual clock."""
     if options is None:
         options = SimOptions(personality=mission.personality,
                              start_altitude_m=mission.start_altitude or 0.0)
@@ -54,6 +56,8 @@ def fly_deterministic(mission: Mission, options: SimOptions | None = None,
         client.feed(data)
 
     runner = Runner(sim, [Callback(to_client)])
+    if impairment is not None:
+        runner.impair(0, impairment)
 
     def answer() -> None:  # what the client answered arrives before the next tick
         for data in client.take_outgoing():

@@ -1,0 +1,257 @@
+"""Bad links on purpose (autopilot/impair.py): measured on simulated time, through the one runner."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as M
+
+from quadsitl.mavlink.endpoints import EndpointError, parse_url
+from quadsitl.mavlink.impairment import Direction, ImpairmentError, parse
+from quadsitl.mavlink.protocol import Link
+from quadsitl.autopilot.loopback import Loopback
+from quadsitl.autopilot.runner import Callback, Runner
+from quadsitl.autopilot.simulator import SimOptions, Simulator
+from quadsitl.scripted import builtin
+from quadsitl.scripted.deterministic import fly_deterministic
+
+CLIENT = ("127.0.0.1", 50000)
+Z99 = 2.5758  # two-sided 99 % quantile of the normal
+
+
+def make(personality="px4", **kw):
+    sim = Simulator(SimOptions(personality=personality, **kw), [Link("gcs"), Link("api")])
+    net = Loopback(sim)
+    c = net.peer(1)
+    c.send(M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
+    c.take()
+    return sim, net, c
+
+
+def within_binomial(k: int, n: int, p: float) -> bool:
+    """k successes of n are within the 99 % band of a binomial(n, p) (normal approximation)."""
+    return abs(k - n * p) <= Z99 * math.sqrt(n * p * (1 - p))
+
+
+# --- the URL grammar ------------------------------------------------------------------------------
+def test_url_sets_both_directions_or_each():
+    ep = parse_url("udpin:127.0.0.1:14540?loss=5%&delay=80ms&jitter=20ms&seed=3")
+    assert ep.bind == ("127.0.0.1", 14540) and ep.name == "udpin:127.0.0.1:14540"
+    imp = ep.impairment
+    assert imp.seed == 3 and imp.up == imp.down == Direction(loss=0.05, delay_s=0.08, jitter_s=0.02)
+    imp = parse("up.loss=0.2&down.delay=0.1s&down.rate=57600baud&down.queue=2048&dup=1%")
+    assert imp.up == Direction(loss=0.2, dup=0.01)
+    assert imp.down == Direction(delay_s=0.1, rate=5760.0, queue=2048, dup=0.01)
+    assert parse_url("udpin:127.0.0.1:14540").impairment is None
+
+
+@pytest.mark.parametrize("query, words", [
+    ("loss=150%", "at most 100%"), ("delay=-3ms", "≥ 0"), ("lost=5%", "unknown link setting"),
+    ("loss", "key=value"), ("up.queue=1.5", "whole number"), ("seed=x", "a number"),
+])
+def test_bad_settings_are_refused_with_the_reason(query, words):
+    with pytest.raises(EndpointError, match=words):
+        parse_url("udpin:127.0.0.1:14540?" + query)
+
+
+# --- loss ------------------------------------------------------------------------------------------
+def test_binomial_checker_refuses_a_share_off_by_five_points():
+    assert within_binomial(2400, 3000, 0.8)
+    assert not within_binomial(2250, 3000, 0.8)  # 75 %: must fail
+
+
+def ping_replies(query: str, seconds: float = 60.0, seed: int = 0) -> tuple[int, int]:
+    """A 50 Hz PING stream from a client over an impaired API link: (sent, answered)."""
+    sim, net, c = make()
+    net.runner.impair(1, query + f"&seed={seed}")
+    n = round(seconds * 50)
+    for k in range(n):
+        c.send(M.MAVLink_ping_message(k, k, 0, 0))
+        net.run(0.02)
+    net.run(0.5)
+    return n, len(c.take("PING"))
+
+
+@pytest.mark.parametrize("query", ["up.loss=20%", "down.loss=20%"])
+def test_a_50_hz_stream_under_20_percent_loss_delivers_80_percent(query):
+    n, got = ping_replies(query)
+    assert within_binomial(got, n, 0.8), (got, n)
+
+
+def test_the_same_seed_loses_the_same_datagrams_and_another_seed_others():
+    assert ping_replies("loss=10%", 5, seed=1) == ping_replies("loss=10%", 5, seed=1)
+    assert ping_replies("loss=10%", 5, seed=1) != ping_replies("loss=10%", 5, seed=2)
+
+
+def lost_runs(query: str, n: int = 5000) -> list[int]:
+    """Lengths of the runs of consecutive lost datagrams of n sent up the link."""
+    sim, net, c = make()
+    tr = net.runner.impair(1, query)
+    runs, run = [], 0
+    for _ in range(n):
+        before = tr.up.stats.datagrams - tr.up.stats.lost - tr.up.stats.burst_lost
+        tr.inbound(sim.t, 10)
+        delivered = tr.up.stats.datagrams - tr.up.stats.lost - tr.up.stats.burst_lost > before
+        if delivered and run:
+            runs.append(run)
+        run = 0 if delivered else run + 1
+    return runs
+
+
+def test_gilbert_elliott_loses_in_bursts_of_the_mean_length():
+    # good → bad 2 %, bad → good 20 %: a bad spell lasts 1/0.2 = 5 datagrams on average, 1/11 of the time
+    runs = lost_runs("up.ge_p=2%&up.ge_r=20%")
+    assert 4.0 < sum(runs) / len(runs) < 6.0
+    assert 0.06 < sum(runs) / 5000 < 0.12
+    independent = lost_runs("up.loss=9%")  # the same share, independent: runs of about 1.1
+    assert sum(independent) / len(independent) < 1.3
+
+
+# --- delay, duplication, reordering ---------------------------------------------------------------
+def timesync_round_trip(query: str, rate_hz: float = 100.0) -> float:
+    """Seconds from a TIMESYNC request leaving the client to the answer reaching it."""
+    sim = Simulator(SimOptions(rate_hz=rate_hz), [Link("api")])
+    got = []
+    mav = M.MAVLink(None, 255, 190)
+    runner = Runner(sim, [Callback(lambda data, addr: got.extend(
+        (sim.t, m) for m in mav.parse_buffer(data) or [] if m.get_type() == "TIMESYNC"))])
+    runner.impair(0, query)
+    runner.run(0.5)
+    sent = sim.t
+    runner.receive(0, M.MAVLink_timesync_message(0, round(sent * 1e9)).pack(mav), CLIENT)
+    runner.run(1.0, until=lambda: bool(got))
+    t, reply = got[0]
+    assert reply.ts1 == round(sent * 1e9)
+    return t - sent
+
+
+def test_a_timesync_round_trip_through_100_ms_each_way_reads_200_ms_within_a_tick():
+    assert abs(timesync_round_trip("delay=100ms") - 0.2) <= 0.01 + 1e-9
+    assert abs(timesync_round_trip("delay=100ms", rate_hz=250) - 0.2) <= 0.004 + 1e-9
+    assert abs(timesync_round_trip("up.delay=100ms") - 0.2) > 0.01  # must fail: one way only
+
+
+def test_jitter_spreads_arrivals_without_reordering_and_reorder_does():
+    sim, net, c = make()
+    tr = net.runner.impair(1, "up.delay=50ms&up.jitter=40ms")
+    times = [tr.inbound(k * 0.02, 20)[0] for k in range(500)]
+    assert times == sorted(times) and max(b - a for a, b in zip(times, times[1:])) > 0.02
+    tr = net.runner.impair(1, "up.jitter=0&up.reorder=10%&up.reorder_delay=50ms")
+    times = [tr.inbound(10 + k * 0.02, 20)[0] for k in range(500)]
+    assert times != sorted(times) and 25 < tr.up.stats.reordered < 75
+
+
+def test_duplicated_datagrams_are_answered_twice():
+    n, got = ping_replies("up.dup=50%", 10)
+    assert within_binomial(got - n, n, 0.5)
+
+
+# --- a rate cap: a 57600-baud radio ----------------------------------------------------------------
+FAST = (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
+
+
+def radio(query: str, seconds: float = 20.0):
+    """The API link's telemetry, with ATTITUDE, LOCAL_POSITION_NED and GLOBAL_POSITION_INT at
+    100 Hz, through a capped down direction: (impaired transport, ATTITUDE latencies in s from
+    when it was sent to when the client has it, RADIO_STATUS messages)."""
+    sim, net, c = make()
+    for mid in FAST:
+        c.send(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mid, 10000, 0, 0, 0, 0, 0))
+    c.take()
+    tr = net.runner.impair(1, query)
+    latencies, radio_status = [], []
+    deliver = c.deliver
+
+    def stamped(data: bytes) -> None:
+        deliver(data)
+        for m in c.take("ATTITUDE", "RADIO_STATUS"):
+            if m.get_type() == "RADIO_STATUS":
+                radio_status.append(m)
+            else:  # sent at time_boot_ms (telemetry is stamped with the time it leaves)
+                latencies.append(sim.t - m.time_boot_ms / 1e3)
+
+    c.deliver = stamped
+    net.run(seconds)
+    return tr, latencies, radio_status
+
+
+def test_a_cap_below_the_telemetry_rate_fills_the_queue_and_its_latency_is_the_queue_over_the_rate():
+    free, _, _ = radio("down.rate=1000000", 5)
+    assert free.down.stats.bytes / 5 > 5760 * 1.1  # the telemetry offers more than the radio carries
+    tr, lat, status = radio("down.rate=57600baud&down.queue=4096")
+    st = tr.down.stats
+    assert st.overflow > 0 and st.queue_peak > 4096 - 300  # full, tail-dropping
+    steady = sorted(lat[len(lat) // 2:])
+    expected = 4096 / 5760  # a full queue drains in queue / rate
+    assert abs(steady[len(steady) // 2] - expected) < 0.05, steady[len(steady) // 2]
+    assert status and status[-1].txbuf < 10  # the radio says its buffer is (nearly) full
+    assert status[-1].get_srcSystem() == 51 and status[-1].get_srcComponent() == 68
+
+
+def test_a_cap_above_the_telemetry_rate_builds_no_queue():
+    tr, lat, status = radio("down.rate=200000", 5)  # must fail the radio's checks
+    assert tr.down.stats.overflow == 0 and max(lat) < 0.02 and status[-1].txbuf > 80
+
+
+# --- failsafes under a burst of loss ---------------------------------------------------------------
+@pytest.mark.parametrize("outage_s, fails_safe", [(1.5, True), (0.6, False)])
+def test_px4_offboard_loss_failsafe_fires_under_an_outage_longer_than_com_of_loss_t(outage_s, fails_safe):
+    sim, net, c = make(start_altitude_m=5)  # COM_OF_LOSS_T = 1.0 s
+    sp = M.MAVLink_set_attitude_target_message(0, 1, 1, 7, (1, 0, 0, 0), 0, 0, 0, 0.5)
+    c.send(sp)
+    c.send(M.MAVLink_command_long_message(1, 1, 176, 0, 129, 6, 0, 0, 0, 0, 0))
+    assert sim.vehicles[0].mode.name == "OFFBOARD"
+    start = sim.t + 1.0  # the link goes dead at `start` for outage_s: changed at run time
+    net.runner.at(start, lambda: net.runner.impair(1, "up.loss=100%"))
+    net.runner.at(start + outage_s, lambda: net.runner.impair(1, "up.loss=0"))
+    modes = set()
+    for _ in range(round(4.0 / 0.05)):  # the client streams at 20 Hz throughout
+        c.send(sp)
+        net.run(0.05)
+        modes.add(sim.vehicles[0].mode.name)
+    assert ("AUTO_LOITER" in modes) is fails_safe, modes
+    assert (net.runner.impaired()[0].up.stats.burst_lost + net.runner.impaired()[0].up.stats.lost
+            == pytest.approx(outage_s / 0.05, abs=1))
+
+
+# --- every driver ----------------------------------------------------------------------------------
+def test_deterministic_mode_applies_the_impairment_reproducibly():
+    clean = fly_deterministic(builtin.paper())
+    a = fly_deterministic(builtin.paper(), impairment="down.delay=30ms&seed=4")
+    b = fly_deterministic(builtin.paper(), impairment="down.delay=30ms&seed=4")
+    assert a.telemetry_sha256 == b.telemetry_sha256 != clean.telemetry_sha256
+
+
+@pytest.mark.network
+def test_the_udp_server_impairs_a_url_configured_link_and_reports_it():
+    import asyncio
+    import socket
+
+    from quadsitl.runtime.server import Server
+    from quadsitl.runtime.testing import free_udp_ports
+
+    (port,) = free_udp_ports(1)
+    listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    listener.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+    listener.bind(("127.0.0.1", port))
+    listener.setblocking(False)
+    try:
+        ep = parse_url(f"udpout:127.0.0.1:{port}?down.loss=50%&seed=7")
+        sim = Simulator(SimOptions(), [Link(ep.name, ep.remote)])
+        server = Server(sim, [ep], math.inf, log=lambda text: None)
+        asyncio.run(server.run(asyncio.Event(), 5.0))
+        got = 0
+        while True:
+            try:
+                listener.recv(65535)
+            except BlockingIOError:
+                break
+            got += 1
+    finally:
+        listener.close()
+    st = server.runner.impaired()[0].down.stats
+    assert within_binomial(st.lost, st.datagrams, 0.5)
+    assert got == st.datagrams - st.lost  # loopback loses nothing of its own here
+    assert f"impaired link {ep.name}: up 0 datagrams" in server.summary()
+    assert f"{st.lost} lost" in server.summary()
