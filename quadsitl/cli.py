@@ -18,6 +18,7 @@ from quadsitl.core.params import ConfigError
 # name → (module, one-line help)
 COMMANDS = {
     "sim": ("quadsitl.runtime.cli", "run the MAVLink SITL server (the main job)"),
+    "replay": ("quadsitl.runtime.tape", "fly a session recorded with `quadsitl sim --tape` again, no client"),
     "scenario": ("quadsitl.scenario.cli", "run an offline scenario (`paper` or a TOML file)"),
     "mission": ("quadsitl.scripted.cli", "fly a mission file against a simulator over MAVLink"),
     "view": ("quadsitl.viz.cli", "turn a MAVLink .tlog into a rerun recording, a web view or a map"),

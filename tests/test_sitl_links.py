@@ -15,18 +15,10 @@ from quadsitl.autopilot.runner import Callback, Runner
 from quadsitl.autopilot.simulator import SimOptions, Simulator
 from quadsitl.scripted import builtin
 from quadsitl.scripted.deterministic import fly_deterministic
+from test_sitl_core import make
 
 CLIENT = ("127.0.0.1", 50000)
 Z99 = 2.5758  # two-sided 99 % quantile of the normal
-
-
-def make(personality="px4", **kw):
-    sim = Simulator(SimOptions(personality=personality, **kw), [Link("gcs"), Link("api")])
-    net = Loopback(sim)
-    c = net.peer(1)
-    c.send(M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
-    c.take()
-    return sim, net, c
 
 
 def within_binomial(k: int, n: int, p: float) -> bool:

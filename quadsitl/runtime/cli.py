@@ -93,6 +93,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tlog", metavar="PATH",
                    help="record every MAVLink message, both directions, as a .tlog (a message sent on "
                         "several links is recorded once)")
+    p.add_argument("--tape", metavar="FILE",
+                   help="record every datagram received, with its link and tick, and everything sent, "
+                        "to replay the session with `quadsitl replay FILE`")
     p.add_argument("--duration", type=_positive, metavar="S",
                    help="stop after S seconds of simulated time (default: run until Ctrl-C / SIGTERM)")
     p.add_argument("--integrator", choices=("euler", "rk4"), default="euler",
@@ -151,6 +154,8 @@ def banner(args, endpoints, sim, web=None) -> str:
         lines.append(f"  parameter storage {args.eeprom} ({len(sim.storages[0].saved)} stored)")
     if args.tlog:
         lines.append(f"  recording to {args.tlog}")
+    if getattr(args, "tape", None):
+        lines.append(f"  replay tape {args.tape} (quadsitl replay {args.tape})")
     if web is not None:
         lines.append(f"  web viewer: {web.url}")
     if getattr(args, "signing_key", None):
@@ -187,9 +192,9 @@ def compile_with_notice(work, say, after_s: float = 2.0) -> None:
 
 def run(args) -> int:
     from quadsitl.mavlink.tlog import TlogWriter
+    from quadsitl.runtime.tape import TapeWriter
     from quadsitl.runtime.server import Console, Server, freeze_heap, serve, wall_epoch
-    from quadsitl.autopilot.simulator import SimOptions, Simulator, warm_up
-    from quadsitl.autopilot.telemetry import Home
+    from quadsitl.autopilot.simulator import warm_up
 
     try:
         endpoints = endpoints_from_args(args.mavlink, args.instance)
@@ -202,11 +207,6 @@ def run(args) -> int:
     except OSError as exc:
         print(f"quadsitl sim: --eeprom {args.eeprom}: {exc.strerror or exc}", file=sys.stderr)
         return 2
-    opts = SimOptions(
-        personality=args.personality, config=config, count=args.count,
-        rate_hz=args.rate, start_altitude_m=args.start_altitude, home=Home(*args.home),
-        sysid=1 + args.instance, epoch_s=epoch, integrator=args.integrator, storage=storage,
-    )
     key = None
     if args.require_signing and not args.signing_key:
         print("quadsitl sim: --require-signing needs --signing-key FILE", file=sys.stderr)
@@ -219,8 +219,7 @@ def run(args) -> int:
             return 2
     compile_with_notice(warm_up, lambda text: print(text, file=sys.stderr, flush=True))
     try:
-        sim = Simulator(opts, [Link(ep.name, ep.remote, signing=Signing(key, require=args.require_signing)
-                                    if key else None) for ep in endpoints])
+        sim = _simulator(args, endpoints, epoch, config, storage, key)
     except ValueError as exc:
         print(f"quadsitl sim: {exc}", file=sys.stderr)
         return 2
@@ -228,6 +227,15 @@ def run(args) -> int:
         tlog = TlogWriter(args.tlog, epoch) if args.tlog else None
     except OSError as exc:
         print(f"quadsitl sim: --tlog {args.tlog}: {exc.strerror}", file=sys.stderr)
+        return 2
+    if args.tape and args.eeprom:
+        print("quadsitl sim: --tape cannot record a run with --eeprom (a replay could not start from "
+              "the same parameters)", file=sys.stderr)
+        return 2
+    try:
+        tape = TapeWriter(args.tape, args, epoch) if args.tape else None
+    except OSError as exc:
+        print(f"quadsitl sim: --tape {args.tape}: {exc.strerror}", file=sys.stderr)
         return 2
 
     if not _save_params(args, sim):
@@ -268,7 +276,8 @@ def run(args) -> int:
 
     server = Server(sim, endpoints, args.speed, tlog, lockstep=args.lockstep,
                     console=None if args.quiet else Console(say),
-                    on_ready=None if args.quiet else lambda: say(banner(args, endpoints, sim, web)))
+                    on_ready=None if args.quiet else lambda: say(banner(args, endpoints, sim, web)),
+                    tape=tape)
     freeze_heap()
     try:
         serve(server, args.duration)
@@ -284,6 +293,30 @@ def run(args) -> int:
             web.close()
     print(server.summary(), file=sys.stderr, flush=True)
     return 0 if _save_params(args, sim) else 1
+
+
+def _simulator(args, endpoints, epoch: float, config, storage, key):
+    """The Simulator `quadsitl sim ARGS` flies (ValueError if the options cannot be flown together)."""
+    from quadsitl.autopilot.simulator import SimOptions, Simulator
+    from quadsitl.autopilot.telemetry import Home
+
+    opts = SimOptions(
+        personality=args.personality, config=config, count=args.count,
+        rate_hz=args.rate, start_altitude_m=args.start_altitude, home=Home(*args.home),
+        sysid=1 + args.instance, epoch_s=epoch, integrator=args.integrator, storage=storage,
+    )
+    return Simulator(opts, [Link(ep.name, ep.remote, signing=Signing(key, require=args.require_signing)
+                                 if key else None) for ep in endpoints])
+
+
+def simulator_from_args(args, epoch: float):
+    """(endpoints, Simulator) as `quadsitl sim ARGS` builds them at this start epoch, without a
+    parameter storage (a replay's: runtime/tape.py). Raises EndpointError, ConfigError,
+    SigningKeyError or ValueError."""
+    endpoints = endpoints_from_args(args.mavlink, args.instance)
+    config, _ = _parameters(args)
+    key = load_key(args.signing_key) if args.signing_key else None
+    return endpoints, _simulator(args, endpoints, epoch, config, None, key)
 
 
 def web_block(rate_hz: float, speed: float) -> int:

@@ -78,9 +78,10 @@ class Server:
     def __init__(self, sim: Simulator, endpoints: list[Endpoint], speed: float,
                  tlog: TlogWriter | None = None, log: Callable[[str], None] | None = None,
                  lockstep: bool = False, console: Console | None = None,
-                 on_ready: Callable[[], None] | None = None) -> None:
+                 on_ready: Callable[[], None] | None = None, tape=None) -> None:
         """console: where flight events are printed (None: nowhere); on_ready: called once every
-        socket is bound, before the vehicles' first heartbeat (the CLI prints its banner there)."""
+        socket is bound, before the vehicles' first heartbeat (the CLI prints its banner there);
+        tape: a runtime/tape.py TapeWriter recording the session."""
         self.sim = sim
         self.console = console
         self.on_ready = on_ready
@@ -101,6 +102,9 @@ class Server:
         if tlog is not None:
             for li, link in enumerate(sim.links):
                 link.on_bytes = tlog.tap(li)
+        self.tape = tape
+        if tape is not None:
+            tape.attach(sim)
 
     async def run(self, stop: asyncio.Event, duration_s: float | None = None) -> None:
         loop = asyncio.get_running_loop()
@@ -109,6 +113,8 @@ class Server:
             runner = self.runner = Runner(sim)
             for li, (ep, link) in enumerate(zip(self.endpoints, sim.links)):
                 def on_datagram(data, addr, li=li):
+                    if self.tape is not None:
+                        self.tape.rx(li, addr, data)
                     runner.receive(li, data, addr)  # dispatched and answered at once
                 self.transports.append(await open_endpoint(loop, ep, link, on_datagram))
             runner.transports = list(self.transports)
@@ -119,6 +125,8 @@ class Server:
                 self.on_ready()
             pacer = self.pacer = Pacer(sim.dt, self.speed, loop.time)
             started = loop.time()
+            if self.tape is not None:
+                self.tape.announce()
             runner.announce()
             self.ready.set()
             reported_overruns, next_report = 0, started + REPORT_EVERY_S
@@ -148,6 +156,8 @@ class Server:
                 tr.close()
             if self.tlog is not None:
                 self.tlog.close()
+            if self.tape is not None:
+                self.tape.close()
             if self.console is not None:
                 self.console.close()
 
