@@ -27,11 +27,17 @@ class Endpoint:
     bind: tuple[str, int]
     remote: tuple[str, int] | None = None
     impairment: LinkImpairment | None = None  # `?loss=…&delay=…` (mavlink/impairment.py)
+    kind: str = "udp"  # "udp", "tcpin" (a TCP server: every client a peer) or "tcp" (a TCP client)
 
     def describe(self) -> str:
         local = f"{self.bind[0]}:{self.bind[1] or '*'}"
-        text = (f"{self.name}: {local} → {self.remote[0]}:{self.remote[1]}" if self.remote
-                else f"{self.name}: listening on {local}")
+        if self.kind == "tcpin":
+            text = f"{self.name}: listening on TCP {local}"
+        elif self.kind == "tcp":
+            text = f"{self.name}: TCP client of {self.remote[0]}:{self.remote[1]}"
+        else:
+            text = (f"{self.name}: {local} → {self.remote[0]}:{self.remote[1]}" if self.remote
+                    else f"{self.name}: listening on {local}")
         return text + (f" (impaired: {self.impairment.describe()})" if self.impairment else "")
 
 
@@ -51,7 +57,9 @@ def _host_port(text: str, url: str) -> tuple[str, int]:
 
 
 def parse_url(url: str, name: str | None = None) -> Endpoint:
-    """`udpout:HOST:PORT` (send there, reply to senders) or `udpin:HOST:PORT` (listen, reply).
+    """`udpout:HOST:PORT` (send there, reply to senders) or `udpin:HOST:PORT` (listen, reply);
+    `tcpin:HOST:PORT` (a TCP server: each client a peer of the link) or `tcp:HOST:PORT` (a TCP
+    client, reconnecting while the server is away).
 
     `udpin:0.0.0.0:PORT` listens on every interface; a bare `udpin::PORT` or a host left out binds
     127.0.0.1, so nothing is exposed beyond this machine unless asked for. A query after `?`
@@ -71,9 +79,16 @@ def parse_url(url: str, name: str | None = None) -> Endpoint:
 def _parse_address(url: str, name: str | None) -> Endpoint:
     scheme, sep, rest = url.partition(":")
     scheme = scheme.lower()
-    if not sep or scheme not in ("udpin", "udpout", "udp"):
-        raise EndpointError(f"{url!r}: expected udpin:HOST:PORT or udpout:HOST:PORT")
+    if not sep or scheme not in ("udpin", "udpout", "udp", "tcpin", "tcp"):
+        raise EndpointError(f"{url!r}: expected udpin:HOST:PORT, udpout:HOST:PORT, tcpin:HOST:PORT "
+                            "or tcp:HOST:PORT")
     host, port = _host_port(rest.lstrip("/"), url)
+    if scheme.startswith("tcp"):
+        if port == 0:
+            raise EndpointError(f"{url!r}: {scheme} needs a port")
+        if scheme == "tcpin":  # a server, as ArduPilot SITL's tcp:5760: every client a peer of the link
+            return Endpoint(name or f"tcpin:{host}:{port}", (host, port), kind="tcpin")
+        return Endpoint(name or f"tcp:{host}:{port}", (host, 0), (host, port), kind="tcp")
     if scheme in ("udpin", "udp"):
         if port == 0:
             raise EndpointError(f"{url!r}: udpin needs a port to listen on")

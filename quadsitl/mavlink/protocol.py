@@ -133,6 +133,14 @@ class Link:
         while len(self._peers) > MAX_PEERS:
             self._peers.popitem(last=False)
 
+    def connected(self, addr: Addr, now: float, up: bool = True) -> None:
+        """A peer known without having spoken, or gone (a TCP client that connected or closed);
+        with signing required it must still speak, signed, to be sent anything."""
+        if not up:
+            self._peers.pop(addr, None)
+        elif self.signing is None or not self.signing.require:
+            self._learn(addr, now)
+
     @property
     def peers(self) -> list[Addr]:
         return list(self._peers)

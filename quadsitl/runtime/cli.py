@@ -80,7 +80,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--instance", type=_bounded(int, 0), default=0, metavar="N",
                    help="add N to every default port and to the system id, as PX4 SITL does (default 0)")
     p.add_argument("--mavlink", action="append", metavar="URL",
-                   help="udpout:HOST:PORT (send there) or udpin:HOST:PORT (listen), optionally ?loss=5%%&delay=80ms... "
+                   help="udpout:HOST:PORT (send there), udpin:HOST:PORT (listen), tcpin:HOST:PORT (TCP server) or "
+                        "tcp:HOST:PORT (TCP client), optionally ?loss=5%%&delay=80ms... "
                         "(a bad link on purpose, docs/sitl.md); repeatable; replaces "
                         "the default GCS 18570→14550 and API 14580→14540 links")
     p.add_argument("--start-altitude", type=_bounded(float, 0), default=0.0, metavar="M",
@@ -120,6 +121,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def connect_hints(ep) -> list[str]:
     """How each client reaches one endpoint."""
+    if ep.kind == "tcpin":
+        host, port = ep.bind
+        host = "127.0.0.1" if host == "0.0.0.0" else host
+        return [f"MAVProxy:  mavproxy.py --master=tcp:{host}:{port}",
+                f"MAVSDK:    add_any_connection(\"tcpout://{host}:{port}\")",
+                f"pymavlink: mavutil.mavlink_connection(\"tcp:{host}:{port}\")"]
+    if ep.kind == "tcp":
+        host, port = ep.remote
+        return [f"MAVProxy:  mavproxy.py --master=tcpin:{host}:{port}",
+                f"pymavlink: mavutil.mavlink_connection(\"tcpin:{host}:{port}\")"]
     if ep.remote is not None:  # we send there: the clients listen
         host, port = ep.remote
         hints = [f"MAVProxy:  mavproxy.py --master=udpin:{host}:{port}",

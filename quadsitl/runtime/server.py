@@ -18,6 +18,7 @@ from collections.abc import Callable
 
 from quadsitl.mavlink.endpoints import Endpoint
 from quadsitl.mavlink.tlog import TlogWriter
+from quadsitl.runtime.tcp import open_tcp
 from quadsitl.runtime.udp import LinkTransport, open_endpoint
 from quadsitl.runtime.clock import Pacer
 from quadsitl.autopilot.runner import Runner
@@ -116,7 +117,10 @@ class Server:
                     if self.tape is not None:
                         self.tape.rx(li, addr, data)
                     runner.receive(li, data, addr)  # dispatched and answered at once
-                self.transports.append(await open_endpoint(loop, ep, link, on_datagram))
+                if ep.kind == "udp":
+                    self.transports.append(await open_endpoint(loop, ep, link, on_datagram))
+                else:
+                    self.transports.append(await open_tcp(loop, ep, link, on_datagram, lambda: sim.t))
             runner.transports = list(self.transports)
             for li, ep in enumerate(self.endpoints):
                 if ep.impairment is not None:
