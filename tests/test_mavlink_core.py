@@ -40,7 +40,7 @@ def test_urls():
     assert parse_url("udpin::14601").bind == ("127.0.0.1", 14601)
     assert [e.name for e in endpoints_from_args(None)] == ["gcs", "api"]
     assert len(endpoints_from_args(["udpin:127.0.0.1:1", "udpout:127.0.0.1:2"], instance=5)) == 2
-    for bad in ("tcp:127.0.0.1:5760", "udpin:127.0.0.1", "udpout:127.0.0.1:99999", "udpin:127.0.0.1:0", "x"):
+    for bad in ("serial:/dev/ttyUSB0:57600", "udpin:127.0.0.1", "udpout:127.0.0.1:99999", "udpin:127.0.0.1:0", "x"):
         with pytest.raises(EndpointError):
             parse_url(bad)
 
