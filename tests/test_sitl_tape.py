@@ -72,3 +72,11 @@ def test_replay_until_writes_the_vehicle_state_and_the_command_line_works(record
     state = json.loads(out.read_text())
     assert state["ticks"] == 250 and state["vehicles"][0]["sysid"] == 1
     assert set(state["vehicles"][0]["state"]) >= {"x", "z", "vz", "psi"}
+
+
+def test_a_rerun_recording_is_made_from_a_replay(recorded, tmp_path):
+    rrd = tmp_path / "replay.rrd"
+    done = subprocess.run([sys.executable, "-m", "quadsitl", "replay", str(recorded), "--rerun", "save", str(rrd)],
+                          capture_output=True, text=True, timeout=180)
+    assert done.returncode == 0, done.stderr
+    assert "identical" in done.stderr and rrd.stat().st_size > 10_000

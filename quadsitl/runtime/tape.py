@@ -119,14 +119,17 @@ def _describe(sim, li: int, frame: bytes) -> str:
     return str(msgs[0]) if msgs else frame.hex()
 
 
-def replay(path: str, until_s: float | None = None, build_sim=None) -> Replay:
-    """Fly the tape again (to until_s simulated seconds, or its end) and compare what is sent."""
+def replay(path: str, until_s: float | None = None, build_sim=None, sinks=None) -> Replay:
+    """Fly the tape again (to until_s simulated seconds, or its end) and compare what is sent.
+    sinks(sim): observers to add to the simulator (a rerun recording of the replay)."""
     from quadsitl.autopilot.runner import Runner
 
     header, records = read(path)
     endpoints, sim = (build_sim or simulator_from_header)(header)
     expected = [(r["tx"], r["link"], base64.b64decode(r["data"])) for r in records if "tx" in r]
     result = Replay(header, sim)
+    if sinks is not None:
+        sim.sinks.extend(sinks(sim))
     if header.get("build") != build_id():
         result.notes.append(f"recorded by quadsitl {header.get('version')} build {header.get('build')}, "
                             f"replayed by {quadsitl.__version__} build {build_id()}")
@@ -217,16 +220,32 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--until", type=float, metavar="T",
                    help="stop at T seconds of simulated time and write the vehicles' state")
     p.add_argument("--state", metavar="FILE", help="with --until: write the state there (default stdout)")
+    from quadsitl.viz.rerun_log import add_rerun_option
+
+    add_rerun_option(p)
 
 
 def run(args) -> int:
     import sys
 
+    made: list = []
+
+    def rerun(sim) -> list:  # --rerun: the replayed flight as a rerun recording
+        from quadsitl.runtime.cli import _fleet_view
+        from quadsitl.viz.rerun_log import sink_from_option
+
+        sink = sink_from_option(args.rerun, **_fleet_view(sim))
+        made.extend([sink] if sink is not None else [])
+        return made
+
     try:
-        result = replay(args.tape, args.until)
-    except TapeError as exc:
+        result = replay(args.tape, args.until, sinks=rerun if args.rerun else None)
+    except (TapeError, ValueError) as exc:
         print(f"quadsitl replay: {exc}", file=sys.stderr)
         return 2
+    finally:
+        for sink in made:
+            sink.close()
     for note in result.notes:
         print(f"quadsitl replay: {note}", file=sys.stderr)
     print(f"quadsitl replay: {result.ticks} ticks (t = {result.sim.t:.2f} s), {result.compared} sent "
