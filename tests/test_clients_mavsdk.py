@@ -169,12 +169,12 @@ GRPC_CLIENT = textwrap.dedent('''
 ''')
 
 
-def run_client(tmp_path, source: str) -> dict:
-    """Run a client script (its port as argv[1]) against `quadsitl sim --speed 4`; its RESULT line."""
+def run_client(tmp_path, source: str, *sim_args: str) -> dict:
+    """Run a client script (its port as argv[1]) against `quadsitl sim --speed 4 SIM_ARGS`; its RESULT line."""
     (port,) = free_udp_ports(1)
     script = tmp_path / "mavsdk_client.py"
     script.write_text(source)
-    with SimProcess("--speed", "4", "--mavlink", f"udpout:127.0.0.1:{port}") as sim:
+    with SimProcess("--speed", "4", "--mavlink", f"udpout:127.0.0.1:{port}", *sim_args) as sim:
         sim.wait_banner()
         r = subprocess.run([sys.executable, str(script), str(port)], capture_output=True, text=True, timeout=120)
         sim.stop()

@@ -80,3 +80,16 @@ def test_a_rerun_recording_is_made_from_a_replay(recorded, tmp_path):
                           capture_output=True, text=True, timeout=180)
     assert done.returncode == 0, done.stderr
     assert "identical" in done.stderr and rrd.stat().st_size > 10_000
+
+
+@pytest.mark.clients
+def test_a_recorded_mavsdk_offboard_session_replays_byte_for_byte(tmp_path):
+    pytest.importorskip("mavsdk")
+    from tests.test_clients_mavsdk import CLIENT, run_client
+
+    path = tmp_path / "mavsdk.tape"
+    res = run_client(tmp_path, CLIENT, "--tape", str(path))
+    assert res["offboard"] and res["disarmed"]
+    result = tape.replay(str(path))
+    assert result.identical, result.difference
+    assert result.compared > 5000
