@@ -51,9 +51,12 @@ def test_a_recorded_udp_session_replays_byte_for_byte(recorded):
     header, records = tape.read(str(recorded))
     assert header["version"] and header["build"] == tape.build_id() and header["epoch"] > 1e9
     assert sum("rx" in r for r in records) > 20 and sum("tx" in r for r in records) > 500
+    wall = time.monotonic()
     result = tape.replay(str(recorded))
+    wall = time.monotonic() - wall
     assert result.identical, result.difference
     assert result.compared == sum("tx" in r for r in records) and not result.notes
+    assert wall < result.sim.t / 2, (wall, result.sim.t)  # the session ran at 2x: the replay beats it
 
 
 def test_another_build_is_reported_with_the_first_message_that_differs(recorded, monkeypatch):
