@@ -247,3 +247,34 @@ def test_the_udp_server_impairs_a_url_configured_link_and_reports_it():
     assert got == st.datagrams - st.lost  # loopback loses nothing of its own here
     assert f"impaired link {ep.name}: up 0 datagrams" in server.summary()
     assert f"{st.lost} lost" in server.summary()
+
+
+# --- changed at run time over MAVLink: MAV_CMD_USER_1 ----------------------------------------------
+def link_command(c, *params):
+    p = list(params) + [math.nan] * (7 - len(params))
+    c.send(M.MAVLink_command_long_message(1, 1, 31010, 0, *p))
+
+
+def test_a_client_slows_its_own_link_and_the_ack_comes_under_the_new_settings():
+    sim, net, c = make()
+    link_command(c, -1, 2, math.nan, 200)  # this link, down: delay 200 ms
+    assert c.take("COMMAND_ACK") == []
+    net.run(0.19)
+    assert c.take("COMMAND_ACK") == []
+    net.run(0.03)
+    (ack,) = c.take("COMMAND_ACK")
+    assert ack.command == 31010 and ack.result == M.MAV_RESULT_ACCEPTED
+    tr = net.runner.impaired()[0]
+    assert tr.link == 1 and tr.impairment.down.delay_s == 0.2 and tr.impairment.up.delay_s == 0
+    link_command(c, 1, 0, 20, 0)  # link 1 by number, both ways: loss 20 %, no added delay
+    net.run(0.05)
+    assert all(a.result == M.MAV_RESULT_ACCEPTED for a in c.take("COMMAND_ACK"))  # if not lost
+    assert tr.impairment.up.loss == tr.impairment.down.loss == 0.2 and tr.impairment.down.delay_s == 0
+
+
+@pytest.mark.parametrize("params", [(5, 0, 10), (-1, 3, 10), (-1, 0, 150), (math.nan, 0, 10)])
+def test_a_link_command_that_cannot_be_followed_is_denied(params):
+    sim, net, c = make()
+    link_command(c, *params)
+    (ack,) = c.take("COMMAND_ACK")
+    assert ack.result == M.MAV_RESULT_DENIED and net.runner.impaired() == []

@@ -27,6 +27,9 @@ from quadsitl.core import streams
 from quadsitl.mavlink.impairment import Direction, LinkImpairment
 
 RADIO_SYSID, RADIO_COMPID = 51, 68  # SiK's '3', 'D'
+LINK_COMMAND = 31010  # MAV_CMD_USER_1: set a link's impairment at run time (command_query)
+_COMMAND_KEYS = ("loss", "delay", "jitter", "rate", "dup")  # params 3..7, in these units:
+_COMMAND_UNITS = ("%", "ms", "ms", "", "%")
 RADIO_STATUS_PERIOD_S = 1.0
 _DRAWS = 8  # uniforms reserved per datagram
 _GE, _LOSS, _JITTER, _DUP, _REORDER = range(5)
@@ -156,3 +159,18 @@ class ImpairedTransport:
     def describe(self) -> str:
         return f"up {self.up.stats.describe()}; down {self.down.stats.describe()}"
 
+
+
+def command_query(link: int, params: list[float], links: int) -> tuple[int, str] | None:
+    """MAV_CMD_USER_1 (LINK_COMMAND) as (link index, URL query): param1 the link (-1: the one the
+    command came in on), param2 the direction (0 both, 1 up, 2 down), params 3-7 loss %, delay ms,
+    jitter ms, rate bytes/s (0: no cap), duplication %; NaN leaves a setting as it is. None: refused."""
+    if params[0] != params[0] or params[1] not in (0, 1, 2):
+        return None
+    target = link if params[0] < 0 else int(params[0])
+    if not 0 <= target < links:
+        return None
+    prefix = ("", "up.", "down.")[int(params[1])]
+    query = "&".join(f"{prefix}{key}={value:g}{unit}" for key, unit, value
+                     in zip(_COMMAND_KEYS, _COMMAND_UNITS, params[2:7]) if value == value)
+    return target, query

@@ -31,7 +31,8 @@ from typing import Protocol
 
 from quadsitl.mavlink.impairment import LinkImpairment, parse as parse_impairment
 from quadsitl.mavlink.protocol import Addr
-from quadsitl.autopilot.impair import ImpairedTransport
+from quadsitl.autopilot.impair import LINK_COMMAND, ImpairedTransport, command_query
+from quadsitl.mavlink.impairment import ImpairmentError
 from quadsitl.autopilot.simulator import Simulator
 
 
@@ -52,6 +53,7 @@ class Runner:
         self.undelivered = 0  # datagrams sent on a link that has no transport
         self._queue: list[tuple[int, int, Callable[[], None]]] = []  # (tick due, order, action)
         self._order = itertools.count()
+        sim.command_hooks[LINK_COMMAND] = self._link_command
 
     @property
     def t(self) -> float:
@@ -99,6 +101,21 @@ class Runner:
             return tr
         tr = self.transports[link] = ImpairedTransport(self, link, tr, impairment)
         return tr
+
+    def _link_command(self, link: int, msg) -> int:
+        """MAV_CMD_USER_1 from a client: change a link's impairment (impair.command_query). The
+        COMMAND_ACK goes out under the new settings."""
+        if msg.get_type() != "COMMAND_LONG":
+            return 3  # MAV_RESULT_UNSUPPORTED: seven float parameters are needed
+        asked = command_query(link, [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5,
+                                     msg.param6, msg.param7], len(self.sim.links))
+        if asked is None or self.transports[asked[0]] is None:
+            return 2  # MAV_RESULT_DENIED
+        try:
+            self.impair(*asked)
+        except ImpairmentError:
+            return 2
+        return 0  # MAV_RESULT_ACCEPTED
 
     def impaired(self) -> list[ImpairedTransport]:
         return [tr for tr in self.transports if isinstance(tr, ImpairedTransport)]

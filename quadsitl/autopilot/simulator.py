@@ -114,6 +114,7 @@ class Simulator:
                          for i in range(opts.count)]
         self.fleet = Fleet(self.defaults, n=opts.count, dt=self.dt, integrator=opts.integrator)
         self.sinks: list[Any] = []
+        self.command_hooks: dict[int, Any] = {}  # command id → f(link, msg) → MAV_RESULT (a driver's own)
         self.counters = Counters()
         self.client_time_s = -1.0  # latest simulated time a lockstep client has acknowledged
         self.attitude_sent_t = -1.0  # time of the latest ATTITUDE sent (what lockstep waits on)
@@ -353,7 +354,8 @@ class Simulator:
     def _on_command(self, li: int, rx: Received, v: Vehicle) -> None:
         msg = rx.msg
         ctx = self._context(li, v, frame=msg.frame if msg.get_type() == "COMMAND_INT" else None)
-        result = commands.execute(ctx, msg)
+        hook = self.command_hooks.get(msg.command)  # a driver's own command (autopilot/runner.py)
+        result = hook(li, msg) if hook is not None else commands.execute(ctx, msg)
         if result not in (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_IN_PROGRESS):
             self.counters.commands_rejected += 1
         self._reply(li, rx, v, M.MAVLink_command_ack_message(
