@@ -80,7 +80,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--instance", type=_bounded(int, 0), default=0, metavar="N",
                    help="add N to every default port and to the system id, as PX4 SITL does (default 0)")
     p.add_argument("--mavlink", action="append", metavar="URL",
-                   help="udpout:HOST:PORT (send there) or udpin:HOST:PORT (listen); repeatable; replaces "
+                   help="udpout:HOST:PORT (send there), udpin:HOST:PORT (listen), tcpin:HOST:PORT (TCP server) or "
+                        "tcp:HOST:PORT (TCP client), optionally ?loss=5%%&delay=80ms... "
+                        "(a bad link on purpose, docs/sitl.md); repeatable; replaces "
                         "the default GCS 18570→14550 and API 14580→14540 links")
     p.add_argument("--start-altitude", type=_bounded(float, 0), default=0.0, metavar="M",
                    help="start armed, hovering at M metres in Hold (default 0: landed, disarmed); "
@@ -92,6 +94,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tlog", metavar="PATH",
                    help="record every MAVLink message, both directions, as a .tlog (a message sent on "
                         "several links is recorded once)")
+    p.add_argument("--tape", metavar="FILE",
+                   help="record every datagram received, with its link and tick, and everything sent, "
+                        "to replay the session with `quadsitl replay FILE`")
     p.add_argument("--duration", type=_positive, metavar="S",
                    help="stop after S seconds of simulated time (default: run until Ctrl-C / SIGTERM)")
     p.add_argument("--integrator", choices=("euler", "rk4"), default="euler",
@@ -121,6 +126,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def connect_hints(ep) -> list[str]:
     """How each client reaches one endpoint."""
+    if ep.kind == "tcpin":
+        host, port = ep.bind
+        host = "127.0.0.1" if host == "0.0.0.0" else host
+        return [f"MAVProxy:  mavproxy.py --master=tcp:{host}:{port}",
+                f"MAVSDK:    add_any_connection(\"tcpout://{host}:{port}\")",
+                f"pymavlink: mavutil.mavlink_connection(\"tcp:{host}:{port}\")"]
+    if ep.kind == "tcp":
+        host, port = ep.remote
+        return [f"MAVProxy:  mavproxy.py --master=tcpin:{host}:{port}",
+                f"pymavlink: mavutil.mavlink_connection(\"tcpin:{host}:{port}\")"]
     if ep.remote is not None:  # we send there: the clients listen
         host, port = ep.remote
         hints = [f"MAVProxy:  mavproxy.py --master=udpin:{host}:{port}",
@@ -155,6 +170,8 @@ def banner(args, endpoints, sim, web=None) -> str:
         lines.append(f"  parameter storage {args.eeprom} ({len(sim.storages[0].saved)} stored)")
     if args.tlog:
         lines.append(f"  recording to {args.tlog}")
+    if getattr(args, "tape", None):
+        lines.append(f"  replay tape {args.tape} (quadsitl replay {args.tape})")
     if web is not None:
         lines.append(f"  web viewer: {web.url}")
     if getattr(args, "signing_key", None):
@@ -191,9 +208,9 @@ def compile_with_notice(work, say, after_s: float = 2.0) -> None:
 
 def run(args) -> int:
     from quadsitl.mavlink.tlog import TlogWriter
+    from quadsitl.runtime.tape import TapeWriter
     from quadsitl.runtime.server import Console, Server, freeze_heap, serve, wall_epoch
-    from quadsitl.autopilot.simulator import SimOptions, Simulator, warm_up
-    from quadsitl.autopilot.telemetry import Home
+    from quadsitl.autopilot.simulator import warm_up
 
     try:
         endpoints = endpoints_from_args(args.mavlink, args.instance)
@@ -206,11 +223,6 @@ def run(args) -> int:
     except OSError as exc:
         print(f"quadsitl sim: --eeprom {args.eeprom}: {exc.strerror or exc}", file=sys.stderr)
         return 2
-    opts = SimOptions(
-        personality=args.personality, config=config, count=args.count,
-        rate_hz=args.rate, start_altitude_m=args.start_altitude, home=Home(*args.home),
-        sysid=1 + args.instance, epoch_s=epoch, integrator=args.integrator, storage=storage,
-    )
     key = None
     if args.require_signing and not args.signing_key:
         print("quadsitl sim: --require-signing needs --signing-key FILE", file=sys.stderr)
@@ -230,8 +242,7 @@ def run(args) -> int:
         return 2
     compile_with_notice(warm_up, lambda text: print(text, file=sys.stderr, flush=True))
     try:
-        sim = Simulator(opts, [Link(ep.name, ep.remote, signing=Signing(key, require=args.require_signing)
-                                    if key else None) for ep in endpoints])
+        sim = _simulator(args, endpoints, epoch, config, storage, key)
     except ValueError as exc:
         print(f"quadsitl sim: {exc}", file=sys.stderr)
         return 2
@@ -241,6 +252,15 @@ def run(args) -> int:
         tlog = TlogWriter(args.tlog, epoch) if args.tlog else None
     except OSError as exc:
         print(f"quadsitl sim: --tlog {args.tlog}: {exc.strerror}", file=sys.stderr)
+        return 2
+    if args.tape and args.eeprom:
+        print("quadsitl sim: --tape cannot record a run with --eeprom (a replay could not start from "
+              "the same parameters)", file=sys.stderr)
+        return 2
+    try:
+        tape = TapeWriter(args.tape, args, epoch) if args.tape else None
+    except OSError as exc:
+        print(f"quadsitl sim: --tape {args.tape}: {exc.strerror}", file=sys.stderr)
         return 2
 
     if not _save_params(args, sim):
@@ -281,7 +301,8 @@ def run(args) -> int:
 
     server = Server(sim, endpoints, args.speed, tlog, lockstep=args.lockstep,
                     console=None if args.quiet else Console(say),
-                    on_ready=None if args.quiet else lambda: say(banner(args, endpoints, sim, web)))
+                    on_ready=None if args.quiet else lambda: say(banner(args, endpoints, sim, web)),
+                    tape=tape)
     freeze_heap()
     try:
         serve(server, args.duration)
@@ -297,6 +318,30 @@ def run(args) -> int:
             web.close()
     print(server.summary(), file=sys.stderr, flush=True)
     return 0 if _save_params(args, sim) else 1
+
+
+def _simulator(args, endpoints, epoch: float, config, storage, key):
+    """The Simulator `quadsitl sim ARGS` flies (ValueError if the options cannot be flown together)."""
+    from quadsitl.autopilot.simulator import SimOptions, Simulator
+    from quadsitl.autopilot.telemetry import Home
+
+    opts = SimOptions(
+        personality=args.personality, config=config, count=args.count,
+        rate_hz=args.rate, start_altitude_m=args.start_altitude, home=Home(*args.home),
+        sysid=1 + args.instance, epoch_s=epoch, integrator=args.integrator, storage=storage,
+    )
+    return Simulator(opts, [Link(ep.name, ep.remote, signing=Signing(key, require=args.require_signing)
+                                 if key else None) for ep in endpoints])
+
+
+def simulator_from_args(args, epoch: float):
+    """(endpoints, Simulator) as `quadsitl sim ARGS` builds them at this start epoch, without a
+    parameter storage (a replay's: runtime/tape.py). Raises EndpointError, ConfigError,
+    SigningKeyError or ValueError."""
+    endpoints = endpoints_from_args(args.mavlink, args.instance)
+    config, _ = _parameters(args)
+    key = load_key(args.signing_key) if args.signing_key else None
+    return endpoints, _simulator(args, endpoints, epoch, config, None, key)
 
 
 def web_block(rate_hz: float, speed: float) -> int:

@@ -18,6 +18,7 @@ from collections.abc import Callable
 
 from quadsitl.mavlink.endpoints import Endpoint
 from quadsitl.mavlink.tlog import TlogWriter
+from quadsitl.runtime.tcp import open_tcp
 from quadsitl.runtime.udp import LinkTransport, open_endpoint
 from quadsitl.runtime.clock import Pacer
 from quadsitl.autopilot.runner import Runner
@@ -78,9 +79,10 @@ class Server:
     def __init__(self, sim: Simulator, endpoints: list[Endpoint], speed: float,
                  tlog: TlogWriter | None = None, log: Callable[[str], None] | None = None,
                  lockstep: bool = False, console: Console | None = None,
-                 on_ready: Callable[[], None] | None = None) -> None:
+                 on_ready: Callable[[], None] | None = None, tape=None) -> None:
         """console: where flight events are printed (None: nowhere); on_ready: called once every
-        socket is bound, before the vehicles' first heartbeat (the CLI prints its banner there)."""
+        socket is bound, before the vehicles' first heartbeat (the CLI prints its banner there);
+        tape: a runtime/tape.py TapeWriter recording the session."""
         self.sim = sim
         self.console = console
         self.on_ready = on_ready
@@ -101,6 +103,9 @@ class Server:
         if tlog is not None:
             for li, link in enumerate(sim.links):
                 link.on_bytes = tlog.tap(li)
+        self.tape = tape
+        if tape is not None:
+            tape.attach(sim)
 
     async def run(self, stop: asyncio.Event, duration_s: float | None = None) -> None:
         loop = asyncio.get_running_loop()
@@ -109,13 +114,23 @@ class Server:
             runner = self.runner = Runner(sim)
             for li, (ep, link) in enumerate(zip(self.endpoints, sim.links)):
                 def on_datagram(data, addr, li=li):
+                    if self.tape is not None:
+                        self.tape.rx(li, addr, data)
                     runner.receive(li, data, addr)  # dispatched and answered at once
-                self.transports.append(await open_endpoint(loop, ep, link, on_datagram))
+                if ep.kind == "udp":
+                    self.transports.append(await open_endpoint(loop, ep, link, on_datagram))
+                else:
+                    self.transports.append(await open_tcp(loop, ep, link, on_datagram, lambda: sim.t))
             runner.transports = list(self.transports)
+            for li, ep in enumerate(self.endpoints):
+                if ep.impairment is not None:
+                    runner.impair(li, ep.impairment)
             if self.on_ready is not None:
                 self.on_ready()
             pacer = self.pacer = Pacer(sim.dt, self.speed, loop.time)
             started = loop.time()
+            if self.tape is not None:
+                self.tape.announce()
             runner.announce()
             self.ready.set()
             reported_overruns, next_report = 0, started + REPORT_EVERY_S
@@ -145,6 +160,8 @@ class Server:
                 tr.close()
             if self.tlog is not None:
                 self.tlog.close()
+            if self.tape is not None:
+                self.tape.close()
             if self.console is not None:
                 self.console.close()
 
@@ -187,7 +204,9 @@ class Server:
                 + f"\nquadsitl sim: {sum(link.stats.rx_messages for link in sim.links)} messages accepted, "
                 + f"{sum(link.stats.tx_messages for link in sim.links)} sent"
                 + f"\nquadsitl sim: dropped on purpose (not implemented): {_by_name(sim.counters.dropped)}; "
-                + f"not handled: {_by_name(sim.counters.unhandled)}")
+                + f"not handled: {_by_name(sim.counters.unhandled)}"
+                + "".join(f"\nquadsitl sim: impaired link {sim.links[tr.link].name}: {tr.describe()}"
+                          for tr in (self.runner.impaired() if self.runner else ())))
 
 
 def _by_name(counts) -> str:
