@@ -116,7 +116,10 @@ def attitude(x, qa, quat):
     return quat_from_euler_compiled(x[PHI], x[THETA], x[PSI])
 
 
-@njit(cache=True, inline="always")
+# Called, not inlined: inlined, this stage's code was compiled into every copy of the tick's loop
+# (the kernel's entry points each hold two), which made the first start's compilation ≈ 10× longer;
+# the call costs a few ns on vehicles that run this stage.
+@njit(cache=True)
 def control(w, dt, mode, mmax, mzmax, gains, mg, x, q, mem, cmd, grounded):
     """The geometric law for row w in its mode, on the estimate x and its attitude q; the same
     arguments and results as paper_pid.control (gains: the PID's, of which the ż loop's are read).

@@ -230,7 +230,8 @@ def advance(w, aux, dt, integrator, n_steps):
     once; parameters, gains and the mode are the row's and do not change within a call. The outputs
     nothing reads back (the applied thrust and moments, the P, I, D terms, the rotor speeds) are
     written for the last tick run: every column ends exactly as after n_steps single calls."""
-    _advance(w, aux, dt, integrator, n_steps, aux[:0])
+    # The one function that holds the tick's loop: compiled once, for advance and its traced form.
+    advance_traced(w, aux, dt, integrator, n_steps, aux[:0])
 
 
 @njit(cache=True, _nrt=False)
@@ -239,16 +240,12 @@ def advance_traced(w, aux, dt, integrator, n_steps, trace):
     12·n_steps floats; a vehicle stopped before or during the call repeats where it stopped): what
     a caller that needs every tick's state gets without a call per tick."""
     if w[S_STATUS] != 0.0:
-        for j in range(n_steps):
-            for c in range(12):
-                trace[12 * j + c] = w[c]
+        if trace.shape[0] != 0:
+            for j in range(n_steps):
+                for c in range(12):
+                    trace[12 * j + c] = w[c]
         return
-    _advance(w, aux, dt, integrator, n_steps, trace)
-
-
-@njit(cache=True, inline="always")
-def _advance(w, aux, dt, integrator, n_steps, trace):
-    if w[S_STATUS] != 0.0 or n_steps <= 0:
+    if n_steps <= 0:
         return
     ideal = actuators.ideal(w, aux)
     # Fleet gives a vehicle on the quaternion body an auxiliary record; one without stays Euler.

@@ -66,7 +66,10 @@ def current(e, r, p):
     return (e - math.sqrt(disc)) / (2.0 * r) if disc > 0.0 else e / (2.0 * r)
 
 
-@njit(cache=True, inline="always")
+# Called, not inlined: inlined, this stage's code was compiled into every copy of the tick's loop
+# (the kernel's entry points each hold two), which made the first start's compilation ≈ 10× longer;
+# the call costs a few ns on vehicles that run this stage.
+@njit(cache=True)
 def step(w, aux, dt, mot):
     """Draw the rotors' power (rotor speeds mot) for dt: the pack's current, charge used and
     terminal voltage, in aux."""

@@ -120,7 +120,10 @@ def _gust(w, aux, dt):
     return -g * math.cos(d), -g * math.sin(d)
 
 
-@njit(cache=True, inline="always")
+# Called, not inlined: inlined, this stage's code was compiled into every copy of the tick's loop
+# (the kernel's entry points each hold two), which made the first start's compilation ≈ 10× longer;
+# the call costs a few ns on vehicles that run this stage.
+@njit(cache=True)
 def wind(w, aux, dt, x, landed):
     """The wind (the air's NED velocity) over the tick from state x, and the stage's memory moved on
     in aux. No turbulence on the ground (as ArduPilot SITL)."""

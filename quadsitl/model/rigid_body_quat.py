@@ -106,7 +106,10 @@ def _twelve(psi_before, s):
     return (s[0], s[1], s[2], s[3], s[4], s[5], phi, theta, psi, s[10], s[11], s[12]), qa
 
 
-@njit(cache=True, inline="always")
+# Called, not inlined: inlined, this stage's code was compiled into every copy of the tick's loop
+# (the kernel's entry points each hold two), which made the first start's compilation ≈ 10× longer;
+# the call costs a few ns on vehicles that run this stage.
+@njit(cache=True)
 def euler_step(body, dt, x, qa, u, air=None):
     """One explicit-Euler step from the twelve states x (their φ, θ, ψ unread) and the quaternion qa
     with inputs u held: the new twelve states and quaternion. air: (drag coefficients, wind), or
@@ -115,7 +118,10 @@ def euler_step(body, dt, x, qa, u, air=None):
     return _twelve(x[PSI], _add(s, dt, _slope(body, s, u, air)))
 
 
-@njit(cache=True, inline="always")
+# Called, not inlined: inlined, this stage's code was compiled into every copy of the tick's loop
+# (the kernel's entry points each hold two), which made the first start's compilation ≈ 10× longer;
+# the call costs a few ns on vehicles that run this stage.
+@njit(cache=True)
 def rk4_step(body, dt, x, qa, u, air=None):
     """One classic RK4 step, as euler_step."""
     s = _thirteen(x, qa)
