@@ -38,7 +38,9 @@ CONDITIONS: dict[str, Callable[[], Config]] = {
 CONDITION_TEXT = {
     "ideal": "the paper's vehicle: Table 2 plant, Table 3 gains, ideal actuators, no moment limits",
     "realistic": "the realistic airframe: rotor speeds within [0, Ω_max], 30 ms motor lag, 10 ms "
-                 "delay, |M1|, |M2| ≤ 1.5 N·m, |M3| ≤ 0.3 N·m, anti-windup",
+                 "delay, |M1|, |M2| ≤ 1.5 N·m, |M3| ≤ 0.3 N·m, anti-windup, body drag, a 4S battery, "
+                 "and simulated sensors with the EKF in the loop (both controllers fly on its "
+                 "estimate; no wind)",
 }
 START_ALTITUDE_M = 1000.0  # high enough that no case reaches the ground (metrics.py checks)
 HOLD = 0.5  # SET_ATTITUDE_TARGET thrust with ATT_THR_MODE 1: ż reference 0
