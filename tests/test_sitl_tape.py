@@ -10,7 +10,7 @@ import time
 import pytest
 from pymavlink import mavutil
 
-from quadsitl.autopilot import telemetry
+from quadsitl.autopilot import battery_failsafe
 from quadsitl.runtime import tape
 from quadsitl.runtime.testing import SimProcess, free_udp_ports
 from tests.test_sitl_udp import wait
@@ -60,7 +60,7 @@ def test_a_recorded_udp_session_replays_byte_for_byte(recorded):
 
 
 def test_another_build_is_reported_with_the_first_message_that_differs(recorded, monkeypatch):
-    monkeypatch.setattr(telemetry, "BATTERY_MV", telemetry.BATTERY_MV + 1)  # a changed build
+    monkeypatch.setattr(battery_failsafe, "IDEAL_V", battery_failsafe.IDEAL_V + 0.001)  # a changed build
     result = tape.replay(str(recorded))
     assert not result.identical
     assert "SYS_STATUS" in result.difference and "voltage_battery" in result.difference
