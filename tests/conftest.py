@@ -22,7 +22,7 @@ if os.environ.get("CI"):
 # refuses to run, so a test that does fly fails and says so.
 LOGIC_MODULES = {
     "test_config", "test_mavlink_core", "test_mission_spec", "test_sitl_clock", "test_streams",
-    "test_viz_tlog", "test_trig",
+    "test_viz_tlog", "test_trig", "test_events",
 }
 
 

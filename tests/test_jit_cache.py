@@ -12,9 +12,12 @@ import quadsitl
 from quadsitl.core import jit_cache
 
 PACKAGE = Path(quadsitl.__file__).parent
-# One tick of free fall from rest, disarmed: the vertical speed after it is g·dt.
-FALL = ("from quadsitl.core.fleet import Fleet; f = Fleet(); f.reset(0, [0, 0, -10] + [0] * 9); "
-        "f.step(1); print(repr(float(f.ws[0, 5])))")
+# One explicit-Euler step of the quaternion body from rest with a unit roll moment: ṗ = M1/Ixx.
+# euler_step is a cached, called stage whose own file does not change in the test below; the
+# rate dynamics it compiles in are model/rigid_body.py's (the Euler body's, shared by both bodies).
+ROLL = ("import numpy as np; from quadsitl.model import rigid_body_quat as b; "
+        "x, qa = b.euler_step((1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 9.81), 0.01, np.zeros(12), "
+        "np.array([1.0, 0.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0, 0.0])); print(repr(float(x[9])))")
 
 
 def _copy(tmp_path: Path) -> Path:
@@ -55,21 +58,22 @@ def test_the_fingerprint_changes_with_a_stage(tmp_path):
 
 
 def test_an_edited_stage_runs_in_the_next_process_not_its_cached_predecessor(tmp_path):
-    """Run a tick in a copy of the package (compiling and caching it), double gravity in the
-    rigid body, run again: the new tick runs, though kernel.py itself did not change."""
+    """Run the quaternion body's step in a copy of the package (compiling and caching it), double
+    the roll moment's effect in the Euler body's rate dynamics it compiles in, run again: the new
+    code runs, though rigid_body_quat.py itself did not change (numba's own cache would not see it)."""
     copy = _copy(tmp_path)
     env = dict(os.environ, PYTHONPATH=str(tmp_path))
     env.pop("NUMBA_CACHE_DIR", None)
 
-    def fall() -> float:
-        out = subprocess.run([sys.executable, "-c", FALL], env=env, cwd=tmp_path, capture_output=True,
+    def roll_rate() -> float:
+        out = subprocess.run([sys.executable, "-c", ROLL], env=env, cwd=tmp_path, capture_output=True,
                              text=True, timeout=300, check=True)
         return float(out.stdout.strip())
 
-    assert fall() == 9.81 * 0.01
-    assert any((copy / "core" / "__pycache__").glob("kernel.*.nbi"))  # it was cached
+    assert roll_rate() == 0.01
+    assert any((copy / "model" / "__pycache__").glob("rigid_body_quat.*.nbi"))  # it was cached
     body = copy / "model" / "rigid_body.py"
     text = body.read_text()
-    assert "* T + g\n" in text
-    body.write_text(text.replace("* T + g\n", "* T + 2.0 * g\n"))
-    assert fall() == 2 * 9.81 * 0.01
+    assert "M1 / ixx," in text
+    body.write_text(text.replace("M1 / ixx,", "2.0 * M1 / ixx,"))
+    assert roll_rate() == 0.02

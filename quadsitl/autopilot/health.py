@@ -17,38 +17,40 @@ The counts are totals over all links and vehicles of the simulator; each vehicle
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import TYPE_CHECKING
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from quadsitl.mavlink.protocol import Link
+
 if TYPE_CHECKING:
-    from quadsitl.autopilot.simulator import Simulator
+    from quadsitl.autopilot.simulator import Counters, Onboard
 
 M = mavlink
 REPORT_PERIOD_S = 1.0
 U16 = 0xFFFF
 
 
-def _links(field: str) -> Callable[[Simulator], int]:
-    return lambda sim: sum(getattr(link.stats, field) for link in sim.links)
+def _links(field: str) -> Callable[[Health], int]:
+    return lambda h: sum(getattr(link.stats, field) for link in h.links)
 
 
-def _signing(field: str) -> Callable[[Simulator], int]:
-    return lambda sim: sum(getattr(link.signing.stats, field) for link in sim.links if link.signing is not None)
+def _signing(field: str) -> Callable[[Health], int]:
+    return lambda h: sum(getattr(link.signing.stats, field) for link in h.links if link.signing is not None)
 
 
-def _counter(field: str) -> Callable[[Simulator], int]:
-    return lambda sim: getattr(sim.counters, field)
+def _counter(field: str) -> Callable[[Health], int]:
+    return lambda h: getattr(h.counters, field)
 
 
-# name → (SYS_STATUS group 1..4, what it counts, how to read it)
-KINDS: dict[str, tuple[int, str, Callable[[Simulator], int]]] = {
+# name → (SYS_STATUS group 1..4, what it counts, how to read it from what Health watches)
+KINDS: dict[str, tuple[int, str, Callable[[Health], int]]] = {
     "BAD_FRAME": (1, "bytes that are not a MAVLink frame, or end in a truncated one",
-                  lambda sim: sum(link.stats.rx_bad - link.stats.rx_bad_crc for link in sim.links)),
+                  lambda h: sum(link.stats.rx_bad - link.stats.rx_bad_crc for link in h.links)),
     "BAD_CRC": (1, "frames with a wrong checksum", _links("rx_bad_crc")),
     "SP_REJECT": (2, "setpoints refused (non-finite, out of range, zero quaternion, thrust outside [0, 1])",
-                  lambda sim: sum(v.setpoints_rejected for v in sim.vehicles)),
+                  lambda h: sum(ob.vehicle.setpoints_rejected for ob in h.onboard)),
     "CMD_REJECT": (2, "commands answered other than ACCEPTED (nonsense parameters, unsupported, denied)",
                    _counter("commands_rejected")),
     "PARAM_REJ": (2, "PARAM_SET values refused (the value stays)", _counter("params_rejected")),
@@ -65,11 +67,16 @@ KINDS: dict[str, tuple[int, str, Callable[[Simulator], int]]] = {
 
 
 class Health:
-    """Counts per kind, the 1 Hz NAMED_VALUE_INT report, the rate-limited STATUSTEXT, SYS_STATUS sums."""
+    """Counts per kind, the 1 Hz NAMED_VALUE_INT report, the rate-limited STATUSTEXT, SYS_STATUS sums.
 
-    def __init__(self, sim: Simulator) -> None:
-        self.sim = sim
-        self._period_ticks = max(1, round(REPORT_PERIOD_S / sim.dt))
+    It watches the links, the simulator's counters and its vehicles, and speaks through `event`
+    (the simulator's STATUSTEXT to every peer)."""
+
+    def __init__(self, links: Sequence[Link], counters: Counters, onboard: Sequence[Onboard], dt: float,
+                 event: Callable[..., Any]) -> None:
+        self.links, self.counters, self.onboard, self.dt = links, counters, onboard, dt
+        self._event = event
+        self._period_ticks = max(1, round(REPORT_PERIOD_S / dt))
         self._last = {name: 0 for name in KINDS}
         self._last_datagrams = 0
         self._last_rejected = 0
@@ -78,7 +85,7 @@ class Health:
         self._fields: tuple[int, tuple[int, ...]] = (-1, ())  # (tick, SYS_STATUS sums) — one sum per tick
 
     def counts(self) -> dict[str, int]:
-        return {name: read(self.sim) for name, (_, _, read) in KINDS.items()}
+        return {name: read(self) for name, (_, _, read) in KINDS.items()}
 
     def rejected(self, counts: dict[str, int] | None = None) -> int:
         counts = self.counts() if counts is None else counts
@@ -86,7 +93,7 @@ class Health:
 
     def sys_status_fields(self) -> tuple[int, int, int, int, int, int]:
         """(drop_rate_comm, errors_comm, errors_count1..4), each saturated to uint16."""
-        tick = self.sim.counters.ticks
+        tick = self.counters.ticks
         if self._fields[0] == tick:  # every vehicle's SYS_STATUS of a tick reads the same sums
             return self._fields[1]
         counts = self.counts()
@@ -98,27 +105,28 @@ class Health:
         return fields
 
     def on_tick(self) -> None:
-        sim = self.sim
-        if sim.counters.ticks % self._period_ticks:
+        ticks = self.counters.ticks
+        if ticks % self._period_ticks:
             return
         counts = self.counts()
-        datagrams = sum(link.stats.rx_datagrams for link in sim.links)
+        datagrams = sum(link.stats.rx_datagrams for link in self.links)
         rejected = self.rejected(counts)
         d_datagrams, d_rejected = datagrams - self._last_datagrams, rejected - self._last_rejected
         self.drop_rate_cpct = min(10000, round(10000 * d_rejected / d_datagrams)) if d_datagrams > 0 else 0
         self._last_datagrams, self._last_rejected = datagrams, rejected
         grown = [f"{counts[k] - self._last[k]} {k}" for k in KINDS if counts[k] > self._last[k] and KINDS[k][0] > 0]
         self._last = counts
-        t_ms = round(sim.t * 1e3) & 0xFFFFFFFF
-        for v in sim.vehicles:
+        t = ticks * self.dt
+        t_ms = round(t * 1e3) & 0xFFFFFFFF
+        for ob in self.onboard:
             for name, n in counts.items():
                 if n:
                     msg = M.MAVLink_named_value_int_message(t_ms, name.encode(), min(n, 2**31 - 1))
-                    for link in sim.links:
-                        link.send(msg, v.sysid, sim.t, compid=M.MAV_COMP_ID_AUTOPILOT1)
+                    for link in self.links:
+                        link.send(msg, ob.vehicle.sysid, t, compid=M.MAV_COMP_ID_AUTOPILOT1)
         if grown:
             self.texts += 1
-            sim.event(M.MAV_SEVERITY_WARNING, "Input rejected in the last second: " + ", ".join(grown))
+            self._event(M.MAV_SEVERITY_WARNING, "Input rejected in the last second: " + ", ".join(grown))
 
     def summary(self) -> str:
         """One line for the server's exit report: the non-zero counts."""

@@ -18,17 +18,17 @@ A transport is anything with `send(datagram, addr)`; one that sets `coalesce = T
 receives the link's messages packed into datagrams (`Link.coalesced`), others one message per
 datagram. A link without a transport drops what it sends, counted in `undelivered`. `impair(link, ...)`
 puts a link's transport behind a bad link on purpose (autopilot/impair.py): its deliveries both ways
-are then scheduled here, on simulated time.
+are then scheduled here, on simulated time. The queue (core/events.py) is the one the offline
+scenario and the Monte-Carlo fly their timelines on.
 """
 
 from __future__ import annotations
 
-import heapq
-import itertools
 import math
 from collections.abc import Callable, Sequence
 from typing import Protocol
 
+from quadsitl.core.events import EventQueue
 from quadsitl.mavlink.impairment import LinkImpairment, parse as parse_impairment
 from quadsitl.mavlink.protocol import Addr
 from quadsitl.autopilot.impair import LINK_COMMAND, ImpairedTransport, command_query
@@ -51,8 +51,7 @@ class Runner:
         self.sim = sim
         self.transports: list[Transport | None] = list(transports) + [None] * (len(sim.links) - len(transports))
         self.undelivered = 0  # datagrams sent on a link that has no transport
-        self._queue: list[tuple[int, int, Callable[[], None]]] = []  # (tick due, order, action)
-        self._order = itertools.count()
+        self._queue = EventQueue()
         sim.command_hooks[LINK_COMMAND] = self._link_command
 
     @property
@@ -68,7 +67,7 @@ class Runner:
             action()
             self.flush()
         else:
-            heapq.heappush(self._queue, (due, next(self._order), action))
+            self._queue.at(due, action)
 
     def receive(self, link: int, datagram: bytes, addr: Addr, at: float | None = None) -> None:
         """A datagram from addr on link `link`, arriving now or at simulated time `at` (later, or
@@ -84,7 +83,7 @@ class Runner:
         if self._tick_of(t) <= self.sim.counters.ticks:
             action()
         else:
-            heapq.heappush(self._queue, (self._tick_of(t), next(self._order), action))
+            self._queue.at(self._tick_of(t), action)
 
     def impair(self, link: int, impairment: LinkImpairment | str) -> ImpairedTransport:
         """Make link `link` bad on purpose (autopilot/impair.py), or change how bad it is: a
@@ -128,15 +127,10 @@ class Runner:
         # The first tick index whose start time is ≥ t (to a nanosecond: 0.3 s is tick 30 at 100 Hz).
         return max(self.sim.counters.ticks, math.ceil(round(t / self.sim.dt, 9)))
 
-    def _run_due(self) -> None:
-        now = self.sim.counters.ticks
-        while self._queue and self._queue[0][0] <= now:
-            heapq.heappop(self._queue)[2]()
-
     # --- ticks -----------------------------------------------------------------------------
     def step(self) -> None:
         """The events due now, one tick, and what it sent handed to the transports."""
-        self._run_due()
+        self._queue.run_due(self.sim.counters.ticks)
         self.sim.step()
         self.flush()
 

@@ -92,6 +92,23 @@ class Counters:
     mission_rejected: int = 0  # mission-protocol messages answered with an error
 
 
+@dataclass(eq=False)
+class Onboard:
+    """Everything the simulator holds for one vehicle. A reboot renews what it restarts (the
+    autopilot, its telemetry, parameter table and calibration) and keeps what outlives it: the
+    parameter storage and the mission, fence and rally lists, as both autopilots keep them."""
+
+    storage: ParamStorage
+    mission_list: MissionProtocol
+    vehicle: Vehicle = None  # type: ignore[assignment]  (set by Simulator._start_vehicle)
+    telemetry: Telemetry = None  # type: ignore[assignment]
+    params: ParamTable = None  # type: ignore[assignment]
+    calibration: Any = None
+    mission_peer: tuple[int, Any] | None = None  # (link, address) of the last mission client
+    reported: tuple = ()  # (mode, armed) as last announced in a heartbeat
+    status: int = rec.STATUS_OK  # the physics' status as last announced
+
+
 class Simulator:
     def __init__(self, opts: SimOptions, links: list[Link]) -> None:
         if opts.personality not in PERSONALITIES:
@@ -112,42 +129,32 @@ class Simulator:
         if opts.storage is not None and opts.count != 1:
             raise ValueError("a parameter storage file holds one vehicle's parameters: use it with one vehicle")
         self.defaults = opts.config.for_personality(self.personality.name)
-        self.storages = [opts.storage or ParamStorage(self.personality.name, sysid=opts.sysid + i)
-                         for i in range(opts.count)]
         self.fleet = Fleet(self.defaults, n=opts.count, dt=self.dt, integrator=opts.integrator)
         self.sinks: list[Any] = []
         self.command_hooks: dict[int, Any] = {}  # command id → f(link, msg) → MAV_RESULT (a driver's own)
         self.counters = Counters()
         self.client_time_s = -1.0  # latest simulated time a lockstep client has acknowledged
-        self.attitude_sent_t = -1.0  # time of the latest ATTITUDE sent (what lockstep waits on)
         self.events: list[tuple[float, int, str]] = []
         self._text_id = 0
-        self.vehicles: list[Vehicle] = []
-        self.telemetry: list[Telemetry] = []
-        self.params: list[ParamTable] = []
-        self.calibrations: list = []
-        self.missions: list[MissionProtocol] = []  # per vehicle; kept across a reboot, as PX4 keeps them
-        self._mission_peer: list[tuple[int, Any] | None] = []  # (link, address) of the last mission client
-        self.health = Health(self)
+        self.onboard: list[Onboard] = []  # per vehicle, everything the simulator holds for it
+        self.health = Health(links, self.counters, self.onboard, self.dt, self.event)
         for i in range(opts.count):
-            self.vehicles.append(None)
-            self.telemetry.append(None)
-            self.params.append(None)
-            self.calibrations.append(None)
-            self.missions.append(MissionProtocol(opts.personality, opts.sysid + i, self._home_item(i),
-                                                 lambda mtype, i=i: self.vehicles[i].mission.mission_changed(mtype)))
-            self._mission_peer.append(None)
+            sysid = opts.sysid + i
+            self.onboard.append(Onboard(
+                opts.storage or ParamStorage(self.personality.name, sysid=sysid),
+                MissionProtocol(opts.personality, sysid, self._home_item(i),
+                                lambda mtype, i=i: self.onboard[i].vehicle.mission.mission_changed(mtype))))
             self._start_vehicle(i)
-        self.stream_groups = [StreamGroup(len(self.vehicles)) for _ in links]
+        self.stream_groups = [StreamGroup(len(self.onboard)) for _ in links]
         self.streams = [g.streams for g in self.stream_groups]  # [link][vehicle]
-        self._streamer = Streamer(self)
+        self._streamer = Streamer(links, self.stream_groups, self.onboard, self.fleet, self.counters)
         self._handlers = {
             "COMMAND_LONG": self._on_command, "COMMAND_INT": self._on_command,
             "SET_MODE": self._on_set_mode,
             "SET_ATTITUDE_TARGET": lambda li, rx, v: v.on_attitude_target(rx.msg, self.t),
             "SET_POSITION_TARGET_LOCAL_NED": lambda li, rx, v: v.on_position_target(rx.msg, self.t),
             "SET_POSITION_TARGET_GLOBAL_INT": lambda li, rx, v: v.on_global_position_target(
-                rx.msg, self.t, self.telemetry[v.i].to_ned),
+                rx.msg, self.t, self.onboard[v.i].telemetry.to_ned),
             "PARAM_REQUEST_LIST": self._on_param_list, "PARAM_REQUEST_READ": self._on_param_read,
             "PARAM_SET": self._on_param_set,
             "FILE_TRANSFER_PROTOCOL": lambda li, rx, v: self._reply(li, rx, v, services.ftp_reply(rx.msg)),
@@ -162,31 +169,31 @@ class Simulator:
             "LOG_REQUEST_LIST": lambda li, rx, v: self._reply(li, rx, v, services.log_entry_reply(rx.msg)),
         }
         if self.personality.name == "ardupilot":  # ArduCopter's accel calibration reads a GCS's ACKs
-            self._handlers["COMMAND_ACK"] = lambda li, rx, v: self.calibrations[v.i].on_command_ack(rx.msg, self.t)
-        self._reported = [(v.mode, v.armed) for v in self.vehicles]
+            self._handlers["COMMAND_ACK"] = lambda li, rx, v: self.onboard[v.i].calibration.on_command_ack(
+                rx.msg, self.t)
         self._seen = None  # (status column, armed column, modes) when last compared
-        self._status = [rec.STATUS_OK] * len(self.vehicles)
         self._consumed, self._not_implemented = services.ignored(opts.personality)
 
     def _start_vehicle(self, i: int) -> None:
         """Vehicle i in its start condition (landed and disarmed, or hovering at --start-altitude),
         with its defaults and the parameters stored over them."""
-        opts = self.opts
-        self.fleet.set_config(i, self.storages[i].apply(self.defaults))
+        opts, ob = self.opts, self.onboard[i]
+        self.fleet.set_config(i, ob.storage.apply(self.defaults))
         self.fleet.reset(i, [0, 0, -opts.start_altitude_m] + [0] * 9, armed=opts.start_altitude_m > 0)
-        v = Vehicle(self.fleet, i, opts.sysid + i, self.personality, self._emitter(i))
-        self.vehicles[i] = v
+        v = ob.vehicle = Vehicle(self.fleet, i, opts.sysid + i, self.personality, self._emitter(i))
         v.tell_air()  # a wind its parameters set that cannot move it: say so
-        self.telemetry[i] = Telemetry(v, opts.home.offset(0.0, VEHICLE_SPACING_M * i), opts.epoch_s,
-                                      opts.messages)
-        self.telemetry[i].errors = self.health.sys_status_fields
-        self.params[i] = ParamTable(v, self.storages[i], self.defaults)
-        self.calibrations[i] = calibration.for_personality(
+        tel = ob.telemetry = Telemetry(v, opts.home.offset(0.0, VEHICLE_SPACING_M * i), opts.epoch_s,
+                                       opts.messages)
+        tel.errors = self.health.sys_status_fields
+        ob.params = ParamTable(v, ob.storage, self.defaults)
+        ob.calibration = calibration.for_personality(
             self.personality.name, lambda sev, text, console: self.event(sev, text, i, console),
             lambda li, msg: self._send_safely(self.links[li], lambda: msg, v.sysid))
-        v.mission = MissionExecutor(v, self.missions[i], self.telemetry[i].to_ned)
-        v.geofence = Geofence(v, self.missions[i], self.telemetry[i].to_ned)
-        v.rally = Rally(v, self.missions[i], self.telemetry[i].to_ned)
+        v.mission = MissionExecutor(v, ob.mission_list, tel.to_ned)
+        v.geofence = Geofence(v, ob.mission_list, tel.to_ned)
+        v.rally = Rally(v, ob.mission_list, tel.to_ned)
+        ob.reported = (v.mode, v.armed)
+        ob.status = rec.STATUS_OK
 
     def reboot(self, i: int) -> None:
         """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: back to the start condition, with the stored
@@ -194,6 +201,24 @@ class Simulator:
         autopilots); simulated time goes on."""
         self._start_vehicle(i)
         self.event(M.MAV_SEVERITY_NOTICE, "Rebooted: back to the start condition", i)
+
+    # --- per-vehicle views (read-only; the one copy is `onboard`) -----------------------------
+    @property
+    def vehicles(self) -> list[Vehicle]:
+        return [ob.vehicle for ob in self.onboard]
+
+    @property
+    def telemetry(self) -> list[Telemetry]:
+        return [ob.telemetry for ob in self.onboard]
+
+    @property
+    def params(self) -> list[ParamTable]:
+        return [ob.params for ob in self.onboard]
+
+    @property
+    def attitude_sent_t(self) -> float:
+        """Time of the latest ATTITUDE sent (what a lockstep client waits on)."""
+        return self._streamer.attitude_sent_t
 
     # --- time ------------------------------------------------------------------------------
     @property
@@ -215,7 +240,7 @@ class Simulator:
         """STATUSTEXT to every peer of every link, and (unless console is False: a calibration's
         progress lines) to the sinks' on_event."""
         t = self.t
-        sysid = self.vehicles[vehicle].sysid if self.vehicles else self.opts.sysid
+        sysid = self.opts.sysid + vehicle
         self.events.append((t, sysid, text))
         del self.events[:-200]
         for msg in self._statustext(severity, text):
@@ -247,9 +272,9 @@ class Simulator:
     def step(self) -> None:
         """One tick: mode logic at t, one kernel call for every vehicle, then telemetry at t + dt."""
         t = self.t
-        for v, cal in zip(self.vehicles, self.calibrations):
-            v.update(t, self.dt)
-            cal.update(t)
+        for ob in self.onboard:
+            ob.vehicle.update(t, self.dt)
+            ob.calibration.update(t)
         self._mission_tick(t)
         self.fleet.step(1)
         self.counters.ticks += 1
@@ -262,7 +287,7 @@ class Simulator:
 
     def _stream(self) -> None:
         """The telemetry due on every link, each message packed once (telemetry_batch)."""
-        self._streamer.stream()
+        self._streamer.stream(self.t, self.now_us)
 
     def _send_safely(self, link: Link, build, sysid: int, to=None) -> None:
         """Build and queue one message; a value MAVLink cannot carry (a diverged state beyond
@@ -277,28 +302,29 @@ class Simulator:
         from heartbeats); the 1 Hz stream carries on unchanged."""
         # Most ticks nothing changed: one look at the status, landed and armed columns and the modes.
         ws = self.fleet.ws
-        seen = (ws[:, rec.S_STATUS : rec.S_ARMED + 1].tobytes(), [v.mode for v in self.vehicles])
+        seen = (ws[:, rec.S_STATUS : rec.S_ARMED + 1].tobytes(), [ob.vehicle.mode for ob in self.onboard])
         if seen == self._seen:
             return
         self._seen = seen
-        for i, v in enumerate(self.vehicles):
+        for i, ob in enumerate(self.onboard):
+            v = ob.vehicle
             status = self.fleet.status(i)
-            if status != self._status[i]:
-                self._status[i] = status
+            if status != ob.status:
+                ob.status = status
                 self.event(M.MAV_SEVERITY_CRITICAL, "Vehicle " + rec.STATUS_TEXT[status], i)
             now = (v.mode, v.armed)
-            if now != self._reported[i]:
-                if v.mode != self._reported[i][0]:  # no STATUSTEXT: clients read modes from heartbeats
+            if now != ob.reported:
+                if v.mode != ob.reported[0]:  # no STATUSTEXT: clients read modes from heartbeats
                     self._tell_sinks(v.sysid, f"Mode: {v.mode.name}")
-                self._reported[i] = now
+                ob.reported = now
                 for link in self.links:
-                    self._send_safely(link, lambda: self.telemetry[i].heartbeat(self.t), v.sysid)
+                    self._send_safely(link, lambda: ob.telemetry.heartbeat(self.t), v.sysid)
 
     def announce(self) -> None:
         """A heartbeat from every vehicle at once (start-up: the vehicle speaks first)."""
         for link in self.links:
-            for tel, v in zip(self.telemetry, self.vehicles):
-                link.send(tel.heartbeat(self.t), v.sysid, self.t, compid=COMPID)
+            for ob in self.onboard:
+                link.send(ob.telemetry.heartbeat(self.t), ob.vehicle.sysid, self.t, compid=COMPID)
 
     # --- receiving -------------------------------------------------------------------------
     def receive(self, link_index: int, datagram: bytes, addr) -> None:
@@ -311,15 +337,15 @@ class Simulator:
         tc = getattr(msg, "target_component", 0)
         if tc not in (0, COMPID):
             return []
-        return [v for v in self.vehicles if ts in (0, v.sysid)]
+        return [ob.vehicle for ob in self.onboard if ts in (0, ob.vehicle.sysid)]
 
     def dispatch(self, li: int, rx: Received) -> None:
         msg = rx.msg
         kind = dialects.name(msg)
         if kind is None:  # an id outside the dialect: counted by the link (rx_unknown), not acted on
             return
-        for v in self.vehicles:  # what keeps the GCS link alive (failsafe.py)
-            v.failsafe.heard(msg, self.t)
+        for ob in self.onboard:  # what keeps the GCS link alive (failsafe.py)
+            ob.vehicle.failsafe.heard(msg, self.t)
         if kind == "PING":
             self._reply_any(li, rx, services.ping_reply(msg))
             return
@@ -356,7 +382,7 @@ class Simulator:
 
     def _reply_any(self, li: int, rx: Received, msg) -> None:
         if msg is not None:
-            for v in self._targets(rx.msg) or self.vehicles[:1]:
+            for v in self._targets(rx.msg) or [self.onboard[0].vehicle]:
                 self._reply(li, rx, v, msg)
 
     # --- handlers --------------------------------------------------------------------------
@@ -375,9 +401,9 @@ class Simulator:
             self.reboot(v.i)
 
     def _context(self, li: int, v: Vehicle, frame: int | None = None) -> commands.CommandContext:
-        return commands.CommandContext(v, self.telemetry[v.i], self.streams[li][v.i], self.t, self.now_us,
-                                       frame=frame, params=self.params[v.i],
-                                       calibration=self.calibrations[v.i], link=li)
+        ob = self.onboard[v.i]
+        return commands.CommandContext(v, ob.telemetry, self.streams[li][v.i], self.t, self.now_us,
+                                       frame=frame, params=ob.params, calibration=ob.calibration, link=li)
 
     def _on_mission_item(self, li: int, rx: Received, v: Vehicle) -> None:
         """MISSION_ITEM(_INT): an item of an upload, or (ArduCopter, current = 2 or 3, whatever the
@@ -392,8 +418,9 @@ class Simulator:
 
     def _on_mission(self, li: int, rx: Received, v: Vehicle) -> None:
         """The mission protocol (mission_protocol.py); its STATUSTEXTs go out as events."""
-        self._mission_peer[v.i] = (li, rx.addr)
-        protocol = self.missions[v.i]
+        ob = self.onboard[v.i]
+        ob.mission_peer = (li, rx.addr)
+        protocol = ob.mission_list
         before = protocol.rejected
         self._mission_replies(v, li, rx.addr, protocol.handle(rx.msg, self.t))
         self.counters.mission_rejected += protocol.rejected - before
@@ -413,20 +440,21 @@ class Simulator:
     def _mission_tick(self, t: float) -> None:
         """The mission protocols' re-requests and timeouts, to each vehicle's mission client, and
         MISSION_CURRENT once a second of simulated time (MavlinkMissionManager's 1 Hz)."""
-        for v, protocol, peer in zip(self.vehicles, self.missions, self._mission_peer):
-            if peer is not None:
-                self._mission_replies(v, *peer, protocol.tick(t))
+        for ob in self.onboard:
+            if ob.mission_peer is not None:
+                self._mission_replies(ob.vehicle, *ob.mission_peer, ob.mission_list.tick(t))
         if self.counters.ticks % self._ticks_per_s == 0:
-            for v in self.vehicles:
-                v.mission.outbox.append(v.mission.current_message())
+            for ob in self.onboard:
+                ob.vehicle.mission.outbox.append(ob.vehicle.mission.current_message())
         self._send_mission_news()
 
     def _send_mission_news(self) -> None:
         """MISSION_CURRENT and MISSION_ITEM_REACHED from the mission executors, and ORBIT_EXECUTION_STATUS
         from an orbit, to every link."""
-        for v, tel in zip(self.vehicles, self.telemetry):
+        for ob in self.onboard:
+            v = ob.vehicle
             news, v.mission.outbox = v.mission.outbox, []
-            status = v.orbit.status_message(self.t, tel)  # ORBIT_EXECUTION_STATUS while orbiting
+            status = v.orbit.status_message(self.t, ob.telemetry)  # ORBIT_EXECUTION_STATUS while orbiting
             if status is not None:
                 news.append(status)
             for msg in news:
@@ -436,7 +464,7 @@ class Simulator:
     def _home_item(self, i: int):
         """ArduPilot's mission item 0: the current home (AMSL)."""
         def item() -> Item:
-            h = self.telemetry[i].home
+            h = self.onboard[i].telemetry.home
             return Item(0, M.MAV_FRAME_GLOBAL, M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0.0, 0.0, 0.0, 0.0,
                         round(h.lat_deg * 1e7), round(h.lon_deg * 1e7), h.alt_m, M.MAV_MISSION_TYPE_MISSION)
         return item
@@ -450,18 +478,18 @@ class Simulator:
         v.set_mode(mode, self.t)
 
     def _on_param_list(self, li: int, rx: Received, v: Vehicle) -> None:
-        table = self.params[v.i]
+        table = self.onboard[v.i].params
         for name in table.names:
             self._reply(li, rx, v, table.value_message(name))
 
     def _on_param_read(self, li: int, rx: Received, v: Vehicle) -> None:
-        table = self.params[v.i]
+        table = self.onboard[v.i].params
         name = table.lookup(rx.msg.param_id, rx.msg.param_index)
         if name is not None:  # unknown names (e.g. QGC's _HASH_CHECK) get no answer, as PX4
             self._reply(li, rx, v, table.value_message(name))
 
     def _on_param_set(self, li: int, rx: Received, v: Vehicle) -> None:
-        table = self.params[v.i]
+        table = self.onboard[v.i].params
         msg = rx.msg
         name, error = table.set(msg.param_id, msg.param_value, msg.param_type, self.t)
         if name is None:  # a name the vehicle does not have: the autopilot's own answer
@@ -490,11 +518,11 @@ class Simulator:
 
     # --- introspection ---------------------------------------------------------------------
     def status_line(self) -> str:
-        v = self.vehicles[0]
+        v = self.onboard[0].vehicle
         w = v.row
         return (f"t={self.t:8.2f} s  {v.mode.name:<12} {'ARMED' if v.armed else 'disarmed':<8} "
                 f"z={w[rec.Z]:7.2f} m  roll={math.degrees(w[rec.PHI]):6.1f}° "
                 f"pitch={math.degrees(w[rec.THETA]):6.1f}°")
 
 
-__all__ = ["Simulator", "SimOptions", "Counters"]
+__all__ = ["Simulator", "SimOptions", "Counters", "Onboard"]

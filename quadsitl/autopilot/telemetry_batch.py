@@ -13,6 +13,7 @@ encoders here, which raise or pack exactly as pymavlink does.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -22,7 +23,10 @@ from quadsitl.mavlink.fastpack import ERRORS, frame, layout, payload_of
 from quadsitl.autopilot.messages import PAYLOAD_MAX, times
 
 if TYPE_CHECKING:
-    from quadsitl.autopilot.simulator import Simulator
+    from quadsitl.autopilot.simulator import Counters, Onboard
+    from quadsitl.autopilot.telemetry import StreamGroup
+    from quadsitl.core.fleet import Fleet
+    from quadsitl.mavlink.protocol import Link
 
 M = mavlink
 COMPID = M.MAV_COMP_ID_AUTOPILOT1
@@ -68,37 +72,40 @@ class _Set:
 
 
 class Streamer:
-    """Sends the telemetry due at the current tick on every link (Simulator._stream)."""
+    """Sends the telemetry due at the current tick on every link (Simulator._stream): it reads the
+    links' stream timers, the vehicles' telemetry and the fleet's reported rows, and counts in
+    `counters.telemetry_errors` what it could not encode."""
 
-    def __init__(self, sim: Simulator) -> None:
-        self.sim = sim
-        self.enc = sim.telemetry[0].encoders
+    def __init__(self, links: Sequence[Link], groups: Sequence[StreamGroup], onboard: Sequence[Onboard],
+                 fleet: Fleet, counters: Counters) -> None:
+        self.links, self.groups, self.onboard, self.fleet, self.counters = links, groups, onboard, fleet, counters
+        self.attitude_sent_t = -1.0  # time of the latest ATTITUDE sent (what a lockstep client waits on)
+        self.enc = onboard[0].telemetry.encoders
         self._groups: dict[int, tuple[int, _Set, list[int]]] = {}  # link → (group version, followers, others)
         self._singles: dict[tuple[int, int], _Set] = {}
         self._due: dict[tuple[int, ...], _Due] = {}
         self._out = np.zeros(0, dtype=np.uint8)
         self._ends = np.zeros(0, dtype=np.int64)
-        self._consts = np.zeros((len(sim.vehicles), self.enc.n_constants))
+        self._consts = np.zeros((len(onboard), self.enc.n_constants))
 
-    def stream(self) -> None:
-        sim = self.sim
-        now_us = sim.now_us
+    def stream(self, t: float, now_us: int) -> None:
+        """Everything due at simulated time t (now_us: the same in whole microseconds)."""
         tick = None  # most ticks at 100 Hz have nothing due
-        for li, link in enumerate(sim.links):
+        for li, link in enumerate(self.links):
             if not link.has_peers:
                 continue
-            group = sim.stream_groups[li]
+            group = self.groups[li]
             due = group.due(now_us)  # the timers of every vehicle that has not changed its own
             found = self._groups.get(li)
             if found is None or found[0] != group.version:
                 found = self._followers(li, link, group)
             if due and found[1].n:
-                tick = tick or _Tick(sim)
+                tick = tick or _Tick(self, t)
                 self._send(link, found[1], due, tick)
             for vi in found[2]:
-                own = sim.streams[li][vi].due(now_us)
+                own = group.streams[vi].due(now_us)
                 if own:
-                    tick = tick or _Tick(sim)
+                    tick = tick or _Tick(self, t)
                     self._send(link, self._single(li, link, vi), tuple(own), tick)
 
     def _send(self, link, vehicles: _Set, due: tuple[int, ...], tick: _Tick) -> None:
@@ -116,9 +123,9 @@ class Streamer:
                 e.seq = s
         link.send_frames(buf, ends, tick.t)
         if refused:
-            self.sim.counters.telemetry_errors += refused
+            self.counters.telemetry_errors += refused
         if ATTITUDE in due:
-            self.sim.attitude_sent_t = tick.t
+            self.attitude_sent_t = tick.t
 
     def _frame(self, vehicles: _Set, due: tuple[int, ...], seqs: bytes, tick: _Tick):
         """(frames, their end offsets, the sequence numbers after them, messages refused)."""
@@ -176,7 +183,7 @@ class Streamer:
         """(group version, the vehicles on the link's shared timers, the indices of the others),
         kept until a vehicle leaves the group."""
         members = np.flatnonzero(group.following).tolist()
-        sysids = [self.sim.vehicles[i].sysid for i in members]
+        sysids = [self.onboard[i].vehicle.sysid for i in members]
         found = self._groups[li] = (group.version, _Set(members, link.encoders(sysids, COMPID), sysids),
                                     np.flatnonzero(~group.following).tolist())
         return found
@@ -184,7 +191,7 @@ class Streamer:
     def _single(self, li: int, link, vi: int) -> _Set:
         key = (li, vi)
         found = self._singles.get(key)
-        sysid = self.sim.vehicles[vi].sysid
+        sysid = self.onboard[vi].vehicle.sysid
         if found is None or int(found.sysids[0]) != sysid:
             found = self._singles[key] = _Set([vi], link.encoders([sysid], COMPID), [sysid])
         return found
@@ -199,10 +206,10 @@ class _Tick:
     """What one tick's telemetry computes once for every link: the times, the vehicle constants,
     the payloads packed in Python (None where a value cannot be carried), the runs of frames."""
 
-    __slots__ = ("sim", "t", "payloads", "runs", "_constants", "_times", "_ws")
+    __slots__ = ("streamer", "t", "payloads", "runs", "_constants", "_times", "_ws")
 
-    def __init__(self, sim: Simulator) -> None:
-        self.sim, self.t = sim, sim.t
+    def __init__(self, streamer: Streamer, t: float) -> None:
+        self.streamer, self.t = streamer, t
         self.payloads: dict[tuple[int, int], bytes | None] = {}
         self.runs: dict[tuple, tuple] = {}
         self._constants = self._times = self._ws = None
@@ -210,7 +217,7 @@ class _Tick:
     def reported_ws(self) -> np.ndarray:
         """The rows as the autopilots report them (Fleet.reported_ws), once per tick."""
         if self._ws is None:
-            self._ws = self.sim.fleet.reported_ws()
+            self._ws = self.streamer.fleet.reported_ws()
         return self._ws
 
     def times(self) -> tuple[int, int, int]:
@@ -221,9 +228,10 @@ class _Tick:
     def constants(self, streamer: Streamer) -> np.ndarray:
         if self._constants is None:
             consts = streamer._consts
-            if consts.shape[0] != len(self.sim.telemetry):
-                consts = streamer._consts = np.zeros((len(self.sim.telemetry), streamer.enc.n_constants))
-            consts[:] = [streamer.enc.constants(tel) for tel in self.sim.telemetry]
+            onboard = streamer.onboard
+            if consts.shape[0] != len(onboard):
+                consts = streamer._consts = np.zeros((len(onboard), streamer.enc.n_constants))
+            consts[:] = [streamer.enc.constants(ob.telemetry) for ob in onboard]
             self._constants = consts
         return self._constants
 
@@ -232,7 +240,7 @@ class _Tick:
         found = self.payloads.get(key, _MISSING)
         if found is _MISSING:
             try:
-                found = payload(self.sim.telemetry[vi], msg_id, self.t)
+                found = payload(self.streamer.onboard[vi].telemetry, msg_id, self.t)
             except ERRORS:
                 found = None
             self.payloads[key] = found

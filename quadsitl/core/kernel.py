@@ -34,8 +34,9 @@ tick reads (the applied thrust and moments, the P, I, D terms, the ideal mixer's
 written for the last tick only: every column ends bit for bit as after n calls of one tick.
 
 numba keys each compiled function's on-disk cache on its own file only, and the tick inlines the
-stages from other files: core/jit_cache.py drops the cached machine code whenever any of them
-changes, so an edited stage is never run stale.
+stages from other files: core/jit_cache.py (run by `import quadsitl`, before anything compiled is
+called) drops the cached machine code whenever any of them changes, so an edited stage is never run
+stale.
 """
 
 from __future__ import annotations
@@ -44,7 +45,6 @@ import numpy as np
 from numba import njit
 
 from quadsitl.control import geometric, outer_loop, paper_pid
-from quadsitl.core import jit_cache
 from quadsitl.core.record import (
     AIRSPEED, I_VX, I_VY, WIND_D, WIND_E, WIND_N, C_MODE, C_P, C_PHI, C_PSI, C_THETA, C_ZDOT, E_PITCH, E_ROLL, E_YAW, E_ZVEL, G_AWU, G_M_MAX,
     G_MZ_MAX, I_PITCH, I_ROLL, I_YAW, I_ZVEL, K_BODY, K_G, K_MASS, K_TILT_GUARD, MODE_POS_XY,
@@ -58,8 +58,6 @@ from quadsitl.estimation import ekf, truth
 from quadsitl.model import (
     aerodynamics, actuators, battery, contact, environment, rigid_body, rigid_body_quat, sensors,
 )
-
-jit_cache.drop_if_stale()
 
 EULER, RK4 = 0, 1
 INTEGRATORS = {"euler": EULER, "rk4": RK4}

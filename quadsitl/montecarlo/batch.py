@@ -18,6 +18,7 @@ import numpy as np
 from numba import njit, prange
 
 from quadsitl.core import kernel
+from quadsitl.core.events import EventQueue
 from quadsitl.core import record as rec
 from quadsitl.core.fleet import GUST_PARAMS, Fleet, aux_records, needs_aux
 from quadsitl.core.params import PARAMS
@@ -185,10 +186,18 @@ def fly_chunk(study: Study, start: int, stop: int) -> dict[str, np.ndarray]:
     acc = np.zeros((n, 4, 4))
     acc[:, :, 2] = -1.0
     integrator = kernel.INTEGRATORS[scenario.integrator]
-    for k_start, k_stop, actions in plan.segments():
-        for action in actions:
-            auxs = _apply(action, ws, auxs, scenario, start)
+
+    def apply(action: Action) -> None:
+        nonlocal auxs  # an entry may give the chunk its auxiliary record
+        auxs = _apply(action, ws, auxs, scenario, start)
+
+    def segment(k_start: int, k_stop: int) -> None:
         fly(ws, auxs, scenario.dt, integrator, k_start, k_stop, cmd, k0, k1, acc)
+
+    queue = EventQueue()  # the runner's queue (core/events.py), flown in whole segments
+    for action in plan.actions:
+        queue.at(action.k, lambda a=action: apply(a))
+    queue.fly(0, scenario.n_steps, segment)
     t = np.arange(scenario.n_steps + 1) * scenario.dt
     metrics = _metrics(acc, cmd, k0, k1, t)
     if len(plan.windows) < len(CHANNELS):

@@ -167,7 +167,7 @@ def banner(args, endpoints, sim, web=None) -> str:
     if args.params:
         lines.append(f"  parameters from {args.params}")
     if args.eeprom:
-        lines.append(f"  parameter storage {args.eeprom} ({len(sim.storages[0].saved)} stored)")
+        lines.append(f"  parameter storage {args.eeprom} ({len(sim.onboard[0].storage.saved)} stored)")
     if args.tlog:
         lines.append(f"  recording to {args.tlog}")
     if getattr(args, "tape", None):
@@ -362,7 +362,7 @@ def _fleet_view(sim) -> dict:
     cache: dict[int, tuple] = {}  # vehicle → (mission list, fence list, their Plan)
 
     def plan_source(i: int):
-        protocol = sim.missions[i]
+        protocol = sim.onboard[i].mission_list
         lists = (protocol.lists[MISSION], protocol.lists[FENCE])
         seen = cache.get(i)  # a stored list is replaced whole on every change
         if seen is None or seen[0] is not lists[0] or seen[1] is not lists[1]:

@@ -1,7 +1,8 @@
 """Fly a Scenario offline: apply each timeline entry at its time and record every tick.
 
-The horizon is split only where the timeline has an entry, and each segment is one call of the
-compiled kernel, so the paper's 200 steps cost one call. What an entry writes, and the window each
+The timeline's entries are actions on the event queue the SITL's runner uses (core/events.py); the
+horizon is split only where one is due, and each segment between them is one call of the compiled
+kernel, so the paper's 200 steps cost one call. What an entry writes, and the window each
 channel's metrics are taken over, come from timeline.plan: the Monte-Carlo flies the same plan.
 """
 
@@ -10,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from quadsitl.core import record as rec
+from quadsitl.core.events import EventQueue
 from quadsitl.core.fleet import Fleet, attitude_from_euler
 from quadsitl.estimation import accuracy
 from quadsitl.scenario import timeline
@@ -45,13 +47,15 @@ def run(scenario: Scenario, initial_row: np.ndarray | None = None) -> RunResult:
     sensed = bool(scenario.config.sensors.enabled)
     cols = RECORDED + ESTIMATE if sensed else RECORDED
     chunks = []
-    for k0, k1, actions in plan.segments():
-        for action in actions:
-            _apply(fleet, action)
+
+    def segment(k0: int, k1: int) -> None:
         out = fleet.record(k1 - k0, cols)[:, 0, :]
         chunks.append(out if not chunks else out[1:])
-    for action in plan.at_end():
-        _apply(fleet, action)
+
+    queue = EventQueue()
+    for action in plan.actions:
+        queue.at(action.k, lambda a=action: _apply(fleet, a))
+    queue.fly(0, n, segment)
     data = np.concatenate(chunks) if chunks else fleet.record(0, cols)[:, 0, :]
 
     # Row k + 1 of the recording holds what tick k computed from state k: shift it back by one.

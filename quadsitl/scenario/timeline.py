@@ -188,18 +188,6 @@ class Plan:
     actions: tuple[Action, ...]
     windows: dict[str, Window] = field(default_factory=dict)
 
-    def segments(self) -> list[tuple[int, int, list[Action]]]:
-        """(k0, k1, the actions at k0) for each stretch flown in one call."""
-        bounds = sorted({0, self.n_steps} | {a.k for a in self.actions})
-        return [(a, b, [x for x in self.actions if x.k == a]) for a, b in zip(bounds[:-1], bounds[1:])]
-
-    def at_end(self) -> list[Action]:
-        """Actions at the horizon's last step, after which nothing flies (they set the last row's
-        commands only)."""
-        if self.n_steps == 0:
-            return []
-        return [a for a in self.actions if a.k == self.n_steps]
-
 
 def _takes_over(key: str, channel_key: str) -> bool:
     f, c = FIELDS[key], FIELDS[channel_key]
