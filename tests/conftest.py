@@ -1,9 +1,14 @@
+import contextlib
+import fcntl
 import os
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
 from hypothesis import settings
+
+import quadsitl  # noqa: F401  (drops stale compiled code once, before the workers start: core/jit_cache.py)
 
 sys.path.insert(0, str(Path(__file__).parent))
 
@@ -54,3 +59,31 @@ def _compiled_code_in_the_cache(request):
     from quadsitl.autopilot.simulator import warm_up
 
     warm_up()
+
+
+# bin/test runs the suite on two pytest-xdist workers. The few tests that measure the wall clock
+# (a rate kept up, a deadline met) are marked `exclusive` and run while no other test runs: every
+# test holds a shared lock for its duration, an exclusive one the lock alone. A gate taken before
+# either keeps a waiting exclusive test from being overtaken by the other worker's next tests.
+@contextlib.contextmanager
+def _turn(exclusive: bool):
+    base = Path(tempfile.gettempdir()) / f"quadsitl-tests-{os.environ['PYTEST_XDIST_TESTRUNUID']}"
+    with open(f"{base}.gate", "a") as gate, open(f"{base}.lock", "a") as lock:
+        fcntl.flock(gate, fcntl.LOCK_EX)
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH)
+        finally:
+            fcntl.flock(gate, fcntl.LOCK_UN)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    if "PYTEST_XDIST_TESTRUNUID" not in os.environ:  # one process: nothing runs beside a test
+        yield
+        return
+    with _turn(item.get_closest_marker("exclusive") is not None):
+        yield

@@ -222,26 +222,33 @@ def test_streamed_ticks_are_pymavlink_bytes_on_random_and_edge_states(n, signing
 
 
 def test_an_edited_definition_changes_the_signed_and_the_unsigned_link_alike():
-    """ATTITUDE's roll defined as the pitch: every path that sends ATTITUDE follows the table."""
-    edited = MESSAGES.replace_message(MESSAGES.message(ATTITUDE).with_fields(roll="theta"))
-    # and a definition only Python can evaluate (hypot): packed in Python, framed with the rest
-    python_only = MESSAGES.replace_message(MESSAGES.message(ATTITUDE).with_fields(roll="hypot(theta, 0.0)"))
-    for table, field in ((None, rec.PHI), (edited, rec.THETA), (python_only, rec.THETA)):
+    """ATTITUDE's roll defined as the pitch, and LOCAL_POSITION_NED's x as a definition only Python
+    can evaluate (hypot: packed in Python, framed with the rest): every path follows the table."""
+    lpn = M.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+    edited = MESSAGES.replace_message(MESSAGES.message(ATTITUDE).with_fields(roll="theta")) \
+        .replace_message(MESSAGES.message(lpn).with_fields(x="hypot(y, 0.0)"))
+    for table in (None, edited):
         sim = Simulator(SimOptions(start_altitude_m=5.0, messages=table),
                         [Link("plain", remote=("127.0.0.1", 14550)), Link("signed", remote=("127.0.0.1", 14540))])
         sim.links[1].signing = Signing(KEY)
-        sim.fleet.ws[0, rec.PHI], sim.fleet.ws[0, rec.THETA] = 0.1, -0.2
-        rolls = {}
+        ws = sim.fleet.ws
+        ws[0, rec.PHI], ws[0, rec.THETA], ws[0, rec.X], ws[0, rec.Y] = 0.1, -0.2, 1.5, -2.5
+        seen = {}
         for _ in range(4):
             sim.step()
-            want = float(np.float32(abs(sim.fleet.ws[0, field]) if table is python_only else sim.fleet.ws[0, field]))
+            want = {ATTITUDE: ("roll", ws[0, rec.PHI] if table is None else ws[0, rec.THETA]),
+                    lpn: ("x", ws[0, rec.X] if table is None else abs(ws[0, rec.Y]))}
             for link in sim.links:
-                msgs = [m for buf, _ in link.datagrams_to_send() for m in M.MAVLink(None).parse_buffer(buf) or []]
-                atts = [m for m in msgs if m.get_msgId() == ATTITUDE]
-                rolls.setdefault(link.name, []).extend(a.roll == want for a in atts)
-            assert sim.telemetry[0].build(ATTITUDE, sim.t).roll == sim.fleet.ws[0, field] or table is python_only
-        assert len(rolls["plain"]) == len(rolls["signed"]) >= 2
-        assert all(rolls["plain"]) and all(rolls["signed"]), (table is edited, rolls)
+                for buf, _ in link.datagrams_to_send():
+                    for m in M.MAVLink(None).parse_buffer(buf) or []:
+                        if m.get_msgId() in want:
+                            name, value = want[m.get_msgId()]
+                            seen.setdefault((link.name, m.get_msgId()), []).append(
+                                getattr(m, name) == float(np.float32(value)))
+            assert sim.telemetry[0].build(ATTITUDE, sim.t).roll == want[ATTITUDE][1]
+        for msg_id in (ATTITUDE, lpn):
+            assert len(seen[("plain", msg_id)]) == len(seen[("signed", msg_id)]) >= 2
+            assert all(seen[("plain", msg_id)]) and all(seen[("signed", msg_id)]), (table is edited, seen)
 
 
 def test_definitions_are_checked_against_the_message_class():

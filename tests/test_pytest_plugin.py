@@ -47,6 +47,7 @@ def test_fixture_serves_a_pymavlink_client_and_ground_truth(quadsitl_vehicle):
         conn.close()
 
 
+@pytest.mark.exclusive
 @pytest.mark.quadsitl(speed=50)
 def test_waits_are_in_simulated_time_and_bounded(quadsitl_vehicle):
     from quadsitl.testing import WaitTimeout

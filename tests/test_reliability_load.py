@@ -59,6 +59,7 @@ def valid_setpoint(msg) -> bool:
     return msg.target_system in (0, 1) and msg.target_component in (0, 1) and 0.0 <= msg.thrust <= 1.0
 
 
+@pytest.mark.exclusive
 def test_flood_while_flying(tmp_path):
     (port,) = free_udp_ports(1)
     tlog = tmp_path / "load.tlog"

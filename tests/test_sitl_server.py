@@ -36,6 +36,7 @@ def run(server: Server, duration_s: float) -> float:
     return time.monotonic() - t
 
 
+@pytest.mark.exclusive
 def test_real_time_pacing_holds_the_rate():
     (port,) = free_udp_ports(1)
     server = make_server(4.0, port, [])

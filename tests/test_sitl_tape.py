@@ -47,6 +47,7 @@ def recorded(tmp_path_factory):
     return path
 
 
+@pytest.mark.exclusive
 def test_a_recorded_udp_session_replays_byte_for_byte(recorded):
     header, records = tape.read(str(recorded))
     assert header["version"] and header["build"] == tape.build_id() and header["epoch"] > 1e9
