@@ -140,12 +140,13 @@ def test_duplicated_datagrams_are_answered_twice():
 
 
 # --- a rate cap: a 57600-baud radio ----------------------------------------------------------------
-FAST = (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
+FAST = (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+        M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, M.MAVLINK_MSG_ID_ATTITUDE_TARGET, M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW)
 
 
 def radio(query: str, seconds: float = 20.0):
-    """The API link's telemetry, with ATTITUDE, LOCAL_POSITION_NED and GLOBAL_POSITION_INT at
-    100 Hz, through a capped down direction: (impaired transport, ATTITUDE latencies in s from
+    """The API link's telemetry, with the FAST messages at 100 Hz (about twice what 57600 baud
+    carries), through a capped down direction: (impaired transport, ATTITUDE latencies in s from
     when it was sent to when the client has it, RADIO_STATUS messages)."""
     sim, net, c = make()
     for mid in FAST:
@@ -171,7 +172,7 @@ def radio(query: str, seconds: float = 20.0):
 def test_a_cap_below_the_telemetry_rate_fills_the_queue_and_its_latency_is_the_queue_over_the_rate():
     free, _, _ = radio("down.rate=1000000", 5)
     assert free.down.stats.bytes / 5 > 5760 * 1.1  # the telemetry offers more than the radio carries
-    tr, lat, status = radio("down.rate=57600baud&down.queue=4096")
+    tr, lat, status = radio("down.rate=57600baud&down.queue=4096", 5)  # before the pacing has slowed it
     st = tr.down.stats
     assert st.overflow > 0 and st.queue_peak > 4096 - 300  # full, tail-dropping
     steady = sorted(lat[len(lat) // 2:])

@@ -76,7 +76,7 @@ class DirectionModel:
         u = lambda j: streams.uniform(self.key, base + j)  # noqa: E731
         st.datagrams += 1
         st.bytes += nbytes
-        if d.ge_p:
+        if d.ge_p or self._bad:  # a burst goes on until ge_r ends it, even once ge_p is 0
             self._bad = u(_GE) >= d.ge_r if self._bad else u(_GE) < d.ge_p
         if u(_LOSS) < (d.ge_loss if self._bad else d.loss):
             if self._bad:
@@ -155,6 +155,7 @@ class ImpairedTransport:
         self._radio.seq = (self._radio.seq + 1) % 256
         for addr in self.runner.sim.links[self.link].peers:
             self.inner.send(buf, addr)
+        self.runner.sim.radio_status(self.link, msg.txbuf)  # the radio at the vehicle's end says it too
 
     def describe(self) -> str:
         return f"up {self.up.stats.describe()}; down {self.down.stats.describe()}"

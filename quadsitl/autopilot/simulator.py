@@ -25,7 +25,7 @@ from quadsitl.core.params import Config, paper
 from quadsitl.mavlink import dialects
 from quadsitl.mavlink.protocol import Link, Received
 from quadsitl.mavlink.signing import now_timestamp
-from quadsitl.autopilot import calibration, commands, params_protocol, services
+from quadsitl.autopilot import calibration, commands, params_protocol, radio_pace, services
 from quadsitl.autopilot.geofence import Geofence
 from quadsitl.autopilot.health import Health
 from quadsitl.autopilot.mission_exec import MissionExecutor
@@ -138,7 +138,8 @@ class Simulator:
                                                  lambda mtype, i=i: self.vehicles[i].mission.mission_changed(mtype)))
             self._mission_peer.append(None)
             self._start_vehicle(i)
-        self.stream_groups = [StreamGroup(len(self.vehicles)) for _ in links]
+        self.stream_groups = [StreamGroup(len(self.vehicles), radio_pace.for_personality(self.personality.name))
+                              for _ in links]
         self.streams = [g.streams for g in self.stream_groups]  # [link][vehicle]
         self._streamer = Streamer(self)
         self._handlers = {
@@ -323,6 +324,9 @@ class Simulator:
         if kind == "PING":
             self._reply_any(li, rx, services.ping_reply(msg))
             return
+        if kind == "RADIO_STATUS":  # the link's radio, not any one vehicle: no target
+            self.radio_status(li, msg.txbuf)
+            return
         if kind == "TIMESYNC":
             if msg.tc1 == 0:
                 # A request whose ts1 is *our* clock means "acted on everything up to ts1": what a
@@ -349,6 +353,14 @@ class Simulator:
         if kind.startswith(("MISSION", "COMMAND", "SET_MODE")):  # what can change a mission's state
             self._send_mission_news()
         self._announce_changes()
+
+    def radio_status(self, li: int, txbuf: int) -> None:
+        """A RADIO_STATUS from link li's radio (a client's, or the impaired link's own radio,
+        autopilot/impair.py): the personality's flow control paces that link's streams
+        (radio_pace.py)."""
+        group = self.stream_groups[li]
+        if group.pace.heard(txbuf):
+            group.repaced()
 
     def _reply(self, li: int, rx: Received, v: Vehicle, msg) -> None:
         if msg is not None:

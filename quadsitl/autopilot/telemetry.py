@@ -432,8 +432,10 @@ class Streams:
     Created in a `StreamGroup`, the timers are the group's (shared with every other vehicle of the
     link that has the same ones) until the first set_interval, which gives this vehicle its own copy."""
 
-    def __init__(self, group: StreamGroup | None = None, index: int = -1) -> None:
+    def __init__(self, group: StreamGroup | None = None, index: int = -1,
+                 paced_by: StreamGroup | None = None) -> None:
         self._group, self._index = group, index
+        self._paced_by = paced_by or group  # whose `pace` (radio_pace.py) stretches the intervals
         if group is None:
             self.interval_us: dict[int, int] = {m: int(round(1e6 / hz)) for m, hz in DEFAULT_RATES_HZ.items()}
             self._next_us: dict[int, int] = {m: 0 for m in self.interval_us}
@@ -518,8 +520,9 @@ class Streams:
         """[next time, interval, message ids in timer order, every id's rank] per cohort."""
         rank = {m: k for k, m in enumerate(self._next_us)}
         by_key: dict[tuple[int, int], list] = {}
+        pace = self._paced_by.pace if self._paced_by is not None else None
         for m, nxt in self._next_us.items():
-            key = (nxt, self.interval_us[m])
+            key = (nxt, self.interval_us[m] if pace is None else pace.interval_us(m, self.interval_us[m]))
             found = by_key.get(key)
             if found is None:
                 by_key[key] = [nxt, key[1], [m], rank]
@@ -535,8 +538,9 @@ class StreamGroup:
     vehicle's rates are changed: until then one set of timers answers for the group (`due` advances
     it once per time asked), and the telemetry of all followers can be packed as one batch."""
 
-    def __init__(self, n: int) -> None:
-        self.timers = Streams()
+    def __init__(self, n: int, pace=None) -> None:
+        self.pace = pace  # the link's flow control on its radio's reports (radio_pace.py), or None
+        self.timers = Streams(paced_by=self)
         self.streams = [Streams(self, i) for i in range(n)]
         self.following = np.ones(n, dtype=bool)
         self.version = 0  # changes whenever a vehicle leaves
@@ -547,6 +551,13 @@ class StreamGroup:
         if now_us != self._at:
             self._at, self._due = now_us, tuple(self.timers.due(now_us))
         return self._due
+
+    def repaced(self) -> None:
+        """The pace changed: every timer takes its stretched interval from its next firing on."""
+        self.timers._cohorts = None
+        for s in self.streams:
+            if not s.shared:
+                s._cohorts = None
 
     def leave(self, i: int) -> None:
         self.following[i] = False
