@@ -208,6 +208,39 @@ def test_px4_offboard_loss_failsafe_fires_under_an_outage_longer_than_com_of_los
             == pytest.approx(outage_s / 0.05, abs=1))
 
 
+BURST_ON = "up.ge_p=100%&up.ge_r=0"  # Gilbert-Elliott: into the bad state at once, and stay there
+BURST_OFF = "up.ge_p=0&up.ge_r=100%"  # ... until the next datagram leaves it
+
+
+def gcs_failsafe_under_a_burst(personality: str, burst_s: float, params: dict) -> tuple[set, int]:
+    """A GCS on the API link, heartbeats at 1 Hz (system 255, MAV_TYPE_GCS), and a burst of loss on
+    the way up for burst_s: (the modes seen, heartbeats lost in the burst)."""
+    sim, net, c = make(personality, start_altitude_m=10)
+    for name, value in params.items():
+        c.send(M.MAVLink_param_set_message(1, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32))
+    start = sim.t + 2.0
+    net.runner.at(start, lambda: net.runner.impair(1, BURST_ON))
+    net.runner.at(start + burst_s, lambda: net.runner.impair(1, BURST_OFF))
+    modes = set()
+    for _ in range(round(burst_s + 4.0)):
+        c.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, 8, 0, 0, 0, 3))
+        net.run(1.0)
+        modes.add(sim.vehicles[0].mode.name)
+    return modes, net.runner.impaired()[0].up.stats.burst_lost
+
+
+@pytest.mark.parametrize("personality, params, burst_s, fails_safe, action", [
+    ("px4", {"NAV_DLL_ACT": 2, "COM_FAIL_ACT_T": 0}, 12.0, True, "AUTO_RTL"),  # COM_DL_LOSS_T 10 s
+    ("px4", {"NAV_DLL_ACT": 2, "COM_FAIL_ACT_T": 0}, 8.0, False, "AUTO_RTL"),
+    ("ardupilot", {"FS_GCS_ENABLE": 1}, 6.0, True, "RTL"),  # FS_GCS_TIMEOUT 5 s
+    ("ardupilot", {"FS_GCS_ENABLE": 1}, 3.0, False, "RTL")])
+def test_the_gcs_link_loss_failsafe_fires_under_a_burst_longer_than_its_timeout(personality, params, burst_s,
+                                                                               fails_safe, action):
+    modes, lost = gcs_failsafe_under_a_burst(personality, burst_s, params)
+    assert (action in modes) is fails_safe, modes
+    assert lost == burst_s  # every heartbeat of the burst, and only those
+
+
 # --- every driver ----------------------------------------------------------------------------------
 def test_deterministic_mode_applies_the_impairment_reproducibly():
     clean = fly_deterministic(builtin.paper())
