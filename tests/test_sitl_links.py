@@ -15,7 +15,7 @@ from quadsitl.autopilot.runner import Callback, Runner
 from quadsitl.autopilot.simulator import SimOptions, Simulator
 from quadsitl.scripted import builtin
 from quadsitl.scripted.deterministic import fly_deterministic
-from test_sitl_core import make
+from test_sitl_core import make, set_param
 
 CLIENT = ("127.0.0.1", 50000)
 Z99 = 2.5758  # two-sided 99 % quantile of the normal
@@ -312,3 +312,53 @@ def test_a_link_command_that_cannot_be_followed_is_denied(params):
     link_command(c, *params)
     (ack,) = c.take("COMMAND_ACK")
     assert ack.result == M.MAV_RESULT_DENIED and net.runner.impaired() == []
+
+
+# --- changed at run time over MAVLink: SIM_LNKn_* parameters ----------------------------------------
+def ping_answered(c, net) -> bool:
+    c.take()
+    c.send(M.MAVLink_ping_message(0, 7, 0, 0))
+    net.run(0.5)
+    return bool(c.take("PING"))
+
+
+def read_param(c, name: str) -> float:
+    c.take()
+    c.send(M.MAVLink_param_request_read_message(1, 1, name.encode(), -1))
+    c.net.run(0.5)
+    return c.take("PARAM_VALUE")[-1].param_value
+
+
+@pytest.mark.parametrize("personality", ["px4", "ardupilot"])
+def test_sim_lnk_parameters_impair_their_link_both_ways_over_param_set(personality):
+    sim, net, c = make(personality)
+    gcs = net.peer(0, port=50001)
+    assert set_param(c, "SIM_LNK1_LOSS", 100) == []  # the echo is lost with the rest
+    assert not ping_answered(c, net) and ping_answered(gcs, net)  # link 1 only
+    imp = net.runner.impaired()[0].impairment
+    assert imp.up.loss == imp.down.loss == 1.0
+    set_param(gcs, "SIM_LNK1_LOSS", 0)  # the GCS link heals the API link
+    set_param(c, "SIM_LNK1_DELAY", 200)
+    c.send(M.MAVLink_ping_message(0, 7, 0, 0))
+    sent, seen = sim.t, None
+    while seen is None and sim.t < sent + 1:
+        net.run(0.01)
+        seen = sim.t if c.take("PING") else None
+    assert sent + 0.4 - 1e-9 <= seen <= sent + 0.42 + 1e-9  # 200 ms each way, whole ticks, seen after one
+
+
+def test_sim_lnk_parameters_read_the_link_as_a_url_or_the_command_set_it():
+    sim, net, c = make()
+    assert read_param(c, "SIM_LNK1_GE_R") == 100 and read_param(c, "SIM_LNK1_RATE") == 0
+    net.runner.impair(1, "down.rate=57600baud&down.delay=30ms&up.loss=50%")
+    assert read_param(c, "SIM_LNK1_RATE") == 5760 and read_param(c, "SIM_LNK1_DELAY") == pytest.approx(30)
+    assert read_param(c, "SIM_LNK1_LOSS") == 0  # the down direction's
+
+
+def test_a_sim_lnk_parameter_of_a_link_that_is_not_there_is_refused_in_words():
+    sim, net, c = make()  # links 0 and 1
+    set_param(c, "SIM_LNK2_LOSS", 50)
+    assert any(b"no link 2" in m.text.encode() for m in c.take("STATUSTEXT"))
+    assert net.runner.impaired() == []
+    set_param(c, "SIM_LNK4_LOSS", 50)  # four links have parameters: 0..3
+    assert any("unknown param: SIM_LNK4_LOSS" in m.text for m in c.take("STATUSTEXT"))

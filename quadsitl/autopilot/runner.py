@@ -23,12 +23,14 @@ are then scheduled here, on simulated time.
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import itertools
 import math
 from collections.abc import Callable, Sequence
 from typing import Protocol
 
+from quadsitl.core.params import LINK_PARAMS, LINK_SLOTS, ConfigError, link_param
 from quadsitl.mavlink.impairment import LinkImpairment, parse as parse_impairment
 from quadsitl.mavlink.protocol import Addr
 from quadsitl.autopilot.impair import LINK_COMMAND, ImpairedTransport, command_query
@@ -54,6 +56,7 @@ class Runner:
         self._queue: list[tuple[int, int, Callable[[], None]]] = []  # (tick due, order, action)
         self._order = itertools.count()
         sim.command_hooks[LINK_COMMAND] = self._link_command
+        sim.param_hooks.append(self._link_param)
 
     @property
     def t(self) -> float:
@@ -98,9 +101,49 @@ class Runner:
             impairment = parse_impairment(impairment, current)
         if isinstance(tr, ImpairedTransport):
             tr.configure(impairment)
-            return tr
-        tr = self.transports[link] = ImpairedTransport(self, link, tr, impairment)
+        else:
+            tr = self.transports[link] = ImpairedTransport(self, link, tr, impairment)
+        self._show_link_params(link)
         return tr
+
+    def impairment(self, link: int) -> LinkImpairment:
+        """Link `link`'s settings in force (none: LinkImpairment())."""
+        tr = self.transports[link]
+        return tr.impairment if isinstance(tr, ImpairedTransport) else LinkImpairment()
+
+    def _link_param(self, v, name: str) -> None:
+        """A PARAM_SET of SIM_LNKn_<suffix> (core/params.py LINK_PARAMS): link n's impairment,
+        both directions, changed to it; the PARAM_VALUE that answers goes out under it."""
+        for n, suffix, fld, scale in _link_params():
+            if name == link_param(n, suffix):
+                break
+        else:
+            return
+        if n >= len(self.sim.links) or self.transports[n] is None:
+            self.sim.event(4, f"{name}: there is no link {n} to impair", v.i)  # MAV_SEVERITY_WARNING
+            return
+        value = v.config.get_param(name) / scale
+        imp = self.impairment(n)
+        self.impair(n, dataclasses.replace(imp, up=dataclasses.replace(imp.up, **{fld: value}),
+                                           down=dataclasses.replace(imp.down, **{fld: value})))
+
+    def _show_link_params(self, link: int) -> None:
+        """Every vehicle's SIM_LNKn_* parameters read link n's down direction as it now is (the
+        URL's, the command's or a script's settings too)."""
+        if link >= LINK_SLOTS:
+            return
+        down = self.impairment(link).down
+        for v in self.sim.vehicles:
+            config = v.config
+            for n, suffix, fld, scale in _link_params(link):
+                value = round(getattr(down, fld) * scale, 9)
+                if config.get_param(link_param(n, suffix)) != value:
+                    try:
+                        config = config.replace_param(link_param(n, suffix), value)
+                    except ConfigError:  # beyond what the parameter takes (a URL's delay of minutes)
+                        pass
+            if config is not v.config:
+                self.sim.fleet.set_config(v.i, config)
 
     def _link_command(self, link: int, msg) -> int:
         """MAV_CMD_USER_1 from a client: change a link's impairment (impair.command_query). The
@@ -164,6 +207,12 @@ class Runner:
         """The vehicles' first heartbeats (they speak first), flushed."""
         self.sim.announce()
         self.flush()
+
+
+def _link_params(link: int | None = None):
+    """(link, suffix, impairment field, scale) of every SIM_LNKn_* parameter (of one link)."""
+    return [(n, suffix, fld, scale) for n in (range(LINK_SLOTS) if link is None else (link,))
+            for suffix, fld, scale, *_ in LINK_PARAMS]
 
 
 class Discard:

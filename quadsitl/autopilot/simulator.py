@@ -117,6 +117,7 @@ class Simulator:
         self.fleet = Fleet(self.defaults, n=opts.count, dt=self.dt, integrator=opts.integrator)
         self.sinks: list[Any] = []
         self.command_hooks: dict[int, Any] = {}  # command id → f(link, msg) → MAV_RESULT (a driver's own)
+        self.param_hooks: list[Any] = []  # f(vehicle, parameter) after a PARAM_SET took (a driver's own)
         self.counters = Counters()
         self.client_time_s = -1.0  # latest simulated time a lockstep client has acknowledged
         self.attitude_sent_t = -1.0  # time of the latest ATTITUDE sent (what lockstep waits on)
@@ -485,6 +486,9 @@ class Simulator:
         elif error:
             self.counters.params_rejected += 1
             self.event(M.MAV_SEVERITY_WARNING, f"Param refused: {error}", v.i)
+        else:
+            for hook in self.param_hooks:
+                hook(v, table.by_name[name].spec.name)
         if name is not None:  # echo the value now in force: the ack for every client
             pv = table.value_message(name)
             for link in self.links:  # PX4 broadcasts a changed value so every GCS stays in step

@@ -752,6 +752,34 @@ class Failures:
                         "px4: 1 accepts MAV_CMD_INJECT_FAILURE", 0, 1, kind=int)
 
 
+LINK_SLOTS = 4  # links 0..3 (in --mavlink order; by default gcs 0, api 1) have SIM_LNKn_* parameters
+LINK_PARAMS = (  # SIM_LNKn_<suffix>: the link impairment's field (mavlink/impairment.py Direction), the
+    # parameter's value per unit of the field, its unit, upper limit, default and meaning
+    ("LOSS", "loss", 100.0, "%", 100.0, 0.0, "independent loss (Gilbert-Elliott: the good state's)"),
+    ("GE_P", "ge_p", 100.0, "%", 100.0, 0.0, "Gilbert-Elliott bursts: chance per datagram of good to bad"),
+    ("GE_R", "ge_r", 100.0, "%", 100.0, 100.0, "Gilbert-Elliott bursts: chance per datagram of bad to good"),
+    ("DELAY", "delay_s", 1000.0, "ms", 60000.0, 0.0, "latency added to every datagram"),
+    ("JITTER", "jitter_s", 1000.0, "ms", 60000.0, 0.0, "latency varied by up to this either way"),
+    ("DUP", "dup", 100.0, "%", 100.0, 0.0, "share of datagrams delivered twice"),
+    ("RATE", "rate", 1.0, "B/s", 1e7, 0.0, "bytes per second the link carries, with a queue (0: no cap)"),
+)
+
+
+def link_param(n: int, suffix: str) -> str:
+    return f"SIM_LNK{n}_{suffix}"
+
+
+Links = dataclasses.make_dataclass(
+    "Links",
+    [(f"link{n}_{suffix.lower()}", float,
+      _sim(link_param(n, suffix), default, unit, f"link {n}, both directions: {doc}", 0.0, hi))
+     for n in range(LINK_SLOTS) for suffix, _, _, unit, hi, default, doc in LINK_PARAMS],
+    frozen=True)
+Links.__doc__ = """Link impairment by parameter, as ArduPilot SITL's SIM_* (docs/sitl.md, "Bad links on
+purpose"): SIM_LNKn_* set link n's impairment, both directions, at run time (autopilot/runner.py
+applies a PARAM_SET; reading one gives the link's down direction as it is)."""
+
+
 def wind_without_effect(config: Config) -> str | None:
     """Why a wind set on this vehicle moves it not (None: it does, or none is set): the paper's
     equations are drag-free, and the Euler-angle body has no air at all."""
@@ -782,6 +810,7 @@ class Config:
     air: Air = field(default_factory=Air)
     battery: Battery = field(default_factory=Battery)
     failures: Failures = field(default_factory=Failures)
+    links: Links = field(default_factory=Links)
     sensors: Sensors = field(default_factory=Sensors)
     estimator: Estimator = field(default_factory=Estimator)
     # The quantities set by name (a file, a TOML table, PARAM_SET): for_personality keeps them.
@@ -918,7 +947,7 @@ _GROUPS = {"plant": Plant, "gains": Gains, "outer": OuterLoop, "nav": Navigation
            "setpoints": Setpoints, "landing": Landing,
            "manual": Manual, "failsafe": Failsafe,
            "geofence": Geofence, "orbit": Orbit, "rally": RallyPoints,
-           "air": Air, "battery": Battery, "failures": Failures,
+           "air": Air, "battery": Battery, "failures": Failures, "links": Links,
            "sensors": Sensors, "estimator": Estimator}
 
 
