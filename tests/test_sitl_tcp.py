@@ -126,3 +126,85 @@ def test_tcp_client_connects_and_reads_frames_split_across_segments():
             server.close()
         sim.stop()
     assert ", 0 bad datagrams" in sim.stderr
+
+
+class ServerThread:
+    """A Server on a tcpin endpoint in a thread of this process, so a test can look at its links."""
+
+    def __init__(self, port: int) -> None:
+        import asyncio
+        import threading
+
+        from quadsitl.mavlink.protocol import Link
+        from quadsitl.autopilot.simulator import SimOptions, Simulator
+        from quadsitl.runtime.server import Server
+
+        ep = parse_url(f"tcpin:127.0.0.1:{port}")
+        self.sim = Simulator(SimOptions(), [Link(ep.name)])
+        self.server = Server(self.sim, [ep], 1.0, log=lambda text: None)
+        self._loop = asyncio.new_event_loop()
+        self._stop = asyncio.Event()
+        self._thread = threading.Thread(target=self._loop.run_until_complete,
+                                        args=(self.server.run(self._stop, 60.0),), daemon=True)
+
+    def __enter__(self) -> "ServerThread":
+        self._thread.start()
+        deadline = time.monotonic() + 30
+        while not self.server.ready.is_set() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert self.server.ready.is_set(), "the server did not start"
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._loop.call_soon_threadsafe(self._stop.set)
+        self._thread.join(10)
+        self._loop.close()
+
+    def held(self) -> int:
+        """Links a client holds now."""
+        return len(self.server.runner._open)
+
+
+def attitudes(m, seconds: float) -> int:
+    """ATTITUDE messages m receives in the next seconds (what was waiting dropped first)."""
+    while m.recv_match(blocking=False) is not None:
+        pass
+    n, deadline = 0, time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        msg = m.recv_match(type="ATTITUDE", blocking=True, timeout=max(0.01, deadline - time.monotonic()))
+        n += msg is not None
+    return n
+
+
+def until(cond, timeout: float = 5.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while not cond() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return cond()
+
+
+@pytest.mark.network
+def test_each_tcpin_client_has_a_link_of_its_own_and_a_closed_one_frees_it():
+    port = free_tcp_port()
+    with ServerThread(port) as st:
+        a = mavutil.mavlink_connection(f"tcp:127.0.0.1:{port}", source_system=255, source_component=190)
+        b = mavutil.mavlink_connection(f"tcp:127.0.0.1:{port}", source_system=254, source_component=190)
+        try:
+            assert a.wait_heartbeat(timeout=5) is not None and b.wait_heartbeat(timeout=5) is not None
+            home = st.sim.links[0].name
+            assert until(lambda: st.held() == 2) and [link.name for link in st.sim.links] == [home, home + "#1"]
+            a.mav.command_long_send(1, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, M.MAVLINK_MSG_ID_ATTITUDE,
+                                    -1, 0, 0, 0, 0, 0)
+            assert wait(a, "COMMAND_ACK", 5.0).result == 0
+            assert attitudes(a, 0.5) == 0 and attitudes(b, 0.5) > 10  # a's rates are a's own
+            a.close()
+            assert until(lambda: st.held() == 1)
+            c = mavutil.mavlink_connection(f"tcp:127.0.0.1:{port}", source_system=253, source_component=190)
+            try:  # a's link again, afresh: default rates, no third link
+                assert c.wait_heartbeat(timeout=5) is not None and attitudes(c, 0.5) > 10
+                assert len(st.sim.links) == 2 and st.held() == 2
+            finally:
+                c.close()
+        finally:
+            a.close()
+            b.close()

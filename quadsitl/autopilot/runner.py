@@ -57,6 +57,9 @@ class Runner:
         self._order = itertools.count()
         sim.command_hooks[LINK_COMMAND] = self._link_command
         sim.param_hooks.append(self._link_param)
+        self.link_hooks: list[Callable[[int], None]] = []  # f(link) for each link open_link adds
+        self._families: dict[int, list[int]] = {}  # an endpoint's link → the links of its clients
+        self._open: set[int] = set()  # links a client holds
 
     @property
     def t(self) -> float:
@@ -144,6 +147,34 @@ class Runner:
                         pass
             if config is not v.config:
                 self.sim.fleet.set_config(v.i, config)
+
+    # --- links per client -------------------------------------------------------------------
+    def open_link(self, home: int, addr: Addr) -> int:
+        """A client at addr connecting to link `home`'s endpoint (a `tcpin`'s TCP client), as to
+        PX4's or ArduPilot's TCP port: it gets a link of its own (its own sequence numbers, stream
+        rates, signing state and impairment draws), sent telemetry at once. That is the first of
+        the endpoint's links no client holds (`home` itself first), or a new one like `home` (its
+        transport, its impairment settings), numbered after every other. Returns its index."""
+        family = self._families.setdefault(home, [home])
+        li = next((li for li in family if li not in self._open), None)
+        if li is None:
+            template = self.sim.links[home]
+            li = self.sim.add_link(template.spawn(f"{template.name}#{len(family)}"))
+            family.append(li)
+            tr = self.transports[home]
+            self.transports.append(tr.inner if isinstance(tr, ImpairedTransport) else tr)
+            if isinstance(tr, ImpairedTransport):
+                self.impair(li, tr.impairment)
+            for hook in self.link_hooks:
+                hook(li)
+        self._open.add(li)
+        self.sim.links[li].connected(addr, self.t)
+        return li
+
+    def close_link(self, li: int) -> None:
+        """The client of link li is gone: the link is free, and starts afresh for the next one."""
+        self._open.discard(li)
+        self.sim.restart_link(li)
 
     def _link_command(self, link: int, msg) -> int:
         """MAV_CMD_USER_1 from a client: change a link's impairment (impair.command_query). The

@@ -139,8 +139,7 @@ class Simulator:
                                                  lambda mtype, i=i: self.vehicles[i].mission.mission_changed(mtype)))
             self._mission_peer.append(None)
             self._start_vehicle(i)
-        self.stream_groups = [StreamGroup(len(self.vehicles), radio_pace.for_personality(self.personality.name))
-                              for _ in links]
+        self.stream_groups = [self._stream_group() for _ in links]
         self.streams = [g.streams for g in self.stream_groups]  # [link][vehicle]
         self._streamer = Streamer(self)
         self._handlers = {
@@ -169,6 +168,30 @@ class Simulator:
         self._seen = None  # (status column, armed column, modes) when last compared
         self._status = [rec.STATUS_OK] * len(self.vehicles)
         self._consumed, self._not_implemented = services.ignored(opts.personality)
+
+    def _stream_group(self) -> StreamGroup:
+        """A link's stream timers at their defaults, paced as the personality paces a link."""
+        return StreamGroup(len(self.vehicles), radio_pace.for_personality(self.personality.name))
+
+    # --- links that come and go (a tcpin's clients, runner.open_link) ------------------------
+    def add_link(self, link: Link) -> int:
+        """One more link, with default streams; its index."""
+        link.use_dialect(dialects.of(self.opts.personality))
+        if link.signing is not None:
+            link.signing.timestamp = max(link.signing.timestamp, now_timestamp(self.opts.epoch_s))
+        self.links.append(link)
+        self.stream_groups.append(self._stream_group())
+        self.streams.append(self.stream_groups[-1].streams)
+        return len(self.links) - 1
+
+    def restart_link(self, li: int) -> None:
+        """Link li as new for its next client: its protocol state (Link.restart), default stream
+        rates and pace, and no mission transfer going to it."""
+        self.links[li].restart()
+        self.stream_groups[li] = self._stream_group()
+        self.streams[li] = self.stream_groups[li].streams
+        self._streamer.forget(li)
+        self._mission_peer = [None if p is not None and p[0] == li else p for p in self._mission_peer]
 
     def _start_vehicle(self, i: int) -> None:
         """Vehicle i in its start condition (landed and disarmed, or hovering at --start-altitude),

@@ -181,6 +181,12 @@ class Streamer:
                                     np.flatnonzero(~group.following).tolist())
         return found
 
+    def forget(self, li: int) -> None:
+        """Link li started afresh (Simulator.restart_link): its encoders and groups are new."""
+        self._groups.pop(li, None)
+        for key in [k for k in self._singles if k[0] == li]:
+            del self._singles[key]
+
     def _single(self, li: int, link, vi: int) -> _Set:
         key = (li, vi)
         found = self._singles.get(key)

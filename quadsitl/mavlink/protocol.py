@@ -13,6 +13,7 @@ personality's with `use_dialect`; a message id outside it is counted (`rx_unknow
 
 from __future__ import annotations
 
+import dataclasses
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -140,6 +141,27 @@ class Link:
             self._peers.pop(addr, None)
         elif self.signing is None or not self.signing.require:
             self._learn(addr, now)
+
+    def spawn(self, name: str) -> Link:
+        """Another link like this one, for another client of the same endpoint (a `tcpin`'s): its
+        own parser, sequence numbers, peers, counters and signing state (the same key and policy,
+        our clock where this one's is)."""
+        return Link(name, signing=self._fresh_signing(), dialect=self.dialect)
+
+    def restart(self) -> None:
+        """Start afresh for the next client (the last one's connection closed): parser, sequence
+        numbers, peers, what was queued and the signing's replay memory; the counters go on."""
+        self._parser = _parser(self.dialect)
+        self._encoders.clear()
+        self._peers.clear()
+        self._out.clear()
+        if self.remote is not None:
+            self._peers[self.remote] = -1.0
+        self.signing = self._fresh_signing()
+
+    def _fresh_signing(self) -> Signing | None:
+        # dataclasses.replace runs __post_init__: no stream heard yet; the counters are shared
+        return dataclasses.replace(self.signing) if self.signing is not None else None
 
     @property
     def peers(self) -> list[Addr]:

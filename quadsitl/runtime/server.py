@@ -112,15 +112,13 @@ class Server:
         sim = self.sim
         try:
             runner = self.runner = Runner(sim)
+            runner.link_hooks.append(self._tap)
             for li, (ep, link) in enumerate(zip(self.endpoints, sim.links)):
-                def on_datagram(data, addr, li=li):
-                    if self.tape is not None:
-                        self.tape.rx(li, addr, data)
-                    runner.receive(li, data, addr)  # dispatched and answered at once
                 if ep.kind == "udp":
-                    self.transports.append(await open_endpoint(loop, ep, link, on_datagram))
+                    self.transports.append(await open_endpoint(
+                        loop, ep, link, lambda data, addr, li=li: self._received(li, data, addr)))
                 else:
-                    self.transports.append(await open_tcp(loop, ep, link, on_datagram, lambda: sim.t))
+                    self.transports.append(await open_tcp(loop, ep, li, self._received, self))
             runner.transports = list(self.transports)
             for li, ep in enumerate(self.endpoints):
                 if ep.impairment is not None:
@@ -164,6 +162,31 @@ class Server:
                 self.tape.close()
             if self.console is not None:
                 self.console.close()
+
+    def _received(self, li: int, data: bytes, addr) -> None:
+        if self.tape is not None:
+            self.tape.rx(li, addr, data)
+        self.runner.receive(li, data, addr)  # dispatched and answered at once
+
+    def opened(self, home: int, addr) -> int:
+        """A tcpin's client connected: its own link (Runner.open_link), on the tape too."""
+        li = self.runner.open_link(home, addr)
+        if self.tape is not None:
+            self.tape.opened(home, li, addr)
+        return li
+
+    def closed(self, li: int, addr) -> None:
+        if self.tape is not None:
+            self.tape.closed(li)
+        self.runner.close_link(li)
+
+    def _tap(self, li: int) -> None:
+        """A link the runner added records into the .tlog and the tape as the first ones do."""
+        link = self.sim.links[li]
+        if self.tlog is not None:
+            link.on_bytes = self.tlog.tap(li)
+        if self.tape is not None:
+            self.tape.attach_link(li, link)
 
     async def _wait_for_client(self, loop, stop: asyncio.Event) -> None:
         """Lockstep: before the next tick, wait until a client that acknowledges vehicle time

@@ -8,6 +8,8 @@
 * `{"rx": tick, "link": i, "addr": [host, port], "data": base64}` for every datagram received, with
   the tick count at its arrival (it was dispatched at simulated time tick·dt, before that tick);
 * `{"announce": tick}` where the vehicles' first heartbeats went out;
+* `{"open": tick, "home": i, "link": j, "addr": [host, port]}` where a client connected to link i's
+  `tcpin` and was given link j, `{"close": tick, "link": j}` where it went;
 * `{"tx": tick, "link": i, "data": base64}` for every message the simulator sent, per link, in order;
 * `{"end": tick}` where the run stopped.
 
@@ -63,7 +65,10 @@ class TapeWriter:
         """Record what every link of sim sends (chained after any tap already there, the .tlog's)."""
         self.ticks = lambda: sim.counters.ticks
         for li, link in enumerate(sim.links):
-            link.on_bytes = self._tap(li, link.on_bytes)
+            self.attach_link(li, link)
+
+    def attach_link(self, li: int, link) -> None:
+        link.on_bytes = self._tap(li, link.on_bytes)
 
     def _tap(self, li: int, before):
         def record(buf: bytes, direction: str, t: float) -> None:
@@ -75,6 +80,13 @@ class TapeWriter:
 
     def rx(self, li: int, addr, data: bytes) -> None:
         self._write({"rx": self.ticks(), "link": li, "addr": list(addr), "data": _b64(data)})
+
+    def opened(self, home: int, li: int, addr) -> None:
+        """A tcpin's client connected and was given link li (Runner.open_link)."""
+        self._write({"open": self.ticks(), "home": home, "link": li, "addr": list(addr)})
+
+    def closed(self, li: int) -> None:
+        self._write({"close": self.ticks(), "link": li})
 
     def announce(self) -> None:
         self._write({"announce": self.ticks()})
@@ -154,6 +166,7 @@ def replay(path: str, until_s: float | None = None, build_sim=None, sinks=None) 
     for li, link in enumerate(sim.links):
         link.on_bytes = compare(li)
     runner = Runner(sim, [_Sink() for _ in sim.links])
+    runner.link_hooks.append(lambda li: setattr(sim.links[li], "on_bytes", compare(li)))
     for li, ep in enumerate(endpoints):
         if ep.impairment is not None:
             runner.impair(li, ep.impairment)
@@ -161,7 +174,7 @@ def replay(path: str, until_s: float | None = None, build_sim=None, sinks=None) 
     if until_s is not None:
         end = min(end if end is not None else 1 << 62, round(until_s / sim.dt))
     for r in records:
-        due = r.get("rx", r.get("announce"))
+        due = next((r[k] for k in ("rx", "announce", "open", "close") if k in r), None)
         if due is None:
             continue
         if end is not None and due > end:
@@ -170,6 +183,10 @@ def replay(path: str, until_s: float | None = None, build_sim=None, sinks=None) 
             runner.step()
         if "announce" in r:
             runner.announce()
+        elif "open" in r:  # a tcpin's client: the same link as live, as links are handed out alike
+            runner.open_link(r["home"], tuple(r["addr"]))
+        elif "close" in r:
+            runner.close_link(r["link"])
         else:
             runner.receive(r["link"], base64.b64decode(r["data"]), tuple(r["addr"]))
     while end is not None and sim.counters.ticks < end:

@@ -2,9 +2,11 @@
 connects to a server. MAVLink frames are cut out of each connection's byte stream (mavlink/framing.py)
 and handed on, one frame a datagram, to the same callback a UDP socket feeds (the runner's receive).
 
-A connecting client becomes a peer of the link at once and is sent telemetry without having to
-speak first (what a serial port does); every client of a `tcpin` is a peer of the one link, with its
-own connection and framing. A `tcp` client retries every RECONNECT_S while the server is away.
+A client connecting to a `tcpin` gets a link of its own, as from PX4's or ArduPilot's TCP port
+(`Runner.open_link`: its own sequence numbers, stream rates, signing state), and is sent telemetry
+on it at once, without having to speak first (what a serial port does); when it closes, the link is
+freed (`Runner.close_link`) for the next client. A `tcp` client is the one peer of its link and
+retries every RECONNECT_S while the server is away.
 """
 
 from __future__ import annotations
@@ -12,10 +14,11 @@ from __future__ import annotations
 import asyncio
 import errno
 from collections.abc import Callable
+from typing import Protocol
 
 from quadsitl.mavlink.endpoints import Endpoint
 from quadsitl.mavlink.framing import FrameSplitter
-from quadsitl.mavlink.protocol import Addr, Link
+from quadsitl.mavlink.protocol import Addr
 from quadsitl.runtime.udp import PortInUse
 
 RECONNECT_S = 1.0  # wall seconds between a TCP client's connection attempts
@@ -33,23 +36,35 @@ class _Connection(asyncio.Protocol):
         self.owner.opened(self.addr, transport)
 
     def data_received(self, data: bytes) -> None:
+        link = self.owner.links.get(self.addr, self.owner.home)
         for frame in self.splitter.feed(data):
-            self.owner.on_datagram(frame, self.addr)
+            self.owner.on_datagram(link, frame, self.addr)
 
     def connection_lost(self, exc) -> None:
         self.owner.closed(self.addr)
 
 
+class Clients(Protocol):
+    """Where a `tcpin`'s clients get their links (the server, through Runner.open_link)."""
+
+    def opened(self, home: int, addr: Addr) -> int: ...
+
+    def closed(self, link: int, addr: Addr) -> None: ...
+
+
 class TcpTransport:
-    """The runner's transport for a TCP link: what is sent to a peer's address goes down its
-    connection (a `tcp` client's one connection takes everything)."""
+    """The runner's transport for the links of one TCP endpoint: what is sent to a peer's address
+    goes down its connection (a `tcp` client's one connection takes everything)."""
 
     coalesce = True
 
-    def __init__(self, link: Link, on_datagram: Callable[[bytes, Addr], None], now: Callable[[], float],
-                 client: bool) -> None:
-        self.link, self.on_datagram, self.now, self.client = link, on_datagram, now, client
+    def __init__(self, home: int, on_datagram: Callable[[int, bytes, Addr], None], clients: Clients | None) -> None:
+        """home: the endpoint's link (a `tcp` client's only one); on_datagram(link, frame, addr);
+        clients: None for a `tcp` client."""
+        self.home, self.on_datagram, self.clients = home, on_datagram, clients
+        self.client = clients is None
         self.connections: dict[Addr, asyncio.Transport] = {}
+        self.links: dict[Addr, int] = {}  # a tcpin client → its link
         self.send_errors = 0
         self.accepted = 0
         self._server: asyncio.AbstractServer | None = None
@@ -58,13 +73,14 @@ class TcpTransport:
     def opened(self, addr: Addr, transport) -> None:
         self.connections[addr] = transport
         self.accepted += 1
-        if not self.client:
-            self.link.connected(addr, self.now())
+        if self.clients is not None:
+            self.links[addr] = self.clients.opened(self.home, addr)
 
     def closed(self, addr: Addr) -> None:
         self.connections.pop(addr, None)
-        if not self.client:
-            self.link.connected(addr, self.now(), up=False)
+        link = self.links.pop(addr, None)
+        if link is not None:
+            self.clients.closed(link, addr)
 
     def send(self, datagram: bytes, addr: Addr) -> None:
         conn = self.connections.get(addr)
@@ -84,9 +100,9 @@ class TcpTransport:
             conn.close()
 
 
-async def open_tcp(loop: asyncio.AbstractEventLoop, endpoint: Endpoint, link: Link,
-                   on_datagram: Callable[[bytes, Addr], None], now: Callable[[], float]) -> TcpTransport:
-    tr = TcpTransport(link, on_datagram, now, client=endpoint.kind == "tcp")
+async def open_tcp(loop: asyncio.AbstractEventLoop, endpoint: Endpoint, home: int,
+                   on_datagram: Callable[[int, bytes, Addr], None], clients: Clients) -> TcpTransport:
+    tr = TcpTransport(home, on_datagram, None if endpoint.kind == "tcp" else clients)
     if tr.client:
         tr._dialer = loop.create_task(_dial(loop, tr, endpoint.remote))
         return tr
