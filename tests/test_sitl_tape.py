@@ -96,3 +96,30 @@ def test_a_recorded_mavsdk_offboard_session_replays_byte_for_byte(tmp_path):
     result = tape.replay(str(path))
     assert result.identical, result.difference
     assert result.compared > 5000
+
+
+def test_a_recorded_session_of_tcp_clients_coming_and_going_replays_byte_for_byte(tmp_path):
+    from tests.test_sitl_tcp import free_tcp_port
+
+    path, port = tmp_path / "tcp.tape", free_tcp_port()
+    with SimProcess("--mavlink", f"tcpin:127.0.0.1:{port}", "--speed", "2", "--tape", str(path)) as sim:
+        sim.wait_banner(60)
+        a, b = (mavutil.mavlink_connection(f"tcp:127.0.0.1:{port}", source_system=s, source_component=190)
+                for s in (255, 254))
+        try:
+            assert a.wait_heartbeat(timeout=5) is not None and b.wait_heartbeat(timeout=5) is not None
+            a.mav.command_long_send(1, 1, 511, 0, 30, -1, 0, 0, 0, 0, 0)  # no ATTITUDE on a's link
+            wait(a, "COMMAND_ACK", 5.0)
+            a.close()
+            time.sleep(0.3)
+            c = mavutil.mavlink_connection(f"tcp:127.0.0.1:{port}", source_system=253, source_component=190)
+            assert c.wait_heartbeat(timeout=5) is not None and wait(c, "ATTITUDE", 2.0)  # a's link, afresh
+            c.close()
+        finally:
+            a.close()
+            b.close()
+        sim.stop()
+    header, records = tape.read(str(path))
+    assert [r["link"] for r in records if "open" in r] == [0, 1, 0] and sum("close" in r for r in records) >= 1
+    result = tape.replay(str(path))
+    assert result.identical, result.difference
