@@ -13,7 +13,8 @@ another's. A rate cap is a serial line: datagrams wait in a queue of `queue` byt
 `rate` bytes per second; a datagram that would overflow the queue is dropped (counted), as a SiK
 radio's serial buffer overflows. While a cap is set on the down direction the link reports its queue
 once a second in RADIO_STATUS (system 51, component 68, as SiK radios do): `txbuf` is the free share
-of the queue, in percent.
+of the queue, in percent. The radio at the vehicle's end says the same to the vehicle, whose
+personality paces the link's streams on it (radio_pace.py).
 """
 
 from __future__ import annotations

@@ -235,7 +235,10 @@ class Runner:
                 tr.send(buf, addr)
 
     def announce(self) -> None:
-        """The vehicles' first heartbeats (they speak first), flushed."""
+        """The vehicles' first heartbeats (they speak first), flushed; the SIM_LNKn_* parameters
+        read the links as they start (a stored value is not applied by itself)."""
+        for link in range(min(LINK_SLOTS, len(self.sim.links))):
+            self._show_link_params(link)
         self.sim.announce()
         self.flush()
 
