@@ -162,7 +162,7 @@ class ServerThread:
 
     def held(self) -> int:
         """Links a client holds now."""
-        return len(self.server.runner._open)
+        return len(self.server.runner.held())
 
 
 def attitudes(m, seconds: float) -> int:

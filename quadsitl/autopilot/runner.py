@@ -18,7 +18,8 @@ A transport is anything with `send(datagram, addr)`; one that sets `coalesce = T
 receives the link's messages packed into datagrams (`Link.coalesced`), others one message per
 datagram. A link without a transport drops what it sends, counted in `undelivered`. `impair(link, ...)`
 puts a link's transport behind a bad link on purpose (autopilot/impair.py): its deliveries both ways
-are then scheduled here, on simulated time.
+are then scheduled here, on simulated time, and the SIM_LNKn_* parameters set and read them.
+`open_link(home, addr)` gives a connecting client (a `tcpin`'s) a link of its own; `close_link` frees it.
 """
 
 from __future__ import annotations
@@ -170,6 +171,10 @@ class Runner:
         self._open.add(li)
         self.sim.links[li].connected(addr, self.t)
         return li
+
+    def held(self) -> list[int]:
+        """The links open_link handed to a client that has not closed."""
+        return sorted(self._open)
 
     def close_link(self, li: int) -> None:
         """The client of link li is gone: the link is free, and starts afresh for the next one."""
