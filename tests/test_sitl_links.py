@@ -15,7 +15,7 @@ from quadsitl.autopilot.runner import Callback, Runner
 from quadsitl.autopilot.simulator import SimOptions, Simulator
 from quadsitl.scripted import builtin
 from quadsitl.scripted.deterministic import fly_deterministic
-from test_sitl_core import make
+from test_sitl_core import make, set_param
 
 CLIENT = ("127.0.0.1", 50000)
 Z99 = 2.5758  # two-sided 99 % quantile of the normal
@@ -140,12 +140,13 @@ def test_duplicated_datagrams_are_answered_twice():
 
 
 # --- a rate cap: a 57600-baud radio ----------------------------------------------------------------
-FAST = (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
+FAST = (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+        M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, M.MAVLINK_MSG_ID_ATTITUDE_TARGET, M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW)
 
 
 def radio(query: str, seconds: float = 20.0):
-    """The API link's telemetry, with ATTITUDE, LOCAL_POSITION_NED and GLOBAL_POSITION_INT at
-    100 Hz, through a capped down direction: (impaired transport, ATTITUDE latencies in s from
+    """The API link's telemetry, with the FAST messages at 100 Hz (about twice what 57600 baud
+    carries), through a capped down direction: (impaired transport, ATTITUDE latencies in s from
     when it was sent to when the client has it, RADIO_STATUS messages)."""
     sim, net, c = make()
     for mid in FAST:
@@ -171,7 +172,7 @@ def radio(query: str, seconds: float = 20.0):
 def test_a_cap_below_the_telemetry_rate_fills_the_queue_and_its_latency_is_the_queue_over_the_rate():
     free, _, _ = radio("down.rate=1000000", 5)
     assert free.down.stats.bytes / 5 > 5760 * 1.1  # the telemetry offers more than the radio carries
-    tr, lat, status = radio("down.rate=57600baud&down.queue=4096")
+    tr, lat, status = radio("down.rate=57600baud&down.queue=4096", 5)  # before the pacing has slowed it
     st = tr.down.stats
     assert st.overflow > 0 and st.queue_peak > 4096 - 300  # full, tail-dropping
     steady = sorted(lat[len(lat) // 2:])
@@ -205,6 +206,39 @@ def test_px4_offboard_loss_failsafe_fires_under_an_outage_longer_than_com_of_los
     assert ("AUTO_LOITER" in modes) is fails_safe, modes
     assert (net.runner.impaired()[0].up.stats.burst_lost + net.runner.impaired()[0].up.stats.lost
             == pytest.approx(outage_s / 0.05, abs=1))
+
+
+BURST_ON = "up.ge_p=100%&up.ge_r=0"  # Gilbert-Elliott: into the bad state at once, and stay there
+BURST_OFF = "up.ge_p=0&up.ge_r=100%"  # ... until the next datagram leaves it
+
+
+def gcs_failsafe_under_a_burst(personality: str, burst_s: float, params: dict) -> tuple[set, int]:
+    """A GCS on the API link, heartbeats at 1 Hz (system 255, MAV_TYPE_GCS), and a burst of loss on
+    the way up for burst_s: (the modes seen, heartbeats lost in the burst)."""
+    sim, net, c = make(personality, start_altitude_m=10)
+    for name, value in params.items():
+        c.send(M.MAVLink_param_set_message(1, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32))
+    start = sim.t + 2.0
+    net.runner.at(start, lambda: net.runner.impair(1, BURST_ON))
+    net.runner.at(start + burst_s, lambda: net.runner.impair(1, BURST_OFF))
+    modes = set()
+    for _ in range(round(burst_s + 4.0)):
+        c.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, 8, 0, 0, 0, 3))
+        net.run(1.0)
+        modes.add(sim.vehicles[0].mode.name)
+    return modes, net.runner.impaired()[0].up.stats.burst_lost
+
+
+@pytest.mark.parametrize("personality, params, burst_s, fails_safe, action", [
+    ("px4", {"NAV_DLL_ACT": 2, "COM_FAIL_ACT_T": 0}, 12.0, True, "AUTO_RTL"),  # COM_DL_LOSS_T 10 s
+    ("px4", {"NAV_DLL_ACT": 2, "COM_FAIL_ACT_T": 0}, 8.0, False, "AUTO_RTL"),
+    ("ardupilot", {"FS_GCS_ENABLE": 1}, 6.0, True, "RTL"),  # FS_GCS_TIMEOUT 5 s
+    ("ardupilot", {"FS_GCS_ENABLE": 1}, 3.0, False, "RTL")])
+def test_the_gcs_link_loss_failsafe_fires_under_a_burst_longer_than_its_timeout(personality, params, burst_s,
+                                                                               fails_safe, action):
+    modes, lost = gcs_failsafe_under_a_burst(personality, burst_s, params)
+    assert (action in modes) is fails_safe, modes
+    assert lost == burst_s  # every heartbeat of the burst, and only those
 
 
 # --- every driver ----------------------------------------------------------------------------------
@@ -278,3 +312,53 @@ def test_a_link_command_that_cannot_be_followed_is_denied(params):
     link_command(c, *params)
     (ack,) = c.take("COMMAND_ACK")
     assert ack.result == M.MAV_RESULT_DENIED and net.runner.impaired() == []
+
+
+# --- changed at run time over MAVLink: SIM_LNKn_* parameters ----------------------------------------
+def ping_answered(c, net) -> bool:
+    c.take()
+    c.send(M.MAVLink_ping_message(0, 7, 0, 0))
+    net.run(0.5)
+    return bool(c.take("PING"))
+
+
+def read_param(c, name: str) -> float:
+    c.take()
+    c.send(M.MAVLink_param_request_read_message(1, 1, name.encode(), -1))
+    c.net.run(0.5)
+    return c.take("PARAM_VALUE")[-1].param_value
+
+
+@pytest.mark.parametrize("personality", ["px4", "ardupilot"])
+def test_sim_lnk_parameters_impair_their_link_both_ways_over_param_set(personality):
+    sim, net, c = make(personality)
+    gcs = net.peer(0, port=50001)
+    assert set_param(c, "SIM_LNK1_LOSS", 100) == []  # the echo is lost with the rest
+    assert not ping_answered(c, net) and ping_answered(gcs, net)  # link 1 only
+    imp = net.runner.impaired()[0].impairment
+    assert imp.up.loss == imp.down.loss == 1.0
+    set_param(gcs, "SIM_LNK1_LOSS", 0)  # the GCS link heals the API link
+    set_param(c, "SIM_LNK1_DELAY", 200)
+    c.send(M.MAVLink_ping_message(0, 7, 0, 0))
+    sent, seen = sim.t, None
+    while seen is None and sim.t < sent + 1:
+        net.run(0.01)
+        seen = sim.t if c.take("PING") else None
+    assert sent + 0.4 - 1e-9 <= seen <= sent + 0.42 + 1e-9  # 200 ms each way, whole ticks, seen after one
+
+
+def test_sim_lnk_parameters_read_the_link_as_a_url_or_the_command_set_it():
+    sim, net, c = make()
+    assert read_param(c, "SIM_LNK1_GE_R") == 100 and read_param(c, "SIM_LNK1_RATE") == 0
+    net.runner.impair(1, "down.rate=57600baud&down.delay=30ms&up.loss=50%")
+    assert read_param(c, "SIM_LNK1_RATE") == 5760 and read_param(c, "SIM_LNK1_DELAY") == pytest.approx(30)
+    assert read_param(c, "SIM_LNK1_LOSS") == 0  # the down direction's
+
+
+def test_a_sim_lnk_parameter_of_a_link_that_is_not_there_is_refused_in_words():
+    sim, net, c = make()  # links 0 and 1
+    set_param(c, "SIM_LNK2_LOSS", 50)
+    assert any(b"no link 2" in m.text.encode() for m in c.take("STATUSTEXT"))
+    assert net.runner.impaired() == []
+    set_param(c, "SIM_LNK4_LOSS", 50)  # four links have parameters: 0..3
+    assert any("unknown param: SIM_LNK4_LOSS" in m.text for m in c.take("STATUSTEXT"))

@@ -13,7 +13,8 @@ another's. A rate cap is a serial line: datagrams wait in a queue of `queue` byt
 `rate` bytes per second; a datagram that would overflow the queue is dropped (counted), as a SiK
 radio's serial buffer overflows. While a cap is set on the down direction the link reports its queue
 once a second in RADIO_STATUS (system 51, component 68, as SiK radios do): `txbuf` is the free share
-of the queue, in percent.
+of the queue, in percent. The radio at the vehicle's end says the same to the vehicle, whose
+personality paces the link's streams on it (radio_pace.py).
 """
 
 from __future__ import annotations
@@ -76,7 +77,7 @@ class DirectionModel:
         u = lambda j: streams.uniform(self.key, base + j)  # noqa: E731
         st.datagrams += 1
         st.bytes += nbytes
-        if d.ge_p:
+        if d.ge_p or self._bad:  # a burst goes on until ge_r ends it, even once ge_p is 0
             self._bad = u(_GE) >= d.ge_r if self._bad else u(_GE) < d.ge_p
         if u(_LOSS) < (d.ge_loss if self._bad else d.loss):
             if self._bad:
@@ -155,6 +156,7 @@ class ImpairedTransport:
         self._radio.seq = (self._radio.seq + 1) % 256
         for addr in self.runner.sim.links[self.link].peers:
             self.inner.send(buf, addr)
+        self.runner.sim.radio_status(self.link, msg.txbuf)  # the radio at the vehicle's end says it too
 
     def describe(self) -> str:
         return f"up {self.up.stats.describe()}; down {self.down.stats.describe()}"

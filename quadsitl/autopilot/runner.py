@@ -18,17 +18,20 @@ A transport is anything with `send(datagram, addr)`; one that sets `coalesce = T
 receives the link's messages packed into datagrams (`Link.coalesced`), others one message per
 datagram. A link without a transport drops what it sends, counted in `undelivered`. `impair(link, ...)`
 puts a link's transport behind a bad link on purpose (autopilot/impair.py): its deliveries both ways
-are then scheduled here, on simulated time. The queue (core/events.py) is the one the offline
-scenario and the Monte-Carlo fly their timelines on.
+are then scheduled here, on simulated time, and the SIM_LNKn_* parameters set and read them. The
+queue (core/events.py) is the one the offline scenario and the Monte-Carlo fly their timelines on.
+`open_link(home, addr)` gives a connecting client (a `tcpin`'s) a link of its own; `close_link` frees it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from typing import Protocol
 
 from quadsitl.core.events import EventQueue
+from quadsitl.core.params import LINK_PARAMS, LINK_SLOTS, ConfigError, link_param
 from quadsitl.mavlink.impairment import LinkImpairment, parse as parse_impairment
 from quadsitl.mavlink.protocol import Addr
 from quadsitl.autopilot.impair import LINK_COMMAND, ImpairedTransport, command_query
@@ -53,6 +56,10 @@ class Runner:
         self.undelivered = 0  # datagrams sent on a link that has no transport
         self._queue = EventQueue()
         sim.command_hooks[LINK_COMMAND] = self._link_command
+        sim.param_hooks.append(self._link_param)
+        self.link_hooks: list[Callable[[int], None]] = []  # f(link) for each link open_link adds
+        self._families: dict[int, list[int]] = {}  # an endpoint's link → the links of its clients
+        self._open: set[int] = set()  # links a client holds
 
     @property
     def t(self) -> float:
@@ -97,9 +104,81 @@ class Runner:
             impairment = parse_impairment(impairment, current)
         if isinstance(tr, ImpairedTransport):
             tr.configure(impairment)
-            return tr
-        tr = self.transports[link] = ImpairedTransport(self, link, tr, impairment)
+        else:
+            tr = self.transports[link] = ImpairedTransport(self, link, tr, impairment)
+        self._show_link_params(link)
         return tr
+
+    def impairment(self, link: int) -> LinkImpairment:
+        """Link `link`'s settings in force (none: LinkImpairment())."""
+        tr = self.transports[link]
+        return tr.impairment if isinstance(tr, ImpairedTransport) else LinkImpairment()
+
+    def _link_param(self, v, name: str) -> None:
+        """A PARAM_SET of SIM_LNKn_<suffix> (core/params.py LINK_PARAMS): link n's impairment,
+        both directions, changed to it; the PARAM_VALUE that answers goes out under it."""
+        for n, suffix, fld, scale in _link_params():
+            if name == link_param(n, suffix):
+                break
+        else:
+            return
+        if n >= len(self.sim.links) or self.transports[n] is None:
+            self.sim.event(4, f"{name}: there is no link {n} to impair", v.i)  # MAV_SEVERITY_WARNING
+            return
+        value = v.config.get_param(name) / scale
+        imp = self.impairment(n)
+        self.impair(n, dataclasses.replace(imp, up=dataclasses.replace(imp.up, **{fld: value}),
+                                           down=dataclasses.replace(imp.down, **{fld: value})))
+
+    def _show_link_params(self, link: int) -> None:
+        """Every vehicle's SIM_LNKn_* parameters read link n's down direction as it now is (the
+        URL's, the command's or a script's settings too)."""
+        if link >= LINK_SLOTS:
+            return
+        down = self.impairment(link).down
+        for v in self.sim.vehicles:
+            config = v.config
+            for n, suffix, fld, scale in _link_params(link):
+                value = round(getattr(down, fld) * scale, 9)
+                if config.get_param(link_param(n, suffix)) != value:
+                    try:
+                        config = config.replace_param(link_param(n, suffix), value)
+                    except ConfigError:  # beyond what the parameter takes (a URL's delay of minutes)
+                        pass
+            if config is not v.config:
+                self.sim.fleet.set_config(v.i, config)
+
+    # --- links per client -------------------------------------------------------------------
+    def open_link(self, home: int, addr: Addr) -> int:
+        """A client at addr connecting to link `home`'s endpoint (a `tcpin`'s TCP client), as to
+        PX4's or ArduPilot's TCP port: it gets a link of its own (its own sequence numbers, stream
+        rates, signing state and impairment draws), sent telemetry at once. That is the first of
+        the endpoint's links no client holds (`home` itself first), or a new one like `home` (its
+        transport, its impairment settings), numbered after every other. Returns its index."""
+        family = self._families.setdefault(home, [home])
+        li = next((li for li in family if li not in self._open), None)
+        if li is None:
+            template = self.sim.links[home]
+            li = self.sim.add_link(template.spawn(f"{template.name}#{len(family)}"))
+            family.append(li)
+            tr = self.transports[home]
+            self.transports.append(tr.inner if isinstance(tr, ImpairedTransport) else tr)
+            if isinstance(tr, ImpairedTransport):
+                self.impair(li, tr.impairment)
+            for hook in self.link_hooks:
+                hook(li)
+        self._open.add(li)
+        self.sim.links[li].connected(addr, self.t)
+        return li
+
+    def held(self) -> list[int]:
+        """The links open_link handed to a client that has not closed."""
+        return sorted(self._open)
+
+    def close_link(self, li: int) -> None:
+        """The client of link li is gone: the link is free, and starts afresh for the next one."""
+        self._open.discard(li)
+        self.sim.restart_link(li)
 
     def _link_command(self, link: int, msg) -> int:
         """MAV_CMD_USER_1 from a client: change a link's impairment (impair.command_query). The
@@ -155,9 +234,18 @@ class Runner:
                 tr.send(buf, addr)
 
     def announce(self) -> None:
-        """The vehicles' first heartbeats (they speak first), flushed."""
+        """The vehicles' first heartbeats (they speak first), flushed; the SIM_LNKn_* parameters
+        read the links as they start (a stored value is not applied by itself)."""
+        for link in range(min(LINK_SLOTS, len(self.sim.links))):
+            self._show_link_params(link)
         self.sim.announce()
         self.flush()
+
+
+def _link_params(link: int | None = None):
+    """(link, suffix, impairment field, scale) of every SIM_LNKn_* parameter (of one link)."""
+    return [(n, suffix, fld, scale) for n in (range(LINK_SLOTS) if link is None else (link,))
+            for suffix, fld, scale, *_ in LINK_PARAMS]
 
 
 class Discard:

@@ -25,7 +25,7 @@ from quadsitl.core.params import Config, paper
 from quadsitl.mavlink import dialects
 from quadsitl.mavlink.protocol import Link, Received
 from quadsitl.mavlink.signing import now_timestamp
-from quadsitl.autopilot import calibration, commands, params_protocol, services
+from quadsitl.autopilot import calibration, commands, params_protocol, radio_pace, services
 from quadsitl.autopilot.geofence import Geofence
 from quadsitl.autopilot.health import Health
 from quadsitl.autopilot.mission_exec import MissionExecutor
@@ -132,6 +132,7 @@ class Simulator:
         self.fleet = Fleet(self.defaults, n=opts.count, dt=self.dt, integrator=opts.integrator)
         self.sinks: list[Any] = []
         self.command_hooks: dict[int, Any] = {}  # command id → f(link, msg) → MAV_RESULT (a driver's own)
+        self.param_hooks: list[Any] = []  # f(vehicle, parameter) after a PARAM_SET took (a driver's own)
         self.counters = Counters()
         self.client_time_s = -1.0  # latest simulated time a lockstep client has acknowledged
         self.events: list[tuple[float, int, str]] = []
@@ -145,7 +146,7 @@ class Simulator:
                 MissionProtocol(opts.personality, sysid, self._home_item(i),
                                 lambda mtype, i=i: self.onboard[i].vehicle.mission.mission_changed(mtype))))
             self._start_vehicle(i)
-        self.stream_groups = [StreamGroup(len(self.onboard)) for _ in links]
+        self.stream_groups = [self._stream_group() for _ in links]
         self.streams = [g.streams for g in self.stream_groups]  # [link][vehicle]
         self._streamer = Streamer(links, self.stream_groups, self.onboard, self.fleet, self.counters)
         self._handlers = {
@@ -173,6 +174,32 @@ class Simulator:
                 rx.msg, self.t)
         self._seen = None  # (status column, armed column, modes) when last compared
         self._consumed, self._not_implemented = services.ignored(opts.personality)
+
+    def _stream_group(self) -> StreamGroup:
+        """A link's stream timers at their defaults, paced as the personality paces a link."""
+        return StreamGroup(len(self.onboard), radio_pace.for_personality(self.personality.name))
+
+    # --- links that come and go (a tcpin's clients, runner.open_link) ------------------------
+    def add_link(self, link: Link) -> int:
+        """One more link, with default streams; its index."""
+        link.use_dialect(dialects.of(self.opts.personality))
+        if link.signing is not None:
+            link.signing.timestamp = max(link.signing.timestamp, now_timestamp(self.opts.epoch_s))
+        self.links.append(link)
+        self.stream_groups.append(self._stream_group())
+        self.streams.append(self.stream_groups[-1].streams)
+        return len(self.links) - 1
+
+    def restart_link(self, li: int) -> None:
+        """Link li as new for its next client: its protocol state (Link.restart), default stream
+        rates and pace, and no mission transfer going to it."""
+        self.links[li].restart()
+        self.stream_groups[li] = self._stream_group()
+        self.streams[li] = self.stream_groups[li].streams
+        self._streamer.forget(li)
+        for ob in self.onboard:
+            if ob.mission_peer is not None and ob.mission_peer[0] == li:
+                ob.mission_peer = None
 
     def _start_vehicle(self, i: int) -> None:
         """Vehicle i in its start condition (landed and disarmed, or hovering at --start-altitude),
@@ -349,6 +376,9 @@ class Simulator:
         if kind == "PING":
             self._reply_any(li, rx, services.ping_reply(msg))
             return
+        if kind == "RADIO_STATUS":  # the link's radio, not any one vehicle: no target
+            self.radio_status(li, msg.txbuf)
+            return
         if kind == "TIMESYNC":
             if msg.tc1 == 0:
                 # A request whose ts1 is *our* clock means "acted on everything up to ts1": what a
@@ -375,6 +405,14 @@ class Simulator:
         if kind.startswith(("MISSION", "COMMAND", "SET_MODE")):  # what can change a mission's state
             self._send_mission_news()
         self._announce_changes()
+
+    def radio_status(self, li: int, txbuf: int) -> None:
+        """A RADIO_STATUS from link li's radio (a client's, or the impaired link's own radio,
+        autopilot/impair.py): the personality's flow control paces that link's streams
+        (radio_pace.py)."""
+        group = self.stream_groups[li]
+        if group.pace.heard(txbuf):
+            group.repaced()
 
     def _reply(self, li: int, rx: Received, v: Vehicle, msg) -> None:
         if msg is not None:
@@ -501,6 +539,9 @@ class Simulator:
         elif error:
             self.counters.params_rejected += 1
             self.event(M.MAV_SEVERITY_WARNING, f"Param refused: {error}", v.i)
+        else:
+            for hook in self.param_hooks:
+                hook(v, table.by_name[name].spec.name)
         if name is not None:  # echo the value now in force: the ack for every client
             pv = table.value_message(name)
             for link in self.links:  # PX4 broadcasts a changed value so every GCS stays in step
