@@ -209,8 +209,24 @@ def test_arducopter_condition_yaw_and_loiter_turns():
     assert f.run(10, until=lambda: 2 in f.order)
     assert math.degrees(f.v.row[rec.PSI]) == pytest.approx(90, abs=10)  # met within 2 deg, then settles
     assert f.run(60, until=lambda: 3 in f.order)
-    radii = sorted(math.hypot(x, y) for t, x, y, *_ in f.track if t > f.when(1) + 8)
-    assert radii[len(radii) // 2] == pytest.approx(8.0, abs=3.0)  # the paper's slow loop flies it wide
+    radii = [math.hypot(x, y) for t, x, y, *_ in f.track if t > f.when(1) + 8]
+    assert sorted(radii)[len(radii) // 2] == pytest.approx(8.0, abs=CIRCLE_TOLERANCE_M)
+
+
+CIRCLE_TOLERANCE_M = 0.6  # NAV_LOITER_TURNS once on the circle (stated in docs/sitl.md)
+
+
+def test_arducopter_loiter_turns_flies_the_items_radius():
+    """Once on the circle (its last 10 s), the vehicle stays within the tolerance of param 3; the
+    target's centripetal acceleration fed forward is what keeps the paper's slow loop from flying
+    it wide."""
+    sim, net, c = make("ardupilot", start_altitude_m=10)
+    upload(c, [wp(sim, 0, 0, 0, current=1), item(sim, 1, M.MAV_CMD_NAV_LOITER_TURNS, 0, 0, params=(1.5, 0, 8, 0))])
+    f = Flight(sim, net, c)
+    cmd(c, M.MAV_CMD_DO_SET_MODE, *AUTO)
+    assert f.run(45, until=lambda: 1 in f.order)
+    radii = [math.hypot(x, y) for t, x, y, *_ in f.track if t > f.when(1) - 10]
+    assert max(abs(r - 8.0) for r in radii) < CIRCLE_TOLERANCE_M, (min(radii), max(radii))
 
 
 def test_arducopter_mis_restart_decides_where_auto_starts_again():

@@ -23,6 +23,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from quadsitl.core import record as rec
 from quadsitl.autopilot import setpoints as sp
 from quadsitl.autopilot.mission_protocol import MISSION, Item, MissionProtocol
+from quadsitl.autopilot.legs import leg_to
+from quadsitl.autopilot.orbit import ARDU_ACCEL_M_S2, circle_rate, follow_circle
 
 M = mavlink
 NAV_LAST = M.MAV_CMD_NAV_LAST  # commands up to this one are NAV items (AP_Mission::is_nav_cmd)
@@ -30,8 +32,6 @@ TAKEOFF_DONE_M = 0.1
 MIS_TAKEOFF_ALT = 2.5  # m: PX4 climbs at least this high before the first item when started landed
 YAW_ACCEPT_PX4_DEG = 12.0  # MIS_YAW_ERR: a waypoint with a yaw is reached once within this
 YAW_ACCEPT_ARDUPILOT_DEG = 2.0  # AutoYaw::reached_fixed_yaw_target (CONDITION_YAW)
-CIRCLE_RATE_DEG_S = 20.0  # ArduCopter CIRCLE_RATE: NAV_LOITER_TURNS
-CIRCLE_RADIUS_M = 10.0  # ArduCopter CIRCLE_RADIUS, used when the item gives none
 YAW_RATE_AUTO_DEG_S = 45.0  # PX4 MPC_YAWRAUTO_MAX: the heading target turns at most this fast
 LEASH_M = 0.5  # the target runs at most this far ahead of the vehicle (so the speed stays the set one)
 
@@ -587,29 +587,40 @@ class MissionExecutor:
         yield from self._descend()
 
     def _circle(self, item: Item) -> Iterator:
-        """ArduCopter NAV_LOITER_TURNS: to the circle's edge, then param 1 turns (param 3 the radius,
-        negative counter-clockwise) at CIRCLE_RATE or slower."""
+        """ArduCopter NAV_LOITER_TURNS: to the circle's edge, then param 1 turns of radius param 3
+        (negative counter-clockwise; 0: CIRCLE_RADIUS) at |CIRCLE_RATE| or slower (AC_Circle's
+        limits, reached at its angular acceleration), nose to the centre; the target on the circle is orbit.py's, with the centripetal
+        acceleration fed forward, so the vehicle flies the item's radius."""
         center = self._point(item, self._target())
-        radius = abs(_finite(item.param3, 0.0)) or CIRCLE_RADIUS_M
-        ccw = item.param3 < 0
+        radius = abs(_finite(item.param3, 0.0)) or self.v.config.orbit.circle_radius_m
+        sign = -1.0 if item.param3 < 0 else 1.0
         here = self._here()
         angle = math.atan2(here[1] - center[1], here[0] - center[0])
         edge = (center[0] + radius * math.cos(angle), center[1] + radius * math.sin(angle), center[2])
-        yield from self._goto(edge, self.v.config.nav.acceptance_radius_m, None)
+        yield from self._arrive(edge, self.v.config.nav.acceptance_radius_m)
         turns = max(0.0, _finite(item.param1, 1.0))
-        swept = 0.0
+        swept = rate = 0.0
         while swept < turns * 2 * math.pi:
-            rate = min(math.radians(CIRCLE_RATE_DEG_S), self._speeds()[0] / radius)
+            limit = abs(circle_rate(math.radians(self.v.config.orbit.circle_rate_deg_s), radius, self._speeds()[0]))
+            rate = min(limit, rate + ARDU_ACCEL_M_S2 / radius * self.dt)  # AC_Circle's angular acceleration
             swept += rate * self.dt
-            a = angle + (-swept if ccw else swept)
             w = self.v.row
-            sign = -1.0 if ccw else 1.0
-            w[rec.C_X], w[rec.C_Y] = center[0] + radius * math.cos(a), center[1] + radius * math.sin(a)
-            w[rec.C_VX] = -sign * radius * rate * math.sin(a)
-            w[rec.C_VY] = sign * radius * rate * math.cos(a)
+            un, ue, *_ = follow_circle(w, center, radius, angle + sign * swept, sign * rate * radius,
+                                       self.v.config.outer.xy_vel_p)
+            w[rec.C_Z], w[rec.C_VZ] = center[2], 0.0
             w[rec.C_MODE] = rec.MODE_POS_XY | rec.MODE_VEL_XY | rec.MODE_POS_Z
+            self._turn_towards(math.atan2(-ue, -un))
             yield
         sp.hold_here(self.v.row, float(self.v.row[rec.C_X]), float(self.v.row[rec.C_Y]), center[2])
+
+    def _arrive(self, goal: tuple[float, float, float], radius: float) -> Iterator:
+        """Fly to goal and stop there: legs.py's braking leg (AC_WPNav arrives at rest at a
+        destination with no next one, as the circle's edge is), done once the target is there and
+        the vehicle within radius."""
+        leg = leg_to(self.v.row, goal)
+        while not leg.done or math.dist(goal, self._here()) > radius:
+            leg.step(self.v.row, self.dt, *self._speeds())
+            yield
 
     # --- CONDITION items (ArduCopter) -----------------------------------------------------------------
     def _condition_leg(self, item: Item) -> Iterator:

@@ -30,6 +30,29 @@ STATUS_PERIOD_S = 0.5
 HOLD_FRONT_TO_CENTER, HOLD_INITIAL_HEADING, UNCONTROLLED, HOLD_FRONT_TANGENT, RC_CONTROLLED, UNCHANGED = range(6)
 
 
+def circle_rate(rate: float, radius: float, speed: float) -> float:
+    """ArduCopter's AC_Circle angular rate (rad/s, signed): rate, no faster than speed (WPNAV_SPEED)
+    and ARDU_ACCEL_M_S2 of centripetal acceleration allow on this radius."""
+    if radius <= 0.0:
+        return rate
+    return math.copysign(min(abs(rate), speed / radius, math.sqrt(ARDU_ACCEL_M_S2 / radius)), rate)
+
+
+def follow_circle(w, centre, radius: float, angle: float, speed: float, xy_vel_p: float):
+    """The horizontal target of a point at angle (rad from north) on the circle, going round at
+    speed (positive clockwise): its position, its velocity fed forward and the centripetal
+    acceleration too, as the speed towards the centre that the outer loop's velocity P-loop (gain
+    xy_vel_p) needs for it; without that the vehicle lags outwards and flies the circle wide.
+    Returns the unit radial (un, ue) and clockwise tangent (tn, te)."""
+    un, ue = math.cos(angle), math.sin(angle)
+    tn, te = -ue, un  # clockwise tangent (north → east)
+    inward = speed * speed / radius / max(xy_vel_p, 1e-6)
+    w[rec.C_X], w[rec.C_Y] = centre[0] + radius * un, centre[1] + radius * ue
+    w[rec.C_VX] = speed * tn - inward * un
+    w[rec.C_VY] = speed * te - inward * ue
+    return un, ue, tn, te
+
+
 class Orbit:
     """The circle one vehicle flies in its orbit activity."""
 
@@ -86,9 +109,7 @@ class Orbit:
         self.centre = (float(w[rec.X]) + r * math.cos(psi), float(w[rec.Y]) + r * math.sin(psi))
         self.z = float(w[rec.Z])
         self.radius = r
-        rate = math.radians(cfg.orbit.circle_rate_deg_s)
-        if r > 0:
-            rate = math.copysign(min(abs(rate), cfg.outer.xy_cruise / r, math.sqrt(ARDU_ACCEL_M_S2 / r)), rate)
+        rate = circle_rate(math.radians(cfg.orbit.circle_rate_deg_s), r, cfg.outer.xy_cruise)
         self.speed = rate * r
         self.yaw_behaviour = HOLD_FRONT_TO_CENTER
         self._initial_psi = psi
@@ -115,12 +136,8 @@ class Orbit:
             self._angle = math.atan2(de, dn) if math.hypot(dn, de) > 1e-6 else float(w[rec.PSI])
         else:
             self._angle = math.remainder(self._angle + self.speed / self.radius * dt, 2 * math.pi)
-        un, ue = math.cos(self._angle), math.sin(self._angle)
-        tn, te = -ue, un  # clockwise tangent (north → east)
-        inward = self.speed * self.speed / self.radius / max(self.v.config.outer.xy_vel_p, 1e-6)
-        w[rec.C_X], w[rec.C_Y] = self.centre[0] + self.radius * un, self.centre[1] + self.radius * ue
-        w[rec.C_VX] = self.speed * tn - inward * un
-        w[rec.C_VY] = self.speed * te - inward * ue
+        un, ue, tn, te = follow_circle(w, self.centre, self.radius, self._angle, self.speed,
+                                       self.v.config.outer.xy_vel_p)
         w[rec.C_MODE] = rec.MODE_POS_Z | rec.MODE_POS_XY | rec.MODE_VEL_XY
         w[rec.C_PSI] = self._heading(un, ue, tn, te)
 
