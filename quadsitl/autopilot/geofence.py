@@ -106,12 +106,15 @@ class Geofence:
 
     def breached(self) -> str | None:
         """Which fence the vehicle is outside now, or None."""
-        g = self.v.config.geofence
         w = self.v.row
-        n, e = float(w[rec.X]), float(w[rec.Y])
+        return self.outside(float(w[rec.X]), float(w[rec.Y]), float(w[rec.Z]))
+
+    def outside(self, n: float, e: float, z: float) -> str | None:
+        """Which fence the local NED point (n, e, z) is outside, or None."""
+        g = self.v.config.geofence
         home = self.v.home_ned
         types = ARDU_ALT | ARDU_CIRCLE | ARDU_POLYGON if self._px4 else g.types
-        if types & ARDU_ALT and g.max_ver_m > 0 and home[2] - float(w[rec.Z]) > g.max_ver_m:
+        if types & ARDU_ALT and g.max_ver_m > 0 and home[2] - z > g.max_ver_m:
             return "altitude"
         if types & ARDU_CIRCLE and g.max_hor_m > 0 and math.hypot(n - home[0], e - home[1]) > g.max_hor_m:
             return "distance from home"

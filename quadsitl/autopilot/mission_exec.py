@@ -22,7 +22,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core import record as rec
 from quadsitl.autopilot import setpoints as sp
-from quadsitl.autopilot.mission_protocol import MISSION, Item, MissionProtocol
+from quadsitl.autopilot.mission_feasibility import failures
+from quadsitl.autopilot.mission_protocol import FENCE, MISSION, Item, MissionProtocol
 from quadsitl.autopilot.legs import leg_to
 from quadsitl.autopilot.orbit import ARDU_ACCEL_M_S2, circle_rate, follow_circle
 
@@ -121,9 +122,22 @@ class MissionExecutor:
         no mission, or armed on the ground without a takeoff first, "Auto: Missing Takeoff Cmd")."""
         if not self.has_mission():
             return "no mission uploaded" if self.px4 else "Auto: no mission"
+        infeasible = self.infeasible()
+        if infeasible:
+            return f"mission check failed ({infeasible[0]})"
         if not self.px4 and self.v.armed and self.v.landed and not self._starts_with_takeoff():
             return "Auto: Missing Takeoff Cmd"
         return None
+
+    def infeasible(self) -> list[str]:
+        """PX4: why its feasibility checks refuse the stored mission (mission_feasibility.py);
+        ArduCopter has none."""
+        if not self.px4 or not self.has_mission():
+            return []
+        v = self.v
+        fence = v.geofence.outside if v.geofence is not None else (lambda n, e, z: None)
+        return failures(self.items, v.config.nav, v.home_ned, v.landed,
+                        lambda item: self._point(item, self._here()), fence)
 
     def _starts_with_takeoff(self) -> bool:
         for item in self.items[self.first:]:
@@ -167,14 +181,28 @@ class MissionExecutor:
     def mission_changed(self, mission_type: int) -> None:
         """A new mission (or none): PX4 flies it from its first item if in mission mode (navigator);
         ArduCopter restarts if it was flying one ("Auto mission changed, restarted command")."""
+        if mission_type == FENCE:
+            self._report_infeasible()  # PX4 checks the mission again against a new fence
         if mission_type != MISSION:
             return
         fly = self.v.in_mission_mode and (self.px4 or self.state == ACTIVE)
         self.reset()
+        if self._report_infeasible():
+            fly = fly and not self.px4
+            if self.v.in_mission_mode and self.px4:
+                self._hold_still()
         if fly and self.has_mission():
             self._begin(self.first)
         elif fly:
             self._hold_still()
+
+    def _report_infeasible(self) -> bool:
+        """PX4 checks a mission when it is stored and says why it will not fly it (STATUSTEXT
+        CRITICAL, as mavlink_log_critical); True if it will not."""
+        found = self.infeasible()
+        for text in found:
+            self.v.emit(M.MAV_SEVERITY_CRITICAL, text)
+        return bool(found)
 
     def set_current(self, seq: int) -> bool:
         """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: fly item seq next (at once when running)."""

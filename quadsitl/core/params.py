@@ -285,6 +285,15 @@ class Navigation:
     alt_radius_m: float = _p("NAV_MC_ALT_RAD", 0.8, "m",
                              "px4: a mission waypoint's altitude counts as reached within this",
                              0.05, 10.0)
+    dist_1wp_m: float = _p("MIS_DIST_1WP", 900.0, "m",
+                           "px4: a mission whose first waypoint is this far from home is not flown "
+                           "(0: no check)", 0.0, 10000.0, ardupilot=None)
+    dist_wps_m: float = _p("MIS_DIST_WPS", 900.0, "m",
+                           "px4: a mission with two waypoints this far apart is not flown (0: no check)",
+                           0.0, 10000.0, ardupilot=None)
+    takeoff_land_req: int = _p("MIS_TKO_LAND_REQ", 0, "enum",
+                               "px4: a mission needs 0 nothing, 1 a takeoff, 2 a landing, 3 both, 4 both "
+                               "or neither", 0, 4, kind=int, ardupilot=None)
     mis_restart: int = _p("MIS_RESTART", 0, "enum",
                           "ardupilot: re-entering AUTO 0 resumes the mission, 1 restarts it", 0, 1,
                           kind=int, px4=None, ardupilot=SAME)
