@@ -23,7 +23,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from quadsitl.core import record as rec
 from quadsitl.autopilot import setpoints as sp
 from quadsitl.autopilot.mission_feasibility import failures
-from quadsitl.autopilot.mission_protocol import FENCE, MISSION, Item, MissionProtocol
+from quadsitl.autopilot.mission_protocol import FENCE, MISSION, RALLY, Item, MissionProtocol
+from quadsitl.mavlink.mission_ids import MissionCurrent
 from quadsitl.autopilot.legs import leg_to
 from quadsitl.autopilot.orbit import ARDU_ACCEL_M_S2, circle_rate, follow_circle
 
@@ -379,7 +380,8 @@ class MissionExecutor:
         return (self.seq, total, self.mission_state(), 1 if self.v.in_mission_mode else 2)
 
     def current_message(self):
-        return M.MAVLink_mission_current_message(*self.current_fields())
+        ids = self.protocol.ids
+        return MissionCurrent(*self.current_fields(), ids[MISSION], ids[FENCE], ids[RALLY])
 
     def _reached(self, seq: int) -> None:
         self.outbox.append(M.MAVLink_mission_item_reached_message(seq))

@@ -23,10 +23,14 @@ behaviour is the personality's (`Rules`), read from the autopilots' sources:
 from __future__ import annotations
 
 import math
+import struct
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from quadsitl.mavlink.mission_ids import MissionAck, MissionCount
 
 M = mavlink
 MISSION, FENCE, RALLY = M.MAV_MISSION_TYPE_MISSION, M.MAV_MISSION_TYPE_FENCE, M.MAV_MISSION_TYPE_RALLY
@@ -215,6 +219,7 @@ class Rules:
     partial_upload: bool  # MISSION_WRITE_PARTIAL_LIST
     home_is_item_0: bool  # ArduPilot: mission item 0 is home
     legacy_requests: bool  # True: always MISSION_REQUEST (ArduPilot); False: PX4's int mode switch
+    plan_ids: tuple[int, ...]  # the list types whose plan id (opaque_id) is reported; the others 0
     px4_style: bool  # PX4's MavlinkMissionManager: a download is a tracked transfer (SENDLIST), an
     #                  item out of sequence is ignored, a busy upload is MAV_MISSION_ERROR, a timeout
     #                  ends in a STATUSTEXT alone; ArduPilot answers each download request alone
@@ -222,14 +227,26 @@ class Rules:
 
 PX4_RULES = Rules(retry_s=0.25, timeout_s=5.0, max_items={MISSION: 500, FENCE: 64, RALLY: 32},
                   check=px4_check, partial_upload=False, home_is_item_0=False, legacy_requests=False,
-                  px4_style=True)
+                  plan_ids=TYPES, px4_style=True)
 # ArduPilot's limits depend on its storage; these are quadsitl's.
 ARDUPILOT_RULES = Rules(retry_s=1.0, timeout_s=8.0, max_items={MISSION: 700, FENCE: 84, RALLY: 20},
                         check=ardupilot_check, partial_upload=True, home_is_item_0=True,
-                        legacy_requests=True, px4_style=False)
+                        legacy_requests=True, plan_ids=(MISSION,), px4_style=False)
 RULES = {"px4": PX4_RULES, "ardupilot": ARDUPILOT_RULES}
 
 IDLE, UPLOAD, DOWNLOAD = "idle", "upload", "download"
+_CRC_ITEM = struct.Struct("<BHB4fiif")
+
+
+def plan_id(items: list[Item], nonzero: bool) -> int:
+    """A list's opaque_id: the CRC-32 of its items' content, item after item, as PX4's
+    MavlinkMissionManager::crc32_for_mission_item chains it (frame, command, autocontinue, the
+    seven parameters; 0 for an empty list). nonzero: ArduPilot's 0 is sent as 0xFFFFFFFF (0 in an
+    extension field means "not supported")."""
+    crc = 0
+    for it in items:
+        crc = zlib.crc32(_CRC_ITEM.pack(it.frame, it.command, it.autocontinue, *it.params, it.x, it.y, it.z), crc)
+    return crc or (0xFFFFFFFF if nonzero and items else 0)
 
 
 @dataclass
@@ -273,6 +290,7 @@ class MissionProtocol:
         self.int_mode = False  # PX4: MISSION_REQUEST_INT (True) or MISSION_REQUEST; per link in PX4
         self.current = 0  # the current mission item (MISSION_CURRENT.seq), set by the executor
         self.rejected = 0  # uploads and requests answered with an error (counted, reported)
+        self.ids = {t: 0 for t in TYPES}  # each list's plan id (opaque_id), 0 where not reported
 
     # --- the stored lists ------------------------------------------------------------------
     def items(self, mission_type: int = MISSION) -> list[Item]:
@@ -290,6 +308,8 @@ class MissionProtocol:
 
     def _store(self, mission_type: int, items: list[Item]) -> None:
         self.lists[mission_type] = items
+        if mission_type in self.rules.plan_ids:
+            self.ids[mission_type] = plan_id(items, not self.rules.px4_style)
         self.changed(mission_type)
 
     # --- messages ----------------------------------------------------------------------------
@@ -334,8 +354,8 @@ class MissionProtocol:
         return Reply(None, (severity, text))
 
     @staticmethod
-    def _ack(to: tuple[int, int], result: int, mtype: int):
-        return M.MAVLink_mission_ack_message(to[0], to[1], result, mtype)
+    def _ack(to: tuple[int, int], result: int, mtype: int, opaque_id: int = 0):
+        return MissionAck(to[0], to[1], result, mtype, opaque_id)
 
     @staticmethod
     def _source(msg) -> tuple[int, int]:
@@ -401,7 +421,7 @@ class MissionProtocol:
         src = self._source(msg)
         if tr.state != UPLOAD:
             if self.rules.px4_style and src == tr.partner and msg.seq + 1 == tr.done_seq:
-                return [Reply(self._ack(src, M.MAV_MISSION_ACCEPTED, mtype))]  # our final ACK was lost
+                return [Reply(self._ack(src, M.MAV_MISSION_ACCEPTED, mtype, self.ids[mtype]))]  # final ACK lost
             return self._error(msg, M.MAV_MISSION_ERROR, mtype, "IGN MISSION_ITEM: No transfer")
         if src != tr.partner:
             return self._error(msg, M.MAV_MISSION_DENIED, mtype, "REJ. MIS ITEM: partner id mismatch")
@@ -456,7 +476,7 @@ class MissionProtocol:
         out = []
         if self.rules.home_is_item_0 and mtype == MISSION:
             out.append(self._text(M.MAV_SEVERITY_INFO, "Flight plan received"))
-        return out + [Reply(self._ack(to, M.MAV_MISSION_ACCEPTED, mtype))]
+        return out + [Reply(self._ack(to, M.MAV_MISSION_ACCEPTED, mtype, self.ids[mtype]))]
 
     def _on_mission_ack(self, msg, mtype: int, tr: Transfer, now: float) -> list[Reply]:
         if self._source(msg) != tr.partner:
@@ -485,7 +505,7 @@ class MissionProtocol:
             tr.last_recv = now
             if count == 0:
                 tr.state = IDLE
-        return [Reply(M.MAVLink_mission_count_message(*src, count, mtype))]
+        return [Reply(MissionCount(*src, count, mtype, self.ids[mtype]))]
 
     def _on_mission_request(self, msg, mtype: int, tr: Transfer, now: float) -> list[Reply]:
         legacy = msg.get_type() == "MISSION_REQUEST"
@@ -512,7 +532,7 @@ class MissionProtocol:
         items = self.items(mtype)
         if msg.seq >= len(items):
             out = [] if self.rules.px4_style else \
-                [Reply(M.MAVLink_mission_count_message(*src, len(items), mtype))]
+                [Reply(MissionCount(*src, len(items), mtype, self.ids[mtype]))]
             tr.state = IDLE
             return out + self._error(msg, M.MAV_MISSION_ERROR, mtype)
         item = replace(items[msg.seq], seq=msg.seq)
