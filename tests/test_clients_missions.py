@@ -110,52 +110,93 @@ MAVSDK_IMPORTS = textwrap.dedent('''
     from mavsdk.asyncio.plugins.mission import MissionAsync, MissionItem, MissionPlan
     from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
     from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
-''')
-MAVSDK_CLIENT = textwrap.dedent('''
+
     PLAN = sys.argv[2]
+
+    async def session(fly):
+        """Connect, wait for a healthy vehicle, fly(action, mission, mission_raw, telemetry), report."""
+        cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+        async with Mavsdk(cfg) as sdk:
+            await sdk.add_any_connection(f"udpin://127.0.0.1:{PORT}")
+            drone = await sdk.first_autopilot(timeout_s=15.0)
+            tel = TelemetryAsync(drone)
+            await first(tel.subscribe_health(), lambda h: h.is_global_position_ok and h.is_home_position_ok, 15)
+            await fly(ActionAsync(drone), MissionAsync(drone), MissionRawAsync(drone), tel)
+        print("RESULT " + json.dumps(out), flush=True)
 
     def item(lat, lon):
         return MissionItem(latitude_deg=lat, longitude_deg=lon, relative_altitude_m=10.0, speed_m_s=5.0,
                            is_fly_through=True, camera_action=MissionItem.CameraAction.NONE,
                            vehicle_action=MissionItem.VehicleAction.NONE)
+''')
+MAVSDK_CLIENT = textwrap.dedent('''
 
-    async def main():
-        cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-        async with Mavsdk(cfg) as sdk:
-            await sdk.add_any_connection(f"udpin://127.0.0.1:{PORT}")
-            drone = await sdk.first_autopilot(timeout_s=15.0)
-            action, mission, raw, tel = ActionAsync(drone), MissionAsync(drone), MissionRawAsync(drone), TelemetryAsync(drone)
-            await first(tel.subscribe_health(), lambda h: h.is_global_position_ok and h.is_home_position_ok, 15)
-            lat0, lon0 = 47.397742, 8.545594
-            plan = [item(lat0 + 2.7e-4, lon0), item(lat0 + 2.7e-4, lon0 + 4e-4), item(lat0, lon0 + 4e-4)]
-            await asyncio.wait_for(mission.upload_mission(MissionPlan(plan)), 20)
-            log("uploaded")
-            got = (await asyncio.wait_for(mission.download_mission(), 20)).mission_items
-            log("download_equals_upload", [(round(i.latitude_deg, 7), round(i.longitude_deg, 7), i.relative_altitude_m)
-                                           for i in got] == [(round(i.latitude_deg, 7), round(i.longitude_deg, 7),
-                                                              i.relative_altitude_m) for i in plan])
-            await asyncio.wait_for(action.arm(), 10)
-            await asyncio.wait_for(mission.start_mission(), 10)
-            log("started")
-            p = await first(mission.subscribe_mission_progress(), lambda p: p.current == p.total == 3, 90)
-            log("progress", [p.current, p.total])
-            log("finished", await mission.is_mission_finished())
-            await asyncio.wait_for(mission.clear_mission(), 10)
-            left = (await asyncio.wait_for(raw.download_mission(), 10))
-            log("cleared", len(left) == 0)
-            imported = await raw.import_qgroundcontrol_mission(PLAN)
-            items = imported.mission_items
-            log("imported", [i.command for i in items])
-            await asyncio.wait_for(raw.upload_mission(items), 20)
-            back = await asyncio.wait_for(raw.download_mission(), 20)
-            log("raw_roundtrip", [(b.command, b.frame, b.x, b.y, b.z) for b in back]
-                == [(i.command, i.frame, i.x, i.y, i.z) for i in items])
-            await asyncio.wait_for(raw.start_mission(), 10)
-            p = await first(raw.subscribe_mission_progress(), lambda p: p.current == p.total == len(items), 90)
-            log("raw_progress", [p.current, p.total])
-        print("RESULT " + json.dumps(out), flush=True)
+    async def fly(action, mission, raw, tel):
+        lat0, lon0 = 47.397742, 8.545594
+        plan = [item(lat0 + 2.7e-4, lon0), item(lat0 + 2.7e-4, lon0 + 4e-4), item(lat0, lon0 + 4e-4)]
+        await asyncio.wait_for(mission.upload_mission(MissionPlan(plan)), 20)
+        log("uploaded")
+        got = (await asyncio.wait_for(mission.download_mission(), 20)).mission_items
+        log("download_equals_upload", [(round(i.latitude_deg, 7), round(i.longitude_deg, 7), i.relative_altitude_m)
+                                       for i in got] == [(round(i.latitude_deg, 7), round(i.longitude_deg, 7),
+                                                          i.relative_altitude_m) for i in plan])
+        await asyncio.wait_for(action.arm(), 10)
+        await asyncio.wait_for(mission.start_mission(), 10)
+        log("started")
+        p = await first(mission.subscribe_mission_progress(), lambda p: p.current == p.total == 3, 90)
+        log("progress", [p.current, p.total])
+        log("finished", await mission.is_mission_finished())
+        await asyncio.wait_for(mission.clear_mission(), 10)
+        left = (await asyncio.wait_for(raw.download_mission(), 10))
+        log("cleared", len(left) == 0)
+        imported = await raw.import_qgroundcontrol_mission(PLAN)
+        items = imported.mission_items
+        log("imported", [i.command for i in items])
+        await asyncio.wait_for(raw.upload_mission(items), 20)
+        back = await asyncio.wait_for(raw.download_mission(), 20)
+        log("raw_roundtrip", [(b.command, b.frame, b.x, b.y, b.z) for b in back]
+            == [(i.command, i.frame, i.x, i.y, i.z) for i in items])
+        await asyncio.wait_for(raw.start_mission(), 10)
+        p = await first(raw.subscribe_mission_progress(), lambda p: p.current == p.total == len(items), 90)
+        log("raw_progress", [p.current, p.total])
 
-    asyncio.run(main())
+    asyncio.run(session(fly))
+''')
+
+# The ardupilot personality: MAVSDK's mission plugin writes its first item where ArduPilot keeps home
+# (item 0) and cannot download a mission whose item 0 is home in MAV_FRAME_GLOBAL ("Waypoint frame
+# 0 not supported": UNSUPPORTED), as with ArduCopter itself; mission_raw (the .plan import puts home
+# first for ArduPilot) uploads, downloads and flies it, started in the air (MAVSDK sends no
+# MISSION_START, which AUTO on the ground waits for).
+MAVSDK_ARDUPILOT_CLIENT = textwrap.dedent('''
+
+    async def fly(action, mission, raw, tel):
+        lat0, lon0 = 47.397742, 8.545594
+        await asyncio.wait_for(mission.upload_mission(MissionPlan([item(lat0 + 2.7e-4, lon0), item(lat0, lon0 + 4e-4)])), 20)
+        stored = await asyncio.wait_for(raw.download_mission(), 20)
+        log("mission_plugin_first_item_is_home", [(i.seq, i.command) for i in stored])
+        try:
+            await asyncio.wait_for(mission.download_mission(), 20)
+            log("mission_plugin_download", "ok")
+        except Exception as e:
+            log("mission_plugin_download", type(e).__name__ + ": " + str(e).split(";")[0])
+        imported = (await raw.import_qgroundcontrol_mission(PLAN)).mission_items
+        log("imported", [i.command for i in imported])
+        await asyncio.wait_for(raw.upload_mission(imported), 20)
+        back = await asyncio.wait_for(raw.download_mission(), 20)
+        log("raw_roundtrip", [(b.command, b.frame, b.x, b.y, b.z) for b in back[1:]]
+            == [(i.command, i.frame, i.x, i.y, i.z) for i in imported[1:]])
+        await asyncio.wait_for(action.arm(), 10)
+        await asyncio.wait_for(action.set_takeoff_altitude(10.0), 10)
+        await asyncio.wait_for(action.takeoff(), 10)
+        await first(tel.subscribe_position(), lambda p: p.relative_altitude_m > 8.0, 20)
+        await asyncio.wait_for(raw.start_mission(), 10)
+        log("started")
+        # MISSION_COUNT counts home (item 0): the last item is current at total - 1
+        p = await first(raw.subscribe_mission_progress(), lambda p: p.current == p.total - 1, 60)
+        log("raw_progress", [p.current, p.total])
+
+    asyncio.run(session(fly))
 ''')
 
 
@@ -178,15 +219,17 @@ def qgc_plan(path):
 
 
 @pytest.mark.clients
-def test_mavsdk_uploads_flies_downloads_clears_and_imports_a_plan(tmp_path):
+@pytest.mark.parametrize("personality", ["px4", "ardupilot"])
+def test_mavsdk_uploads_flies_downloads_clears_and_imports_a_plan(tmp_path, personality):
     pytest.importorskip("mavsdk")
     from test_clients_mavsdk import HELPERS
 
     (port,) = free_udp_ports(1)
     script = tmp_path / "mavsdk_mission.py"
-    script.write_text(MAVSDK_IMPORTS + HELPERS + MAVSDK_CLIENT)
+    client = MAVSDK_CLIENT if personality == "px4" else MAVSDK_ARDUPILOT_CLIENT
+    script.write_text(MAVSDK_IMPORTS + HELPERS + client)
     plan = qgc_plan(tmp_path / "square.plan")
-    with SimProcess("--speed", "4", "--mavlink", f"udpout:127.0.0.1:{port}") as sim:
+    with SimProcess("--speed", "4", "--personality", personality, "--mavlink", f"udpout:127.0.0.1:{port}") as sim:
         sim.wait_banner()
         r = subprocess.run([sys.executable, str(script), str(port), str(plan)], capture_output=True, text=True,
                            timeout=240)
@@ -194,6 +237,13 @@ def test_mavsdk_uploads_flies_downloads_clears_and_imports_a_plan(tmp_path):
     line = next((x for x in r.stdout.splitlines() if x.startswith("RESULT ")), None)
     assert line is not None, f"MAVSDK client failed:\n{r.stdout}\n{r.stderr[-3000:]}\nsim:\n{sim.stderr[-2000:]}"
     res = json.loads(line[7:])
+    if personality == "ardupilot":
+        # the mission plugin's first waypoint (seq 0) is taken as home, its DO_CHANGE_SPEEDs follow
+        assert res["mission_plugin_first_item_is_home"] == [[0, 16], [1, 178], [2, 16], [3, 178]]
+        assert res["mission_plugin_download"] == "MissionError: UNSUPPORTED"
+        assert res["imported"] == [16, 22, 16, 16, 20]  # MAVSDK puts the plan's home first
+        assert res["raw_roundtrip"] and res["started"] and res["raw_progress"] == [4, 5]
+        return
     assert res["uploaded"] and res["download_equals_upload"] and res["started"]
     assert res["progress"] == [3, 3] and res["finished"] and res["cleared"]
     assert res["imported"] == [22, 16, 16, 20] and res["raw_roundtrip"] and res["raw_progress"] == [4, 4]
