@@ -22,7 +22,11 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core import record as rec
 from quadsitl.autopilot import setpoints as sp
-from quadsitl.autopilot.mission_protocol import MISSION, Item, MissionProtocol
+from quadsitl.autopilot.mission_feasibility import failures
+from quadsitl.autopilot.mission_protocol import FENCE, MISSION, RALLY, Item, MissionProtocol
+from quadsitl.mavlink.mission_ids import MissionCurrent
+from quadsitl.autopilot.legs import leg_to
+from quadsitl.autopilot.orbit import ARDU_ACCEL_M_S2, circle_rate, follow_circle
 
 M = mavlink
 NAV_LAST = M.MAV_CMD_NAV_LAST  # commands up to this one are NAV items (AP_Mission::is_nav_cmd)
@@ -30,8 +34,6 @@ TAKEOFF_DONE_M = 0.1
 MIS_TAKEOFF_ALT = 2.5  # m: PX4 climbs at least this high before the first item when started landed
 YAW_ACCEPT_PX4_DEG = 12.0  # MIS_YAW_ERR: a waypoint with a yaw is reached once within this
 YAW_ACCEPT_ARDUPILOT_DEG = 2.0  # AutoYaw::reached_fixed_yaw_target (CONDITION_YAW)
-CIRCLE_RATE_DEG_S = 20.0  # ArduCopter CIRCLE_RATE: NAV_LOITER_TURNS
-CIRCLE_RADIUS_M = 10.0  # ArduCopter CIRCLE_RADIUS, used when the item gives none
 YAW_RATE_AUTO_DEG_S = 45.0  # PX4 MPC_YAWRAUTO_MAX: the heading target turns at most this fast
 LEASH_M = 0.5  # the target runs at most this far ahead of the vehicle (so the speed stays the set one)
 
@@ -121,9 +123,22 @@ class MissionExecutor:
         no mission, or armed on the ground without a takeoff first, "Auto: Missing Takeoff Cmd")."""
         if not self.has_mission():
             return "no mission uploaded" if self.px4 else "Auto: no mission"
+        infeasible = self.infeasible()
+        if infeasible:
+            return f"mission check failed ({infeasible[0]})"
         if not self.px4 and self.v.armed and self.v.landed and not self._starts_with_takeoff():
             return "Auto: Missing Takeoff Cmd"
         return None
+
+    def infeasible(self) -> list[str]:
+        """PX4: why its feasibility checks refuse the stored mission (mission_feasibility.py);
+        ArduCopter has none."""
+        if not self.px4 or not self.has_mission():
+            return []
+        v = self.v
+        fence = v.geofence.outside if v.geofence is not None else (lambda n, e, z: None)
+        return failures(self.items, v.config.nav, v.home_ned, v.landed,
+                        lambda item: self._point(item, self._here()), fence)
 
     def _starts_with_takeoff(self) -> bool:
         for item in self.items[self.first:]:
@@ -167,14 +182,28 @@ class MissionExecutor:
     def mission_changed(self, mission_type: int) -> None:
         """A new mission (or none): PX4 flies it from its first item if in mission mode (navigator);
         ArduCopter restarts if it was flying one ("Auto mission changed, restarted command")."""
+        if mission_type == FENCE:
+            self._report_infeasible()  # PX4 checks the mission again against a new fence
         if mission_type != MISSION:
             return
         fly = self.v.in_mission_mode and (self.px4 or self.state == ACTIVE)
         self.reset()
+        if self._report_infeasible():
+            fly = fly and not self.px4
+            if self.v.in_mission_mode and self.px4:
+                self._hold_still()
         if fly and self.has_mission():
             self._begin(self.first)
         elif fly:
             self._hold_still()
+
+    def _report_infeasible(self) -> bool:
+        """PX4 checks a mission when it is stored and says why it will not fly it (STATUSTEXT
+        CRITICAL, as mavlink_log_critical); True if it will not."""
+        found = self.infeasible()
+        for text in found:
+            self.v.emit(M.MAV_SEVERITY_CRITICAL, text)
+        return bool(found)
 
     def set_current(self, seq: int) -> bool:
         """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: fly item seq next (at once when running)."""
@@ -351,7 +380,8 @@ class MissionExecutor:
         return (self.seq, total, self.mission_state(), 1 if self.v.in_mission_mode else 2)
 
     def current_message(self):
-        return M.MAVLink_mission_current_message(*self.current_fields())
+        ids = self.protocol.ids
+        return MissionCurrent(*self.current_fields(), ids[MISSION], ids[FENCE], ids[RALLY])
 
     def _reached(self, seq: int) -> None:
         self.outbox.append(M.MAVLink_mission_item_reached_message(seq))
@@ -587,29 +617,40 @@ class MissionExecutor:
         yield from self._descend()
 
     def _circle(self, item: Item) -> Iterator:
-        """ArduCopter NAV_LOITER_TURNS: to the circle's edge, then param 1 turns (param 3 the radius,
-        negative counter-clockwise) at CIRCLE_RATE or slower."""
+        """ArduCopter NAV_LOITER_TURNS: to the circle's edge, then param 1 turns of radius param 3
+        (negative counter-clockwise; 0: CIRCLE_RADIUS) at |CIRCLE_RATE| or slower (AC_Circle's
+        limits, reached at its angular acceleration), nose to the centre; the target on the circle is orbit.py's, with the centripetal
+        acceleration fed forward, so the vehicle flies the item's radius."""
         center = self._point(item, self._target())
-        radius = abs(_finite(item.param3, 0.0)) or CIRCLE_RADIUS_M
-        ccw = item.param3 < 0
+        radius = abs(_finite(item.param3, 0.0)) or self.v.config.orbit.circle_radius_m
+        sign = -1.0 if item.param3 < 0 else 1.0
         here = self._here()
         angle = math.atan2(here[1] - center[1], here[0] - center[0])
         edge = (center[0] + radius * math.cos(angle), center[1] + radius * math.sin(angle), center[2])
-        yield from self._goto(edge, self.v.config.nav.acceptance_radius_m, None)
+        yield from self._arrive(edge, self.v.config.nav.acceptance_radius_m)
         turns = max(0.0, _finite(item.param1, 1.0))
-        swept = 0.0
+        swept = rate = 0.0
         while swept < turns * 2 * math.pi:
-            rate = min(math.radians(CIRCLE_RATE_DEG_S), self._speeds()[0] / radius)
+            limit = abs(circle_rate(math.radians(self.v.config.orbit.circle_rate_deg_s), radius, self._speeds()[0]))
+            rate = min(limit, rate + ARDU_ACCEL_M_S2 / radius * self.dt)  # AC_Circle's angular acceleration
             swept += rate * self.dt
-            a = angle + (-swept if ccw else swept)
             w = self.v.row
-            sign = -1.0 if ccw else 1.0
-            w[rec.C_X], w[rec.C_Y] = center[0] + radius * math.cos(a), center[1] + radius * math.sin(a)
-            w[rec.C_VX] = -sign * radius * rate * math.sin(a)
-            w[rec.C_VY] = sign * radius * rate * math.cos(a)
+            un, ue, *_ = follow_circle(w, center, radius, angle + sign * swept, sign * rate * radius,
+                                       self.v.config.outer.xy_vel_p)
+            w[rec.C_Z], w[rec.C_VZ] = center[2], 0.0
             w[rec.C_MODE] = rec.MODE_POS_XY | rec.MODE_VEL_XY | rec.MODE_POS_Z
+            self._turn_towards(math.atan2(-ue, -un))
             yield
         sp.hold_here(self.v.row, float(self.v.row[rec.C_X]), float(self.v.row[rec.C_Y]), center[2])
+
+    def _arrive(self, goal: tuple[float, float, float], radius: float) -> Iterator:
+        """Fly to goal and stop there: legs.py's braking leg (AC_WPNav arrives at rest at a
+        destination with no next one, as the circle's edge is), done once the target is there and
+        the vehicle within radius."""
+        leg = leg_to(self.v.row, goal)
+        while not leg.done or math.dist(goal, self._here()) > radius:
+            leg.step(self.v.row, self.dt, *self._speeds())
+            yield
 
     # --- CONDITION items (ArduCopter) -----------------------------------------------------------------
     def _condition_leg(self, item: Item) -> Iterator:
