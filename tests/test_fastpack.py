@@ -8,6 +8,7 @@ datagrams of several frames that pymavlink parses."""
 from __future__ import annotations
 
 import math
+from collections import Counter
 
 import numpy as np
 import pytest
@@ -156,6 +157,7 @@ class _Reference:
     def __init__(self, sim: Simulator) -> None:
         self.sim = sim
         self.streams = [[Streams() for _ in sim.vehicles] for _ in sim.links]
+        self.compared: Counter = Counter()  # frames compared, by message id
 
     def set_interval(self, li: int, vi: int, msg_id: int, interval_us: float) -> None:
         self.sim.streams[li][vi].set_interval(msg_id, interval_us, self.sim.now_us)
@@ -193,6 +195,7 @@ class _Reference:
                 seq0 = mine[0][4] if mine else 0
                 want = [_pymavlink(msg, v.sysid, 1, (seq0 + j) & 0xFF) for j, msg in enumerate(msgs)]
                 assert mine == want, (t, li, vi, [m.get_type() for m in msgs])
+                self.compared.update(m.get_msgId() for m in msgs)
                 frames += len(mine)
             assert not got
         assert sim.counters.telemetry_errors - errors == refused
@@ -219,6 +222,36 @@ def test_streamed_ticks_are_pymavlink_bytes_on_random_and_edge_states(n, signing
         got = ref.check_tick()
         frames, refused = frames + got[0], refused + got[1]
     assert frames > 250 * n and refused > 10  # both outcomes exercised
+
+
+def test_streamed_ticks_with_the_filter_are_pymavlink_bytes_including_its_messages():
+    """The realistic airframe (sensors and the filter): the messages of the record's table and the
+    filter's, LOCAL_POSITION_NED_COV among them, streamed on random and edge states and covariances."""
+    from quadsitl.core.params import realistic
+
+    sim = _sim(2, config=realistic())
+    ref = _Reference(sim)
+    cov = M.MAVLINK_MSG_ID_LOCAL_POSITION_NED_COV
+    for li in range(2):
+        for vi in range(2):
+            ref.set_interval(li, vi, cov, 20000 + 10000 * vi)
+            ref.set_interval(li, vi, M.MAVLINK_MSG_ID_ESTIMATOR_STATUS, 50000)
+            ref.set_interval(li, vi, M.MAVLINK_MSG_ID_HIGHRES_IMU, 30000)
+    rng = np.random.default_rng(11)
+    p_cols = np.arange(rec.EK_P0, rec.EK_P0 + rec.EKF_N ** 2)
+    frames = refused = 0
+    for k in range(240):
+        if k >= 120 and k % 3 == 0:
+            _scramble(sim, rng)
+            for i in range(2):
+                values = rng.normal(0.0, 10.0 ** rng.integers(-3, 5), len(p_cols))
+                pick = rng.random(len(p_cols))
+                values[pick < 0.05] = rng.choice(EDGE, int((pick < 0.05).sum()))
+                sim.fleet.aux[i, p_cols] = values
+        got = ref.check_tick()
+        frames, refused = frames + got[0], refused + got[1]
+    assert frames > 240 * 2 and refused > 0
+    assert ref.compared[cov] > 100 and ref.compared[M.MAVLINK_MSG_ID_ESTIMATOR_STATUS] > 40
 
 
 def test_an_edited_definition_changes_the_signed_and_the_unsigned_link_alike():

@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as M
 
@@ -58,6 +59,34 @@ def test_raw_sensor_messages_are_off_by_default_and_streamable(name):
     assert cmd(c, SET_INTERVAL, msg_id, 50000) == M.MAV_RESULT_ACCEPTED
     net.run(1.0)
     assert 18 <= len(c.take(name)) <= 22
+
+
+def test_local_position_ned_cov_is_the_filters_estimate_and_covariance():
+    """Off by default; streamed, it carries the estimate of now and the filter's P in the message's
+    order (x, y, z, vx, vy, vz, ax, ay, az; upper-right triangle, row by row)."""
+    sim, net, c = make(config=_realistic(), start_altitude_m=5.0)
+    net.run(1.0)
+    assert not c.take("LOCAL_POSITION_NED_COV")
+    assert cmd(c, SET_INTERVAL, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED_COV, 100000) == M.MAV_RESULT_ACCEPTED
+    net.run(1.0)
+    msgs = c.take("LOCAL_POSITION_NED_COV")
+    assert 9 <= len(msgs) <= 11
+    m, a = msgs[-1], sim.fleet.aux[0]
+    p = a[rec.EK_P0 : rec.EK_P0 + rec.EKF_N ** 2].reshape(rec.EKF_N, rec.EKF_N)
+    f32 = lambda v: float(np.float32(v))  # noqa: E731
+    assert m.estimator_type == M.MAV_ESTIMATOR_TYPE_AUTOPILOT
+    assert (m.x, m.y, m.vz) == (f32(a[rec.EO_X]), f32(a[rec.EO_Y]), f32(a[rec.EO_VZ]))
+    # Row x: x-x, x-y, x-z, x-vx …; row vx starts at 9 + 8 + 7 = 24; row ax at 39.
+    assert (m.covariance[0], m.covariance[1], m.covariance[3]) == (f32(p[6, 6]), f32(p[6, 7]), f32(p[6, 3]))
+    assert (m.covariance[24], m.covariance[26]) == (f32(p[3, 3]), f32(p[3, 5]))
+    assert m.covariance[39] > 0.0 and m.covariance[40] == 0.0 and m.covariance[6] == 0.0
+    assert 0.0 < m.covariance[0] < 1.0  # a GNSS-aided filter: well under a metre²
+    assert abs(m.az) < 0.5 and abs(m.ax) < 0.5  # hovering: no acceleration in NED (gravity removed)
+
+
+def test_local_position_ned_cov_needs_the_filter():
+    sim, net, c = make()
+    assert cmd(c, SET_INTERVAL, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED_COV, 100000) == M.MAV_RESULT_UNSUPPORTED
 
 
 def test_the_imu_reads_gravity_with_its_noise_and_bias():

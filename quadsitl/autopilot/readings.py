@@ -109,3 +109,49 @@ def gnss_lost(fleet, i: int) -> bool:
         return False
     a = fleet.aux[i]
     return (a[rec.SN_TICK] - a[rec.EK_GPS_TICK]) * fleet.dt > GNSS_TIMEOUT_S
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """The filter's estimate of now (NED position, velocity and acceleration) and the covariance
+    LOCAL_POSITION_NED_COV carries: the upper-right triangle, row by row, of the 9 × 9 covariance of
+    x, y, z, vx, vy, vz, ax, ay, az (45 values)."""
+
+    position: tuple[float, float, float]
+    velocity: tuple[float, float, float]
+    acceleration: tuple[float, float, float]
+    covariance: tuple[float, ...]
+
+
+# The error state's index of each of the message's nine states (estimation/ekf.py: δθ 0-2, δv 3-5,
+# δp 6-8, δbg 9-11, δba 12-14); the accelerations are no state of the filter (None).
+_COV_STATES = (6, 7, 8, 3, 4, 5, None, None, None)
+
+
+def estimate_with_covariance(fleet, i: int) -> Estimate | None:
+    """Vehicle i's filter estimate with its covariance; None without a filter. The covariance is
+    the filter's P of its delayed horizon (the estimate of now is that state carried forward
+    through the IMU samples since, which adds little uncertainty over EKF2_GPS_DELAY). The
+    acceleration is the newest accelerometer sample less the bias estimate, rotated to NED, plus
+    gravity; its variance the filter's accelerometer noise (EKF2_ACC_NOISE²) plus the bias's, and
+    no correlation with the other states (the filter keeps none)."""
+    if not (fleet.aux.shape[1] and fleet.ws[i, rec.K_SENSORS]):
+        return None
+    a = fleet.aux[i]
+    n = rec.EKF_N
+    p = a[rec.EK_P0 : rec.EK_P0 + n * n].reshape(n, n)
+    m = np.array(qt.matrix(tuple(float(v) for v in a[rec.EO_QW : rec.EO_QW + 4]))).reshape(3, 3)
+    f = a[rec.SN_ACC_X : rec.SN_ACC_X + 3] - a[rec.EK_BAX : rec.EK_BAX + 3]
+    acc = m @ f + np.array([0.0, 0.0, fleet.ws[i, rec.K_G]])
+    cov = []
+    for r, sr in enumerate(_COV_STATES):
+        for c in range(r, 9):
+            sc = _COV_STATES[c]
+            if sr is not None and sc is not None:
+                cov.append(float(p[sr, sc]))
+            elif r == c:
+                cov.append(float(a[rec.F_ACC_NOISE] ** 2 + p[r + 6, r + 6]))  # δba of that axis
+            else:
+                cov.append(0.0)
+    three = lambda c: (float(a[c]), float(a[c + 1]), float(a[c + 2]))  # noqa: E731
+    return Estimate(three(rec.EO_X), three(rec.EO_VX), (float(acc[0]), float(acc[1]), float(acc[2])), tuple(cov))

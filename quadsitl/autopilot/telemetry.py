@@ -159,7 +159,11 @@ class Telemetry:
         status = (M.MAVLink_estimator_status_message, Telemetry.estimator_status_fields) \
             if vehicle.p.name == "px4" else (M.MAVLink_ekf_status_report_message, Telemetry.ekf_status_report_fields)
         self._gps_raw_int_record = self.fields.get(M.MAVLINK_MSG_ID_GPS_RAW_INT)
-        for cls, fields in SENSOR_MESSAGES + (status,):
+        # LOCAL_POSITION_NED_COV only where the vehicle runs the filter (neither autopilot streams it
+        # by default: PX4 1.15 has no such stream, ArduCopter never sends it).
+        covariance = ((M.MAVLink_local_position_ned_cov_message, Telemetry.local_position_ned_cov_fields),) \
+            if vehicle.config.sensors.enabled else ()
+        for cls, fields in SENSOR_MESSAGES + (status,) + covariance:
             self.fields[cls.id] = partial(fields, self)
             self.builders[cls.id] = partial(self._from_fields, cls, self.fields[cls.id])
 
@@ -320,6 +324,18 @@ class Telemetry:
         flags, f = self._estimator_flags()
         return (flags, math.sqrt(f.vel_ratio), math.sqrt(f.pos_ratio), math.sqrt(f.hgt_ratio),
                 math.sqrt(f.mag_ratio), 0.0, 0.0)
+
+    def local_position_ned_cov_fields(self, t: float) -> tuple:
+        """The filter's estimate of now with its covariance (rd.estimate_with_covariance); the
+        state the autopilot reports, covariance unknown (NaN first, as the message says), while the
+        filter is not running."""
+        e = rd.estimate_with_covariance(self.v.fleet, self.v.i)
+        if e is None:
+            w = self.v.reported_row
+            state = tuple(float(w[c]) for c in range(rec.X, rec.VZ + 1))
+            return (self._us(t), M.MAV_ESTIMATOR_TYPE_AUTOPILOT, *state, 0.0, 0.0, 0.0, (math.nan,) + (0.0,) * 44)
+        return (self._us(t), M.MAV_ESTIMATOR_TYPE_AUTOPILOT, *e.position, *e.velocity, *e.acceleration,
+                e.covariance)
 
     def mission_current(self, t: float):
         """On request; the mission executor sends it at 1 Hz and on a change (as PX4's mission
