@@ -5,6 +5,7 @@ on the estimate."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -182,7 +183,7 @@ def test_inject_failure_is_refused_unless_sys_failure_en():
     assert "Failure injection disabled" in _texts(c)
     _enable_injection(c)
     assert cmd(c, INJECT, M.FAILURE_UNIT_SENSOR_GPS, M.FAILURE_TYPE_OFF, 0) == M.MAV_RESULT_ACCEPTED
-    assert cmd(c, INJECT, M.FAILURE_UNIT_SENSOR_GPS, M.FAILURE_TYPE_STUCK, 0) == M.MAV_RESULT_UNSUPPORTED
+    assert cmd(c, INJECT, M.FAILURE_UNIT_SENSOR_MAG, M.FAILURE_TYPE_DELAYED, 0) == M.MAV_RESULT_UNSUPPORTED
     # The motors are a unit of the same table (autopilot/motor_failures.py).
     assert cmd(c, INJECT, M.FAILURE_UNIT_SYSTEM_MOTOR, M.FAILURE_TYPE_OFF, 1) == M.MAV_RESULT_ACCEPTED
     sim_paper, net_paper, c_paper = make()
@@ -249,6 +250,91 @@ def test_a_stuck_sensor_repeats_its_last_reading(unit, kind, column):
     before = sim.fleet.aux[0, column]
     net.run(1.0)
     assert sim.fleet.aux[0, column] == before
+
+
+_HOME_LAT, _HOME_LON = 47.397742, 8.545594
+
+
+@functools.lru_cache(maxsize=None)
+def _reposition_flight(spec: str, seconds: float = 4.0):
+    """A hover at 10 m, a reposition 30 m north at 0.5 s and the failures of `spec` (--inject's
+    grammar): the worst of each test ratio ESTIMATOR_STATUS reported after 1 s, and the GPS_RAW_INT
+    fixes with the true north position at each (latitude in 1e-7 degrees, metres)."""
+    from quadsitl.autopilot import failure_injection as fi
+
+    sim, net, c = make(config=_realistic(), start_altitude_m=10.0)
+    if spec:
+        sim.sinks.append(fi.Schedule(sim, fi.parse(spec)))
+    for msg_id in (M.MAVLINK_MSG_ID_ESTIMATOR_STATUS, M.MAVLINK_MSG_ID_GPS_RAW_INT):
+        cmd(c, SET_INTERVAL, msg_id, 100000)
+    net.run(0.5)
+    cmd(c, M.MAV_CMD_DO_REPOSITION, -1, 0, 0, math.nan, _HOME_LAT + 30 / 111320, _HOME_LON, 498.0)
+    net.run(0.5)
+    c.take()
+    worst = dict.fromkeys(("pos_horiz_ratio", "vel_ratio", "mag_ratio", "pos_vert_ratio"), 0.0)
+    fixes = []
+    for _ in range(round(seconds / 0.1)):
+        net.run(0.1)
+        for m in c.take("ESTIMATOR_STATUS"):
+            for k in worst:
+                worst[k] = max(worst[k], getattr(m, k))
+        fixes += [(m.lat, m.lon, float(sim.fleet.ws[0, rec.X])) for m in c.take("GPS_RAW_INT")]
+    return worst, fixes
+
+
+def _north_m(lat_e7: int) -> float:
+    return math.radians(lat_e7 * 1e-7 - _HOME_LAT) * 6378137.0
+
+
+@pytest.mark.parametrize("spec,ratio", [("gps:stuck@1", "pos_horiz_ratio"), ("gps:garbage@1", "pos_horiz_ratio"),
+                                        ("gyro:delayed@1", "mag_ratio"), ("accel:delayed@1", "vel_ratio")])
+def test_the_filter_rejects_a_failed_sensor_and_a_healthy_one_it_does_not(spec, ratio):
+    """The innovation gate refuses what the failed sensor says (test ratio > 1, in ESTIMATOR_STATUS);
+    the same check on the healthy flight finds nothing."""
+    worst, _ = _reposition_flight(spec)
+    assert worst[ratio] > 1.0, worst
+    healthy, _ = _reposition_flight("")
+    assert healthy[ratio] <= 1.0, healthy
+
+
+def test_a_stuck_gps_repeats_its_fix_while_the_vehicle_moves():
+    _, fixes = _reposition_flight("gps:stuck@1")
+    late = fixes[len(fixes) // 3 :]  # the fixes queued before 1 s have arrived
+    assert len({(lat, lon) for lat, lon, _ in late}) == 1
+    assert late[-1][2] - late[0][2] > 5.0  # while the truth moved north
+    _, healthy = _reposition_flight("")
+    assert len({(lat, lon) for lat, lon, _ in healthy[len(healthy) // 3 :]}) > 1
+
+
+def test_a_gps_sending_garbage_reports_wild_positions():
+    _, fixes = _reposition_flight("gps:garbage@1")
+    late = fixes[len(fixes) // 3 :]
+    wild = [abs(_north_m(lat) - x) > 20.0 for lat, _, x in late]
+    assert sum(wild) > len(wild) // 2
+    _, healthy = _reposition_flight("")
+    assert not any(abs(_north_m(lat) - x) > 20.0 for lat, _, x in healthy[len(healthy) // 3 :])
+
+
+@pytest.mark.parametrize("unit,field", [("gyro", "xgyro"), ("accel", "xacc")])
+def test_a_delayed_imu_reads_each_sample_imu_delay_ticks_late(unit, field):
+    """Flying on the truth (the filter beside), the flight is the same with the failure: the delayed
+    unit's HIGHRES_IMU readings are the healthy unit's of record.IMU_DELAY ticks before."""
+    from quadsitl.autopilot import failure_injection as fi
+
+    series = []
+    for spec in ("", f"{unit}:delayed@0.5"):
+        sim, net, c = make(config=_realistic(truth_control=1), start_altitude_m=10.0)
+        if spec:
+            sim.sinks.append(fi.Schedule(sim, fi.parse(spec)))
+        cmd(c, SET_INTERVAL, M.MAVLINK_MSG_ID_HIGHRES_IMU, 10000)
+        cmd(c, M.MAV_CMD_DO_REPOSITION, -1, 0, 0, math.nan, _HOME_LAT + 30 / 111320, _HOME_LON, 498.0)
+        net.run(1.5)
+        series.append({m.time_usec: getattr(m, field) for m in c.take("HIGHRES_IMU")})
+    healthy, delayed = series
+    d_us = rec.IMU_DELAY * 10000
+    late = [t for t in delayed if t >= 800000]
+    assert late and all(delayed[t] == healthy[t - d_us] for t in late)
+    assert any(delayed[t] != healthy[t] for t in late)
 
 
 def test_the_inject_grammar():

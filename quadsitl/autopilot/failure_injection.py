@@ -7,9 +7,11 @@ SIM_FAIL_GYRO … SIM_FAIL_GPS (MAVLink's FAILURE_TYPE; ardupilot also SIM_GPS_D
 SIM_BARO_DISABLE, as ArduPilot SITL), which model/sensors.py reads every tick: the handlers set it,
 FAILURE_TYPE_OK clears it, and a scenario's timeline or a mission's set_param sets it as any other.
 
-Which failure types each sensor models (model/sensors.py): gyro, accelerometer, magnetometer and
-barometer: off, stuck, garbage, wrong, slow, intermittent; GNSS: off, wrong (50 m north), slow,
-delayed (4 × the latency), intermittent. Anything else is MAV_RESULT_UNSUPPORTED.
+Which failure types each sensor models (model/sensors.py): gyro and accelerometer: off, stuck,
+garbage, wrong, slow, delayed (each reading record.IMU_DELAY ticks late), intermittent; magnetometer
+and barometer: the same but delayed; GNSS: off, stuck (the fix frozen), garbage (wild positions and
+velocities), wrong (50 m north), slow, delayed (4 × the latency), intermittent. Anything else is
+MAV_RESULT_UNSUPPORTED.
 
 Command-line grammar (docs/estimation.md): `UNIT[N]:TYPE@TIME` with UNIT one of gyro, accel, mag,
 baro, gps, motor (N: the instance, e.g. motor2 — motors are 1 front, 2 left, 3 back, 4 right; none or
@@ -38,8 +40,8 @@ TYPES = {"ok": M.FAILURE_TYPE_OK, "off": M.FAILURE_TYPE_OFF, "stuck": M.FAILURE_
          "garbage": M.FAILURE_TYPE_GARBAGE, "wrong": M.FAILURE_TYPE_WRONG, "slow": M.FAILURE_TYPE_SLOW,
          "delayed": M.FAILURE_TYPE_DELAYED, "intermittent": M.FAILURE_TYPE_INTERMITTENT}
 assert TYPES["off"] == sensors.OFF and TYPES["intermittent"] == sensors.INTERMITTENT
-_IMU_LIKE = frozenset(TYPES.values()) - {M.FAILURE_TYPE_DELAYED}
-_GNSS = frozenset(TYPES.values()) - {M.FAILURE_TYPE_STUCK, M.FAILURE_TYPE_GARBAGE}
+_ALL = frozenset(TYPES.values())
+_NOT_DELAYED = _ALL - {M.FAILURE_TYPE_DELAYED}
 _TYPE_NAMES = {v: k for k, v in TYPES.items()}
 
 
@@ -59,11 +61,11 @@ def _sensor(param: str, name: str, supported: frozenset[int]) -> Callable[[Vehic
 
 
 FAILURE_UNITS: dict[int, Callable[[Vehicle, int, int], int]] = {
-    M.FAILURE_UNIT_SENSOR_GYRO: _sensor("SIM_FAIL_GYRO", "gyro", _IMU_LIKE),
-    M.FAILURE_UNIT_SENSOR_ACCEL: _sensor("SIM_FAIL_ACCEL", "accel", _IMU_LIKE),
-    M.FAILURE_UNIT_SENSOR_MAG: _sensor("SIM_FAIL_MAG", "mag", _IMU_LIKE),
-    M.FAILURE_UNIT_SENSOR_BARO: _sensor("SIM_FAIL_BARO", "baro", _IMU_LIKE),
-    M.FAILURE_UNIT_SENSOR_GPS: _sensor("SIM_FAIL_GPS", "gps", _GNSS),
+    M.FAILURE_UNIT_SENSOR_GYRO: _sensor("SIM_FAIL_GYRO", "gyro", _ALL),
+    M.FAILURE_UNIT_SENSOR_ACCEL: _sensor("SIM_FAIL_ACCEL", "accel", _ALL),
+    M.FAILURE_UNIT_SENSOR_MAG: _sensor("SIM_FAIL_MAG", "mag", _NOT_DELAYED),
+    M.FAILURE_UNIT_SENSOR_BARO: _sensor("SIM_FAIL_BARO", "baro", _NOT_DELAYED),
+    M.FAILURE_UNIT_SENSOR_GPS: _sensor("SIM_FAIL_GPS", "gps", _ALL),
     **MOTOR_FAILURE_UNITS,
 }
 UNIT_NAMES = {"gyro": M.FAILURE_UNIT_SENSOR_GYRO, "accel": M.FAILURE_UNIT_SENSOR_ACCEL,

@@ -15,9 +15,12 @@ true state after each step (docs/estimation.md has the models and their datashee
 Each sensor draws from its own stream of core/streams.py keyed by (SIM_SEED, the vehicle's number,
 the sensor), draw number a multiple of the tick: a vehicle's readings depend on nothing else.
 An injected failure (autopilot/failure_injection.py) is a FAIL_* column holding MAVLink's FAILURE_TYPE:
-off (no samples), stuck (the last reading repeats), garbage (uniform noise), wrong (readings off by
-a constant; GNSS 50 m north), slow (a fifth of the samples), delayed (GNSS: four times the latency),
-intermittent (half the samples lost at random).
+off (no samples), stuck (the last reading repeats; GNSS: every fix repeats the last one before the
+failure, position and velocity frozen, as PX4's simulated GPS does), garbage (uniform noise of the
+value's size plus 10 in its unit; GNSS plus 100 m and 10 m/s), wrong (readings off by a constant;
+GNSS 50 m north), slow (a fifth of the samples), delayed (GNSS: four times the latency; gyro and
+accelerometer: each reading the one of IMU_DELAY ticks before), intermittent (half the samples lost
+at random).
 """
 
 from __future__ import annotations
@@ -32,9 +35,9 @@ from quadsitl.core.record import (
     FAIL_ACCEL, FAIL_BARO, FAIL_GPS, FAIL_GYRO, FAIL_MAG, GPS_SLOTS, K_ACC_B0, K_ACC_ND, K_ACC_RW,
     K_ACC_SCALE, K_BARO_DRIFT, K_BARO_NOISE, K_BARO_STEPS, K_G, K_GPS_H, K_GPS_LAG, K_GPS_SATS,
     K_GPS_STEPS, K_GPS_V, K_GPS_VEL, K_GYR_B0, K_GYR_ND, K_GYR_RW, K_GYR_SCALE, K_MAG_DEC, K_MAG_INC,
-    K_MAG_NOISE, K_MAG_STEPS, K_MAG_STR, K_SEED, SN_ACC_X, SN_BA_X, SN_BARO, SN_BARO_DRIFT,
+    K_MAG_NOISE, K_MAG_STEPS, K_MAG_STR, K_SEED, IMU_DELAY, SN_ACC_X, SN_BA_X, SN_BARO, SN_BARO_DRIFT,
     SN_BARO_NEW, SN_BG_X, SN_F_X, SN_GPS_FIX, SN_GPS_GOT, SN_GPS_NEW, SN_GPS_SATS, SN_GPS_SENT, SN_GPS_X,
-    SN_GQ_0_DUE, SN_GYR_X, SN_MAG_NEW, SN_MAG_X, SN_TICK, SN_VEHICLE, VX, VY, VZ, X, Z,
+    SN_GQ_0_DUE, SN_GYR_X, SN_ID_0, SN_MAG_NEW, SN_MAG_X, SN_TICK, SN_VEHICLE, VX, VY, VZ, X, Z,
 )
 
 IMU, BARO, MAG, GPS, TURN_ON = (streams.stage_id(f"sensors.{s}")
@@ -80,16 +83,25 @@ def _dropped(kind, key, n, steps):
 
 
 @njit(cache=True, inline="always")
-def _reading(kind, good, last, key, counter):
+def _reading(kind, good, last, key, counter, size):
     """A unit's reading under its failure: stuck keeps the last, garbage is noise of the value's
-    size plus 10 (in its unit), wrong is off by a constant (+10 % of the value and +1)."""
+    size plus `size` (in its unit), wrong is off by a constant (+10 % of the value and +1)."""
     if kind == STUCK:
         return last
     if kind == GARBAGE:
-        return (10.0 + abs(good)) * (2.0 * streams.uniform(key, _F + counter) - 1.0)
+        return (size + abs(good)) * (2.0 * streams.uniform(key, _F + counter) - 1.0)
     if kind == WRONG:
         return 1.1 * good + 1.0
     return good
+
+
+@njit(cache=True, inline="always")
+def _delayed(aux, c, value, kind):
+    """The IMU ring's column c: hand back what it held (the reading of IMU_DELAY ticks before) if
+    the unit is delayed, else value; value takes its place either way, so the ring is always full."""
+    old = aux[c]
+    aux[c] = value
+    return old if kind == DELAYED else value
 
 
 @njit(cache=True)
@@ -109,6 +121,7 @@ def sample(w, aux, dt, x0, q0, x1, q1, ks):
     g_nd, g_rw, g_sc = aux[K_GYR_ND] / sqdt, aux[K_GYR_RW] * sqdt, 1.0 + aux[K_GYR_SCALE]
     a_nd, a_rw, a_sc = aux[K_ACC_ND] / sqdt, aux[K_ACC_RW] * sqdt, 1.0 + aux[K_ACC_SCALE]
     fg, fa = aux[FAIL_GYRO], aux[FAIL_ACCEL]
+    ring = SN_ID_0 + 6 * (ci % IMU_DELAY)
     for j in range(3):
         aux[SN_F_X + j] = f[j]
         n = 12 * ci + 4 * j
@@ -116,10 +129,12 @@ def sample(w, aux, dt, x0, q0, x1, q1, ks):
         aux[SN_BA_X + j] += a_rw * streams.normal(k_imu, n + 1)
         gyr = g_sc * d[j] / dt + aux[SN_BG_X + j] + g_nd * streams.normal(k_imu, n + 2)
         acc = a_sc * f[j] + aux[SN_BA_X + j] + a_nd * streams.normal(k_imu, n + 3)
+        gyr = _delayed(aux, ring + j, gyr, fg)
+        acc = _delayed(aux, ring + 3 + j, acc, fa)
         if not _dropped(fg, k_imu, ci, 1):
-            aux[SN_GYR_X + j] = _reading(fg, gyr, aux[SN_GYR_X + j], k_imu, n)
+            aux[SN_GYR_X + j] = _reading(fg, gyr, aux[SN_GYR_X + j], k_imu, n, 10.0)
         if not _dropped(fa, k_imu, ci, 1):
-            aux[SN_ACC_X + j] = _reading(fa, acc, aux[SN_ACC_X + j], k_imu, n + 1)
+            aux[SN_ACC_X + j] = _reading(fa, acc, aux[SN_ACC_X + j], k_imu, n + 1, 10.0)
     # Barometer.
     aux[SN_BARO_NEW] = 0.0
     if _due(ci, aux[K_BARO_STEPS]):
@@ -127,7 +142,7 @@ def sample(w, aux, dt, x0, q0, x1, q1, ks):
         alt = -x1[Z] + aux[SN_BARO_DRIFT] + aux[K_BARO_NOISE] * streams.normal(k_baro, 2 * ci + 1)
         kind = aux[FAIL_BARO]
         if not _dropped(kind, k_baro, ci, aux[K_BARO_STEPS]):
-            aux[SN_BARO] = _reading(kind, alt, aux[SN_BARO], k_baro, ci)
+            aux[SN_BARO] = _reading(kind, alt, aux[SN_BARO], k_baro, ci, 10.0)
             aux[SN_BARO_NEW] = 1.0
     # Magnetometer: the home field, NED, in the body frame now.
     aux[SN_MAG_NEW] = 0.0
@@ -137,7 +152,7 @@ def sample(w, aux, dt, x0, q0, x1, q1, ks):
             b = field_body(aux, qt.matrix(q1))
             for j in range(3):
                 good = b[j] + aux[K_MAG_NOISE] * streams.normal(k_mag, 3 * ci + j)
-                aux[SN_MAG_X + j] = _reading(kind, good, aux[SN_MAG_X + j], k_mag, 3 * ci + j)
+                aux[SN_MAG_X + j] = _reading(kind, good, aux[SN_MAG_X + j], k_mag, 3 * ci + j, 10.0)
             aux[SN_MAG_NEW] = 1.0
     _gps(w, aux, ci, x1, k_gps)
 
@@ -168,12 +183,20 @@ def _gps(w, aux, ci, x1, k):
     kind = aux[FAIL_GPS]
     if _due(ci, aux[K_GPS_STEPS]) and not _dropped(kind, k, ci, aux[K_GPS_STEPS]):
         lag = aux[K_GPS_LAG] * (4.0 if kind == DELAYED else 1.0)
-        s = SN_GQ_0_DUE + _GQ * (int(aux[SN_GPS_SENT]) % GPS_SLOTS)
+        sent = int(aux[SN_GPS_SENT])
+        s = SN_GQ_0_DUE + _GQ * (sent % GPS_SLOTS)
+        # The fix queued before this one (its slot still holds it): what a stuck receiver repeats.
+        last = SN_GQ_0_DUE + _GQ * ((sent - 1) % GPS_SLOTS) if sent else s
         aux[s] = ci + lag
         for j in range(3):
             noise = aux[K_GPS_H] if j < 2 else aux[K_GPS_V]
-            aux[s + 1 + j] = x1[X + j] + noise * streams.normal(k, 6 * ci + j)
-            aux[s + 4 + j] = x1[VX + j] + aux[K_GPS_VEL] * streams.normal(k, 6 * ci + 3 + j)
+            pos = x1[X + j] + noise * streams.normal(k, 6 * ci + j)
+            vel = x1[VX + j] + aux[K_GPS_VEL] * streams.normal(k, 6 * ci + 3 + j)
+            if kind == STUCK or kind == GARBAGE:
+                pos = _reading(kind, pos, aux[last + 1 + j], k, 6 * ci + j, 100.0)
+                vel = _reading(kind, vel, aux[last + 4 + j], k, 6 * ci + 3 + j, 10.0)
+            aux[s + 1 + j] = pos
+            aux[s + 4 + j] = vel
         if kind == WRONG:  # a position off by 50 m north: the filter's gate should refuse it
             aux[s + 1] += 50.0
         aux[SN_GPS_SENT] += 1.0
