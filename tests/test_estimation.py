@@ -250,6 +250,11 @@ def test_the_recording_shows_the_estimate_beside_the_truth(tmp_path):
     _t, truth = series(path, "plots/roll/actual")
     _t, est = series(path, "plots/roll/estimate")
     assert not np.array_equal(truth.ravel(), est.ravel())
+    # The 1σ band: the estimate ± √P of the error state (here position north, δp_x).
+    _t, band = series(path, "plots/x/estimate_1sigma")
+    sigma = result.estimate_sigma[:, 6]
+    assert np.allclose(band, np.column_stack([result.estimate[:, 0] - sigma, result.estimate[:, 0] + sigma]))
+    assert np.all(sigma > 0) and np.all(sigma < 1.0)
 
 
 def test_the_figure_draws_the_estimate_and_names_its_error(tmp_path, monkeypatch):

@@ -56,3 +56,41 @@ def test_sitl_tlog_replays_to_the_attitude_it_sent(tmp_path):
     true_phi = np.array(true_phi)
     assert np.allclose(t, true_phi[:, 0], atol=1e-9)
     assert np.array_equal(phi, np.degrees(true_phi[:, 1]))
+
+
+def test_the_live_recording_shows_the_estimate_beside_the_truth_with_its_1sigma_band(tmp_path):
+    """A vehicle with simulated sensors: plots/<channel>/estimate is the filter's estimate of now,
+    plots/<channel>/estimate_1sigma the estimate − σ and + σ with σ = √P; the paper vehicle has neither."""
+    from quadsitl.core.params import realistic
+    from quadsitl.viz import layout as L
+
+    path = tmp_path / "live.rrd"
+    sim = sim_mod.Simulator(sim_mod.SimOptions(config=realistic(), start_altitude_m=5.0), [])
+    sink = RerunSink("save", path, block=10)
+    sim.sinks.append(sink)
+    x_est, sig_x = [], []
+    for _ in range(60):
+        sim.step()
+        a = sim.fleet.aux[0]
+        x_est.append(a[rec.EO_X])
+        sig_x.append(np.sqrt(a[rec.EK_P0 + 6 * (rec.EKF_N + 1)]))
+    sink.close()
+    assert sink.error is None
+    names = entities(path)
+    for entity, _col, _scale, _name in L.ESTIMATE_SERIES:
+        assert {entity, L.sigma_entity(entity)} <= names, entity
+    _t, x = series(path, "plots/x/estimate")
+    _t, band = series(path, "plots/x/estimate_1sigma")
+    _t, truth = series(path, "plots/x/actual")
+    assert np.array_equal(x, x_est) and not np.array_equal(x, truth)
+    assert band.shape == (60, 2) and np.allclose(band[:, 1] - band[:, 0], 2 * np.array(sig_x))
+    assert np.all(band[:, 0] < x) and np.all(x < band[:, 1])
+
+    paper = tmp_path / "paper.rrd"
+    sim = sim_mod.Simulator(sim_mod.SimOptions(start_altitude_m=5.0), [])
+    sink = RerunSink("save", paper, block=10)
+    sim.sinks.append(sink)
+    for _ in range(20):
+        sim.step()
+    sink.close()
+    assert series(paper, "plots/x/actual")[1].size == 20 and series(paper, "plots/x/estimate")[1].size == 0

@@ -168,6 +168,9 @@ one (a motor delay uses RING, the quaternion body ATTITUDE_Q, the wind ENV, a ba
 the sensors SENSORS and EKF)."""
 STATE_NAMES = tuple(n.lower() for n in LAYOUT.names("STATE"))  # the CSV header: x, y, …, r
 
+# The error-state covariance's diagonal (estimation/ekf.py's P, of the filter's delayed horizon).
+EK_P_DIAG = tuple(EK_P0 + i * (EKF_N + 1) for i in range(EKF_N))  # noqa: F821
+
 # C_MODE flags.
 MODE_RATES = 1  # attitude reference is integrated from the body-rate reference
 MODE_COLLECTIVE = 2  # thrust is C_THRUST instead of the vertical-velocity loop

@@ -35,6 +35,9 @@ class RunResult:
     # (K+1, 4: w, x, y, z); None with the truth.
     estimate: np.ndarray | None = None
     estimate_q: np.ndarray | None = None
+    # The filter's σ of its fifteen error states (K+1, 15: attitude, velocity, position, gyro and
+    # accelerometer biases; estimation/ekf.py), √ of its covariance's diagonal.
+    estimate_sigma: np.ndarray | None = None
 
     def column(self, name: str) -> np.ndarray:
         return self.state[:, STATE_NAMES.index(name)]

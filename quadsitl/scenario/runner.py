@@ -21,8 +21,9 @@ _COMMAND_COLS = [rec.C_PHI, rec.C_THETA, rec.C_PSI, rec.C_ZDOT]
 _OUTPUT_COLS = ([rec.U_T, rec.U_M1, rec.U_M2, rec.U_M3] + list(range(rec.W_1, rec.W_1 + 4))
                 + list(range(rec.PID_ROLL, rec.PID_ZVEL + 3)))
 RECORDED = list(range(12)) + _COMMAND_COLS + _OUTPUT_COLS + [rec.S_STATUS]
-# With the sensors and the filter (SIM_SENSORS 1): the estimate of now, and its quaternion.
-ESTIMATE = [rec.WIDTH + c for c in range(rec.EO_X, rec.EO_QZ + 1)]
+# With the sensors and the filter (SIM_SENSORS 1): the estimate of now, its quaternion, and the
+# diagonal of the filter's covariance.
+ESTIMATE = [rec.WIDTH + c for c in (*range(rec.EO_X, rec.EO_QZ + 1), *rec.EK_P_DIAG)]
 
 
 def _apply(fleet: Fleet, action: timeline.Action) -> None:
@@ -76,6 +77,7 @@ def run(scenario: Scenario, initial_row: np.ndarray | None = None) -> RunResult:
         e0 = len(RECORDED)
         result.estimate = data[:, e0 : e0 + 12].copy()
         result.estimate_q = data[:, e0 + 12 : e0 + 16].copy()
+        result.estimate_sigma = np.sqrt(np.maximum(data[:, e0 + 16 : e0 + 16 + rec.EKF_N], 0.0))
     result.metrics = compute_metrics(result, scenario, plan)
     return result
 

@@ -20,6 +20,8 @@ opens any of them:
     plots/pid/<roll|pitch|yaw|zvel>  Scalars ×3 (P, I, D), N·m (N for zvel)
     plots/setpoint/thrust          Scalars, normalised 0..1 (replayed setpoints only)
     plots/wind                     Scalars ×3, the true wind N, E, D (m/s; the simulator's sink only)
+    plots/<roll|pitch|yaw|x|y|zdot>/estimate          Scalars, the filter's estimate (with sensors)
+    plots/<roll|pitch|yaw|x|y|zdot>/estimate_1sigma   Scalars ×2, estimate − σ, + σ (σ = √P)
     map/vehicle                    GeoPoints (replayed GLOBAL_POSITION_INT only)
     plan/...                       the map in metres over home (plan.py): grid, scale, home,
                                    mission, waypoints, fence, track, vehicle (2D, x east, y south)
@@ -133,6 +135,24 @@ ESTIMATE_SERIES = (
     ("plots/zdot/estimate", 5, 1.0, "ż, estimate (m/s)"),
 )
 
+# The estimate's 1σ band, beside each estimate series (entity + "_1sigma": the estimate − σ and + σ,
+# two lines): the error state whose √P is σ, in ESTIMATE_SERIES order (estimation/ekf.py: δθ 0-2 in
+# body axes, read as roll, pitch, yaw, which they are near level; δv 3-5; δp 6-8).
+SIGMA_STATES = (0, 1, 2, 6, 7, 5)
+_SIGMA = (240, 180, 120)
+
+
+def sigma_entity(estimate_entity: str) -> str:
+    return estimate_entity + "_1sigma"
+
+
+def estimate_rows(fleet, i: int) -> np.ndarray:
+    """Vehicle i's filter now, as the recordings take it: the estimate of the twelve states, then
+    the error states' σ (√ of P's diagonal), 12 + EKF_N values."""
+    a = fleet.aux[i]
+    return np.concatenate([a[rec.EO_X : rec.EO_X + 12], np.sqrt(np.maximum(a[list(rec.EK_P_DIAG)], 0.0))])
+
+
 # Styles of the series only replayed telemetry, or a run with the filter, has.
 EXTRA_SERIES = (
     ("plots/x/command", ["X setpoint (m)"], [_COMMAND]),
@@ -140,6 +160,8 @@ EXTRA_SERIES = (
     (THRUST_SETPOINT, ["thrust setpoint (0..1)"], [_ACTUAL]),
     (WIND, ["wind north (m/s)", "wind east (m/s)", "wind down (m/s)"], _PID),
     *((entity, [name], [_ESTIMATE]) for entity, _col, _scale, name in ESTIMATE_SERIES),
+    *((sigma_entity(entity), [name.replace(", estimate", ", estimate − 1σ"), name.replace(", estimate", ", estimate + 1σ")],
+       [_SIGMA, _SIGMA]) for entity, _col, _scale, name in ESTIMATE_SERIES),
 )
 
 PROP_RADIUS_AT_MAX = 0.45

@@ -108,6 +108,18 @@ class _Logger:
         if self.grid is not None:
             self.grid.cover(self.trail.points[-n:, :2])
 
+    def send_estimate(self, t: np.ndarray, est: np.ndarray) -> None:
+        """The filter's estimate beside the truth, with its 1σ band: rows (n, 12 + EKF_N) of
+        layout.estimate_rows at times t (s)."""
+        if len(t) == 0:
+            return
+        idx = [rr.TimeColumn(L.TIMELINE, duration=np.asarray(t, dtype=float))]
+        for (entity, col, scale, _name), k in zip(L.ESTIMATE_SERIES, L.SIGMA_STATES):
+            value, sigma = est[:, col] * scale, est[:, 12 + k] * scale
+            self.stream.send_columns(self.path(entity), idx, rr.Scalars.columns(scalars=value))
+            self.stream.send_columns(self.path(L.sigma_entity(entity)), idx,
+                                     rr.Scalars.columns(scalars=np.column_stack([value - sigma, value + sigma])))
+
     def set_plan(self, t: float, plan: plan_mod.Plan) -> None:
         """The mission and fence the vehicle holds, drawn from t on (only when they changed)."""
         if plan.same_as(self.plan):
@@ -217,9 +229,9 @@ def log_result(
         for k in range(0, len(t), step):
             log.send_block(t[k : k + step], rows[k : k + step])
         if result.estimate is not None:  # the filter's estimate beside the truth
-            idx = [rr.TimeColumn(L.TIMELINE, duration=t)]
-            for entity, col, scale, _name in L.ESTIMATE_SERIES:
-                stream.send_columns(entity, idx, rr.Scalars.columns(scalars=result.estimate[:, col] * scale))
+            sigma = (result.estimate_sigma if result.estimate_sigma is not None
+                     else np.full((len(t), rec.EKF_N), np.nan))  # a result made without it
+            log.send_estimate(t, np.hstack([result.estimate, sigma]))
         for te, text in events or ():
             log.event(te, text)
         if result.status != "ok" and len(t):
@@ -360,6 +372,9 @@ class RerunSink:
         self._buf = np.empty((self.block, len(self.drawn), L.VIZ_WIDTH))
         self._pos = np.empty((self.block, len(self.vehicles), 3)) if self.fleet_view else None
         self._wind = np.empty((self.block, len(self.drawn), 3))
+        # The filter of each drawn vehicle (layout.estimate_rows), and whether it ran at that tick.
+        self._est = np.empty((self.block, len(self.drawn), 12 + rec.EKF_N))
+        self._sensed = np.zeros((self.block, len(self.drawn)), dtype=bool)
         self._n = 0
         self._pending_events: list[tuple[float, str, str]] = []
         self.stream = new_stream(app_id, recording_id)
@@ -427,6 +442,10 @@ class RerunSink:
             for k, j in enumerate(drawn):
                 self._buf[self._n, k] = fleet.ws[j, L.FLEET_COLS]
                 self._wind[self._n, k] = fleet.ws[j, rec.WIND_N : rec.WIND_D + 1]
+                sensed = bool(fleet.aux.shape[1] and fleet.ws[j, rec.K_SENSORS])
+                self._sensed[self._n, k] = sensed
+                if sensed:
+                    self._est[self._n, k] = L.estimate_rows(fleet, j)
             if self._pos is not None:
                 self._pos[self._n] = fleet.ws[self.vehicles, 0:3]
             self._n += 1
@@ -454,6 +473,9 @@ class RerunSink:
             t = self._buf_t[:n].copy()
             for k, log in enumerate(self._logs):
                 log.send_block(t, self._buf[:n, k].copy(), self._wind[:n, k].copy())
+                sensed = self._sensed[:n, k]
+                if sensed.any():
+                    log.send_estimate(t[sensed], self._est[:n, k][sensed])
                 if self.plan_source is not None:
                     plan = self.plan_source(self.drawn[k])
                     if plan is not None:
