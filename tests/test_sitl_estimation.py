@@ -436,3 +436,48 @@ def test_inject_on_the_command_line_of_a_real_simulator():
         lines = sim.read_until("Failure injection: gps off", timeout=120)
         lines += sim.read_until("Failsafe activated", timeout=30)
     assert not any("Failsafe activated" in line for line in lines[:-1])
+
+
+def _ardupilot_gps_garbage(**params):
+    """An ArduCopter hovering in LOITER on the estimate at 10 m; its GNSS starts sending garbage
+    (SIM_FAIL_GPS 3) after 1 s, and 2 s later the texts it said and its mode."""
+    sim, net, c = make("ardupilot", config=_realistic(), start_altitude_m=10.0)
+    for name, value in params.items():
+        c.send(M.MAVLink_param_set_message(1, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32))
+        assert c.take("PARAM_VALUE")[0].param_value == pytest.approx(value)
+    net.run(1.0)
+    c.take()
+    c.send(M.MAVLink_param_set_message(1, 1, b"SIM_FAIL_GPS", 3.0, M.MAV_PARAM_TYPE_INT32))
+    net.run(0.95)
+    early = _texts(c)
+    net.run(1.05)
+    return sim, early, early + _texts(c)
+
+
+def test_ardupilot_ekf_failsafe_lands_after_a_second_of_bad_variances():
+    """ekf_check.cpp: a GNSS the filter refuses puts its velocity and position variances over
+    FS_EKF_THRESH; ten checks at 10 Hz later "EKF variance", and FS_EKF_ACTION 1 lands."""
+    sim, early, texts = _ardupilot_gps_garbage()
+    assert "EKF variance" not in early  # not before a second of bad checks
+    assert "EKF variance" in texts and "EKF Failsafe: changed to LAND Mode" in texts, texts
+    assert sim.vehicles[0].mode.name == "LAND"
+
+
+def test_ardupilot_ekf_failsafe_action_alt_hold_and_threshold_0_off():
+    sim, _early, texts = _ardupilot_gps_garbage(FS_EKF_ACTION=2)
+    assert "EKF Failsafe: changed to ALT_HOLD Mode" in texts and sim.vehicles[0].mode.name == "ALT_HOLD"
+    sim, _early, texts = _ardupilot_gps_garbage(FS_EKF_THRESH=0.0)
+    assert "EKF variance" not in texts and sim.vehicles[0].mode.name == "LOITER"
+
+
+def test_ardupilot_ekf_over_threshold_counts_as_ekf_check_does():
+    from quadsitl.autopilot.ekf_failsafe import over_threshold
+    from quadsitl.autopilot.readings import FilterStatus
+
+    def status(vel, pos, mag):  # variances, as EKF_STATUS_REPORT: √ of the test ratios
+        return FilterStatus(vel ** 2, pos ** 2, 0.0, mag ** 2, 0.0, 0.0, True)
+
+    assert over_threshold(status(1.6, 0.0, 0.0), 0.8)  # the velocity at twice the threshold alone
+    assert not over_threshold(status(1.5, 0.0, 0.0), 0.8)
+    assert over_threshold(status(0.8, 0.0, 0.8), 0.8) and over_threshold(status(0.0, 0.8, 0.8), 0.8)
+    assert not over_threshold(status(0.0, 5.0, 0.0), 0.8)  # the position alone is not enough

@@ -14,6 +14,7 @@ from quadsitl.core import record as rec
 from quadsitl.core.fleet import Fleet
 from quadsitl.core.params import Config, wind_without_effect
 from quadsitl.autopilot.battery_failsafe import BatteryFailsafe
+from quadsitl.autopilot.ekf_failsafe import EkfFailsafe
 from quadsitl.autopilot import land_detector as ld
 from quadsitl.autopilot import legs, prearm
 from quadsitl.autopilot import readings as rd
@@ -81,6 +82,7 @@ class Vehicle:
         self.orbit = Orbit(self)  # the circle of PX4's Orbit and ArduCopter's CIRCLE
         self._air_note: str | None = None  # the last "wind has no effect" said (tell_air)
         self.battery = BatteryFailsafe(self)  # the battery's failsafe levels and actions
+        self.ekf_failsafe = EkfFailsafe(self)  # ArduCopter's EKF failsafe (FS_EKF_THRESH, FS_EKF_ACTION)
         self._hold()
 
     # --- views ---------------------------------------------------------------------------
@@ -395,6 +397,7 @@ class Vehicle:
             self.geofence.update(t)
         self.battery.update(t)
         self._check_position(t)
+        self.ekf_failsafe.update(t)
         act = self.activity
         if act is Activity.OFFBOARD:
             if self.setpoint is not None and not self._stale and self._expired(t):

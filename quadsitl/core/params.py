@@ -589,6 +589,13 @@ class Failsafe:
                         kind=int, px4=None, ardupilot=SAME)
     action_delay_s: float = _p("COM_FAIL_ACT_T", 5.0, "s",
                                "px4: Hold this long before a failsafe's action (0: at once)", 0.0, 25.0)
+    ekf_thresh: float = _p("FS_EKF_THRESH", 0.8, "",
+                           "ardupilot: the EKF failsafe's threshold on the filter's variances (the square "
+                           "roots of its test ratios, as EKF_STATUS_REPORT); 0 off", 0.0, 1.0, px4=None,
+                           ardupilot=SAME)
+    ekf_action: int = _p("FS_EKF_ACTION", 1, "enum",
+                         "ardupilot: on the EKF failsafe 1 LAND, 2 ALT_HOLD, 3 LAND even in the modes "
+                         "that need no position", 1, 3, kind=int, px4=None, ardupilot=SAME)
 
 
 @dataclass(frozen=True)
