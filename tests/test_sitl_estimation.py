@@ -220,8 +220,35 @@ def test_a_gyro_that_is_off_refuses_arming_a_forced_arm_goes_through():
     net.run(0.5)
     c.take()
     assert cmd(c, ARM, 1) == M.MAV_RESULT_DENIED
-    assert "Preflight Fail: Gyro Sensor 0 missing" in _texts(c)
+    assert "Preflight Fail: No valid data from Gyro 0" in _texts(c)
     assert cmd(c, ARM, 1, 21196) == M.MAV_RESULT_ACCEPTED
+
+
+@pytest.mark.parametrize("personality,unit,text", [
+    # PX4 1.15 commander HealthAndArmingChecks/checks/{gyro,accelerometer,magnetometer,baro}Check.cpp:
+    # a sensor that was there and sends no valid data (its "... Sensor 0 missing" is for one that
+    # never appeared); ArduCopter 4.5 AP_Arming.cpp ins_checks, compass_checks, barometer_checks
+    # (AP_Baro::arming_checks: "Baro: not healthy") and gps_checks.
+    ("px4", "gyro", "Preflight Fail: No valid data from Gyro 0"),
+    ("px4", "accel", "Preflight Fail: No valid data from Accel 0"),
+    ("px4", "mag", "Preflight Fail: No valid data from Compass 0"),
+    ("px4", "baro", "Preflight Fail: No valid data from Baro 0"),
+    ("px4", "gps", "Preflight Fail: GPS fix too low"),
+    ("ardupilot", "gyro", "PreArm: Gyros not healthy"),
+    ("ardupilot", "accel", "PreArm: Accels not healthy"),
+    ("ardupilot", "mag", "PreArm: Compass not healthy"),
+    ("ardupilot", "baro", "PreArm: Baro: not healthy"),
+    ("ardupilot", "gps", "PreArm: GPS 1: Bad fix"),
+])
+def test_a_sensor_that_is_off_refuses_arming_in_the_autopilots_words(personality, unit, text):
+    from quadsitl.autopilot import failure_injection as fi
+
+    sim, net, c = make(personality, config=_realistic())
+    sim.sinks.append(fi.Schedule(sim, fi.parse(f"{unit}:off@0.1")))
+    net.run(0.5)
+    c.take()
+    assert cmd(c, ARM, 1) != M.MAV_RESULT_ACCEPTED
+    assert text in _texts(c)
 
 
 def test_a_wrong_gps_is_gated_out_and_reported_unstable():

@@ -18,14 +18,19 @@ from quadsitl.model import sensors
 if TYPE_CHECKING:
     from quadsitl.autopilot.vehicle import Vehicle
 
-# Per unit: its failure column, its SYS_STATUS bit, and its "missing" text in each personality.
+# Per unit: its failure column, its SYS_STATUS bit, and its failure's text in each personality. PX4
+# (checks/gyroCheck.cpp, accelerometerCheck.cpp, magnetometerCheck.cpp, baroCheck.cpp) says "No valid
+# data from ..." of a sensor that was there and stopped sending valid data ("... Sensor 0 missing" is
+# for one never seen, which a simulated vehicle does not have); estimatorCheck.cpp "GPS fix too low".
+# ArduCopter (AP_Arming.cpp ins_checks, compass_checks, gps_checks; barometer_checks prefixes
+# AP_Baro::arming_checks' "not healthy" with "Baro: ").
 UNITS = (
-    ("gyro", rec.FAIL_GYRO, M.MAV_SYS_STATUS_SENSOR_3D_GYRO, "Gyro Sensor 0 missing", "Gyros not healthy"),
-    ("accel", rec.FAIL_ACCEL, M.MAV_SYS_STATUS_SENSOR_3D_ACCEL, "Accel Sensor 0 missing",
+    ("gyro", rec.FAIL_GYRO, M.MAV_SYS_STATUS_SENSOR_3D_GYRO, "No valid data from Gyro 0", "Gyros not healthy"),
+    ("accel", rec.FAIL_ACCEL, M.MAV_SYS_STATUS_SENSOR_3D_ACCEL, "No valid data from Accel 0",
      "Accels not healthy"),
-    ("mag", rec.FAIL_MAG, M.MAV_SYS_STATUS_SENSOR_3D_MAG, "Compass Sensor 0 missing", "Compass not healthy"),
-    ("baro", rec.FAIL_BARO, M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE, "Barometer 0 missing",
-     "Baro not healthy"),
+    ("mag", rec.FAIL_MAG, M.MAV_SYS_STATUS_SENSOR_3D_MAG, "No valid data from Compass 0", "Compass not healthy"),
+    ("baro", rec.FAIL_BARO, M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE, "No valid data from Baro 0",
+     "Baro: not healthy"),
     ("gps", rec.FAIL_GPS, M.MAV_SYS_STATUS_SENSOR_GPS, "GPS fix too low", "GPS 1: Bad fix"),
 )
 # The filter's innovation test ratios (> 1: the gate refuses the sensor) and their texts.
