@@ -5,8 +5,10 @@ on the estimate."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
+import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as M
 
@@ -58,6 +60,34 @@ def test_raw_sensor_messages_are_off_by_default_and_streamable(name):
     assert cmd(c, SET_INTERVAL, msg_id, 50000) == M.MAV_RESULT_ACCEPTED
     net.run(1.0)
     assert 18 <= len(c.take(name)) <= 22
+
+
+def test_local_position_ned_cov_is_the_filters_estimate_and_covariance():
+    """Off by default; streamed, it carries the estimate of now and the filter's P in the message's
+    order (x, y, z, vx, vy, vz, ax, ay, az; upper-right triangle, row by row)."""
+    sim, net, c = make(config=_realistic(), start_altitude_m=5.0)
+    net.run(1.0)
+    assert not c.take("LOCAL_POSITION_NED_COV")
+    assert cmd(c, SET_INTERVAL, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED_COV, 100000) == M.MAV_RESULT_ACCEPTED
+    net.run(1.0)
+    msgs = c.take("LOCAL_POSITION_NED_COV")
+    assert 9 <= len(msgs) <= 11
+    m, a = msgs[-1], sim.fleet.aux[0]
+    p = a[rec.EK_P0 : rec.EK_P0 + rec.EKF_N ** 2].reshape(rec.EKF_N, rec.EKF_N)
+    f32 = lambda v: float(np.float32(v))  # noqa: E731
+    assert m.estimator_type == M.MAV_ESTIMATOR_TYPE_AUTOPILOT
+    assert (m.x, m.y, m.vz) == (f32(a[rec.EO_X]), f32(a[rec.EO_Y]), f32(a[rec.EO_VZ]))
+    # Row x: x-x, x-y, x-z, x-vx …; row vx starts at 9 + 8 + 7 = 24; row ax at 39.
+    assert (m.covariance[0], m.covariance[1], m.covariance[3]) == (f32(p[6, 6]), f32(p[6, 7]), f32(p[6, 3]))
+    assert (m.covariance[24], m.covariance[26]) == (f32(p[3, 3]), f32(p[3, 5]))
+    assert m.covariance[39] > 0.0 and m.covariance[40] == 0.0 and m.covariance[6] == 0.0
+    assert 0.0 < m.covariance[0] < 1.0  # a GNSS-aided filter: well under a metre²
+    assert abs(m.az) < 0.5 and abs(m.ax) < 0.5  # hovering: no acceleration in NED (gravity removed)
+
+
+def test_local_position_ned_cov_needs_the_filter():
+    sim, net, c = make()
+    assert cmd(c, SET_INTERVAL, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED_COV, 100000) == M.MAV_RESULT_UNSUPPORTED
 
 
 def test_the_imu_reads_gravity_with_its_noise_and_bias():
@@ -153,7 +183,7 @@ def test_inject_failure_is_refused_unless_sys_failure_en():
     assert "Failure injection disabled" in _texts(c)
     _enable_injection(c)
     assert cmd(c, INJECT, M.FAILURE_UNIT_SENSOR_GPS, M.FAILURE_TYPE_OFF, 0) == M.MAV_RESULT_ACCEPTED
-    assert cmd(c, INJECT, M.FAILURE_UNIT_SENSOR_GPS, M.FAILURE_TYPE_STUCK, 0) == M.MAV_RESULT_UNSUPPORTED
+    assert cmd(c, INJECT, M.FAILURE_UNIT_SENSOR_MAG, M.FAILURE_TYPE_DELAYED, 0) == M.MAV_RESULT_UNSUPPORTED
     # The motors are a unit of the same table (autopilot/motor_failures.py).
     assert cmd(c, INJECT, M.FAILURE_UNIT_SYSTEM_MOTOR, M.FAILURE_TYPE_OFF, 1) == M.MAV_RESULT_ACCEPTED
     sim_paper, net_paper, c_paper = make()
@@ -190,8 +220,35 @@ def test_a_gyro_that_is_off_refuses_arming_a_forced_arm_goes_through():
     net.run(0.5)
     c.take()
     assert cmd(c, ARM, 1) == M.MAV_RESULT_DENIED
-    assert "Preflight Fail: Gyro Sensor 0 missing" in _texts(c)
+    assert "Preflight Fail: No valid data from Gyro 0" in _texts(c)
     assert cmd(c, ARM, 1, 21196) == M.MAV_RESULT_ACCEPTED
+
+
+@pytest.mark.parametrize("personality,unit,text", [
+    # PX4 1.15 commander HealthAndArmingChecks/checks/{gyro,accelerometer,magnetometer,baro}Check.cpp:
+    # a sensor that was there and sends no valid data (its "... Sensor 0 missing" is for one that
+    # never appeared); ArduCopter 4.5 AP_Arming.cpp ins_checks, compass_checks, barometer_checks
+    # (AP_Baro::arming_checks: "Baro: not healthy") and gps_checks.
+    ("px4", "gyro", "Preflight Fail: No valid data from Gyro 0"),
+    ("px4", "accel", "Preflight Fail: No valid data from Accel 0"),
+    ("px4", "mag", "Preflight Fail: No valid data from Compass 0"),
+    ("px4", "baro", "Preflight Fail: No valid data from Baro 0"),
+    ("px4", "gps", "Preflight Fail: GPS fix too low"),
+    ("ardupilot", "gyro", "PreArm: Gyros not healthy"),
+    ("ardupilot", "accel", "PreArm: Accels not healthy"),
+    ("ardupilot", "mag", "PreArm: Compass not healthy"),
+    ("ardupilot", "baro", "PreArm: Baro: not healthy"),
+    ("ardupilot", "gps", "PreArm: GPS 1: Bad fix"),
+])
+def test_a_sensor_that_is_off_refuses_arming_in_the_autopilots_words(personality, unit, text):
+    from quadsitl.autopilot import failure_injection as fi
+
+    sim, net, c = make(personality, config=_realistic())
+    sim.sinks.append(fi.Schedule(sim, fi.parse(f"{unit}:off@0.1")))
+    net.run(0.5)
+    c.take()
+    assert cmd(c, ARM, 1) != M.MAV_RESULT_ACCEPTED
+    assert text in _texts(c)
 
 
 def test_a_wrong_gps_is_gated_out_and_reported_unstable():
@@ -220,6 +277,91 @@ def test_a_stuck_sensor_repeats_its_last_reading(unit, kind, column):
     before = sim.fleet.aux[0, column]
     net.run(1.0)
     assert sim.fleet.aux[0, column] == before
+
+
+_HOME_LAT, _HOME_LON = 47.397742, 8.545594
+
+
+@functools.lru_cache(maxsize=None)
+def _reposition_flight(spec: str, seconds: float = 4.0):
+    """A hover at 10 m, a reposition 30 m north at 0.5 s and the failures of `spec` (--inject's
+    grammar): the worst of each test ratio ESTIMATOR_STATUS reported after 1 s, and the GPS_RAW_INT
+    fixes with the true north position at each (latitude in 1e-7 degrees, metres)."""
+    from quadsitl.autopilot import failure_injection as fi
+
+    sim, net, c = make(config=_realistic(), start_altitude_m=10.0)
+    if spec:
+        sim.sinks.append(fi.Schedule(sim, fi.parse(spec)))
+    for msg_id in (M.MAVLINK_MSG_ID_ESTIMATOR_STATUS, M.MAVLINK_MSG_ID_GPS_RAW_INT):
+        cmd(c, SET_INTERVAL, msg_id, 100000)
+    net.run(0.5)
+    cmd(c, M.MAV_CMD_DO_REPOSITION, -1, 0, 0, math.nan, _HOME_LAT + 30 / 111320, _HOME_LON, 498.0)
+    net.run(0.5)
+    c.take()
+    worst = dict.fromkeys(("pos_horiz_ratio", "vel_ratio", "mag_ratio", "pos_vert_ratio"), 0.0)
+    fixes = []
+    for _ in range(round(seconds / 0.1)):
+        net.run(0.1)
+        for m in c.take("ESTIMATOR_STATUS"):
+            for k in worst:
+                worst[k] = max(worst[k], getattr(m, k))
+        fixes += [(m.lat, m.lon, float(sim.fleet.ws[0, rec.X])) for m in c.take("GPS_RAW_INT")]
+    return worst, fixes
+
+
+def _north_m(lat_e7: int) -> float:
+    return math.radians(lat_e7 * 1e-7 - _HOME_LAT) * 6378137.0
+
+
+@pytest.mark.parametrize("spec,ratio", [("gps:stuck@1", "pos_horiz_ratio"), ("gps:garbage@1", "pos_horiz_ratio"),
+                                        ("gyro:delayed@1", "mag_ratio"), ("accel:delayed@1", "vel_ratio")])
+def test_the_filter_rejects_a_failed_sensor_and_a_healthy_one_it_does_not(spec, ratio):
+    """The innovation gate refuses what the failed sensor says (test ratio > 1, in ESTIMATOR_STATUS);
+    the same check on the healthy flight finds nothing."""
+    worst, _ = _reposition_flight(spec)
+    assert worst[ratio] > 1.0, worst
+    healthy, _ = _reposition_flight("")
+    assert healthy[ratio] <= 1.0, healthy
+
+
+def test_a_stuck_gps_repeats_its_fix_while_the_vehicle_moves():
+    _, fixes = _reposition_flight("gps:stuck@1")
+    late = fixes[len(fixes) // 3 :]  # the fixes queued before 1 s have arrived
+    assert len({(lat, lon) for lat, lon, _ in late}) == 1
+    assert late[-1][2] - late[0][2] > 5.0  # while the truth moved north
+    _, healthy = _reposition_flight("")
+    assert len({(lat, lon) for lat, lon, _ in healthy[len(healthy) // 3 :]}) > 1
+
+
+def test_a_gps_sending_garbage_reports_wild_positions():
+    _, fixes = _reposition_flight("gps:garbage@1")
+    late = fixes[len(fixes) // 3 :]
+    wild = [abs(_north_m(lat) - x) > 20.0 for lat, _, x in late]
+    assert sum(wild) > len(wild) // 2
+    _, healthy = _reposition_flight("")
+    assert not any(abs(_north_m(lat) - x) > 20.0 for lat, _, x in healthy[len(healthy) // 3 :])
+
+
+@pytest.mark.parametrize("unit,field", [("gyro", "xgyro"), ("accel", "xacc")])
+def test_a_delayed_imu_reads_each_sample_imu_delay_ticks_late(unit, field):
+    """Flying on the truth (the filter beside), the flight is the same with the failure: the delayed
+    unit's HIGHRES_IMU readings are the healthy unit's of record.IMU_DELAY ticks before."""
+    from quadsitl.autopilot import failure_injection as fi
+
+    series = []
+    for spec in ("", f"{unit}:delayed@0.5"):
+        sim, net, c = make(config=_realistic(truth_control=1), start_altitude_m=10.0)
+        if spec:
+            sim.sinks.append(fi.Schedule(sim, fi.parse(spec)))
+        cmd(c, SET_INTERVAL, M.MAVLINK_MSG_ID_HIGHRES_IMU, 10000)
+        cmd(c, M.MAV_CMD_DO_REPOSITION, -1, 0, 0, math.nan, _HOME_LAT + 30 / 111320, _HOME_LON, 498.0)
+        net.run(1.5)
+        series.append({m.time_usec: getattr(m, field) for m in c.take("HIGHRES_IMU")})
+    healthy, delayed = series
+    d_us = rec.IMU_DELAY * 10000
+    late = [t for t in delayed if t >= 800000]
+    assert late and all(delayed[t] == healthy[t - d_us] for t in late)
+    assert any(delayed[t] != healthy[t] for t in late)
 
 
 def test_the_inject_grammar():
@@ -321,3 +463,48 @@ def test_inject_on_the_command_line_of_a_real_simulator():
         lines = sim.read_until("Failure injection: gps off", timeout=120)
         lines += sim.read_until("Failsafe activated", timeout=30)
     assert not any("Failsafe activated" in line for line in lines[:-1])
+
+
+def _ardupilot_gps_garbage(**params):
+    """An ArduCopter hovering in LOITER on the estimate at 10 m; its GNSS starts sending garbage
+    (SIM_FAIL_GPS 3) after 1 s, and 2 s later the texts it said and its mode."""
+    sim, net, c = make("ardupilot", config=_realistic(), start_altitude_m=10.0)
+    for name, value in params.items():
+        c.send(M.MAVLink_param_set_message(1, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32))
+        assert c.take("PARAM_VALUE")[0].param_value == pytest.approx(value)
+    net.run(1.0)
+    c.take()
+    c.send(M.MAVLink_param_set_message(1, 1, b"SIM_FAIL_GPS", 3.0, M.MAV_PARAM_TYPE_INT32))
+    net.run(0.95)
+    early = _texts(c)
+    net.run(1.05)
+    return sim, early, early + _texts(c)
+
+
+def test_ardupilot_ekf_failsafe_lands_after_a_second_of_bad_variances():
+    """ekf_check.cpp: a GNSS the filter refuses puts its velocity and position variances over
+    FS_EKF_THRESH; ten checks at 10 Hz later "EKF variance", and FS_EKF_ACTION 1 lands."""
+    sim, early, texts = _ardupilot_gps_garbage()
+    assert "EKF variance" not in early  # not before a second of bad checks
+    assert "EKF variance" in texts and "EKF Failsafe: changed to LAND Mode" in texts, texts
+    assert sim.vehicles[0].mode.name == "LAND"
+
+
+def test_ardupilot_ekf_failsafe_action_alt_hold_and_threshold_0_off():
+    sim, _early, texts = _ardupilot_gps_garbage(FS_EKF_ACTION=2)
+    assert "EKF Failsafe: changed to ALT_HOLD Mode" in texts and sim.vehicles[0].mode.name == "ALT_HOLD"
+    sim, _early, texts = _ardupilot_gps_garbage(FS_EKF_THRESH=0.0)
+    assert "EKF variance" not in texts and sim.vehicles[0].mode.name == "LOITER"
+
+
+def test_ardupilot_ekf_over_threshold_counts_as_ekf_check_does():
+    from quadsitl.autopilot.ekf_failsafe import over_threshold
+    from quadsitl.autopilot.readings import FilterStatus
+
+    def status(vel, pos, mag):  # variances, as EKF_STATUS_REPORT: √ of the test ratios
+        return FilterStatus(vel ** 2, pos ** 2, 0.0, mag ** 2, 0.0, 0.0, True)
+
+    assert over_threshold(status(1.6, 0.0, 0.0), 0.8)  # the velocity at twice the threshold alone
+    assert not over_threshold(status(1.5, 0.0, 0.0), 0.8)
+    assert over_threshold(status(0.8, 0.0, 0.8), 0.8) and over_threshold(status(0.0, 0.8, 0.8), 0.8)
+    assert not over_threshold(status(0.0, 5.0, 0.0), 0.8)  # the position alone is not enough
