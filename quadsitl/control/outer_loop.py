@@ -32,7 +32,9 @@ def references(w, mode, x, y, z, vx, vy, psi, c_phi, c_theta, c_p, c_zdot, ivx=0
     """Position/velocity targets → attitude and ż references (a cascaded P–PI loop, small-angle).
     ivx, ivy: the horizontal velocity errors' integrals (MPC_XY_VEL_I_ACC's), dt the tick, hold
     (on the ground) keeps them at zero. Returns the references (c_phi, c_theta, c_p, c_zdot) as they
-    are after this tick's update, and the integrals."""
+    are after this tick's update, the integrals, and the desired horizontal acceleration (north,
+    east; the SE(3) form's, control/geometric.py; 0 without a horizontal target)."""
+    ax = ay = 0.0
     if mode & (MODE_POS_XY | MODE_VEL_XY):
         vxs = 0.0
         vys = 0.0
@@ -73,4 +75,4 @@ def references(w, mode, x, y, z, vx, vy, psi, c_phi, c_theta, c_p, c_zdot, ivx=0
         c_zdot = clamp(w[C_VZ], -w[O_ZVEL_UP], w[O_ZVEL_DN])
     else:
         ivx = ivy = 0.0
-    return c_phi, c_theta, c_p, c_zdot, ivx, ivy
+    return c_phi, c_theta, c_p, c_zdot, ivx, ivy, ax, ay

@@ -8,7 +8,8 @@ One tick of one vehicle, on its record row (core/record.py), in this order:
                estimate stage 8 made at the end of the last tick)
 2. outer loop  control/outer_loop.py, with a position/velocity target: attitude, ż references
 3. controller  by the row's ATT_CTRL: control/paper_pid.py (0: the four PID laws of paper
-               section 3) or control/geometric.py (1: on SO(3)) → T, M1, M2, M3
+               section 3) or control/geometric.py (1: on SO(3); 2: its SE(3) form, thrust and
+               attitude from the outer loop's acceleration) → T, M1, M2, M3
 4. actuators   model/actuators.py: mixer A⁻¹ → rotor speeds, motor model (limits, delay, lag,
                failed motors) → the thrust and moments applied (ideal actuators: A·A⁻¹ is the
                identity); model/battery.py, with a battery: the rotors' power drawn, the voltage
@@ -65,6 +66,7 @@ EULER, RK4 = 0, 1
 INTEGRATORS = {"euler": EULER, "rk4": RK4}
 
 _OUTER = MODE_POS_XY | MODE_VEL_XY | MODE_POS_Z | MODE_VEL_Z
+_HORIZONTAL = MODE_POS_XY | MODE_VEL_XY
 
 
 @njit(cache=True, inline="always")
@@ -96,6 +98,8 @@ def _run(w, aux, dt, integrator, n_steps, armed, mode, awu, ideal, quat, sensed,
     body = rigid_body.constants(w)
     gains = paper_pid.gains(w)
     geo = w[G_CTRL] != 0.0  # ATT_CTRL: the geometric controller instead of the PID
+    se3 = w[G_CTRL] == geometric.SE3  # its SE(3) form, where the outer loop gives an acceleration
+    acc = (0.0, 0.0)  # the outer loop's desired horizontal acceleration
     mg = w[K_MASS] * w[K_G]
     zero = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     u = (0.0, 0.0, 0.0, 0.0)  # the applied thrust and moments of the last tick
@@ -103,11 +107,12 @@ def _run(w, aux, dt, integrator, n_steps, armed, mode, awu, ideal, quat, sensed,
     terms = zero
     ks = sensors.keys(w, aux) if sensed else (np.uint64(0), np.uint64(0), np.uint64(0), np.uint64(0))
     on_truth = w[K_EST_TRUTH] != 0.0
+    filtered = sensed and not on_truth  # flies on the filter's estimate
     xf = ekf.estimate_now(aux) if sensed else zero  # the filter's estimate of the state x
     for _ in range(n_steps):
         if has_aux:
             wind = environment.wind(w, aux, dt, x, landed != 0.0)
-        xe = truth.estimate(x) if on_truth or not sensed else xf  # what the controller acts on
+        xe = xf if filtered else truth.estimate(x)  # what the controller acts on
         if armed:
             if mode & _OUTER:
                 c4 = outer_loop.references(w, mode, xe[X], xe[Y], xe[Z], xe[VX], xe[VY], xe[PSI],
@@ -115,11 +120,15 @@ def _run(w, aux, dt, integrator, n_steps, armed, mode, awu, ideal, quat, sensed,
                                            landed != 0.0)
                 cmd = (c4[0], c4[1], cmd[2], c4[2], c4[3])
                 ivel = (c4[4], c4[5])
+                acc = (c4[6], c4[7])
             if geo:
-                thrust, m1, m2, m3, terms, mem, cmd = geometric.control(
-                    w, dt, mode, mmax, mzmax, gains, mg, xe,
-                    geometric.attitude(xe, qa, quat and (on_truth or not sensed)), mem,
-                    cmd, landed != 0.0)
+                qe = geometric.attitude(xe, qa, quat, aux, filtered)
+                if se3 and mode & _HORIZONTAL:
+                    thrust, m1, m2, m3, terms, mem, cmd = geometric.control_se3(
+                        w, dt, mode, mmax, mzmax, gains, mg, xe, qe, mem, cmd, landed != 0.0, acc)
+                else:
+                    thrust, m1, m2, m3, terms, mem, cmd = geometric.control(
+                        w, dt, mode, mmax, mzmax, gains, mg, xe, qe, mem, cmd, landed != 0.0)
             else:
                 thrust, m1, m2, m3, terms, mem, cmd = paper_pid.control(
                     w, dt, mode, awu, mmax, mzmax, gains, mg, xe[PHI], xe[THETA], xe[PSI], xe[P],

@@ -196,9 +196,13 @@ class Gains:
     # KD = k_Ω. With Table 3's 0.20 and 0.15 on Table 2's inertia both controllers have the same
     # linearised roll and pitch poles (−1.9 and −4.6 s⁻¹); on yaw (Izz = 2·Ixx) the same scalars give
     # the PID yaw's damping ratio (0.78) at half its natural frequency (2.1 against 4.1 rad/s).
+    # 2 is the same paper's SE(3) form: with a horizontal position or velocity target, the thrust
+    # and the attitude follow from the outer loop's desired acceleration (control/geometric.py);
+    # its position and velocity gains are the outer loop's, shared with 0 and 1.
     controller: int = _sim("ATT_CTRL", 0, "enum",
                            "attitude controller: 0 the paper's PID (section 3), 1 geometric on SO(3) "
-                           "(Lee, Leok, McClamroch 2010)", 0, 1, kind=int, state="G_CTRL")
+                           "(Lee, Leok, McClamroch 2010), 2 its SE(3) form (thrust and attitude from "
+                           "the outer loop's acceleration)", 0, 2, kind=int, state="G_CTRL")
     geo_kr: float = _sim("ATT_GEO_KR", 0.20, "N·m/rad",
                          "geometric controller: attitude-error gain k_R (small angles: ATT_ROLL_P)",
                          0.0, 100.0, lo_open=True, state="G_GEO_KR")
