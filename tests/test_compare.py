@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from quadsitl.cli import main
-from quadsitl.compare import report
+from quadsitl.compare import metrics, report, study
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "comparison.md"
 
@@ -48,6 +48,35 @@ def test_the_two_controllers_fly_differently_but_alike_at_small_roll(run):
     # ... and the laws differ where they should: the PID's pitch derivative kick.
     kick = case[("pitch_10", "ideal")]["controllers"]
     assert kick["pid"]["peak_rate_dps"] > 3 * kick["geometric"]["peak_rate_dps"]
+
+
+def test_the_gust_and_the_sensor_noise_are_flown_by_each_controller_and_change_the_metrics(run):
+    doc = json.loads((run / "comparison.json").read_text())
+    case = {(e["name"], e["condition"]): e for e in doc["cases"]}
+    assert {n for n, c in case if c == "gust"} == set(study.CONDITION_CASES["gust"])
+    assert {n for n, c in case if c == "sensors"} == {n for n, c in case if c == "ideal"}
+    for condition in ("gust", "sensors"):
+        for (name, c), e in case.items():
+            if c == condition and e["refused"] is None:
+                assert set(e["controllers"]) == {"pid", "geometric"}
+    for ctrl in ("pid", "geometric"):
+        # Still air holds the start exactly; the gust pushes both off by more than half a metre.
+        assert case[("hold", "ideal")]["controllers"][ctrl]["max_position_error_m"] == 0.0
+        assert case[("hold", "gust")]["controllers"][ctrl]["max_position_error_m"] > 0.5
+        # On the filter's estimate a 10° roll step ends off by the noise, where `ideal` ends on it.
+        ideal = case[("roll_10", "ideal")]["controllers"][ctrl]["final_error_deg"]
+        noisy = case[("roll_10", "sensors")]["controllers"][ctrl]["final_error_deg"]
+        assert ideal < 0.01 < 0.1 < noisy
+
+
+@pytest.mark.parametrize("condition", ["gust", "sensors"])
+def test_the_noisy_conditions_are_the_same_for_the_same_seed_and_only_then(condition):
+    def hold(seed):
+        flight = study.fly(study.hold(), condition, seed)
+        return [metrics.controller(flight, i)["max_position_error_m"] for i in range(2)]
+
+    assert hold(0) == hold(0)
+    assert hold(0) != hold(1)
 
 
 def test_the_committed_report_is_the_generated_one(run):

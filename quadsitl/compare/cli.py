@@ -17,7 +17,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, default=Path("out") / "comparison", help="output folder")
     p.add_argument("--samples", type=int, default=DEFAULT_SAMPLES,
                    help=f"Monte-Carlo samples per controller (default {DEFAULT_SAMPLES})")
-    p.add_argument("--seed", type=int, default=0, help="Monte-Carlo seed (default 0)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the Monte-Carlo, the sensors' noise and the turbulence (default 0)")
     p.add_argument("--no-figure", action="store_true", help="skip comparison.png")
     p.add_argument("--doc", type=Path, default=None,
                    help="write the report there instead of DIR/comparison.md, e.g. docs/comparison.md")
@@ -30,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
     if args.samples < 1:
         raise ConfigError(f"--samples: expected at least 1, got {args.samples}")
     args.out.mkdir(parents=True, exist_ok=True)
-    flights = report.fly_all()
+    flights = report.fly_all(args.seed)
     doc = report.document(flights, args.samples, args.seed)
     written = [args.out / "comparison.json"]
     written[0].write_text(json.dumps(doc, indent=1, ensure_ascii=False) + "\n")

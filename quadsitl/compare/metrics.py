@@ -39,6 +39,8 @@ DEFINITIONS = {
                      "or of Ω_max, or beyond (the motor lag approaches a limit without reaching "
                      "it; ideal actuators: the mixer asked for speeds outside [0, Ω_max])",
     "rms_error_deg": "tracking: RMS attitude error from track_from_s on",
+    "max_position_error_m": "position hold: largest horizontal distance from the held position",
+    "final_position_error_m": "position hold: horizontal distance from the held position at the end",
     "max_error_deg": "largest attitude error",
     "outcome": "'diverged' if the kernel stopped or a value became non-finite; "
                "'reached the ground' if it did (contact levels the attitude); "
@@ -134,6 +136,10 @@ def controller(flight: Flight, i: int) -> dict[str, Any]:
         "altitude_change_m": _f(float(np.abs(y[:, COLUMN["z"]] - y[0, COLUMN["z"]]).max())),
         "rotor_limit_s": _at_limit(w, flight.config.plant.omega_max_rad_s),
     }
+    if case.kind == "hold":
+        off = np.hypot(y[:, COLUMN["x"]], y[:, COLUMN["y"]])  # held: where it started, (0, 0)
+        m["max_position_error_m"] = _f(float(off.max()))
+        m["final_position_error_m"] = _f(float(off[-1]))
     if case.kind == "track":
         tracked = err[t >= case.track_from_s]
         m["rms_error_deg"] = _f(float(np.sqrt(np.mean(tracked**2))))

@@ -20,7 +20,7 @@ DISTRIBUTION = "uniform"
 
 
 def study(controller: int, samples: int, seed: int) -> Study:
-    config = CONDITIONS[CONDITION]().replace_param("ATT_CTRL", controller)
+    config = CONDITIONS[CONDITION](seed).replace_param("ATT_CTRL", controller)
     scenario = dataclasses.replace(definition.paper(), config=config)
     return Study(scenario, sampling.paper_sampled(DISTRIBUTION), samples, seed,
                  distribution=DISTRIBUTION)

@@ -23,8 +23,9 @@ MC_HEADING = "## The paper's scenario over Table 2's uncertainties (Monte-Carlo)
 LABEL = {"pid": "PID", "geometric": "geometric"}
 
 
-def fly_all() -> list[Flight]:
-    return [study.fly(case, condition) for condition in CONDITIONS for case in study.cases()]
+def fly_all(seed: int = 0) -> list[Flight]:
+    return [study.fly(case, condition, seed) for condition in CONDITIONS
+            for case in study.cases(condition)]
 
 
 def _gains(config: Config) -> dict[str, Any]:
@@ -56,9 +57,25 @@ def document(flights: list[Flight], samples: int, seed: int) -> dict[str, Any]:
 
 
 # --- the figure ---------------------------------------------------------------------------------
-_PANELS = (("roll_90", "phi", "roll 90° step: φ (deg)"), ("pitch_60", "theta", "pitch 60° step: θ (deg)"),
-           ("yaw_90", "psi", "yaw 90° step: ψ (deg)"), ("paper", "theta", "paper's steps: θ (deg)"),
-           ("flip", None, "flip: attitude error (deg)"), ("sine", None, "sine: attitude error (deg)"))
+_STILL = ("ideal", "realistic")
+_PANELS = (("roll_90", "phi", "roll 90° step: φ (deg)", _STILL),
+           ("pitch_60", "theta", "pitch 60° step: θ (deg)", _STILL),
+           ("yaw_90", "psi", "yaw 90° step: ψ (deg)", _STILL),
+           ("paper", "theta", "paper's steps: θ (deg)", _STILL),
+           ("flip", None, "flip: attitude error (deg)", _STILL),
+           ("sine", None, "sine: attitude error (deg)", _STILL),
+           ("hold", "position", "position hold: distance from it (m)", ("gust", "sensors")),
+           ("roll_30", "phi", "roll 30° step: φ (deg)", ("gust", "sensors")),
+           ("sine", None, "sine: attitude error (deg)", ("gust", "sensors")))
+_STYLES = {"ideal": "-", "realistic": "--", "gust": "-", "sensors": ":"}
+
+
+def _panel_values(y: np.ndarray, col: str | None) -> np.ndarray:
+    if col is None:
+        return metrics.attitude_error_deg(y)
+    if col == "position":
+        return np.hypot(y[:, study.COLUMN["x"]], y[:, study.COLUMN["y"]])
+    return np.degrees(y[:, study.COLUMN[col]])
 
 
 def write_figure(flights: list[Flight], path: Path) -> Path:
@@ -68,18 +85,18 @@ def write_figure(flights: list[Flight], path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     by = {(f.case.name, f.condition): f for f in flights}
-    fig, axes = plt.subplots(2, 3, figsize=(14, 7.5), constrained_layout=True)
-    for ax, (name, col, title) in zip(axes.flat, _PANELS):
-        for condition, style in zip(CONDITIONS, ("-", "--")):
+    fig, axes = plt.subplots(3, 3, figsize=(14, 11), constrained_layout=True)
+    for ax, (name, col, title, conditions) in zip(axes.flat, _PANELS):
+        for condition in conditions:
             f = by[(name, condition)]
             for i, (ctrl, color) in enumerate(zip(CONTROLLERS, ("tab:blue", "tab:red"))):
-                y = f.out[:, i]
-                v = (np.degrees(y[:, study.COLUMN[col]]) if col else metrics.attitude_error_deg(y))
-                ax.plot(f.t, v, style, color=color, lw=1.2, label=f"{LABEL[ctrl]}, {condition}")
+                ax.plot(f.t, _panel_values(f.out[:, i], col), _STYLES[condition], color=color,
+                        lw=1.2, label=f"{LABEL[ctrl]}, {condition}")
         ax.set_title(title, fontsize=10)
         ax.set_xlabel("t (s)")
         ax.grid(alpha=0.3)
     axes.flat[0].legend(fontsize=8)
+    axes.flat[6].legend(fontsize=8)
     fig.suptitle("The paper's PID and the geometric controller, quaternion body, dt = 0.01 s")
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -111,12 +128,12 @@ def _step_channel(m: dict[str, Any]) -> dict[str, Any] | None:
 def _results_table(entries: list[dict[str, Any]]) -> list[str]:
     lines = ["| case | controller | outcome | settling ±1° (s) | overshoot (%) | rise 10–90 % (s) | "
              "steady error (deg) | final error (deg) | max error (deg) | RMS error (deg) | peak rate (°/s) | effort | "
-             "altitude change (m) | rotor at a limit (s) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "altitude change (m) | rotor at a limit (s) | position error max / final (m) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for e in entries:
         if e["refused"] is not None:
             lines.append(f"| {_case_label(e)} | both | refused by the setpoint decoding: "
-                         f"\"{e['refused']}\" | | | | | | | | | | | |")
+                         f"\"{e['refused']}\" | | | | | | | | | | | | |")
             continue
         for ctrl, m in e["controllers"].items():
             ch = _step_channel(m) or {}
@@ -125,8 +142,14 @@ def _results_table(entries: list[dict[str, Any]]) -> list[str]:
                 _n(ch.get("overshoot_pct"), 1), _n(ch.get("rise_time_s")),
                 _n(ch.get("steady_error"), 3), _n(m["final_error_deg"], 3), _n(m["max_error_deg"], 1),
                 _n(m.get("rms_error_deg")), _n(m["peak_rate_dps"], 0), _n(m["effort"], 0),
-                _n(m["altitude_change_m"]), _n(m["rotor_limit_s"])))
+                _n(m["altitude_change_m"]), _n(m["rotor_limit_s"]), _position(m)))
     return lines
+
+
+def _position(m: dict[str, Any]) -> str:
+    if "max_position_error_m" not in m:
+        return "—"
+    return f"{_n(m['max_position_error_m'])} / {_n(m['final_position_error_m'])}"
 
 
 def _paper_table(entry: dict[str, Any]) -> list[str]:
@@ -156,7 +179,8 @@ def _less(a: float, b: float, unit: str, what: str, nd: int = 2) -> tuple[str, i
 
 _COMPARED = (("settling_time_s", "s", "settling ±1°", 2), ("max_error_deg", "deg", "largest error", 1),
              ("rms_error_deg", "deg", "RMS error", 2), ("effort", "", "effort", 0),
-             ("peak_rate_dps", "°/s", "peak rate", 0), ("altitude_change_m", "m", "altitude change", 1))
+             ("peak_rate_dps", "°/s", "peak rate", 0), ("altitude_change_m", "m", "altitude change", 1),
+             ("max_position_error_m", "m", "largest position error", 2))
 _TALLIED = ("settling_time_s", "effort", "peak_rate_dps")
 
 
@@ -169,8 +193,8 @@ def _wins(entries: list[dict[str, Any]]) -> list[str]:
         a, b = e["controllers"]["pid"], e["controllers"]["geometric"]
         parts = []
         for key, unit, what, nd in _COMPARED:
-            if key == ("max_error_deg" if e["kind"] == "track" else "rms_error_deg"):
-                continue  # tracking: the RMS error; otherwise the largest
+            if key == "max_error_deg" and e["kind"] == "track" or key not in a:
+                continue  # tracking: the RMS error, not the largest; a metric of other kinds
             if a.get(key) is None or b.get(key) is None:
                 parts.append(f"{what}: PID {_n(a.get(key))}, geometric {_n(b.get(key))} {unit} "
                              f"({a['outcome']} / {b['outcome']})")
@@ -305,8 +329,51 @@ def _unfair(doc: dict[str, Any]) -> list[str]:
         f"{r60['geometric']['rotor_limit_s']:.2f} s, steady error "
         f"{r60['pid']['channels']['roll']['steady_error']:.2f}° and "
         f"{r60['geometric']['channels']['roll']['steady_error']:.2f}°).",
+        *_air_and_noise(doc),
         "- **Nothing was tuned to this study.** The PID's gains are Table 3's; the geometric "
         "gains are fixed by the small-angle match above, before any case was flown.",
+    ]
+
+
+def _air_and_noise(doc: dict[str, Any]) -> list[str]:
+    """The bullets of the gust and the sensor noise."""
+    g_hold = _entry(doc, "hold", "gust")["controllers"]
+    g_r30 = _entry(doc, "roll_30", "gust")["controllers"]
+    i_r30 = _entry(doc, "roll_30")["controllers"]
+    s_hold = _entry(doc, "hold", "sensors")["controllers"]
+    s_r10 = _entry(doc, "roll_10", "sensors")["controllers"]
+    i_r10 = _entry(doc, "roll_10")["controllers"]
+    s_flip = _entry(doc, "flip", "sensors")["controllers"]
+    i_flip = _entry(doc, "flip")["controllers"]
+    return [
+        "- **The gust acts through the outer loop.** The drag is a force through the centre of "
+        "mass: it turns no attitude, so under `gust` an attitude step differs from `ideal` in "
+        f"position and altitude alone (roll 30°: largest attitude error "
+        f"{g_r30['pid']['max_error_deg']:.1f}° in both conditions, altitude change "
+        f"{g_r30['pid']['altitude_change_m']:.2f} m against {i_r30['pid']['altitude_change_m']:.2f} m "
+        "with the PID), and what the gust tests is the position hold, through the outer loop both "
+        "share. There the PID's pitch derivative on Δe/dt differentiates the outer loop's moving "
+        "reference, a feed-forward of its rate which the geometric law, given Ω_d = 0 by "
+        "position targets, lacks: largest attitude error PID "
+        f"{g_hold['pid']['max_error_deg']:.2f}°, geometric {g_hold['geometric']['max_error_deg']:.2f}°; "
+        f"largest position error PID {g_hold['pid']['max_position_error_m']:.2f} m, geometric "
+        f"{g_hold['geometric']['max_position_error_m']:.2f} m.",
+        "- **Sensor noise.** Under `sensors` both fly on the same filter's estimate of readings "
+        "with the same noise. The PID's pitch and yaw derivatives on Δe/dt difference the "
+        "estimate's noise every tick, also where they hold zero (as in a roll step), while the "
+        "geometric law damps the rate error: effort in the roll "
+        f"10° step PID {_n(s_r10['pid']['effort'], 0)}, geometric "
+        f"{_n(s_r10['geometric']['effort'], 0)} (`ideal`: {_n(i_r10['pid']['effort'], 0)} and "
+        f"{_n(i_r10['geometric']['effort'], 0)}); in the position hold PID "
+        f"{_n(s_hold['pid']['effort'], 0)}, geometric {_n(s_hold['geometric']['effort'], 0)}. "
+        "The noise also breaks the pure roll of the PID's flip, whose 360° spin-ahead `ideal` "
+        f"recovers from (peak rate {i_flip['pid']['peak_rate_dps']:.0f} °/s): here it tumbles "
+        f"({s_flip['pid']['outcome']}, altitude change {s_flip['pid']['altitude_change_m']:.0f} m), "
+        "and once its rates are far beyond any vehicle's the explicit-Euler body's error grows "
+        f"without bound (peak rate {_n(s_flip['pid']['peak_rate_dps'], 0)} °/s: a number of the "
+        "integrator, not of a vehicle). The geometric flip keeps its `ideal` shape (largest "
+        f"error {s_flip['geometric']['max_error_deg']:.1f}° against "
+        f"{i_flip['geometric']['max_error_deg']:.1f}°).",
     ]
 
 
@@ -329,7 +396,12 @@ def markdown(doc: dict[str, Any], figure_rel: str | None) -> str:
         f"every attitude) with the paper's integrator (explicit Euler, dt = {doc['dt']:g} s), are "
         "told the same setpoints as SET_ATTITUDE_TARGET messages decoded by the simulator "
         "(`ATT_THR_MODE` 1: the thrust field is the ż reference of the shared vertical loop), and "
-        "start hovering 1000 m up (the paper's case: 5 m), so that no case reaches the ground.",
+        "start hovering 1000 m up (the paper's case: 5 m), so that no case reaches the ground. "
+        "The position hold is a SET_POSITION_TARGET_LOCAL_NED at the start, through the outer "
+        "loop both share. Each controller flies in a fleet of its own as vehicle 0, so that under "
+        "`realistic`, `gust` and `sensors` both meet the same air and the same sensor noise, "
+        "drawn from the run's seed (`--seed`, 0 here; the same seed gives the same report). "
+        "`gust` flies only the cases listed in its results.",
         "",
         *(f"- `{name}`: {text}." for name, text in doc["conditions"].items()),
         "",
@@ -373,10 +445,12 @@ def markdown(doc: dict[str, Any], figure_rel: str | None) -> str:
               f"{100.0 * mc['geometric']['fraction_diverged']:.1f} %; samples the kernel stopped "
               f"(non-finite state): PID {100.0 * mc['pid']['fraction_status_not_ok']:.1f} %, "
               f"geometric {100.0 * mc['geometric']['fraction_status_not_ok']:.1f} %.", ""]
-    lines += ["## Not in this comparison yet", "",
-              "Gusts and sensor noise: the simulator has no wind model and its estimator is the "
-              "truth (estimation/truth.py), so neither case can be flown yet; they belong here once "
-              "those stages exist.", ""]
+    lines += ["## Not in this comparison", "",
+              "The SE(3) form of the geometric controller (`ATT_CTRL` 2, "
+              "`quadsitl/control/geometric.py`): it takes its thrust and attitude from the outer "
+              "loop's acceleration, so of these cases only the position hold would fly it, and "
+              "there the outer loop is the same for all three; tests/test_geometric_se3.py "
+              "measures what it changes (the altitude through a tilted acceleration).", ""]
     if figure_rel:
         lines += ["## Figure", "", f"![both controllers]({figure_rel})", ""]
     return "\n".join(lines)
