@@ -183,7 +183,9 @@ def test_inject_failure_is_refused_unless_sys_failure_en():
     assert "Failure injection disabled" in _texts(c)
     _enable_injection(c)
     assert cmd(c, INJECT, M.FAILURE_UNIT_SENSOR_GPS, M.FAILURE_TYPE_OFF, 0) == M.MAV_RESULT_ACCEPTED
-    assert cmd(c, INJECT, M.FAILURE_UNIT_SENSOR_MAG, M.FAILURE_TYPE_DELAYED, 0) == M.MAV_RESULT_UNSUPPORTED
+    # One instance of each sensor: a second is not there to fail.
+    assert cmd(c, INJECT, M.FAILURE_UNIT_SENSOR_MAG, M.FAILURE_TYPE_DELAYED, 2) == M.MAV_RESULT_UNSUPPORTED
+    assert cmd(c, INJECT, M.FAILURE_UNIT_SENSOR_MAG, M.FAILURE_TYPE_DELAYED, 0) == M.MAV_RESULT_ACCEPTED
     # The motors are a unit of the same table (autopilot/motor_failures.py).
     assert cmd(c, INJECT, M.FAILURE_UNIT_SYSTEM_MOTOR, M.FAILURE_TYPE_OFF, 1) == M.MAV_RESULT_ACCEPTED
     sim_paper, net_paper, c_paper = make()
@@ -342,8 +344,9 @@ def test_a_gps_sending_garbage_reports_wild_positions():
     assert not any(abs(_north_m(lat) - x) > 20.0 for lat, _, x in healthy[len(healthy) // 3 :])
 
 
-@pytest.mark.parametrize("unit,field", [("gyro", "xgyro"), ("accel", "xacc")])
-def test_a_delayed_imu_reads_each_sample_imu_delay_ticks_late(unit, field):
+@pytest.mark.parametrize("unit,field", [("gyro", "xgyro"), ("accel", "xacc"), ("mag", "xmag"),
+                                        ("baro", "pressure_alt")])
+def test_a_delayed_sensor_reads_each_sample_imu_delay_ticks_late(unit, field):
     """Flying on the truth (the filter beside), the flight is the same with the failure: the delayed
     unit's HIGHRES_IMU readings are the healthy unit's of record.IMU_DELAY ticks before."""
     from quadsitl.autopilot import failure_injection as fi

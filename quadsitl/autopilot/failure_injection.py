@@ -7,9 +7,9 @@ SIM_FAIL_GYRO … SIM_FAIL_GPS (MAVLink's FAILURE_TYPE; ardupilot also SIM_GPS_D
 SIM_BARO_DISABLE, as ArduPilot SITL), which model/sensors.py reads every tick: the handlers set it,
 FAILURE_TYPE_OK clears it, and a scenario's timeline or a mission's set_param sets it as any other.
 
-Which failure types each sensor models (model/sensors.py): gyro and accelerometer: off, stuck,
-garbage, wrong, slow, delayed (each reading record.IMU_DELAY ticks late), intermittent; magnetometer
-and barometer: the same but delayed; GNSS: off, stuck (the fix frozen), garbage (wild positions and
+Which failure types each sensor models (model/sensors.py): gyro, accelerometer, magnetometer and
+barometer: off, stuck, garbage, wrong, slow, delayed (each reading record.IMU_DELAY ticks late),
+intermittent; GNSS: off, stuck (the fix frozen), garbage (wild positions and
 velocities), wrong (50 m north), slow, delayed (4 × the latency), intermittent. Anything else is
 MAV_RESULT_UNSUPPORTED.
 
@@ -41,7 +41,6 @@ TYPES = {"ok": M.FAILURE_TYPE_OK, "off": M.FAILURE_TYPE_OFF, "stuck": M.FAILURE_
          "delayed": M.FAILURE_TYPE_DELAYED, "intermittent": M.FAILURE_TYPE_INTERMITTENT}
 assert TYPES["off"] == sensors.OFF and TYPES["intermittent"] == sensors.INTERMITTENT
 _ALL = frozenset(TYPES.values())
-_NOT_DELAYED = _ALL - {M.FAILURE_TYPE_DELAYED}
 _TYPE_NAMES = {v: k for k, v in TYPES.items()}
 
 
@@ -63,8 +62,8 @@ def _sensor(param: str, name: str, supported: frozenset[int]) -> Callable[[Vehic
 FAILURE_UNITS: dict[int, Callable[[Vehicle, int, int], int]] = {
     M.FAILURE_UNIT_SENSOR_GYRO: _sensor("SIM_FAIL_GYRO", "gyro", _ALL),
     M.FAILURE_UNIT_SENSOR_ACCEL: _sensor("SIM_FAIL_ACCEL", "accel", _ALL),
-    M.FAILURE_UNIT_SENSOR_MAG: _sensor("SIM_FAIL_MAG", "mag", _NOT_DELAYED),
-    M.FAILURE_UNIT_SENSOR_BARO: _sensor("SIM_FAIL_BARO", "baro", _NOT_DELAYED),
+    M.FAILURE_UNIT_SENSOR_MAG: _sensor("SIM_FAIL_MAG", "mag", _ALL),
+    M.FAILURE_UNIT_SENSOR_BARO: _sensor("SIM_FAIL_BARO", "baro", _ALL),
     M.FAILURE_UNIT_SENSOR_GPS: _sensor("SIM_FAIL_GPS", "gps", _ALL),
     **MOTOR_FAILURE_UNITS,
 }

@@ -80,7 +80,7 @@ GPS_SLOTS = 8  # GNSS fixes in flight at once, at most (SIM_GPS_DELAY × SIM_GPS
 EKF_RING = 64  # the longest delayed horizon, in ticks (EKF2_GPS_DELAY / dt ≤ EKF_RING − 1)
 EKF_SLOT = 12  # per tick: delta angle, delta velocity, baro, its flag, magnetometer, its flag
 EKF_N = 15  # error states: attitude, velocity, position, gyro bias, accelerometer bias
-IMU_DELAY = 20  # a delayed IMU's samples arrive this many ticks late (0.2 s at 100 Hz)
+IMU_DELAY = 20  # a delayed sensor's samples arrive this many ticks late (0.2 s at 100 Hz)
 
 AUX = Layout((
     # The parameters only vehicles with an auxiliary record read (the sensors', the filter's):
@@ -111,7 +111,8 @@ AUX = Layout((
     # a flag set on the tick they arrive), the GNSS fixes in flight (a queue of GPS_SLOTS fixes:
     # the tick each arrives, position, velocity) and the one that arrived last, and a ring of the
     # last IMU_DELAY IMU readings (gyro, accelerometer: 6 per tick), which a delayed IMU reads
-    # from. (The injected
+    # from; the barometer's and the magnetometer's latest undelayed samples and, per tick, a ring of
+    # the last IMU_DELAY of them, which a delayed baro or magnetometer reads from. (The injected
     # failures are parameters, SIM_FAIL_*, in PARAMS_AUX.)
     ("SENSORS", ("SN_TICK", "SN_VEHICLE", "SN_F_X", "SN_F_Y", "SN_F_Z", "SN_BG_X", "SN_BG_Y", "SN_BG_Z", "SN_BA_X", "SN_BA_Y",
                  "SN_BA_Z", "SN_BARO_DRIFT", "SN_GYR_X", "SN_GYR_Y", "SN_GYR_Z", "SN_ACC_X",
@@ -120,7 +121,9 @@ AUX = Layout((
                  *(f"SN_GQ_{k}_{c}" for k in range(GPS_SLOTS) for c in ("DUE", "X", "Y", "Z", "VX", "VY", "VZ")),
                  "SN_GPS_X", "SN_GPS_Y", "SN_GPS_Z", "SN_GPS_VX", "SN_GPS_VY", "SN_GPS_VZ",
                  "SN_GPS_NEW", "SN_GPS_FIX", "SN_GPS_SATS",
-                 *(f"SN_ID_{k}" for k in range(6 * IMU_DELAY)))),
+                 *(f"SN_ID_{k}" for k in range(6 * IMU_DELAY)),
+                 "SN_BD_LAST", *(f"SN_BD_{k}" for k in range(IMU_DELAY)),
+                 "SN_MD_LAST_X", "SN_MD_LAST_Y", "SN_MD_LAST_Z", *(f"SN_MD_{k}" for k in range(3 * IMU_DELAY)))),
     # The extended Kalman filter (estimation/ekf.py) on its delayed horizon: the nominal state
     # (attitude quaternion, velocity, position, gyro and accelerometer biases), the error-state
     # covariance P (15 × 15, row-major) and scratch of the same size, the ring of the last EKF_RING

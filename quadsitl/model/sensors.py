@@ -18,9 +18,9 @@ An injected failure (autopilot/failure_injection.py) is a FAIL_* column holding 
 off (no samples), stuck (the last reading repeats; GNSS: every fix repeats the last one before the
 failure, position and velocity frozen, as PX4's simulated GPS does), garbage (uniform noise of the
 value's size plus 10 in its unit; GNSS plus 100 m and 10 m/s), wrong (readings off by a constant;
-GNSS 50 m north), slow (a fifth of the samples), delayed (GNSS: four times the latency; gyro and
-accelerometer: each reading the one of IMU_DELAY ticks before), intermittent (half the samples lost
-at random).
+GNSS 50 m north), slow (a fifth of the samples), delayed (GNSS: four times the latency; gyro,
+accelerometer, barometer and magnetometer: each reading the undelayed one of IMU_DELAY ticks before),
+intermittent (half the samples lost at random).
 """
 
 from __future__ import annotations
@@ -36,8 +36,8 @@ from quadsitl.core.record import (
     K_ACC_SCALE, K_BARO_DRIFT, K_BARO_NOISE, K_BARO_STEPS, K_G, K_GPS_H, K_GPS_LAG, K_GPS_SATS,
     K_GPS_STEPS, K_GPS_V, K_GPS_VEL, K_GYR_B0, K_GYR_ND, K_GYR_RW, K_GYR_SCALE, K_MAG_DEC, K_MAG_INC,
     K_MAG_NOISE, K_MAG_STEPS, K_MAG_STR, K_SEED, IMU_DELAY, SN_ACC_X, SN_BA_X, SN_BARO, SN_BARO_DRIFT,
-    SN_BARO_NEW, SN_BG_X, SN_F_X, SN_GPS_FIX, SN_GPS_GOT, SN_GPS_NEW, SN_GPS_SATS, SN_GPS_SENT, SN_GPS_X,
-    SN_GQ_0_DUE, SN_GYR_X, SN_ID_0, SN_MAG_NEW, SN_MAG_X, SN_TICK, SN_VEHICLE, VX, VY, VZ, X, Z,
+    SN_BARO_NEW, SN_BD_0, SN_BD_LAST, SN_BG_X, SN_F_X, SN_GPS_FIX, SN_GPS_GOT, SN_GPS_NEW, SN_GPS_SATS, SN_GPS_SENT, SN_GPS_X,
+    SN_GQ_0_DUE, SN_GYR_X, SN_ID_0, SN_MAG_NEW, SN_MAG_X, SN_MD_0, SN_MD_LAST_X, SN_TICK, SN_VEHICLE, VX, VY, VZ, X, Z,
 )
 
 IMU, BARO, MAG, GPS, TURN_ON = (streams.stage_id(f"sensors.{s}")
@@ -97,7 +97,7 @@ def _reading(kind, good, last, key, counter, size):
 
 @njit(cache=True, inline="always")
 def _delayed(aux, c, value, kind):
-    """The IMU ring's column c: hand back what it held (the reading of IMU_DELAY ticks before) if
+    """A delay ring's column c: hand back what it held (the reading of IMU_DELAY ticks before) if
     the unit is delayed, else value; value takes its place either way, so the ring is always full."""
     old = aux[c]
     aux[c] = value
@@ -135,25 +135,33 @@ def sample(w, aux, dt, x0, q0, x1, q1, ks):
             aux[SN_GYR_X + j] = _reading(fg, gyr, aux[SN_GYR_X + j], k_imu, n, 10.0)
         if not _dropped(fa, k_imu, ci, 1):
             aux[SN_ACC_X + j] = _reading(fa, acc, aux[SN_ACC_X + j], k_imu, n + 1, 10.0)
-    # Barometer.
+    # Barometer. Its ring holds, per tick, the latest undelayed sample as of that tick.
     aux[SN_BARO_NEW] = 0.0
-    if _due(ci, aux[K_BARO_STEPS]):
+    slot = ci % IMU_DELAY
+    kind = aux[FAIL_BARO]
+    due = _due(ci, aux[K_BARO_STEPS])
+    if due:
         aux[SN_BARO_DRIFT] += aux[K_BARO_DRIFT] * math.sqrt(dt * aux[K_BARO_STEPS]) * streams.normal(k_baro, 2 * ci)
-        alt = -x1[Z] + aux[SN_BARO_DRIFT] + aux[K_BARO_NOISE] * streams.normal(k_baro, 2 * ci + 1)
-        kind = aux[FAIL_BARO]
-        if not _dropped(kind, k_baro, ci, aux[K_BARO_STEPS]):
-            aux[SN_BARO] = _reading(kind, alt, aux[SN_BARO], k_baro, ci, 10.0)
-            aux[SN_BARO_NEW] = 1.0
-    # Magnetometer: the home field, NED, in the body frame now.
+        aux[SN_BD_LAST] = -x1[Z] + aux[SN_BARO_DRIFT] + aux[K_BARO_NOISE] * streams.normal(k_baro, 2 * ci + 1)
+    alt = _delayed(aux, SN_BD_0 + slot, aux[SN_BD_LAST], kind)
+    if due and not _dropped(kind, k_baro, ci, aux[K_BARO_STEPS]):
+        aux[SN_BARO] = _reading(kind, alt, aux[SN_BARO], k_baro, ci, 10.0)
+        aux[SN_BARO_NEW] = 1.0
+    # Magnetometer: the home field, NED, in the body frame now; its ring as the barometer's.
     aux[SN_MAG_NEW] = 0.0
-    if _due(ci, aux[K_MAG_STEPS]):
-        kind = aux[FAIL_MAG]
-        if not _dropped(kind, k_mag, ci, aux[K_MAG_STEPS]):
-            b = field_body(aux, qt.matrix(q1))
-            for j in range(3):
-                good = b[j] + aux[K_MAG_NOISE] * streams.normal(k_mag, 3 * ci + j)
-                aux[SN_MAG_X + j] = _reading(kind, good, aux[SN_MAG_X + j], k_mag, 3 * ci + j, 10.0)
-            aux[SN_MAG_NEW] = 1.0
+    kind = aux[FAIL_MAG]
+    due = _due(ci, aux[K_MAG_STEPS])
+    if due:
+        b = field_body(aux, qt.matrix(q1))
+        for j in range(3):
+            aux[SN_MD_LAST_X + j] = b[j] + aux[K_MAG_NOISE] * streams.normal(k_mag, 3 * ci + j)
+    taken = due and not _dropped(kind, k_mag, ci, aux[K_MAG_STEPS])
+    for j in range(3):
+        good = _delayed(aux, SN_MD_0 + 3 * slot + j, aux[SN_MD_LAST_X + j], kind)
+        if taken:
+            aux[SN_MAG_X + j] = _reading(kind, good, aux[SN_MAG_X + j], k_mag, 3 * ci + j, 10.0)
+    if taken:
+        aux[SN_MAG_NEW] = 1.0
     _gps(w, aux, ci, x1, k_gps)
 
 
