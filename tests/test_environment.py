@@ -194,6 +194,60 @@ def test_dryden_turbulence_has_its_intensity():
     assert np.std(out[:, 1]) == pytest.approx(su, rel=0.25)  # across the wind, L_u/V ≈ 15 s
 
 
+def dryden_rho(r, second_order):
+    """The Dryden autocorrelation at r correlation times L/V: e^(−r) along the wind (first-order),
+    e^(−r)·(1 − r/2) across it and down (MIL-F-8785C's v and w, second-order)."""
+    return np.exp(-r) * (1.0 - r / 2.0) if second_order else np.exp(-r)
+
+
+def autocorrelation_error(rho, lag, n, m):
+    """The standard error of the estimate mean(y_t·y_(t+lag))/σ² over n times of m independent
+    vehicles, for a Gaussian process of autocorrelation rho(j) at j ticks (Isserlis: the products'
+    covariance at j ticks apart is ρ_j² + ρ_(j+lag)·ρ_(j−lag))."""
+    j = np.arange(-(n - 1), n)
+    terms = (1.0 - np.abs(j) / n) * (rho(j) ** 2 + rho(j + lag) * rho(j - lag))
+    return math.sqrt(terms.sum() / (n * m))
+
+
+def dryden_fits(y, sigma, tau_ticks, second_order, lags=(0.5, 1.0, 2.0, 3.0)):
+    """Whether y (ticks × vehicles, stationary) has the Dryden variance σ² and autocorrelation at
+    these lags (in correlation times), each within 4 of its standard errors under that model."""
+    rho = lambda j: dryden_rho(np.abs(j) / tau_ticks, second_order)  # noqa: E731
+    n, m = y.shape
+    y = y / sigma
+    var_se = math.sqrt(2.0) * autocorrelation_error(rho, 0, n, m)
+    fits = abs(np.mean(y * y) - 1.0) < 4 * var_se
+    for r in lags:
+        k = round(r * tau_ticks)
+        estimate = np.mean(y[: n - k] * y[k:])
+        fits &= abs(estimate - rho(k)) < 4 * autocorrelation_error(rho, k, n - k, m)
+    return bool(fits)
+
+
+def test_dryden_v_and_w_have_the_second_order_spectra():
+    """SIM_TURB_MODEL 1 on 400 vehicles at 10 ft in 40 m/s (the paper airframe, which the air does
+    not move, so each sees the same scales): after 8 correlation times of the slower axis, across
+    the wind (v) and down (w) the turbulence has σ² and MIL-F-8785C's second-order autocorrelation
+    e^(−r)·(1 − r/2) at r = ½, 1, 2, 3 correlation times L/V, each within 4 standard errors of the
+    estimate (computed from that model). Along the wind (u, the first-order shaping, with v's σ and
+    L) the same test fails, and passes its own e^(−r)."""
+    speed, dt, m = 40.0, 0.01, 400
+    c = (paper().replace_param("SIM_WIND_SPD", speed).replace_param("SIM_TURB_MODEL", 1)
+         .replace_param("SIM_WIND_TC", 0.1).replace_param("SIM_WIND_DIR", 180.0))  # air moves north
+    f = Fleet(c, n=m, dt=dt)
+    for i in range(m):
+        f.reset(i, [0, 0, -3.0, 0, 0, 0, 0, 0, 0, 0, 0, 0], armed=True)
+    su, sw, lu, lw = environment.dryden_scales(3.0, speed)
+    tau_v, tau_w = lu / speed / dt, lw / speed / dt  # correlation times, in ticks
+    f.step(round(1.0 / dt + 8 * tau_v))  # the steady wind set (10 SIM_WIND_TC), then 8 L_v/V
+    out = f.record(round(8 * tau_v), rec.columns("WIND_N", "WIND_E", "WIND_D"))
+    u, v, w = out[..., 0] - speed, out[..., 1], out[..., 2]
+    assert dryden_fits(v, su, tau_v, second_order=True)
+    assert dryden_fits(w, sw, tau_w, second_order=True)
+    assert dryden_fits(u, su, tau_v, second_order=False)
+    assert not dryden_fits(u, su, tau_v, second_order=True)  # the checker fails on first order
+
+
 def test_gust_is_one_minus_cosine_and_starts_when_set():
     """SIM_GUST_SPD set at some time: the wind then follows ½·A·(1 − cos 2πt/T) and is gone after T."""
     f = Fleet(realistic(), dt=0.01)

@@ -93,9 +93,10 @@ AUX = Layout((
     ("ATTITUDE_Q", ("Q_W", "Q_X", "Q_Y", "Q_Z")),
     # The environment stage's memory (model/environment.py): the steady wind as filtered by
     # SIM_WIND_TC (NED), ArduPilot's turbulence (horizontal, vertical speed), the Dryden states
-    # (along the mean wind, across it, down), the time since the gust started, the tick count the
+    # (along the mean wind in m/s; across it and down, each the two normalised states of the
+    # second-order shaping), the time since the gust started, the tick count the
     # random draws are numbered by, and the vehicle's index in its batch (its streams' key).
-    ("ENV", ("ENV_SN", "ENV_SE", "ENV_SD", "ENV_TH", "ENV_TV", "ENV_DU", "ENV_DV", "ENV_DW",
+    ("ENV", ("ENV_SN", "ENV_SE", "ENV_SD", "ENV_TH", "ENV_TV", "ENV_DU", "ENV_DV", "ENV_DV2", "ENV_DW", "ENV_DW2",
              "ENV_GUST_T", "ENV_TICK", "ENV_VEHICLE")),
     # The battery (model/battery.py): charge used (A·s), terminal voltage (V), current (A).
     ("BATTERY", ("BAT_USED", "BAT_V", "BAT_I")),

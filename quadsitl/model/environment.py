@@ -15,7 +15,7 @@ from numba import njit
 
 from quadsitl.core import streams
 from quadsitl.core.record import (
-    ENV_DU, ENV_DV, ENV_DW, ENV_GUST_T, ENV_SD, ENV_SE, ENV_SN, ENV_TH, ENV_TICK, ENV_TV, ENV_VEHICLE,
+    ENV_DU, ENV_DV, ENV_DV2, ENV_DW, ENV_DW2, ENV_GUST_T, ENV_SD, ENV_SE, ENV_SN, ENV_TH, ENV_TICK, ENV_TV, ENV_VEHICLE,
     K_GUST_DIR, K_GUST_SPD, K_GUST_T, K_TURB_MODEL, K_WIND_DIR, K_WIND_DIR_Z, K_WIND_SEED, K_WIND_SPD,
     K_WIND_TC, K_WIND_TURB, VX, VY, VZ, Z,
 )
@@ -81,10 +81,60 @@ def dryden_scales(height_m, w20):
     return sigma_w / d**0.4, sigma_w, h / d**1.2 * FT, h * FT
 
 
+# The Dryden v and w shaping, (1 + √3·s)/(1 + s)² in time measured in correlation times L/V, as
+# the state x1'' + 2·x1' + x1 = white noise of unit intensity with output y = x1 + √3·x1' (state
+# x = (x1, x1')): its stationary covariance is I/4 and its output's variance 1, so σ·y has the
+# Dryden intensity whatever the step. SERIES_H: below this step the noise's covariance integrals
+# are summed as series (their closed forms cancel to nothing there), SERIES_TERMS of them.
+SQRT3 = math.sqrt(3.0)
+SERIES_H = 0.5
+SERIES_TERMS = 24
+
+
+@njit(cache=True, inline="always")
+def _moment(n, h):
+    """∫₀ʰ sⁿ·e^(−2s) ds for n = 0, 1, 2."""
+    if h < SERIES_H:
+        total = 0.0
+        term = 1.0  # (−2)^k / k!
+        for k in range(SERIES_TERMS):
+            total += term * h ** (n + k + 1) / (n + k + 1)
+            term *= -2.0 / (k + 1)
+        return total
+    e = math.exp(-2.0 * h)
+    if n == 0:
+        return 0.5 * (1.0 - e)
+    if n == 1:
+        return 0.25 - e * (0.5 * h + 0.25)
+    return 0.25 - e * (0.5 * h * h + 0.5 * h + 0.25)
+
+
+@njit(cache=True, inline="always")
+def dryden2_step(x1, x2, h, n1, n2):
+    """One exact step of the normalised second-order Dryden shaping over h correlation times,
+    driven by the standard normal draws n1, n2: the state moves by e^(Ah) (A = [[0, 1], [−1, −2]],
+    a double pole at −1: e^(Ah) = e^(−h)·((1 + h)·I + h·A)) and gains the integrated noise of
+    covariance Q = ∫₀ʰ e^(As)·B·Bᵀ·e^(Aᵀs) ds (B = (0, 1); e^(As)·B = e^(−s)·(s, 1 − s)), drawn
+    through Q's Cholesky factor. Returns the new state."""
+    e = math.exp(-h)
+    y1 = e * ((1.0 + h) * x1 + h * x2)
+    y2 = e * (-h * x1 + (1.0 - h) * x2)
+    i0, i1, i2 = _moment(0, h), _moment(1, h), _moment(2, h)
+    q11 = i2
+    q12 = i1 - i2
+    q22 = i0 - 2.0 * i1 + i2
+    l11 = math.sqrt(max(q11, 0.0))
+    l21 = q12 / l11 if l11 > 0.0 else 0.0
+    l22 = math.sqrt(max(q22 - l21 * l21, 0.0))
+    return y1 + l11 * n1, y2 + l21 * n1 + l22 * n2
+
+
 @njit(cache=True, inline="always")
 def _dryden(w, aux, dt, tick, x, sn, se):
-    """Dryden turbulence along the mean wind (u), across it (v) and down (w), each a first-order
-    process of the Dryden intensity and correlation time L/V (the u-axis form on all three axes)."""
+    """Dryden turbulence along the mean wind (u), across it (v) and down (w), MIL-F-8785C's forms:
+    u first-order, H_u = σ_u·√(2L_u/πV)/(1 + (L_u/V)·s); v and w second-order,
+    H = σ·√(L/πV)·(1 + √3·(L/V)·s)/(1 + (L/V)·s)², each discretised exactly over the tick at the
+    correlation time L/V of now (v and w in normalised states, ENV_DV/ENV_DV2, ENV_DW/ENV_DW2)."""
     w20 = w[K_WIND_SPD]
     if w20 <= 0.0:
         return 0.0, 0.0, 0.0
@@ -93,14 +143,18 @@ def _dryden(w, aux, dt, tick, x, sn, se):
     uy = x[VY] - se
     v = max(math.sqrt(ux * ux + uy * uy + x[VZ] * x[VZ]), DRYDEN_V_MIN)
     k = streams.key(int(aux[K_WIND_SEED]), int(aux[ENV_VEHICLE]), STAGE_DRYDEN)
-    au = math.exp(-dt * v / lu)
-    aw = math.exp(-dt * v / lw)
-    du = _markov(aux[ENV_DU], au, su, streams.normal(k, 3 * tick))
-    dv = _markov(aux[ENV_DV], au, su, streams.normal(k, 3 * tick + 1))
-    dw = _markov(aux[ENV_DW], aw, sw, streams.normal(k, 3 * tick + 2))
+    du = _markov(aux[ENV_DU], math.exp(-dt * v / lu), su, streams.normal(k, 5 * tick))
+    v1, v2 = dryden2_step(aux[ENV_DV], aux[ENV_DV2], dt * v / lu, streams.normal(k, 5 * tick + 1),
+                          streams.normal(k, 5 * tick + 2))
+    w1, w2 = dryden2_step(aux[ENV_DW], aux[ENV_DW2], dt * v / lw, streams.normal(k, 5 * tick + 3),
+                          streams.normal(k, 5 * tick + 4))
     aux[ENV_DU] = du
-    aux[ENV_DV] = dv
-    aux[ENV_DW] = dw
+    aux[ENV_DV] = v1
+    aux[ENV_DV2] = v2
+    aux[ENV_DW] = w1
+    aux[ENV_DW2] = w2
+    dv = su * (v1 + SQRT3 * v2)
+    dw = sw * (w1 + SQRT3 * w2)
     m = math.sqrt(sn * sn + se * se)
     c, s = (sn / m, se / m) if m > 0.0 else (1.0, 0.0)
     return c * du - s * dv, s * du + c * dv, dw
