@@ -156,6 +156,35 @@ def test_hold_without_the_velocity_integral_is_blown_off_station():
     assert math.hypot(sim.vehicles[0].row[rec.X], sim.vehicles[0].row[rec.Y]) > 1.0
 
 
+def profiled_wind(heights, **params):
+    """The steady wind (north, m/s) after 2 s of 10 m/s from the south, SIM_WIND_TC 0.1 s, on paper
+    vehicles hovering at these heights (the air does not move them off them)."""
+    c = paper().replace_param("SIM_WIND_SPD", 10.0).replace_param("SIM_WIND_DIR", 180.0)
+    for name, value in {"SIM_WIND_TC": 0.1, **params}.items():
+        c = c.replace_param(name, value)
+    f = Fleet(c, n=len(heights), dt=0.01)
+    for i, h in enumerate(heights):
+        f.reset(i, [0, 0, -h, 0, 0, 0, 0, 0, 0, 0, 0, 0], armed=True)
+    f.step(200)
+    return f.ws[:, rec.WIND_N]
+
+
+def test_wind_height_profile_is_ardupilots():
+    """SIM_WIND_T (ArduPilot SITL's SITL_State::_simulator_servos): 0 scales the speed by
+    √(h/SIM_WIND_T_ALT) below SIM_WIND_T_ALT, 2 adds (h − SIM_WIND_T_ALT)·SIM_WIND_T_COEF, never
+    below 0; 1 the same at every height (within 1e-6 m/s, after 20 SIM_WIND_TC). The square-root
+    law's checker fails on the uniform wind. ArduPilot's default is 0, PX4's 1."""
+    heights = np.array([2.0, 15.0, 30.0, 60.0, 90.0])
+    sqrt_law = 10.0 * np.sqrt(np.minimum(heights / 30.0, 1.0))
+    assert profiled_wind(heights, SIM_WIND_T=0, SIM_WIND_T_ALT=30.0) == pytest.approx(sqrt_law, abs=1e-6)
+    assert profiled_wind(heights, SIM_WIND_T=1) != pytest.approx(sqrt_law, abs=1e-6)  # checker fails
+    assert profiled_wind(heights, SIM_WIND_T=1) == pytest.approx(np.full(5, 10.0), abs=1e-6)
+    linear = np.maximum(10.0 + (heights - 60.0) * 0.2, 0.0)  # 0 below 10 m
+    assert profiled_wind(heights, SIM_WIND_T=2, SIM_WIND_T_COEF=0.2) == pytest.approx(linear, abs=1e-6)
+    assert paper().for_personality("ardupilot").get_param("SIM_WIND_T") == 0
+    assert paper().for_personality("px4").get_param("SIM_WIND_T") == 1
+
+
 def test_turbulence_has_the_set_deviation_and_is_reproducible():
     """SIM_WIND_TURB (ArduPilot's) is the standard deviation of the vertical variation (±10 % over
     60 s of draws); the same seed gives the same air, another seed other air."""

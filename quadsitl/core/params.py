@@ -679,6 +679,17 @@ class Air:
     wind_tc_s: float = _sim("SIM_WIND_TC", 5.0, "s",
                             "time constant over which a change of the steady wind takes effect "
                             "(ArduPilot SITL's; at least 0.1 s)", 0.0, 3600.0, state="K_WIND_TC", aux=True)
+    wind_profile: int = _sim("SIM_WIND_T", 1, "enum",
+                             "how the steady wind varies with height h above home (ArduPilot SITL's): "
+                             "0 × √(h/SIM_WIND_T_ALT) below SIM_WIND_T_ALT, 1 the same at every height, "
+                             "2 + (h − SIM_WIND_T_ALT)·SIM_WIND_T_COEF", 0, 2, kind=int,
+                             state="K_WIND_T", aux=True, defaults={"ardupilot": 0})
+    wind_profile_alt_m: float = _sim("SIM_WIND_T_ALT", 60.0, "m",
+                                     "height at which the profiled wind has its full speed (SIM_WIND_T "
+                                     "0, 2)", 0.0, 10000.0, lo_open=True, state="K_WIND_T_ALT", aux=True)
+    wind_profile_coef: float = _sim("SIM_WIND_T_COEF", 0.01, "1/s",
+                                    "wind speed gained per metre above SIM_WIND_T_ALT (lost below), "
+                                    "SIM_WIND_T 2", -10.0, 10.0, state="K_WIND_T_COEF", aux=True)
     turb_model: int = _sim("SIM_TURB_MODEL", 0, "enum",
                            "turbulence: 0 ArduPilot SITL's (SIM_WIND_TURB), 1 Dryden (MIL-F-8785C, "
                            "intensity from SIM_WIND_SPD)", 0, 1, kind=int, state="K_TURB_MODEL", aux=True)

@@ -1,8 +1,9 @@
 """The environment stage, first in the tick: the wind the vehicle flies in (docs/environment.md).
 
 wind = steady (SIM_WIND_SPD, SIM_WIND_DIR from, SIM_WIND_DIR_Z; a change takes effect over
-SIM_WIND_TC, as ArduPilot SITL filters it) + turbulence (SIM_TURB_MODEL 0: ArduPilot SITL's
-SIM_WIND_TURB; 1: Dryden, MIL-F-8785C low altitude) + a 1-cosine gust (SIM_GUST_*). The stage keeps
+SIM_WIND_TC, as ArduPilot SITL filters it; its speed varies with height as SIM_WIND_T says) +
+turbulence (SIM_TURB_MODEL 0: ArduPilot SITL's SIM_WIND_TURB; 1: Dryden, MIL-F-8785C low altitude)
++ a 1-cosine gust (SIM_GUST_*). The stage keeps
 its memory in the auxiliary record's ENV section; its noise comes from core/streams.py, one stream
 per model keyed by (SIM_WIND_SEED, vehicle, stage), draw numbers by tick, so a vehicle's air does not
 depend on the batch it flies in."""
@@ -15,9 +16,9 @@ from numba import njit
 
 from quadsitl.core import streams
 from quadsitl.core.record import (
-    ENV_DU, ENV_DV, ENV_DV2, ENV_DW, ENV_DW2, ENV_GUST_T, ENV_SD, ENV_SE, ENV_SN, ENV_TH, ENV_TICK, ENV_TV, ENV_VEHICLE,
-    K_GUST_DIR, K_GUST_SPD, K_GUST_T, K_TURB_MODEL, K_WIND_DIR, K_WIND_DIR_Z, K_WIND_SEED, K_WIND_SPD,
-    K_WIND_TC, K_WIND_TURB, VX, VY, VZ, Z,
+    ENV_DU, ENV_DV, ENV_DV2, ENV_DW, ENV_DW2, ENV_GUST_T, ENV_SD, ENV_SE, ENV_SN, ENV_TH, ENV_TICK,
+    ENV_TV, ENV_VEHICLE, K_GUST_DIR, K_GUST_SPD, K_GUST_T, K_TURB_MODEL, K_WIND_DIR, K_WIND_DIR_Z, K_WIND_SEED, K_WIND_SPD,
+    K_WIND_T, K_WIND_T_ALT, K_WIND_T_COEF, K_WIND_TC, K_WIND_TURB, VX, VY, VZ, Z,
 )
 
 # ArduPilot SITL's turbulence is a low-pass of white noise with coefficient 0.98 per physics step
@@ -35,14 +36,48 @@ STAGE_DRYDEN = streams.stage_id("environment.dryden")
 
 
 @njit(cache=True, inline="always")
-def steady_target(w, aux):
-    """The steady wind the parameters set, as the air's NED velocity: ArduPilot's
-    (cos d·cos dz, sin d·cos dz, sin dz)·speed, negated (d the direction it comes from)."""
-    spd = w[K_WIND_SPD]
+def _direction(aux):
+    """The unit vector the set wind blows along, NED: ArduPilot's (cos d·cos dz, sin d·cos dz,
+    sin dz), negated (d the direction it comes from)."""
     d = aux[K_WIND_DIR]
     dz = aux[K_WIND_DIR_Z]
-    h = spd * math.cos(dz)
-    return -h * math.cos(d), -h * math.sin(d), -spd * math.sin(dz)
+    return -math.cos(d) * math.cos(dz), -math.sin(d) * math.cos(dz), -math.sin(dz)
+
+
+@njit(cache=True, inline="always")
+def steady_target(w, aux):
+    """The steady wind the parameters set, as the air's NED velocity."""
+    spd = w[K_WIND_SPD]
+    n, e, d = _direction(aux)
+    return spd * n, spd * e, spd * d
+
+
+@njit(cache=True, inline="always")
+def profile_speed(speed, height, kind, alt, coef):
+    """ArduPilot SITL's SIM_WIND_T: the steady wind's speed at this height above home (its baro
+    altitude), from the speed set: 0 scaled by √(h/alt) below alt, 1 unchanged, 2 plus
+    (h − alt)·coef; never negative."""
+    if kind == 0.0:
+        if height < alt:
+            speed *= math.sqrt(max(height / alt, 0.0))
+    elif kind == 2.0:
+        speed += (height - alt) * coef
+    return max(speed, 0.0)
+
+
+@njit(cache=True, inline="always")
+def _profiled(aux, sn, se, sd, height):
+    """The filtered steady wind (sn, se, sd) with its speed at this height (SIM_WIND_T); along the
+    set direction where the filtered wind is still."""
+    kind = aux[K_WIND_T]
+    if kind == 1.0:
+        return sn, se, sd
+    m = math.sqrt(sn * sn + se * se + sd * sd)
+    s = profile_speed(m, height, kind, aux[K_WIND_T_ALT], aux[K_WIND_T_COEF])
+    if m > 0.0:
+        return sn * s / m, se * s / m, sd * s / m
+    n, e, d = _direction(aux)
+    return s * n, s * e, s * d
 
 
 @njit(cache=True, inline="always")
@@ -189,6 +224,7 @@ def wind(w, aux, dt, x, landed):
     aux[ENV_SN] = sn
     aux[ENV_SE] = se
     aux[ENV_SD] = sd
+    sn, se, sd = _profiled(aux, sn, se, sd, -x[Z])
     tick = int(aux[ENV_TICK])
     aux[ENV_TICK] = tick + 1
     tn = te = td = 0.0
