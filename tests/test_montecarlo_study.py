@@ -150,6 +150,59 @@ def test_each_sample_flies_the_timeline_as_the_scenario_runner_does(tmp_path):
                                                                       (0, 200)]
 
 
+WINDY = """
+samples = 24
+seed = 2
+[scenario]
+name = "windy"
+airframe = "realistic"
+integrator = "rk4"
+duration = 2.0
+[[scenario.setpoint]]
+t = 0.0
+pitch_deg = 10.0
+zdot = 1.0
+SIM_SENSORS = 0
+SIM_WIND_TC = 0.1
+[sample.SIM_WIND_SPD]
+distribution = "uniform"
+low = 2.0
+high = 10.0
+[sample.SIM_WIND_DIR]
+distribution = "uniform"
+low = 0.0
+high = 360.0
+[sample.SIM_DRAG_LIN_Z]
+distribution = "uniform"
+low = 0.05
+high = 0.5
+"""
+
+
+def test_a_study_samples_the_auxiliary_records_parameters(tmp_path):
+    """Wind direction and drag live in the auxiliary record: sampled with the wind speed, each
+    sample flies as the scenario runner flies that vehicle (the descent, pitched 10°, feels the
+    air through the tilted body-z drag), so the ż response spreads; the same seed gives the same
+    samples in any split, another seed others."""
+    s = study.load(write(tmp_path, WINDY))
+    part = batch.fly_chunk(s, 0, s.samples)
+    zdot = s.channels().index("zdot")
+    for i in range(0, s.samples, 6):
+        config = s.scenario.config
+        for name, value in zip(s.names, part["params"][i]):
+            config = config.replace_param(name, float(value))
+        want = runner.run(dataclasses.replace(s.scenario, config=config)).metrics["channels"]["zdot"]
+        got = dict(zip(batch.METRICS, part["metrics"][i, zdot]))
+        assert got["peak"] == pytest.approx(want["peak"], rel=1e-9)
+        assert got["final_error"] == pytest.approx(want["final"] - want["command"], rel=1e-6, abs=1e-12)
+    peaks = part["metrics"][:, zdot, batch.METRICS.index("peak")]
+    assert peaks.max() - peaks.min() > 0.01  # m/s
+    halves = [batch.fly_chunk(s, 0, 10), batch.fly_chunk(s, 10, s.samples)]
+    assert np.array_equal(np.concatenate([h["metrics"] for h in halves]), part["metrics"], equal_nan=True)
+    other = batch.fly_chunk(dataclasses.replace(s, seed=3), 0, s.samples)
+    assert not np.array_equal(other["metrics"], part["metrics"], equal_nan=True)
+
+
 def test_a_study_on_two_workers_gives_the_local_summary_bit_for_bit(tmp_path):
     pytest.importorskip("distributed")
     path = write(tmp_path, TIMELINE.replace("samples = 40", "samples = 900"))

@@ -9,7 +9,7 @@ kernel behind it. N = 1 is one vehicle.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -99,16 +99,21 @@ def needs_aux(ws: np.ndarray) -> bool:
     return bool((ws[:, list(rec.AUX_USERS)] != 0.0).any())
 
 
-def aux_records(ws: np.ndarray, configs: Sequence[Config], dt: float, first: int = 0) -> np.ndarray:
+def aux_records(ws: np.ndarray, configs: Sequence[Config], dt: float, first: int = 0,
+                values: Mapping[int, np.ndarray] | None = None) -> np.ndarray:
     """Auxiliary records for the rows ws (vehicles first, first + 1, … of configs, one per row or
-    one for all), primed from what each row holds now: the parameters of the auxiliary record, the
-    delay ring with the rotor speeds (so that switching a delay on does not drop the motors), the
-    quaternion with the Euler angles, the sensors and the filter started; row k is vehicle
-    first + k (the key of its environment's and sensors' random streams)."""
+    one for all), primed from what each row holds now: the parameters of the auxiliary record
+    (values: columns of it given per row, in the record's units, written over the configs': a
+    Monte-Carlo's sampled parameters), the delay ring with the rotor speeds (so that switching a
+    delay on does not drop the motors), the quaternion with the Euler angles, the sensors and the
+    filter started (from those parameters); row k is vehicle first + k (the key of its
+    environment's and sensors' random streams)."""
     auxs = np.zeros((ws.shape[0], rec.AUX_WIDTH))
     auxs[:, rec.RING_0 : rec.RING_IDX] = np.tile(ws[:, rec.MOTOR], (1, rec.RING_LEN))
     for i, (w, aux) in enumerate(zip(ws, auxs)):
         write_aux_params(aux, configs[i if len(configs) > 1 else 0], dt)
+        for col, column in (values or {}).items():
+            aux[col] = column[i]
         attitude_from_euler(w, aux)
         start_sensors(w, aux, first + i, dt)
     auxs[:, rec.ENV_VEHICLE] = first + np.arange(ws.shape[0])  # its environment streams' key

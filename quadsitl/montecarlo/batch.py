@@ -1,7 +1,8 @@
 """One chunk of a Monte-Carlo: N perturbed copies of a scenario's vehicle flown as one compiled batch.
 
 Each sample is the scenario's vehicle with its sampled parameters written into their record
-columns (through each parameter's declared conversion, for the whole chunk at once). The chunk
+columns (through each parameter's declared conversion, for the whole chunk at once), those of the
+auxiliary record into it as it is made, before its sensors start. The chunk
 flies the scenario's timeline as the offline runner does (scenario/timeline.py: the same plan, one
 compiled call per stretch between entries), and no trajectory is kept: the compiled loop walks each
 vehicle through the stretch and folds every sample of a channel's window into its Table 4 metrics
@@ -65,31 +66,43 @@ def build_rows(params: np.ndarray, template: np.ndarray, names: tuple[str, ...] 
     ws[:] = template
     for j, name in enumerate(names):
         spec = PARAMS[name]
-        ws[:, rec.LAYOUT.index[spec.state]] = spec.state_value(params[:, j], dt)
+        if not spec.aux:
+            ws[:, rec.LAYOUT.index[spec.state]] = spec.state_value(params[:, j], dt)
     if template[rec.S_ARMED] != 0.0 and template[rec.S_LANDED] == 0.0:
         hover = np.sqrt(ws[:, rec.K_MASS] * ws[:, rec.K_G] / (4 * ws[:, rec.K_KT]))
         ws[:, rec.MOTOR] = hover[:, None]
     return ws
 
 
-def _auxs(ws: np.ndarray, scenario, first: int, auxs: np.ndarray | None = None) -> np.ndarray:
+def aux_values(params: np.ndarray, names: tuple[str, ...], dt: float) -> dict[int, np.ndarray]:
+    """The sampled parameters of the auxiliary record (the air's, the battery's, the sensors'…):
+    column → each row's value in the record's units, for aux_records to write over the scenario's."""
+    return {rec.AUX.index[PARAMS[name].state]: PARAMS[name].state_value(params[:, j], dt)
+            for j, name in enumerate(names) if PARAMS[name].aux}
+
+
+def _auxs(ws: np.ndarray, scenario, first: int, auxs: np.ndarray | None = None,
+          values: dict[int, np.ndarray] | None = None) -> np.ndarray:
     """The rows' auxiliary records (Fleet's rule): auxs if allocated, new ones if a row needs them
-    now (vehicles first, first + 1, …: their sensors' streams), else none."""
+    now (vehicles first, first + 1, …: their sensors' streams; with the sampled values), else none.
+    Without one a vehicle reads none of its parameters, so a sampled one changes nothing there."""
     if auxs is not None and auxs.shape[1]:
         return auxs
-    return (aux_records(ws, [scenario.config], scenario.dt, first) if needs_aux(ws)
+    return (aux_records(ws, [scenario.config], scenario.dt, first, values) if needs_aux(ws)
             else np.zeros((ws.shape[0], 0)))
 
 
-def _apply(action: Action, ws: np.ndarray, auxs: np.ndarray, scenario, first: int) -> np.ndarray:
+def _apply(action: Action, ws: np.ndarray, auxs: np.ndarray, scenario, first: int,
+           values: dict[int, np.ndarray] | None = None) -> np.ndarray:
     """A timeline entry for every row: its parameters (as Fleet.set_param writes them), then its
-    setpoints. Returns the auxiliary records, allocated if the entry switched on what needs them."""
+    setpoints. Returns the auxiliary records, allocated (with the sampled values) if the entry
+    switched on what needs them."""
     dt = scenario.dt
     for name, value in action.params:
         spec = PARAMS[name]
         if not spec.aux:
             ws[:, rec.LAYOUT.index[spec.state]] = spec.state_value(value, dt)
-    auxs = _auxs(ws, scenario, first, auxs)
+    auxs = _auxs(ws, scenario, first, auxs, values)
     for name, value in action.params:
         spec = PARAMS[name]
         if spec.aux and auxs.shape[1]:
@@ -179,7 +192,8 @@ def fly_chunk(study: Study, start: int, stop: int) -> dict[str, np.ndarray]:
     params = sampling.draw_sampled(study.seed, study.sampled, start, stop)
     ws = build_rows(params, _start(scenario), study.names, scenario.dt)
     n = ws.shape[0]
-    auxs = _auxs(ws, scenario, start)
+    values = aux_values(params, study.names, scenario.dt)
+    auxs = _auxs(ws, scenario, start, values=values)
     plan = study.plan()
     cmd, k0, k1 = _windows(plan)
     acc = np.zeros((n, 4, 4))
@@ -187,7 +201,7 @@ def fly_chunk(study: Study, start: int, stop: int) -> dict[str, np.ndarray]:
     integrator = kernel.INTEGRATORS[scenario.integrator]
     for k_start, k_stop, actions in plan.segments():
         for action in actions:
-            auxs = _apply(action, ws, auxs, scenario, start)
+            auxs = _apply(action, ws, auxs, scenario, start, values)
         fly(ws, auxs, scenario.dt, integrator, k_start, k_stop, cmd, k0, k1, acc)
     t = np.arange(scenario.n_steps + 1) * scenario.dt
     metrics = _metrics(acc, cmd, k0, k1, t)

@@ -139,10 +139,6 @@ def _sampled(key: str, table: Any, scenario: Scenario, here: str) -> Sampled:
     if spec.state is None:
         raise ConfigError(f"{here}: the autopilot's parameter, not the physics': the Monte-Carlo "
                           "flies the physics only, so sampling it would change nothing")
-    if spec.aux:
-        raise ConfigError(f"{here}: a parameter of the auxiliary record (the sensors, the filter, the "
-                          "air's shape and the battery's): the Monte-Carlo samples the parameters of "
-                          "the vehicle's record row only")
     if spec.kind is int:
         raise ConfigError(f"{here}: a switch (whole numbers only); it cannot be sampled")
     for i, step in enumerate(scenario.timeline):
