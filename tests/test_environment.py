@@ -345,3 +345,29 @@ def test_a_scenario_timeline_schedules_a_gust():
     gust = fly({"t": 1.0, "SIM_GUST_T": 2.0, "SIM_GUST_DIR": 270.0, "SIM_GUST_SPD": 4.0})
     assert np.array_equal(calm.state[:101], gust.state[:101])
     assert gust.state[-1, 4] > 0.3 and abs(calm.state[-1, 4]) < 1e-6  # vy, m/s
+
+
+def test_an_offline_scenario_says_when_its_wind_cannot_move_the_vehicle(tmp_path, capsys):
+    """Offline, as the SITL's STATUSTEXT: a wind on the paper airframe (set in [params] or by a
+    timeline entry) is said to have no effect, once, from when it is set; its flight is the
+    still-air flight bit for bit. On the realistic airframe nothing is said."""
+    from quadsitl.cli import main
+
+    def fly(text, name, top=""):
+        path = tmp_path / f"{name}.toml"
+        path.write_text(f'duration = 1.0\n{top}[[setpoint]]\nt = 0\nroll_deg = 5\n{text}')
+        assert main(["scenario", str(path), "--out", str(tmp_path / name), "--no-figure",
+                     "--no-recording"]) == 0
+        notes = [line for line in capsys.readouterr().err.splitlines() if "note:" in line]
+        return notes, (tmp_path / name / "trajectory.csv").read_text()
+
+    still = fly("", "still")
+    assert still[0] == []
+    notes, windy = fly("[params]\nSIM_WIND_SPD = 6.0\n", "windy")
+    assert notes == ["quadsitl scenario: note: Wind has no effect: SIM_BODY 0 has no drag (from t = 0 s): "
+                     "the wind is computed and recorded, but the vehicle flies as in still air"]
+    assert windy == still[1]
+    late = fly("[[setpoint]]\nt = 0.5\nSIM_GUST_SPD = 3.0\n", "gust")[0]
+    assert len(late) == 1 and "(from t = 0.5 s)" in late[0]
+    assert fly("[params]\nSIM_WIND_SPD = 6.0\n", "realistic", 'airframe = "realistic"\n')[0] == []
+

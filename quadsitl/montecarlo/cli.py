@@ -166,6 +166,17 @@ def _study(args: argparse.Namespace) -> Study:
     return study.with_integrator(args.integrator) if args.integrator else study
 
 
+def air_notes(study: Study) -> list[str]:
+    """The scenario's notes of a wind that cannot move its vehicle (scenario.definition.air_notes),
+    with each sampled parameter at the high end of its draws (a sampled wind is then set)."""
+    from quadsitl.scenario import definition
+
+    config = study.scenario.config
+    for s in study.sampled:
+        config = config.replace_param(s.name, s.high)
+    return definition.air_notes(dataclasses.replace(study.scenario, config=config))
+
+
 def _title(study: Study) -> str:
     if study.file is None:
         return (f"{study.scenario.name} scenario, {study.samples} samples, {study.distribution} "
@@ -186,6 +197,8 @@ def run(args: argparse.Namespace) -> int:
               "(pip install 'quadsitl[bench]')", file=sys.stderr)
         return 2
     study = _study(args)
+    for note in air_notes(study):
+        print(f"quadsitl montecarlo: note: {note}", file=sys.stderr)
     t0 = time.perf_counter()
     client, cluster = _client(args)
     bar = _progress(study.samples, args.no_progress)

@@ -30,6 +30,8 @@ def run(args: argparse.Namespace) -> int:
     scenario = definition.resolve(args.scenario)
     if args.integrator:
         scenario = dataclasses.replace(scenario, integrator=args.integrator)
+    for note in definition.air_notes(scenario):
+        print(f"quadsitl scenario: note: {note}", file=sys.stderr)
     result = runner.run(scenario)
     out = args.out or Path("out") / scenario.name
     written = report.write_outputs(result, out, figure=not args.no_figure,

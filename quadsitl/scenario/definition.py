@@ -20,6 +20,7 @@ from quadsitl.core import record as rec
 from quadsitl.core.fleet import write_params
 from quadsitl.core.params import (
     AIRFRAMES, PARAMS, Config, ConfigError, apply_params, paper as paper_config, read_toml,
+    wind_without_effect,
 )
 from quadsitl.scenario import timeline as tl
 from quadsitl.scenario.timeline import SetpointStep
@@ -53,6 +54,24 @@ def paper() -> Scenario:
 
 
 BUILT_IN = {"paper": paper}
+
+
+def air_notes(scenario: Scenario) -> list[str]:
+    """What the SITL says by STATUSTEXT when a wind is set that cannot move the vehicle, for each
+    time the scenario's parameters (its [params], then each timeline entry's) give a new reason:
+    the paper airframe's Euler-angle body is the paper's drag-free equations, so air moving past it
+    exerts no force (docs/environment.md)."""
+    notes, said = [], None
+    config = scenario.config
+    for t, params in ((0.0, ()), *((step.t, step.params) for step in scenario.timeline)):
+        for name, value in params:
+            config = config.replace_param(name, value)
+        note = wind_without_effect(config)
+        if note is not None and note != said:
+            notes.append(f"{note} (from t = {t:g} s): the wind is computed and recorded, but the "
+                         "vehicle flies as in still air")
+        said = note
+    return notes
 
 
 def finite_number(value: Any, key: str) -> float:
