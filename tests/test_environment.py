@@ -371,3 +371,30 @@ def test_an_offline_scenario_says_when_its_wind_cannot_move_the_vehicle(tmp_path
     assert len(late) == 1 and "(from t = 0.5 s)" in late[0]
     assert fly("[params]\nSIM_WIND_SPD = 6.0\n", "realistic", 'airframe = "realistic"\n')[0] == []
 
+
+@pytest.mark.parametrize("personality", ["px4", "ardupilot"])
+def test_wind_messages_report_the_true_wind(personality):
+    """On SET_MESSAGE_INTERVAL, WIND_COV (px4) or WIND (ardupilot) carries the true wind: 5 m/s from
+    the east (air moving west) and 1 m/s up (SIM_WIND_DIR_Z 11.3°), to float precision; the other
+    autopilot's message is refused."""
+    from tests.test_sitl_core import M
+
+    sim, net, c = make(personality, config=realistic(), start_altitude_m=10, integrator="rk4")
+    for name, value in (("SIM_WIND_TC", 0.1), ("SIM_WIND_DIR", 90.0), ("SIM_WIND_T", 1),
+                        ("SIM_WIND_DIR_Z", math.degrees(math.atan2(1.0, 5.0))),
+                        ("SIM_WIND_SPD", math.hypot(5.0, 1.0))):
+        set_param(c, name, value)
+    name, other = ("WIND_COV", "WIND") if personality == "px4" else ("WIND", "WIND_COV")
+    assert cmd(c, 511, getattr(M, f"MAVLINK_MSG_ID_{name}"), 200000) == 0
+    net.run(3.0)
+    msg = c.take(name)[-1]
+    row = sim.vehicles[0].row
+    if personality == "px4":
+        assert (msg.wind_x, msg.wind_y, msg.wind_z) == pytest.approx((0.0, -5.0, -1.0), abs=1e-5)
+        assert (msg.wind_x, msg.wind_y) == pytest.approx((row[rec.WIND_N], row[rec.WIND_E]), abs=1e-5)
+        assert msg.var_horiz == 0.0 and msg.wind_alt == pytest.approx(488.0 - row[rec.Z], abs=0.01)
+    else:
+        assert (msg.direction, msg.speed, msg.speed_z) == pytest.approx((90.0, math.hypot(5.0, 1.0), -1.0),
+                                                                        abs=1e-4)
+    assert cmd(c, 511, getattr(M, f"MAVLINK_MSG_ID_{other}"), 200000) != 0
+

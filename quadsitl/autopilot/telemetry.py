@@ -158,8 +158,10 @@ class Telemetry:
         # them); GPS_RAW_INT reports the receiver's fixes when the vehicle has one.
         status = (M.MAVLink_estimator_status_message, Telemetry.estimator_status_fields) \
             if vehicle.p.name == "px4" else (M.MAVLink_ekf_status_report_message, Telemetry.ekf_status_report_fields)
+        wind = (M.MAVLink_wind_cov_message, Telemetry.wind_cov_fields) if vehicle.p.name == "px4" \
+            else (M.MAVLink_wind_message, Telemetry.wind_fields)
         self._gps_raw_int_record = self.fields.get(M.MAVLINK_MSG_ID_GPS_RAW_INT)
-        for cls, fields in SENSOR_MESSAGES + (status,):
+        for cls, fields in SENSOR_MESSAGES + (status, wind):
             self.fields[cls.id] = partial(fields, self)
             self.builders[cls.id] = partial(self._from_fields, cls, self.fields[cls.id])
 
@@ -320,6 +322,24 @@ class Telemetry:
         flags, f = self._estimator_flags()
         return (flags, math.sqrt(f.vel_ratio), math.sqrt(f.pos_ratio), math.sqrt(f.hgt_ratio),
                 math.sqrt(f.mag_ratio), 0.0, 0.0)
+
+    def _true_wind(self) -> tuple[float, float, float]:
+        w = self.v.row
+        return float(w[rec.WIND_N]), float(w[rec.WIND_E]), float(w[rec.WIND_D])
+
+    def wind_cov_fields(self, t: float) -> tuple:
+        """PX4's WIND_COV, with the simulator's TRUE wind of the last tick (the air's NED velocity),
+        not an estimate (no estimator here estimates the wind): variances and accuracies 0, the
+        altitude AMSL of the vehicle."""
+        n, e, d = self._true_wind()
+        return (self._us(t), n, e, d, 0.0, 0.0, self.origin.alt_m - float(self.v.row[rec.Z]), 0.0, 0.0)
+
+    def wind_fields(self, t: float) -> tuple:
+        """ArduPilot's WIND, with the TRUE wind, as ArduPilot packs its estimate (GCS_MAVLink
+        send_wind): the direction it comes from, atan2(−east, −north) in degrees, the speed |wind|
+        and the vertical speed, down positive."""
+        n, e, d = self._true_wind()
+        return math.degrees(math.atan2(-e, -n)), math.sqrt(n * n + e * e + d * d), d
 
     def mission_current(self, t: float):
         """On request; the mission executor sends it at 1 Hz and on a change (as PX4's mission
