@@ -156,6 +156,35 @@ def test_hold_without_the_velocity_integral_is_blown_off_station():
     assert math.hypot(sim.vehicles[0].row[rec.X], sim.vehicles[0].row[rec.Y]) > 1.0
 
 
+def profiled_wind(heights, **params):
+    """The steady wind (north, m/s) after 2 s of 10 m/s from the south, SIM_WIND_TC 0.1 s, on paper
+    vehicles hovering at these heights (the air does not move them off them)."""
+    c = paper().replace_param("SIM_WIND_SPD", 10.0).replace_param("SIM_WIND_DIR", 180.0)
+    for name, value in {"SIM_WIND_TC": 0.1, **params}.items():
+        c = c.replace_param(name, value)
+    f = Fleet(c, n=len(heights), dt=0.01)
+    for i, h in enumerate(heights):
+        f.reset(i, [0, 0, -h, 0, 0, 0, 0, 0, 0, 0, 0, 0], armed=True)
+    f.step(200)
+    return f.ws[:, rec.WIND_N]
+
+
+def test_wind_height_profile_is_ardupilots():
+    """SIM_WIND_T (ArduPilot SITL's SITL_State::_simulator_servos): 0 scales the speed by
+    √(h/SIM_WIND_T_ALT) below SIM_WIND_T_ALT, 2 adds (h − SIM_WIND_T_ALT)·SIM_WIND_T_COEF, never
+    below 0; 1 the same at every height (within 1e-6 m/s, after 20 SIM_WIND_TC). The square-root
+    law's checker fails on the uniform wind. ArduPilot's default is 0, PX4's 1."""
+    heights = np.array([2.0, 15.0, 30.0, 60.0, 90.0])
+    sqrt_law = 10.0 * np.sqrt(np.minimum(heights / 30.0, 1.0))
+    assert profiled_wind(heights, SIM_WIND_T=0, SIM_WIND_T_ALT=30.0) == pytest.approx(sqrt_law, abs=1e-6)
+    assert profiled_wind(heights, SIM_WIND_T=1) != pytest.approx(sqrt_law, abs=1e-6)  # checker fails
+    assert profiled_wind(heights, SIM_WIND_T=1) == pytest.approx(np.full(5, 10.0), abs=1e-6)
+    linear = np.maximum(10.0 + (heights - 60.0) * 0.2, 0.0)  # 0 below 10 m
+    assert profiled_wind(heights, SIM_WIND_T=2, SIM_WIND_T_COEF=0.2) == pytest.approx(linear, abs=1e-6)
+    assert paper().for_personality("ardupilot").get_param("SIM_WIND_T") == 0
+    assert paper().for_personality("px4").get_param("SIM_WIND_T") == 1
+
+
 def test_turbulence_has_the_set_deviation_and_is_reproducible():
     """SIM_WIND_TURB (ArduPilot's) is the standard deviation of the vertical variation (±10 % over
     60 s of draws); the same seed gives the same air, another seed other air."""
@@ -192,6 +221,60 @@ def test_dryden_turbulence_has_its_intensity():
     assert np.std(out[:, 0]) == pytest.approx(1.0, rel=0.15)
     su = environment.dryden_scales(30.0, 10.0)[0]
     assert np.std(out[:, 1]) == pytest.approx(su, rel=0.25)  # across the wind, L_u/V ≈ 15 s
+
+
+def dryden_rho(r, second_order):
+    """The Dryden autocorrelation at r correlation times L/V: e^(−r) along the wind (first-order),
+    e^(−r)·(1 − r/2) across it and down (MIL-F-8785C's v and w, second-order)."""
+    return np.exp(-r) * (1.0 - r / 2.0) if second_order else np.exp(-r)
+
+
+def autocorrelation_error(rho, lag, n, m):
+    """The standard error of the estimate mean(y_t·y_(t+lag))/σ² over n times of m independent
+    vehicles, for a Gaussian process of autocorrelation rho(j) at j ticks (Isserlis: the products'
+    covariance at j ticks apart is ρ_j² + ρ_(j+lag)·ρ_(j−lag))."""
+    j = np.arange(-(n - 1), n)
+    terms = (1.0 - np.abs(j) / n) * (rho(j) ** 2 + rho(j + lag) * rho(j - lag))
+    return math.sqrt(terms.sum() / (n * m))
+
+
+def dryden_fits(y, sigma, tau_ticks, second_order, lags=(0.5, 1.0, 2.0, 3.0)):
+    """Whether y (ticks × vehicles, stationary) has the Dryden variance σ² and autocorrelation at
+    these lags (in correlation times), each within 4 of its standard errors under that model."""
+    rho = lambda j: dryden_rho(np.abs(j) / tau_ticks, second_order)  # noqa: E731
+    n, m = y.shape
+    y = y / sigma
+    var_se = math.sqrt(2.0) * autocorrelation_error(rho, 0, n, m)
+    fits = abs(np.mean(y * y) - 1.0) < 4 * var_se
+    for r in lags:
+        k = round(r * tau_ticks)
+        estimate = np.mean(y[: n - k] * y[k:])
+        fits &= abs(estimate - rho(k)) < 4 * autocorrelation_error(rho, k, n - k, m)
+    return bool(fits)
+
+
+def test_dryden_v_and_w_have_the_second_order_spectra():
+    """SIM_TURB_MODEL 1 on 400 vehicles at 10 ft in 40 m/s (the paper airframe, which the air does
+    not move, so each sees the same scales): after 8 correlation times of the slower axis, across
+    the wind (v) and down (w) the turbulence has σ² and MIL-F-8785C's second-order autocorrelation
+    e^(−r)·(1 − r/2) at r = ½, 1, 2, 3 correlation times L/V, each within 4 standard errors of the
+    estimate (computed from that model). Along the wind (u, the first-order shaping, with v's σ and
+    L) the same test fails, and passes its own e^(−r)."""
+    speed, dt, m = 40.0, 0.01, 400
+    c = (paper().replace_param("SIM_WIND_SPD", speed).replace_param("SIM_TURB_MODEL", 1)
+         .replace_param("SIM_WIND_TC", 0.1).replace_param("SIM_WIND_DIR", 180.0))  # air moves north
+    f = Fleet(c, n=m, dt=dt)
+    for i in range(m):
+        f.reset(i, [0, 0, -3.0, 0, 0, 0, 0, 0, 0, 0, 0, 0], armed=True)
+    su, sw, lu, lw = environment.dryden_scales(3.0, speed)
+    tau_v, tau_w = lu / speed / dt, lw / speed / dt  # correlation times, in ticks
+    f.step(round(1.0 / dt + 8 * tau_v))  # the steady wind set (10 SIM_WIND_TC), then 8 L_v/V
+    out = f.record(round(8 * tau_v), rec.columns("WIND_N", "WIND_E", "WIND_D"))
+    u, v, w = out[..., 0] - speed, out[..., 1], out[..., 2]
+    assert dryden_fits(v, su, tau_v, second_order=True)
+    assert dryden_fits(w, sw, tau_w, second_order=True)
+    assert dryden_fits(u, su, tau_v, second_order=False)
+    assert not dryden_fits(u, su, tau_v, second_order=True)  # the checker fails on first order
 
 
 def test_gust_is_one_minus_cosine_and_starts_when_set():
@@ -262,3 +345,56 @@ def test_a_scenario_timeline_schedules_a_gust():
     gust = fly({"t": 1.0, "SIM_GUST_T": 2.0, "SIM_GUST_DIR": 270.0, "SIM_GUST_SPD": 4.0})
     assert np.array_equal(calm.state[:101], gust.state[:101])
     assert gust.state[-1, 4] > 0.3 and abs(calm.state[-1, 4]) < 1e-6  # vy, m/s
+
+
+def test_an_offline_scenario_says_when_its_wind_cannot_move_the_vehicle(tmp_path, capsys):
+    """Offline, as the SITL's STATUSTEXT: a wind on the paper airframe (set in [params] or by a
+    timeline entry) is said to have no effect, once, from when it is set; its flight is the
+    still-air flight bit for bit. On the realistic airframe nothing is said."""
+    from quadsitl.cli import main
+
+    def fly(text, name, top=""):
+        path = tmp_path / f"{name}.toml"
+        path.write_text(f'duration = 1.0\n{top}[[setpoint]]\nt = 0\nroll_deg = 5\n{text}')
+        assert main(["scenario", str(path), "--out", str(tmp_path / name), "--no-figure",
+                     "--no-recording"]) == 0
+        notes = [line for line in capsys.readouterr().err.splitlines() if "note:" in line]
+        return notes, (tmp_path / name / "trajectory.csv").read_text()
+
+    still = fly("", "still")
+    assert still[0] == []
+    notes, windy = fly("[params]\nSIM_WIND_SPD = 6.0\n", "windy")
+    assert notes == ["quadsitl scenario: note: Wind has no effect: SIM_BODY 0 has no drag (from t = 0 s): "
+                     "the wind is computed and recorded, but the vehicle flies as in still air"]
+    assert windy == still[1]
+    late = fly("[[setpoint]]\nt = 0.5\nSIM_GUST_SPD = 3.0\n", "gust")[0]
+    assert len(late) == 1 and "(from t = 0.5 s)" in late[0]
+    assert fly("[params]\nSIM_WIND_SPD = 6.0\n", "realistic", 'airframe = "realistic"\n')[0] == []
+
+
+@pytest.mark.parametrize("personality", ["px4", "ardupilot"])
+def test_wind_messages_report_the_true_wind(personality):
+    """On SET_MESSAGE_INTERVAL, WIND_COV (px4) or WIND (ardupilot) carries the true wind: 5 m/s from
+    the east (air moving west) and 1 m/s up (SIM_WIND_DIR_Z 11.3°), to float precision; the other
+    autopilot's message is refused."""
+    from tests.test_sitl_core import M
+
+    sim, net, c = make(personality, config=realistic(), start_altitude_m=10, integrator="rk4")
+    for name, value in (("SIM_WIND_TC", 0.1), ("SIM_WIND_DIR", 90.0), ("SIM_WIND_T", 1),
+                        ("SIM_WIND_DIR_Z", math.degrees(math.atan2(1.0, 5.0))),
+                        ("SIM_WIND_SPD", math.hypot(5.0, 1.0))):
+        set_param(c, name, value)
+    name, other = ("WIND_COV", "WIND") if personality == "px4" else ("WIND", "WIND_COV")
+    assert cmd(c, 511, getattr(M, f"MAVLINK_MSG_ID_{name}"), 200000) == 0
+    net.run(3.0)
+    msg = c.take(name)[-1]
+    row = sim.vehicles[0].row
+    if personality == "px4":
+        assert (msg.wind_x, msg.wind_y, msg.wind_z) == pytest.approx((0.0, -5.0, -1.0), abs=1e-5)
+        assert (msg.wind_x, msg.wind_y) == pytest.approx((row[rec.WIND_N], row[rec.WIND_E]), abs=1e-5)
+        assert msg.var_horiz == 0.0 and msg.wind_alt == pytest.approx(488.0 - row[rec.Z], abs=0.01)
+    else:
+        assert (msg.direction, msg.speed, msg.speed_z) == pytest.approx((90.0, math.hypot(5.0, 1.0), -1.0),
+                                                                        abs=1e-4)
+    assert cmd(c, 511, getattr(M, f"MAVLINK_MSG_ID_{other}"), 200000) != 0
+
