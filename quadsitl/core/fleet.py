@@ -80,7 +80,7 @@ def start_sensors(row: np.ndarray, aux: np.ndarray, vehicle: int, dt: float) -> 
     if not aux.shape[0]:
         return
     aux[rec.SENSORS] = 0.0
-    aux[rec.SN_VEHICLE] = vehicle
+    aux[rec.VEHICLE] = vehicle
     sensors.turn_on(row, aux)
     q = aux[rec.ATTITUDE_Q] if row[rec.K_BODY] else quat_from_euler(row[rec.PHI], row[rec.THETA],
                                                                     row[rec.PSI])
@@ -116,7 +116,6 @@ def aux_records(ws: np.ndarray, configs: Sequence[Config], dt: float, first: int
             aux[col] = column[i]
         attitude_from_euler(w, aux)
         start_sensors(w, aux, first + i, dt)
-    auxs[:, rec.ENV_VEHICLE] = first + np.arange(ws.shape[0])  # its environment streams' key
     return auxs
 
 
@@ -247,8 +246,6 @@ class Fleet:
         aux[:] = 0.0
         write_aux_params(aux, self.configs[i], self.dt)
         attitude_from_euler(w, aux)
-        if aux.shape[0]:
-            aux[rec.ENV_VEHICLE] = i
         start_sensors(w, aux, i, self.dt)
         w[rec.MEMORY] = 0.0
         w[rec.OUTER_MEMORY] = 0.0

@@ -86,6 +86,9 @@ AUX = Layout((
     # The parameters only vehicles with an auxiliary record read (the sensors', the filter's):
     # core/params.py's declarations with aux=True, in their order, as PARAMS in the row.
     ("PARAMS_AUX", tuple(spec.state for spec in AUX_PARAMS)),
+    # The vehicle's number in its batch (row k of Fleet(first=…) is first + k): the key of its
+    # environment's and sensors' random streams (core/streams.py), so its noise depends on nothing else.
+    ("IDENTITY", ("VEHICLE",)),
     ("RING", (*(f"RING_{k}" for k in range(4 * RING_LEN)), "RING_IDX")),
     # The quaternion body's attitude, [w, x, y, z] rotating body vectors into NED: what it
     # integrates (PHI, THETA, PSI are derived from it after every step). Set from the Euler angles
@@ -95,10 +98,10 @@ AUX = Layout((
     # The environment stage's memory (model/environment.py): the steady wind as filtered by
     # SIM_WIND_TC (NED), ArduPilot's turbulence (horizontal, vertical speed), the Dryden states
     # (along the mean wind in m/s; across it and down, each the two normalised states of the
-    # second-order shaping), the time since the gust started, the tick count the
-    # random draws are numbered by, and the vehicle's index in its batch (its streams' key).
+    # second-order shaping), the time since the gust started, and the tick count the random draws
+    # are numbered by.
     ("ENV", ("ENV_SN", "ENV_SE", "ENV_SD", "ENV_TH", "ENV_TV", "ENV_DU", "ENV_DV", "ENV_DV2", "ENV_DW", "ENV_DW2",
-             "ENV_GUST_T", "ENV_TICK", "ENV_VEHICLE")),
+             "ENV_GUST_T", "ENV_TICK")),
     # The battery (model/battery.py): charge used (A·s), terminal voltage (V), current (A).
     ("BATTERY", ("BAT_USED", "BAT_V", "BAT_I")),
     # Motor failures injected (autopilot/motor_failures.py), per motor: 0 healthy, 1 off, 2 stuck (MOTOR_*
@@ -106,8 +109,7 @@ AUX = Layout((
     ("MOTOR_FAIL", ("MF_1", "MF_2", "MF_3", "MF_4", "MF_STUCK_1", "MF_STUCK_2", "MF_STUCK_3",
                     "MF_STUCK_4")),
     # The simulated sensors (model/sensors.py): the tick count (the draw counter of the random
-    # streams, and the clock of the sample rates), the vehicle's number (its streams' key), the true
-    # specific force of the last step (body frame, what SIM_STATE reports), the
+    # streams, and the clock of the sample rates), the true specific force of the last step (body frame, what SIM_STATE reports), the
     # biases and drift of now, the last readings (IMU of the last step, baro and magnetometer with
     # a flag set on the tick they arrive), the GNSS fixes in flight (a queue of GPS_SLOTS fixes:
     # the tick each arrives, position, velocity) and the one that arrived last, and a ring of the
@@ -115,7 +117,7 @@ AUX = Layout((
     # from; the barometer's and the magnetometer's latest undelayed samples and, per tick, a ring of
     # the last IMU_DELAY of them, which a delayed baro or magnetometer reads from. (The injected
     # failures are parameters, SIM_FAIL_*, in PARAMS_AUX.)
-    ("SENSORS", ("SN_TICK", "SN_VEHICLE", "SN_F_X", "SN_F_Y", "SN_F_Z", "SN_BG_X", "SN_BG_Y", "SN_BG_Z", "SN_BA_X", "SN_BA_Y",
+    ("SENSORS", ("SN_TICK", "SN_F_X", "SN_F_Y", "SN_F_Z", "SN_BG_X", "SN_BG_Y", "SN_BG_Z", "SN_BA_X", "SN_BA_Y",
                  "SN_BA_Z", "SN_BARO_DRIFT", "SN_GYR_X", "SN_GYR_Y", "SN_GYR_Z", "SN_ACC_X",
                  "SN_ACC_Y", "SN_ACC_Z", "SN_BARO", "SN_BARO_NEW", "SN_MAG_X", "SN_MAG_Y", "SN_MAG_Z",
                  "SN_MAG_NEW", "SN_GPS_SENT", "SN_GPS_GOT",

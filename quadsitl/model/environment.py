@@ -17,7 +17,7 @@ from numba import njit
 from quadsitl.core import streams
 from quadsitl.core.record import (
     ENV_DU, ENV_DV, ENV_DV2, ENV_DW, ENV_DW2, ENV_GUST_T, ENV_SD, ENV_SE, ENV_SN, ENV_TH, ENV_TICK,
-    ENV_TV, ENV_VEHICLE, K_GUST_DIR, K_GUST_SPD, K_GUST_T, K_TURB_MODEL, K_WIND_DIR, K_WIND_DIR_Z, K_WIND_SEED, K_WIND_SPD,
+    ENV_TV, VEHICLE, K_GUST_DIR, K_GUST_SPD, K_GUST_T, K_TURB_MODEL, K_WIND_DIR, K_WIND_DIR_Z, K_WIND_SEED, K_WIND_SPD,
     K_WIND_T, K_WIND_T_ALT, K_WIND_T_COEF, K_WIND_TC, K_WIND_TURB, VX, VY, VZ, Z,
 )
 
@@ -95,7 +95,7 @@ def _ardupilot_turbulence(w, aux, dt, tick):
     if sigma <= 0.0:
         return 0.0, 0.0, 0.0
     seed = int(aux[K_WIND_SEED])
-    vehicle = int(aux[ENV_VEHICLE])
+    vehicle = int(aux[VEHICLE])
     k = streams.key(seed, vehicle, STAGE_AP_TURB)
     a = math.exp(-dt / AP_TURB_TAU_S)
     th = _markov(aux[ENV_TH], a, sigma, streams.normal(k, 2 * tick))
@@ -177,7 +177,7 @@ def _dryden(w, aux, dt, tick, x, sn, se):
     ux = x[VX] - sn
     uy = x[VY] - se
     v = max(math.sqrt(ux * ux + uy * uy + x[VZ] * x[VZ]), DRYDEN_V_MIN)
-    k = streams.key(int(aux[K_WIND_SEED]), int(aux[ENV_VEHICLE]), STAGE_DRYDEN)
+    k = streams.key(int(aux[K_WIND_SEED]), int(aux[VEHICLE]), STAGE_DRYDEN)
     du = _markov(aux[ENV_DU], math.exp(-dt * v / lu), su, streams.normal(k, 5 * tick))
     v1, v2 = dryden2_step(aux[ENV_DV], aux[ENV_DV2], dt * v / lu, streams.normal(k, 5 * tick + 1),
                           streams.normal(k, 5 * tick + 2))

@@ -37,7 +37,7 @@ from quadsitl.core.record import (
     K_GPS_STEPS, K_GPS_V, K_GPS_VEL, K_GYR_B0, K_GYR_ND, K_GYR_RW, K_GYR_SCALE, K_MAG_DEC, K_MAG_INC,
     K_MAG_NOISE, K_MAG_STEPS, K_MAG_STR, K_SEED, IMU_DELAY, SN_ACC_X, SN_BA_X, SN_BARO, SN_BARO_DRIFT,
     SN_BARO_NEW, SN_BD_0, SN_BD_LAST, SN_BG_X, SN_F_X, SN_GPS_FIX, SN_GPS_GOT, SN_GPS_NEW, SN_GPS_SATS, SN_GPS_SENT, SN_GPS_X,
-    SN_GQ_0_DUE, SN_GYR_X, SN_ID_0, SN_MAG_NEW, SN_MAG_X, SN_MD_0, SN_MD_LAST_X, SN_TICK, SN_VEHICLE, VX, VY, VZ, X, Z,
+    SN_GQ_0_DUE, SN_GYR_X, SN_ID_0, SN_MAG_NEW, SN_MAG_X, SN_MD_0, SN_MD_LAST_X, SN_TICK, VEHICLE, VX, VY, VZ, X, Z,
 )
 
 IMU, BARO, MAG, GPS, TURN_ON = (streams.stage_id(f"sensors.{s}")
@@ -51,7 +51,7 @@ OK, OFF, STUCK, GARBAGE, WRONG, SLOW, DELAYED, INTERMITTENT = 0, 1, 2, 3, 4, 5, 
 @njit(cache=True)
 def keys(w, aux):
     """The vehicle's stream keys: IMU, barometer, magnetometer, GNSS."""
-    seed, vehicle = int(aux[K_SEED]), int(aux[SN_VEHICLE])
+    seed, vehicle = int(aux[K_SEED]), int(aux[VEHICLE])
     return (streams.key(seed, vehicle, IMU), streams.key(seed, vehicle, BARO),
             streams.key(seed, vehicle, MAG), streams.key(seed, vehicle, GPS))
 
@@ -59,7 +59,7 @@ def keys(w, aux):
 @njit(cache=True)
 def turn_on(w, aux):
     """Draw the vehicle's turn-on biases (at the start, and at Fleet.reset: a power cycle)."""
-    k = streams.key(int(aux[K_SEED]), int(aux[SN_VEHICLE]), TURN_ON)
+    k = streams.key(int(aux[K_SEED]), int(aux[VEHICLE]), TURN_ON)
     for j in range(3):
         aux[SN_BG_X + j] = aux[K_GYR_B0] * streams.normal(k, j)
         aux[SN_BA_X + j] = aux[K_ACC_B0] * streams.normal(k, 3 + j)
