@@ -188,6 +188,39 @@ def test_acro_on_the_quaternion_body_rolls_through_inverted_and_on():
     assert sim.fleet.status(0) == rec.STATUS_OK
 
 
+def _flip(body, sticks, rate_deg_s=180.0):
+    """A full turn of `sticks` in PX4 Acro at rate_deg_s (expo off, so exactly 360 deg of reference in
+    360 / rate_deg_s s), then centred sticks for 3 s; returns the vehicle's body-z "up" component
+    (cos roll cos pitch, -1 inverted) at every sample, and the run."""
+    sim, net, c = airborne(mode="ACRO", altitude=100.0)
+    set_param(c, "SIM_BODY", body)
+    for name, value in (("MC_ACRO_EXPO", 0.0), ("MC_ACRO_SUPEXPO", 0.0), ("MC_ACRO_R_MAX", rate_deg_s),
+                        ("MC_ACRO_P_MAX", rate_deg_s)):
+        set_param(c, name, value)
+    c.take()
+    up = lambda w: math.cos(w[rec.PHI]) * math.cos(w[rec.THETA])
+    tilt = fly(c, sticks, 360.0 / rate_deg_s, up) + fly(c, joystick(), 3.0, up)
+    return tilt, sim, c
+
+
+@pytest.mark.parametrize("sticks", [joystick(x=-1000), joystick(y=1000)], ids=["pitch", "roll"])
+def test_acro_on_the_quaternion_body_flies_a_full_flip_and_ends_level(sticks):
+    tilt, sim, c = _flip(1, sticks)
+    assert min(tilt) < -0.95, min(tilt)  # passed inverted
+    w = sim.fleet.ws[0]
+    assert sim.fleet.status(0) == rec.STATUS_OK
+    assert max(abs(math.degrees(w[rec.PHI])), abs(math.degrees(w[rec.THETA]))) < 2.0  # level again
+    assert abs(math.degrees(w[rec.Q])) < 2.0 and abs(math.degrees(w[rec.P])) < 2.0
+    assert not [t for t in texts(c) if "envelope" in t]
+
+
+def test_acro_pitch_flip_on_the_euler_body_stops_at_its_envelope():
+    tilt, sim, c = _flip(0, joystick(x=-1000))
+    assert min(tilt) > 0.0, min(tilt)  # never past 90 deg of pitch, so never inverted
+    assert sim.fleet.status(0) == rec.STATUS_OK
+    assert any("envelope of the Euler attitude reference" in t for t in texts(c))
+
+
 def test_ardupilot_acro_rates_and_trainer():
     sim, net, c = airborne("ardupilot", "ACRO")
     set_param(c, "ACRO_TRAINER", 0)

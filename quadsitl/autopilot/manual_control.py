@@ -12,11 +12,12 @@ with 0.5 at mid-stick. What each mode makes of them:
   yaw rate.
 - stabilized (Stabilized and PX4 MANUAL, STABILIZE): tilt, yaw rate, throttle to collective thrust
   through the hover thrust at mid-stick.
-- acro (Acro, ACRO): body rates (MC_ACRO_* / ACRO_RP_RATE, ACRO_Y_RATE) integrated into the
-  attitude reference here, along the Euler kinematics the kernel's MODE_RATES uses; collective
-  thrust from the throttle. The attitude reference is three Euler angles, so its pitch stays
-  inside an envelope below ±90° (ACRO_ENVELOPE_MARGIN_DEG under SIM_TILT_GUARD) on either body,
-  said once by STATUSTEXT each time it is reached.
+- acro (Acro, ACRO): body rates (MC_ACRO_* / ACRO_RP_RATE, ACRO_Y_RATE); collective thrust from
+  the throttle. On the quaternion body (SIM_BODY 1) they are the kernel's body-rate setpoint, whose
+  reference and attitude law are quaternions (control/quat_rates.py): loops and flips fly through
+  every attitude. On the Euler body they are integrated into the attitude reference here, along
+  the Euler kinematics, and its pitch stays inside an envelope below ±90°
+  (ACRO_ENVELOPE_MARGIN_DEG under SIM_TILT_GUARD), said once by STATUSTEXT each time it is reached.
 """
 
 from __future__ import annotations
@@ -380,6 +381,10 @@ class ManualControl:
 
     def _acro(self, w, s: Sticks, dt: float) -> None:
         p, q, r = self._acro_rates(w, s)
+        self._thrust(w, s, linear=self._px4())
+        if self.v.config.plant.body:
+            self._acro_quaternion(w, p, q, r)
+            return
         phi, theta, psi = float(w[rec.C_PHI]), float(w[rec.C_THETA]), float(w[rec.C_PSI])
         # The Euler kinematics of the body rates, as control/paper_pid.py integrates MODE_RATES.
         sa, ca = math.sin(phi), math.cos(phi)
@@ -394,8 +399,18 @@ class ManualControl:
         phi = float(w[rec.PHI]) + math.remainder(phi - float(w[rec.PHI]), 2 * math.pi)
         w[rec.C_PHI], w[rec.C_THETA], w[rec.C_PSI] = phi, theta, psi
         w[rec.C_P], w[rec.C_Q], w[rec.C_R] = p, q, r
-        self._thrust(w, s, linear=self._px4())
         w[rec.C_MODE] = rec.MODE_COLLECTIVE
+
+    def _acro_quaternion(self, w, p: float, q: float, r: float) -> None:
+        """The quaternion body: the kernel's body-rate mode moves the attitude reference along the
+        rates on quaternions (control/quat_rates.py), through every attitude. ACRO_TRAINER 2 keeps
+        the reference's lean within ANGLE_MAX, where its Euler angles are those of a lean."""
+        if not self._px4() and self.v.config.manual.acro_trainer == 2:
+            limit = math.radians(self.v.config.outer.tilt_max_deg)
+            w[rec.C_PHI] = max(-limit, min(limit, float(w[rec.C_PHI])))
+            w[rec.C_THETA] = max(-limit, min(limit, float(w[rec.C_THETA])))
+        w[rec.C_P], w[rec.C_Q], w[rec.C_R] = p, q, r
+        w[rec.C_MODE] = rec.MODE_RATES | rec.MODE_COLLECTIVE
 
     def _acro_rates(self, w, s: Sticks) -> tuple[float, float, float]:
         """Body rates (rad/s): PX4 superexpo × MC_ACRO_R/P/Y_MAX; ArduCopter expo × ACRO_RP_RATE,

@@ -8,7 +8,8 @@ One tick of one vehicle, on its record row (core/record.py), in this order:
                estimate stage 8 made at the end of the last tick)
 2. outer loop  control/outer_loop.py, with a position/velocity target: attitude, ż references
 3. controller  by the row's ATT_CTRL: control/paper_pid.py (0: the four PID laws of paper
-               section 3) or control/geometric.py (1: on SO(3)) → T, M1, M2, M3
+               section 3; on the quaternion body in the body-rate mode, their quaternion form,
+               control/quat_rates.py) or control/geometric.py (1: on SO(3)) → T, M1, M2, M3
 4. actuators   model/actuators.py: mixer A⁻¹ → rotor speeds, motor model (limits, delay, lag,
                failed motors) → the thrust and moments applied (ideal actuators: A·A⁻¹ is the
                identity); model/battery.py, with a battery: the rotors' power drawn, the voltage
@@ -43,12 +44,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from quadsitl.control import geometric, outer_loop, paper_pid
+from quadsitl.control import geometric, outer_loop, paper_pid, quat_rates
 from quadsitl.core import jit_cache
 from quadsitl.core.record import (
     AIRSPEED, I_VX, I_VY, WIND_D, WIND_E, WIND_N, C_MODE, C_P, C_PHI, C_PSI, C_THETA, C_ZDOT, E_PITCH, E_ROLL, E_YAW, E_ZVEL, G_AWU, G_M_MAX,
     G_MZ_MAX, I_PITCH, I_ROLL, I_YAW, I_ZVEL, K_BODY, K_G, K_MASS, K_TILT_GUARD, MODE_POS_XY,
-    MODE_POS_Z, MODE_VEL_XY, MODE_VEL_Z, MOT_W, P, PHI, PID_ROLL, PSI, Q_W, Q_X, Q_Y, Q_Z, RING_IDX,
+    MODE_POS_Z, MODE_RATES, MODE_VEL_XY, MODE_VEL_Z, MOT_W, P, PHI, PID_ROLL, PSI, Q_W, Q_X, Q_Y, Q_Z, RING_IDX,
     AUX_WIDTH, K_EST_TRUTH, K_SENSORS, S_ARMED, S_LANDED, S_STATUS, STATUS_NONFINITE, STATUS_SINGULAR, THETA, U_M1, U_M2,
     U_M3, U_T, VX, VY, VZ, WIDTH, X, Y, Z,
 )
@@ -115,7 +116,11 @@ def _run(w, aux, dt, integrator, n_steps, armed, mode, awu, ideal, quat, sensed,
                                            landed != 0.0)
                 cmd = (c4[0], c4[1], cmd[2], c4[2], c4[3])
                 ivel = (c4[4], c4[5])
-            if geo:
+            if quat and mode & MODE_RATES and not geo:
+                thrust, m1, m2, m3, terms, mem, cmd = quat_rates.control(
+                    w, dt, mode, awu, mmax, mzmax, gains, mg, xe,
+                    geometric.attitude(xe, qa, on_truth or not sensed), mem, cmd, landed != 0.0)
+            elif geo:
                 thrust, m1, m2, m3, terms, mem, cmd = geometric.control(
                     w, dt, mode, mmax, mzmax, gains, mg, xe,
                     geometric.attitude(xe, qa, quat and (on_truth or not sensed)), mem,
