@@ -142,7 +142,7 @@ def _unsigned_twin(signed: bytes) -> bytes:
 # Sent outside the streams: events, health, and the mission executor's progress reports.
 _NOT_STREAMED = {M.MAVLINK_MSG_ID_STATUSTEXT, M.MAVLINK_MSG_ID_NAMED_VALUE_INT,
                  M.MAVLINK_MSG_ID_MISSION_CURRENT, M.MAVLINK_MSG_ID_MISSION_ITEM_REACHED,
-                 M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS}
+                 M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS, M.MAVLINK_MSG_ID_FENCE_STATUS}
 
 
 class _Reference:

@@ -181,3 +181,30 @@ def test_sys_status_health_clears_while_breached():
     upload(c, [circle(sim, 0, 0, 0, 10.0)], FENCE)
     fly_north(c, sim, seconds=10.0)
     assert fence_bits(c) == (True, True, False)
+
+
+# --- FENCE_STATUS ------------------------------------------------------------------------------------
+def test_ardupilot_fence_status_at_1_hz_while_enabled_with_the_breach():
+    sim, net, c = make("ardupilot", start_altitude_m=10)
+    set_param(c, "FENCE_RADIUS", 30.0)
+    set_param(c, "FENCE_ACTION", 0)  # report only: it stays outside
+    c.take()
+    net.run(3.0)
+    assert c.take("FENCE_STATUS") == []  # FENCE_ENABLE 0: none
+    set_param(c, "FENCE_ENABLE", 1)
+    c.take()
+    net.run(3.0)
+    got = c.take("FENCE_STATUS")
+    assert abs(len(got) - 3) <= 1 and (got[-1].breach_status, got[-1].breach_count) == (0, 0)
+    fly_north(c, sim, seconds=14.0)
+    s = c.take("FENCE_STATUS")[-1]
+    assert (s.breach_status, s.breach_count, s.breach_type) == (1, 1, M.FENCE_BREACH_BOUNDARY)
+    assert 3000 + 10000 < s.breach_time < 3000 + 17000  # ms since boot: when it crossed 30 m
+
+
+def test_px4_sends_no_fence_status():
+    sim, net, c = make(start_altitude_m=10)
+    upload(c, [circle(sim, 0, 0, 0, 10.0)], FENCE)
+    c.take()
+    net.run(3.0)
+    assert fence_bits(c)[0] and c.take("FENCE_STATUS") == []

@@ -320,3 +320,34 @@ def test_px4_com_rc_in_mode_3_keeps_the_first_source():
     fly(c, joystick(z=500), 1.0)
     fly(c, rc(ch3=2000), 3.0)  # a second source is not taken
     assert abs(sim.fleet.ws[0][rec.VZ]) < 0.1
+
+
+# --- RC_CHANNELS -----------------------------------------------------------------------------------
+def _rc_channels(c, seconds, msg=None):
+    c.take()
+    if msg is None:
+        c.net.run(seconds)
+    else:
+        fly(c, msg, seconds)
+    return c.take("RC_CHANNELS")
+
+
+def test_px4_rc_channels_report_the_joystick_at_5_hz_and_nothing_without_sticks():
+    sim, net, c = airborne(mode="POSCTL")
+    idle = _rc_channels(c, 1.0)
+    assert abs(len(idle) - 5) <= 1 and idle[-1].chancount == 0 and idle[-1].chan1_raw == 65535
+    got = _rc_channels(c, 1.0, joystick(x=500, y=-1000, z=750, r=200))[-1]
+    assert got.chancount == 4 and got.rssi == 255
+    # RC_MAP_ROLL 1, PITCH 2 (forward stick low), THROTTLE 3, YAW 4
+    assert (got.chan1_raw, got.chan2_raw, got.chan3_raw, got.chan4_raw) == (1000, 1250, 1750, 1600)
+    assert got.chan5_raw == 65535
+
+
+def test_ardupilot_rc_channels_report_the_overrides_and_let_them_expire():
+    sim, net, c = airborne("ardupilot", "ALT_HOLD")
+    got = _rc_channels(c, 1.0, rc(ch3=1700, ch6=1900))
+    assert abs(len(got) - 10) <= 1  # SERVO_OUTPUT_RAW's 10 Hz
+    last = got[-1]
+    assert (last.chan1_raw, last.chan3_raw, last.chan6_raw, last.chancount) == (1500, 1700, 1900, 6)
+    later = _rc_channels(c, 3.5)[-1]  # RC_OVERRIDE_TIME 3 s: expired, no sticks in use
+    assert later.chancount == 0 and later.chan3_raw == 65535

@@ -25,6 +25,8 @@ ARDU_ACTIONS = {0: None, 1: RETURN, 2: LAND, 3: SMART_RTL, 4: BRAKE, 5: SMART_RT
 ARDU_ALT, ARDU_CIRCLE, ARDU_POLYGON = 1, 2, 4  # FENCE_TYPE bits
 _POLYGON = {M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION: True, M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION: False}
 _CIRCLE = {M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION: True, M.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION: False}
+# FENCE_STATUS (ardupilot): in ArduCopter's EXTENDED_STATUS stream with SYS_STATUS, so at its rate.
+STATUS_PERIOD_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -82,6 +84,10 @@ class Geofence:
         self.to_ned = to_ned
         self.enabled_by_command: bool | None = None  # ardupilot DO_FENCE_ENABLE over FENCE_ENABLE
         self.breach: str | None = None  # what is breached now
+        self.breach_count = 0  # breaches since boot (FENCE_STATUS)
+        self.breach_t = 0.0  # when the last one began
+        self.last_breach: str | None = None
+        self._status_t = -math.inf
         self._parsed: tuple[object, list[Zone], str | None] = (None, [], None)
 
     @property
@@ -143,6 +149,20 @@ class Geofence:
         on = bit if self.enabled() else 0
         return on, on, 0 if self.breach and on else bit
 
+    def status_message(self, t: float):
+        """FENCE_STATUS when one is due, else None: ardupilot only, while the fence is enabled, as
+        GCS_MAVLINK::send_fence_status (PX4 has no FENCE_STATUS stream). Breach type MAXALT for the
+        ceiling, BOUNDARY for the others; mitigation NONE (no avoidance is simulated)."""
+        if self._px4 or not self.enabled() or t - self._status_t < STATUS_PERIOD_S - 1e-9:
+            return None
+        self._status_t = t
+        kind = M.FENCE_BREACH_NONE
+        if self.last_breach is not None:
+            kind = M.FENCE_BREACH_MAXALT if self.last_breach == "altitude" else M.FENCE_BREACH_BOUNDARY
+        return M.MAVLink_fence_status_message(int(self.breach is not None), min(self.breach_count, 0xFFFF),
+                                              kind, round(self.breach_t * 1e3) & 0xFFFFFFFF,
+                                              M.FENCE_MITIGATE_NONE)
+
     # --- per tick -------------------------------------------------------------------------
     def update(self, t: float) -> None:
         v = self.v
@@ -151,6 +171,8 @@ class Geofence:
             return
         where = self.breached()
         if where is not None and self.breach is None:
+            self.breach_count += 1
+            self.breach_t, self.last_breach = t, where
             self._act(where, t)
         self.breach = where
 

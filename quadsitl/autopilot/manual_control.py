@@ -33,6 +33,7 @@ from quadsitl.autopilot import setpoints as sp
 JOYSTICK, RC = "joystick", "rc"
 INT16_MAX = 32767  # MANUAL_CONTROL: an axis not given
 RC_IGNORE, RC_RELEASE = 65535, 0  # RC_CHANNELS_OVERRIDE: keep the channel as it is / release it
+RC_UNUSED = 65535  # RC_CHANNELS: a channel that carries nothing
 PWM_MIN, PWM_MID, PWM_MAX = 1000.0, 1500.0, 2000.0  # every channel's calibration (RCn_MIN/TRIM/MAX)
 PWM_VALID = (800, 2200)  # values outside are refused
 ACRO_ENVELOPE_MARGIN_DEG = 10.0  # Acro's pitch reference stays this far inside SIM_TILT_GUARD
@@ -216,6 +217,24 @@ class ManualControl:
     @property
     def ever_seen(self) -> bool:
         return self.first_source is not None
+
+    def channels(self, t: float) -> list[int]:
+        """RC_CHANNELS' chan1..chan18 (µs; RC_UNUSED where none): the sticks in use on the RC map's
+        channels, and any other channel overridden and not expired. No sticks in use: none."""
+        out = [RC_UNUSED] * 18
+        if not self.fresh(t):
+            return out
+        expiry = self._override_expiry()
+        for k, (v, when) in self._pwm.items():
+            if t - when <= expiry:
+                out[k - 1] = round(v)
+        m, s = self.v.config.manual, self.sticks
+        half = PWM_MAX - PWM_MID
+        for channel, value in ((m.map_roll, PWM_MID + half * s.roll), (m.map_pitch, PWM_MID - half * s.pitch),
+                               (m.map_yaw, PWM_MID + half * s.yaw),
+                               (m.map_throttle, PWM_MIN + (PWM_MAX - PWM_MIN) * s.throttle)):
+            out[channel - 1] = round(value)
+        return out
 
     def last_input_t(self) -> float:
         return max(self.received_t.values(), default=-math.inf)

@@ -35,7 +35,7 @@ from quadsitl.autopilot.param_files import ParamStorage
 from quadsitl.autopilot.params_protocol import ParamTable
 from quadsitl.autopilot.rally import Rally
 from quadsitl.autopilot.messages import Table
-from quadsitl.autopilot.telemetry import Home, StreamGroup, Telemetry
+from quadsitl.autopilot.telemetry import Home, StreamGroup, Telemetry, default_rates
 from quadsitl.autopilot.telemetry_batch import Streamer
 from quadsitl.autopilot.vehicle import Vehicle
 
@@ -138,7 +138,7 @@ class Simulator:
                                                  lambda mtype, i=i: self.vehicles[i].mission.mission_changed(mtype)))
             self._mission_peer.append(None)
             self._start_vehicle(i)
-        self.stream_groups = [StreamGroup(len(self.vehicles)) for _ in links]
+        self.stream_groups = [StreamGroup(len(self.vehicles), default_rates(self.personality.name)) for _ in links]
         self.streams = [g.streams for g in self.stream_groups]  # [link][vehicle]
         self._streamer = Streamer(self)
         self._handlers = {
@@ -422,13 +422,16 @@ class Simulator:
         self._send_mission_news()
 
     def _send_mission_news(self) -> None:
-        """MISSION_CURRENT and MISSION_ITEM_REACHED from the mission executors, and ORBIT_EXECUTION_STATUS
-        from an orbit, to every link."""
+        """MISSION_CURRENT and MISSION_ITEM_REACHED from the mission executors, ORBIT_EXECUTION_STATUS
+        from an orbit and FENCE_STATUS from the geofence, to every link."""
         for v, tel in zip(self.vehicles, self.telemetry):
             news, v.mission.outbox = v.mission.outbox, []
             status = v.orbit.status_message(self.t, tel)  # ORBIT_EXECUTION_STATUS while orbiting
             if status is not None:
                 news.append(status)
+            fence = v.geofence.status_message(self.t) if v.geofence is not None else None
+            if fence is not None:  # FENCE_STATUS while a fence is enabled (ardupilot)
+                news.append(fence)
             for msg in news:
                 for link in self.links:
                     self._send_safely(link, lambda m=msg: m, v.sysid)

@@ -25,6 +25,7 @@ from quadsitl.core.attitude import quat_from_euler
 from quadsitl.autopilot import prearm
 from quadsitl.autopilot import readings as rd
 from quadsitl.autopilot import battery_failsafe
+from quadsitl.autopilot import manual_control as mc
 from quadsitl.autopilot.messages import Message, Table, encoders
 from quadsitl.autopilot.modes import base_mode
 from quadsitl.autopilot.vehicle import Vehicle
@@ -54,7 +55,19 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
     M.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
     M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+    M.MAVLINK_MSG_ID_RC_CHANNELS: 5.0,  # PX4 mavlink_main's normal mode
 }
+# What a personality streams at another rate: ArduCopter sends RC_CHANNELS in the RC_CHANNELS stream
+# with SERVO_OUTPUT_RAW, so at the rate SERVO_OUTPUT_RAW has here.
+PERSONALITY_RATES_HZ: dict[str, dict[int, float]] = {
+    "ardupilot": {M.MAVLINK_MSG_ID_RC_CHANNELS: DEFAULT_RATES_HZ[M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW]},
+}
+RSSI_UNKNOWN = 255  # RC_CHANNELS: no receiver, no signal strength
+
+
+def default_rates(personality: str = "px4") -> dict[int, float]:
+    """The stream rates (Hz) a vehicle of this personality starts with."""
+    return {**DEFAULT_RATES_HZ, **PERSONALITY_RATES_HZ.get(personality, {})}
 
 # SYS_STATUS sensor bits: what the simulated vehicle has (present, enabled, and healthy). The geofence
 # bit is present and enabled only while the fence is on (geofence.py); its health bit is set unless
@@ -145,6 +158,7 @@ class Telemetry:
             M.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
             M.MAVLINK_MSG_ID_SYSTEM_TIME: self.system_time,
             M.MAVLINK_MSG_ID_BATTERY_STATUS: self.battery_status,
+            M.MAVLINK_MSG_ID_RC_CHANNELS: self.rc_channels,
             M.MAVLINK_MSG_ID_MISSION_CURRENT: self.mission_current,
             M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
         }
@@ -237,6 +251,16 @@ class Telemetry:
 
     def home_position(self, t: float):
         return M.MAVLink_home_position_message(*self.home_position_fields(t))
+
+    def rc_channels_fields(self, t: float) -> tuple:
+        """The sticks the vehicle flies (manual_control.ManualControl.channels); chancount: the
+        highest channel that carries one."""
+        chans = self.v.manual.channels(t)
+        count = max((k + 1 for k, c in enumerate(chans) if c != mc.RC_UNUSED), default=0)
+        return (self._ms(t), count, *chans, RSSI_UNKNOWN)
+
+    def rc_channels(self, t: float):
+        return M.MAVLink_rc_channels_message(*self.rc_channels_fields(t))
 
     def system_time_fields(self, t: float) -> tuple:
         return (int((self.epoch_s + t) * 1e6), self._ms(t))
@@ -342,6 +366,7 @@ FROM_FIELDS = (
     (M.MAVLink_home_position_message, Telemetry.home_position_fields, Telemetry.home_position),
     (M.MAVLink_system_time_message, Telemetry.system_time_fields, Telemetry.system_time),
     (M.MAVLink_battery_status_message, Telemetry.battery_status_fields, Telemetry.battery_status),
+    (M.MAVLink_rc_channels_message, Telemetry.rc_channels_fields, Telemetry.rc_channels),
 )
 
 
@@ -432,10 +457,12 @@ class Streams:
     Created in a `StreamGroup`, the timers are the group's (shared with every other vehicle of the
     link that has the same ones) until the first set_interval, which gives this vehicle its own copy."""
 
-    def __init__(self, group: StreamGroup | None = None, index: int = -1) -> None:
+    def __init__(self, group: StreamGroup | None = None, index: int = -1,
+                 rates: dict[int, float] | None = None) -> None:
         self._group, self._index = group, index
         if group is None:
-            self.interval_us: dict[int, int] = {m: int(round(1e6 / hz)) for m, hz in DEFAULT_RATES_HZ.items()}
+            self.defaults = DEFAULT_RATES_HZ if rates is None else rates  # what rate 0 restores
+            self.interval_us: dict[int, int] = {m: int(round(1e6 / hz)) for m, hz in self.defaults.items()}
             self._next_us: dict[int, int] = {m: 0 for m in self.interval_us}
             self._earliest_us = 0  # no timer is due before this
             self._cohorts = None
@@ -453,6 +480,7 @@ class Streams:
 
     def _detach(self) -> None:
         group, timers = self._group, self._group.timers
+        self.defaults = timers.defaults
         self.interval_us = dict(timers.interval_us)
         self._next_us = dict(timers._next_us)
         self._earliest_us = timers._earliest_us
@@ -470,10 +498,10 @@ class Streams:
             self._next_us.pop(msg_id, None)
             return
         if interval_us == 0:
-            if msg_id not in DEFAULT_RATES_HZ:
+            if msg_id not in self.defaults:
                 self.set_interval(msg_id, -1, now_us)
                 return
-            interval_us = 1e6 / DEFAULT_RATES_HZ[msg_id]
+            interval_us = 1e6 / self.defaults[msg_id]
         self.interval_us[msg_id] = max(1, int(round(interval_us)))
         self._next_us[msg_id] = now_us
         self._earliest_us = min(self._earliest_us, now_us)
@@ -535,8 +563,8 @@ class StreamGroup:
     vehicle's rates are changed: until then one set of timers answers for the group (`due` advances
     it once per time asked), and the telemetry of all followers can be packed as one batch."""
 
-    def __init__(self, n: int) -> None:
-        self.timers = Streams()
+    def __init__(self, n: int, rates: dict[int, float] | None = None) -> None:
+        self.timers = Streams(rates=rates)
         self.streams = [Streams(self, i) for i in range(n)]
         self.following = np.ones(n, dtype=bool)
         self.version = 0  # changes whenever a vehicle leaves
