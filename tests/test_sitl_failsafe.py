@@ -156,3 +156,9 @@ def test_ardupilot_gcs_failsafe_counts_messages_from_sysid_mygcs_only():
     last = sim.t - 4.0  # the PARAM_SET from 255 is the last message SYSID_MYGCS sent
     fires_at(net, last + 5.0, "LOITER", "RTL")
     assert "GCS Failsafe: Return" in texts(c)
+
+
+def test_ardupilot_rc_fs_timeout_takes_arducopters_range_up_to_10_s():
+    sim, net, c = make("ardupilot")
+    assert set_param(c, "RC_FS_TIMEOUT", 10.0)[0].param_value == 10.0
+    assert set_param(c, "RC_FS_TIMEOUT", 10.5)[0].param_value == 10.0  # refused: kept

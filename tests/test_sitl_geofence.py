@@ -145,7 +145,7 @@ def test_ardupilot_fence_needs_fence_enable_then_the_circle_about_home_rtls():
 
 def test_ardupilot_do_fence_enable_and_fence_type_and_action():
     sim, net, c = make("ardupilot", start_altitude_m=10)
-    set_param(c, "FENCE_TYPE", 4)  # the uploaded zones only: the 150 m circle is off
+    set_param(c, "FENCE_TYPE", 4)  # the uploaded zones only: the 300 m circle is off
     set_param(c, "FENCE_ACTION", 2)  # LAND
     assert upload(c, [circle(sim, 0, 0, 0, 20.0)], FENCE)[0].type == 0
     assert cmd(c, M.MAV_CMD_DO_FENCE_ENABLE, 1) == 0  # MAVProxy's `fence enable`
@@ -208,3 +208,9 @@ def test_px4_sends_no_fence_status():
     c.take()
     net.run(3.0)
     assert fence_bits(c)[0] and c.take("FENCE_STATUS") == []
+
+
+def test_ardupilot_fence_radius_defaults_to_arducopters_300_m():
+    sim, net, c = make("ardupilot")
+    c.send(M.MAVLink_param_request_read_message(1, 1, b"FENCE_RADIUS", -1))
+    assert c.take("PARAM_VALUE")[0].param_value == 300.0  # AC_FENCE_CIRCLE_RADIUS_DEFAULT

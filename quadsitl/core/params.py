@@ -536,7 +536,7 @@ class Manual:
     acro_superexpo_y: float = _p("MC_ACRO_SUPEXPOY", 0.7, "norm", "px4: Acro yaw super-expo", 0.0, 0.95)
     loss_s: float = _p("COM_RC_LOSS_T", 0.5, "s",
                        "manual input counts as lost this long after the last stick message", 0.0,
-                       35.0, lo_open=True, ardupilot=Name("RC_FS_TIMEOUT", lo=0.1, hi=3.0),
+                       35.0, lo_open=True, ardupilot=Name("RC_FS_TIMEOUT", lo=0.1, hi=10.0),
                        defaults={"ardupilot": 1.0})
     override_s: float = _p("RC_OVERRIDE_TIME", 3.0, "s",
                            "ardupilot: an RC override (RC_CHANNELS_OVERRIDE, MANUAL_CONTROL) holds this "
@@ -602,7 +602,7 @@ class Geofence:
     max_hor_m: float = _p("GF_MAX_HOR_DIST", 0.0, "m",
                           "largest horizontal distance from home (0: none; ardupilot: FENCE_TYPE bit 1)",
                           0.0, 10000.0, ardupilot=Name("FENCE_RADIUS", lo=30.0),
-                          defaults={"ardupilot": 150.0})
+                          defaults={"ardupilot": 300.0})
     max_ver_m: float = _p("GF_MAX_VER_DIST", 0.0, "m",
                           "largest height above home (0: none; ardupilot: FENCE_TYPE bit 0)", 0.0, 1000.0,
                           ardupilot=Name("FENCE_ALT_MAX", lo=10.0), defaults={"ardupilot": 100.0})
