@@ -280,13 +280,14 @@ def _unfair(doc: dict[str, Any]) -> list[str]:
         f"{sine['geometric']['rms_error_deg']:.2f}°; the roll reference's {sine_bw:.2f} rad/s is "
         f"above both roll loops' natural frequency, {roll_p['natural_frequency_rad_s']:.2f} "
         "rad/s).",
-        f"- **The flip.** A rate setpoint moves the PID's Euler references along the Euler "
-        f"kinematics and its roll error is not wrapped (paper section 3), so at 180° of roll the "
-        f"reference (past 180°) and the measured φ (its principal value, −180°) differ by 360°: "
-        f"the PID spins ahead (peak rate {flip['pid']['peak_rate_dps']:.0f} °/s for a 180 °/s "
-        f"reference; largest error {flip['pid']['max_error_deg']:.1f}° against the geometric "
-        f"{flip['geometric']['max_error_deg']:.1f}°). A PID with a wrapped roll error would "
-        "differ; it is not the paper's and is not measured here.",
+        f"- **The flip.** On the quaternion body a rate setpoint moves the PID's reference as a "
+        f"quaternion and its law acts on the error quaternion (control/quat_rates.py), with the "
+        f"paper's gains per body axis; the geometric law moves its reference the same way. The "
+        f"flip thus compares two attitude laws valid at every attitude (peak rate "
+        f"{flip['pid']['peak_rate_dps']:.0f} against {flip['geometric']['peak_rate_dps']:.0f} °/s "
+        f"for a 180 °/s reference; largest error {flip['pid']['max_error_deg']:.1f}° against "
+        f"{flip['geometric']['max_error_deg']:.1f}°), not the paper's Euler-angle laws, which a "
+        "reference through ±90° of pitch or ±180° of roll would leave.",
         "- **No angular-acceleration feed-forward.** MAVLink's setpoints carry attitude and rates, "
         "not Ω̇_d, so the geometric law runs with Ω̇_d = 0 (the PID has no such term either): the "
         "sinusoid compares both without it, and how much of its error the term would remove is "
