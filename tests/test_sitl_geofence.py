@@ -145,7 +145,7 @@ def test_ardupilot_fence_needs_fence_enable_then_the_circle_about_home_rtls():
 
 def test_ardupilot_do_fence_enable_and_fence_type_and_action():
     sim, net, c = make("ardupilot", start_altitude_m=10)
-    set_param(c, "FENCE_TYPE", 4)  # the uploaded zones only: the 150 m circle is off
+    set_param(c, "FENCE_TYPE", 4)  # the uploaded zones only: the 300 m circle is off
     set_param(c, "FENCE_ACTION", 2)  # LAND
     assert upload(c, [circle(sim, 0, 0, 0, 20.0)], FENCE)[0].type == 0
     assert cmd(c, M.MAV_CMD_DO_FENCE_ENABLE, 1) == 0  # MAVProxy's `fence enable`
@@ -181,3 +181,36 @@ def test_sys_status_health_clears_while_breached():
     upload(c, [circle(sim, 0, 0, 0, 10.0)], FENCE)
     fly_north(c, sim, seconds=10.0)
     assert fence_bits(c) == (True, True, False)
+
+
+# --- FENCE_STATUS ------------------------------------------------------------------------------------
+def test_ardupilot_fence_status_at_1_hz_while_enabled_with_the_breach():
+    sim, net, c = make("ardupilot", start_altitude_m=10)
+    set_param(c, "FENCE_RADIUS", 30.0)
+    set_param(c, "FENCE_ACTION", 0)  # report only: it stays outside
+    c.take()
+    net.run(3.0)
+    assert c.take("FENCE_STATUS") == []  # FENCE_ENABLE 0: none
+    set_param(c, "FENCE_ENABLE", 1)
+    c.take()
+    net.run(3.0)
+    got = c.take("FENCE_STATUS")
+    assert abs(len(got) - 3) <= 1 and (got[-1].breach_status, got[-1].breach_count) == (0, 0)
+    fly_north(c, sim, seconds=14.0)
+    s = c.take("FENCE_STATUS")[-1]
+    assert (s.breach_status, s.breach_count, s.breach_type) == (1, 1, M.FENCE_BREACH_BOUNDARY)
+    assert 3000 + 10000 < s.breach_time < 3000 + 17000  # ms since boot: when it crossed 30 m
+
+
+def test_px4_sends_no_fence_status():
+    sim, net, c = make(start_altitude_m=10)
+    upload(c, [circle(sim, 0, 0, 0, 10.0)], FENCE)
+    c.take()
+    net.run(3.0)
+    assert fence_bits(c)[0] and c.take("FENCE_STATUS") == []
+
+
+def test_ardupilot_fence_radius_defaults_to_arducopters_300_m():
+    sim, net, c = make("ardupilot")
+    c.send(M.MAVLink_param_request_read_message(1, 1, b"FENCE_RADIUS", -1))
+    assert c.take("PARAM_VALUE")[0].param_value == 300.0  # AC_FENCE_CIRCLE_RADIUS_DEFAULT

@@ -12,11 +12,12 @@ with 0.5 at mid-stick. What each mode makes of them:
   yaw rate.
 - stabilized (Stabilized and PX4 MANUAL, STABILIZE): tilt, yaw rate, throttle to collective thrust
   through the hover thrust at mid-stick.
-- acro (Acro, ACRO): body rates (MC_ACRO_* / ACRO_RP_RATE, ACRO_Y_RATE) integrated into the
-  attitude reference here, along the Euler kinematics the kernel's MODE_RATES uses; collective
-  thrust from the throttle. The attitude reference is three Euler angles, so its pitch stays
-  inside an envelope below ±90° (ACRO_ENVELOPE_MARGIN_DEG under SIM_TILT_GUARD) on either body,
-  said once by STATUSTEXT each time it is reached.
+- acro (Acro, ACRO): body rates (MC_ACRO_* / ACRO_RP_RATE, ACRO_Y_RATE); collective thrust from
+  the throttle. On the quaternion body (SIM_BODY 1) they are the kernel's body-rate setpoint, whose
+  reference and attitude law are quaternions (control/quat_rates.py): loops and flips fly through
+  every attitude. On the Euler body they are integrated into the attitude reference here, along
+  the Euler kinematics, and its pitch stays inside an envelope below ±90°
+  (ACRO_ENVELOPE_MARGIN_DEG under SIM_TILT_GUARD), said once by STATUSTEXT each time it is reached.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from quadsitl.autopilot import setpoints as sp
 JOYSTICK, RC = "joystick", "rc"
 INT16_MAX = 32767  # MANUAL_CONTROL: an axis not given
 RC_IGNORE, RC_RELEASE = 65535, 0  # RC_CHANNELS_OVERRIDE: keep the channel as it is / release it
+RC_UNUSED = 65535  # RC_CHANNELS: a channel that carries nothing
 PWM_MIN, PWM_MID, PWM_MAX = 1000.0, 1500.0, 2000.0  # every channel's calibration (RCn_MIN/TRIM/MAX)
 PWM_VALID = (800, 2200)  # values outside are refused
 ACRO_ENVELOPE_MARGIN_DEG = 10.0  # Acro's pitch reference stays this far inside SIM_TILT_GUARD
@@ -216,6 +218,24 @@ class ManualControl:
     def ever_seen(self) -> bool:
         return self.first_source is not None
 
+    def channels(self, t: float) -> list[int]:
+        """RC_CHANNELS' chan1..chan18 (µs; RC_UNUSED where none): the sticks in use on the RC map's
+        channels, and any other channel overridden and not expired. No sticks in use: none."""
+        out = [RC_UNUSED] * 18
+        if not self.fresh(t):
+            return out
+        expiry = self._override_expiry()
+        for k, (v, when) in self._pwm.items():
+            if t - when <= expiry:
+                out[k - 1] = round(v)
+        m, s = self.v.config.manual, self.sticks
+        half = PWM_MAX - PWM_MID
+        for channel, value in ((m.map_roll, PWM_MID + half * s.roll), (m.map_pitch, PWM_MID - half * s.pitch),
+                               (m.map_yaw, PWM_MID + half * s.yaw),
+                               (m.map_throttle, PWM_MIN + (PWM_MAX - PWM_MIN) * s.throttle)):
+            out[channel - 1] = round(value)
+        return out
+
     def last_input_t(self) -> float:
         return max(self.received_t.values(), default=-math.inf)
 
@@ -380,6 +400,10 @@ class ManualControl:
 
     def _acro(self, w, s: Sticks, dt: float) -> None:
         p, q, r = self._acro_rates(w, s)
+        self._thrust(w, s, linear=self._px4())
+        if self.v.config.plant.body:
+            self._acro_quaternion(w, p, q, r)
+            return
         phi, theta, psi = float(w[rec.C_PHI]), float(w[rec.C_THETA]), float(w[rec.C_PSI])
         # The Euler kinematics of the body rates, as control/paper_pid.py integrates MODE_RATES.
         sa, ca = math.sin(phi), math.cos(phi)
@@ -394,8 +418,18 @@ class ManualControl:
         phi = float(w[rec.PHI]) + math.remainder(phi - float(w[rec.PHI]), 2 * math.pi)
         w[rec.C_PHI], w[rec.C_THETA], w[rec.C_PSI] = phi, theta, psi
         w[rec.C_P], w[rec.C_Q], w[rec.C_R] = p, q, r
-        self._thrust(w, s, linear=self._px4())
         w[rec.C_MODE] = rec.MODE_COLLECTIVE
+
+    def _acro_quaternion(self, w, p: float, q: float, r: float) -> None:
+        """The quaternion body: the kernel's body-rate mode moves the attitude reference along the
+        rates on quaternions (control/quat_rates.py), through every attitude. ACRO_TRAINER 2 keeps
+        the reference's lean within ANGLE_MAX, where its Euler angles are those of a lean."""
+        if not self._px4() and self.v.config.manual.acro_trainer == 2:
+            limit = math.radians(self.v.config.outer.tilt_max_deg)
+            w[rec.C_PHI] = max(-limit, min(limit, float(w[rec.C_PHI])))
+            w[rec.C_THETA] = max(-limit, min(limit, float(w[rec.C_THETA])))
+        w[rec.C_P], w[rec.C_Q], w[rec.C_R] = p, q, r
+        w[rec.C_MODE] = rec.MODE_RATES | rec.MODE_COLLECTIVE
 
     def _acro_rates(self, w, s: Sticks) -> tuple[float, float, float]:
         """Body rates (rad/s): PX4 superexpo × MC_ACRO_R/P/Y_MAX; ArduCopter expo × ACRO_RP_RATE,

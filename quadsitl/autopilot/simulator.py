@@ -35,7 +35,7 @@ from quadsitl.autopilot.param_files import ParamStorage
 from quadsitl.autopilot.params_protocol import ParamTable
 from quadsitl.autopilot.rally import Rally
 from quadsitl.autopilot.messages import Table
-from quadsitl.autopilot.telemetry import Home, StreamGroup, Telemetry
+from quadsitl.autopilot.telemetry import Home, StreamGroup, Telemetry, default_rates
 from quadsitl.autopilot.telemetry_batch import Streamer
 from quadsitl.autopilot.vehicle import Vehicle
 
@@ -177,7 +177,8 @@ class Simulator:
 
     def _stream_group(self) -> StreamGroup:
         """A link's stream timers at their defaults, paced as the personality paces a link."""
-        return StreamGroup(len(self.onboard), radio_pace.for_personality(self.personality.name))
+        return StreamGroup(len(self.onboard), radio_pace.for_personality(self.personality.name),
+                           default_rates(self.personality.name))
 
     # --- links that come and go (a tcpin's clients, runner.open_link) ------------------------
     def add_link(self, link: Link) -> int:
@@ -487,14 +488,17 @@ class Simulator:
         self._send_mission_news()
 
     def _send_mission_news(self) -> None:
-        """MISSION_CURRENT and MISSION_ITEM_REACHED from the mission executors, and ORBIT_EXECUTION_STATUS
-        from an orbit, to every link."""
+        """MISSION_CURRENT and MISSION_ITEM_REACHED from the mission executors, ORBIT_EXECUTION_STATUS
+        from an orbit and FENCE_STATUS from the geofence, to every link."""
         for ob in self.onboard:
             v = ob.vehicle
             news, v.mission.outbox = v.mission.outbox, []
             status = v.orbit.status_message(self.t, ob.telemetry)  # ORBIT_EXECUTION_STATUS while orbiting
             if status is not None:
                 news.append(status)
+            fence = v.geofence.status_message(self.t) if v.geofence is not None else None
+            if fence is not None:  # FENCE_STATUS while a fence is enabled (ardupilot)
+                news.append(fence)
             for msg in news:
                 for link in self.links:
                     self._send_safely(link, lambda m=msg: m, v.sysid)
