@@ -367,14 +367,10 @@ def _air_and_noise(doc: dict[str, Any]) -> list[str]:
         f"{_n(s_r10['geometric']['effort'], 0)} (`ideal`: {_n(i_r10['pid']['effort'], 0)} and "
         f"{_n(i_r10['geometric']['effort'], 0)}); in the position hold PID "
         f"{_n(s_hold['pid']['effort'], 0)}, geometric {_n(s_hold['geometric']['effort'], 0)}. "
-        "The noise also breaks the pure roll of the PID's flip, whose 360° spin-ahead `ideal` "
-        f"recovers from (peak rate {i_flip['pid']['peak_rate_dps']:.0f} °/s): here it tumbles "
-        f"({s_flip['pid']['outcome']}, altitude change {s_flip['pid']['altitude_change_m']:.0f} m), "
-        "and once its rates are far beyond any vehicle's the explicit-Euler body's error grows "
-        f"without bound (peak rate {_n(s_flip['pid']['peak_rate_dps'], 0)} °/s: a number of the "
-        "integrator, not of a vehicle). The geometric flip keeps its `ideal` shape (largest "
-        f"error {s_flip['geometric']['max_error_deg']:.1f}° against "
-        f"{i_flip['geometric']['max_error_deg']:.1f}°).",
+        "On the flip, where both act on the error quaternion, the noise changes little: largest "
+        f"error PID {s_flip['pid']['max_error_deg']:.1f}° ({s_flip['pid']['outcome']}; `ideal` "
+        f"{i_flip['pid']['max_error_deg']:.1f}°), geometric {s_flip['geometric']['max_error_deg']:.1f}° "
+        f"({s_flip['geometric']['outcome']}; `ideal` {i_flip['geometric']['max_error_deg']:.1f}°).",
     ]
 
 
