@@ -114,6 +114,43 @@ def test_px4_centred_sticks_brake_then_hold_where_the_vehicle_stopped():
     assert math.dist(here, (w[rec.X], w[rec.Y], w[rec.Z])) < 0.05
 
 
+# --- PX4 Position with MPC_POS_MODE 4: the stick sets an acceleration -----------------------------
+def _full_stick_speeds(pos_mode, seconds=8.0):
+    """The forward speed at 20 Hz under full forward stick, from a hover in Position."""
+    sim, net, c = airborne(mode="POSCTL")
+    set_param(c, "MPC_POS_MODE", pos_mode)
+    return sim, c, fly(c, joystick(x=1000), seconds, lambda w: float(w[rec.VX]))
+
+
+def _peak_acceleration(speeds, window=4):
+    """The largest mean acceleration over `window` samples (0.2 s), m/s²."""
+    return max((b - a) / (window * PERIOD) for a, b in zip(speeds, speeds[window:]))
+
+
+def test_px4_acceleration_based_full_stick_accelerates_at_mpc_acc_hor_and_settles_at_mpc_vel_manual():
+    sim, c, speeds = _full_stick_speeds(4)
+    # MPC_ACC_HOR 3 m/s²: the stick's 2·MPC_ACC_HOR less the drag, jerk-limited (MPC_JERK_MAX),
+    # tilt-limited and followed by the velocity loop, peaks below MPC_ACC_HOR.
+    assert 0.7 * 3.0 < _peak_acceleration(speeds) < 1.1 * 3.0
+    assert 0.95 * 10.0 < speeds[-1] < 10.05  # the drag settles it at MPC_VEL_MANUAL
+
+
+def test_px4_direct_velocity_steps_the_speed_faster_than_mpc_acc_hor():
+    """The checker above must fail for MPC_POS_MODE 0: the step is limited by the tilt alone."""
+    sim, c, speeds = _full_stick_speeds(0, seconds=2.0)
+    assert _peak_acceleration(speeds) > 1.1 * 3.0
+
+
+def test_px4_acceleration_based_centred_sticks_brake_to_a_stop_and_hold_there():
+    sim, c, speeds = _full_stick_speeds(4, seconds=4.0)
+    fly(c, joystick(), 12.0)
+    w = sim.fleet.ws[0]
+    assert math.hypot(w[rec.VX], w[rec.VY]) < 0.1
+    here = (w[rec.X], w[rec.Y])
+    fly(c, joystick(), 3.0)
+    assert math.dist(here, (w[rec.X], w[rec.Y])) < 0.1
+
+
 # --- tilt modes --------------------------------------------------------------------------------
 @pytest.mark.parametrize("personality, mode, tilt", [("px4", "ALTCTL", 35.0), ("px4", "STABILIZED", 35.0),
                                                      ("ardupilot", "ALT_HOLD", 20.0),

@@ -29,6 +29,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core import record as rec
 from quadsitl.autopilot import setpoints as sp
+from quadsitl.autopilot.stick_acceleration import StickAccelerationXY
 
 JOYSTICK, RC = "joystick", "rc"
 INT16_MAX = 32767  # MANUAL_CONTROL: an axis not given
@@ -141,6 +142,7 @@ class ManualControl:
         self._flying = False  # the sticks flew the last tick
         self._hold_xy: tuple[float, float] | None = None
         self._hold_z: float | None = None
+        self._stick_acc = StickAccelerationXY()
         self._at_envelope = False
 
     # --- input ----------------------------------------------------------------------------
@@ -263,6 +265,7 @@ class ManualControl:
     def _start(self, w) -> None:
         self._flying = True
         self._hold_xy = self._hold_z = None
+        self._stick_acc.reset((w[rec.VX], w[rec.VY]))
         w[rec.C_PHI], w[rec.C_THETA], w[rec.C_PSI] = w[rec.PHI], w[rec.THETA], w[rec.PSI]
         w[rec.C_P] = w[rec.C_Q] = w[rec.C_R] = 0.0
         self._at_envelope = False
@@ -363,8 +366,13 @@ class ManualControl:
         fwd, right = _unit_disc(fwd, right)
         mode = self._vertical(w, s)
         if self._grounded(mode):
+            self._stick_acc.reset((0.0, 0.0))
             return
-        if fwd == 0.0 and right == 0.0:
+        c, sn = math.cos(w[rec.PSI]), math.sin(w[rec.PSI])
+        north, east = c * fwd - sn * right, sn * fwd + c * right  # the heading frame
+        if self._px4() and m.pos_mode == 4:
+            mode |= self._accelerate(w, north, east, dt)
+        elif fwd == 0.0 and right == 0.0:
             if self._hold_xy is None and math.hypot(w[rec.VX], w[rec.VY]) < HOLD_MAX_XY_M_S:
                 self._hold_xy = (float(w[rec.X]), float(w[rec.Y]))
             w[rec.C_VX] = w[rec.C_VY] = 0.0
@@ -375,14 +383,23 @@ class ManualControl:
                 mode |= rec.MODE_POS_XY
         else:
             self._hold_xy = None
-            c, sn = math.cos(w[rec.PSI]), math.sin(w[rec.PSI])
-            speed = m.vel_manual_m_s
-            w[rec.C_VX] = speed * (c * fwd - sn * right)
-            w[rec.C_VY] = speed * (sn * fwd + c * right)
+            w[rec.C_VX], w[rec.C_VY] = m.vel_manual_m_s * north, m.vel_manual_m_s * east
             mode |= rec.MODE_VEL_XY
         w[rec.C_P] = w[rec.C_Q] = w[rec.C_R] = 0.0
         w[rec.C_MODE] = mode
         self._turn(w, s, dt)
+
+    def _accelerate(self, w, north: float, east: float, dt: float) -> int:
+        """PX4 MPC_POS_MODE 4: the stick's acceleration integrated into the velocity target, and
+        the position locked where that reaches zero (stick_acceleration.py)."""
+        cfg = self.v.config
+        vel, lock = self._stick_acc.step((north, east), (w[rec.X], w[rec.Y]), cfg.manual,
+                                         math.radians(cfg.outer.tilt_max_deg), cfg.plant.gravity_m_s2, dt)
+        w[rec.C_VX], w[rec.C_VY] = vel
+        if lock is None:
+            return rec.MODE_VEL_XY
+        w[rec.C_X], w[rec.C_Y] = lock
+        return rec.MODE_POS_XY
 
     def _altitude(self, w, s: Sticks, dt: float) -> None:
         mode = self._vertical(w, s)

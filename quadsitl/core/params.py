@@ -505,6 +505,14 @@ class Manual:
                                px4=Name("MPC_VEL_MANUAL", lo=3.0),
                                ardupilot=Name("LOIT_SPEED", 100.0, "cm/s", lo=20.0, hi=3500.0),
                                defaults={"ardupilot": 12.5})
+    pos_mode: int = _p("MPC_POS_MODE", 4, "enum",
+                       "px4 Position's stick mapping: 0 direct velocity (MPC_VEL_MANUAL), 3 smoothed "
+                       "velocity (flown as 0), 4 acceleration based (MPC_ACC_HOR, MPC_JERK_MAX, a drag "
+                       "that settles at MPC_VEL_MANUAL and brakes); 1, 2 fly as 0", 0, 4, kind=int)
+    acc_hor_m_s2: float = _p("MPC_ACC_HOR", 3.0, "m/s²",
+                             "px4: Position's stick acceleration (MPC_POS_MODE 4)", 2.0, 15.0)
+    jerk_max_m_s3: float = _p("MPC_JERK_MAX", 8.0, "m/s³",
+                              "px4: Position's jerk limit (MPC_POS_MODE 4)", 0.5, 500.0)
     hold_dz: float = _p("MPC_HOLD_DZ", 0.1, "norm",
                         "px4: stick deadzone of Position and Altitude (fraction of the half range)",
                         0.0, 1.0)
