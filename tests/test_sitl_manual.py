@@ -84,6 +84,9 @@ def test_px4_position_full_throttle_and_yaw_climb_at_mpc_z_vel_max_up_and_turn_a
 
 def test_px4_position_stick_speed_follows_its_parameters_and_the_heading():
     sim, net, c = airborne(mode="POSCTL")
+    # The direct mapping: MPC_POS_MODE 4 splits MPC_JERK_MAX between the axes by the change of the
+    # acceleration, so a stick given while still turning leaves a little of it on the other axis.
+    set_param(c, "MPC_POS_MODE", 0)
     set_param(c, "MPC_VEL_MANUAL", 6.0)
     fly(c, joystick(r=1000), 0.6)  # turn to 90 deg: forward is then east
     fly(c, joystick(x=1000), 12.0)
