@@ -6,8 +6,9 @@ Sticks are normalised: roll, pitch (forward, nose down, is +1), yaw in [-1, 1]; 
 with 0.5 at mid-stick. What each mode makes of them:
 
 - position (PX4 Position, ArduCopter LOITER / POSHOLD): horizontal velocity in the heading frame
-  (MPC_VEL_MANUAL / LOIT_SPEED), climb rate from the throttle, yaw rate; centred sticks hold the
-  position and altitude where they were centred.
+  (MPC_VEL_MANUAL / LOIT_SPEED), or with PX4's MPC_POS_MODE 4 (its default) horizontal
+  acceleration (stick_acceleration.py); climb rate from the throttle, yaw rate; centred sticks brake
+  and hold the position and altitude where the vehicle stopped.
 - altitude (Altitude, ALT_HOLD): tilt from the sticks (MPC_MAN_TILT_MAX / ANGLE_MAX), climb rate,
   yaw rate.
 - stabilized (Stabilized and PX4 MANUAL, STABILIZE): tilt, yaw rate, throttle to collective thrust
