@@ -84,6 +84,9 @@ def test_px4_position_full_throttle_and_yaw_climb_at_mpc_z_vel_max_up_and_turn_a
 
 def test_px4_position_stick_speed_follows_its_parameters_and_the_heading():
     sim, net, c = airborne(mode="POSCTL")
+    # The direct mapping: MPC_POS_MODE 4 splits MPC_JERK_MAX between the axes by the change of the
+    # acceleration, so a stick given while still turning leaves a little of it on the other axis.
+    set_param(c, "MPC_POS_MODE", 0)
     set_param(c, "MPC_VEL_MANUAL", 6.0)
     fly(c, joystick(r=1000), 0.6)  # turn to 90 deg: forward is then east
     fly(c, joystick(x=1000), 12.0)
@@ -112,6 +115,43 @@ def test_px4_centred_sticks_brake_then_hold_where_the_vehicle_stopped():
     here = (w[rec.X], w[rec.Y], w[rec.Z])
     fly(c, joystick(), 5.0)
     assert math.dist(here, (w[rec.X], w[rec.Y], w[rec.Z])) < 0.05
+
+
+# --- PX4 Position with MPC_POS_MODE 4: the stick sets an acceleration -----------------------------
+def _full_stick_speeds(pos_mode, seconds=8.0):
+    """The forward speed at 20 Hz under full forward stick, from a hover in Position."""
+    sim, net, c = airborne(mode="POSCTL")
+    set_param(c, "MPC_POS_MODE", pos_mode)
+    return sim, c, fly(c, joystick(x=1000), seconds, lambda w: float(w[rec.VX]))
+
+
+def _peak_acceleration(speeds, window=4):
+    """The largest mean acceleration over `window` samples (0.2 s), m/s²."""
+    return max((b - a) / (window * PERIOD) for a, b in zip(speeds, speeds[window:]))
+
+
+def test_px4_acceleration_based_full_stick_accelerates_at_mpc_acc_hor_and_settles_at_mpc_vel_manual():
+    sim, c, speeds = _full_stick_speeds(4)
+    # MPC_ACC_HOR 3 m/s²: the stick's 2·MPC_ACC_HOR less the drag, jerk-limited (MPC_JERK_MAX),
+    # tilt-limited and followed by the velocity loop, peaks below MPC_ACC_HOR.
+    assert 0.7 * 3.0 < _peak_acceleration(speeds) < 1.1 * 3.0
+    assert 0.95 * 10.0 < speeds[-1] < 10.05  # the drag settles it at MPC_VEL_MANUAL
+
+
+def test_px4_direct_velocity_steps_the_speed_faster_than_mpc_acc_hor():
+    """The checker above must fail for MPC_POS_MODE 0: the step is limited by the tilt alone."""
+    sim, c, speeds = _full_stick_speeds(0, seconds=2.0)
+    assert _peak_acceleration(speeds) > 1.1 * 3.0
+
+
+def test_px4_acceleration_based_centred_sticks_brake_to_a_stop_and_hold_there():
+    sim, c, speeds = _full_stick_speeds(4, seconds=4.0)
+    fly(c, joystick(), 12.0)
+    w = sim.fleet.ws[0]
+    assert math.hypot(w[rec.VX], w[rec.VY]) < 0.1
+    here = (w[rec.X], w[rec.Y])
+    fly(c, joystick(), 3.0)
+    assert math.dist(here, (w[rec.X], w[rec.Y])) < 0.1
 
 
 # --- tilt modes --------------------------------------------------------------------------------
