@@ -38,6 +38,10 @@ class RunResult:
     # The filter's σ of its fifteen error states (K+1, 15: attitude, velocity, position, gyro and
     # accelerometer biases; estimation/ekf.py), √ of its covariance's diagonal.
     estimate_sigma: np.ndarray | None = None
+    # The filter's bias estimates and the sensors' true biases (K+1, 6 each: gyro x y z in rad/s,
+    # accelerometer x y z in m/s², body axes).
+    bias_estimate: np.ndarray | None = None
+    bias_true: np.ndarray | None = None
 
     def column(self, name: str) -> np.ndarray:
         return self.state[:, STATE_NAMES.index(name)]

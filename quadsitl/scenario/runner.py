@@ -24,8 +24,9 @@ _OUTPUT_COLS = ([rec.U_T, rec.U_M1, rec.U_M2, rec.U_M3] + list(range(rec.W_1, re
                 + list(range(rec.PID_ROLL, rec.PID_ZVEL + 3)))
 RECORDED = list(range(12)) + _COMMAND_COLS + _OUTPUT_COLS + [rec.S_STATUS]
 # With the sensors and the filter (SIM_SENSORS 1): the estimate of now, its quaternion, and the
-# diagonal of the filter's covariance.
-ESTIMATE = [rec.WIDTH + c for c in (*range(rec.EO_X, rec.EO_QZ + 1), *rec.EK_P_DIAG)]
+# diagonal of the filter's covariance, the filter's gyro and accelerometer biases, the true ones.
+ESTIMATE = [rec.WIDTH + c for c in (*range(rec.EO_X, rec.EO_QZ + 1), *rec.EK_P_DIAG,
+                                     *range(rec.EK_BGX, rec.EK_BAZ + 1), *range(rec.SN_BG_X, rec.SN_BA_Z + 1))]
 
 
 def _apply(fleet: Fleet, action: timeline.Action) -> None:
@@ -81,7 +82,10 @@ def run(scenario: Scenario, initial_row: np.ndarray | None = None) -> RunResult:
         e0 = len(RECORDED)
         result.estimate = data[:, e0 : e0 + 12].copy()
         result.estimate_q = data[:, e0 + 12 : e0 + 16].copy()
-        result.estimate_sigma = np.sqrt(np.maximum(data[:, e0 + 16 : e0 + 16 + rec.EKF_N], 0.0))
+        b0 = e0 + 16 + rec.EKF_N
+        result.estimate_sigma = np.sqrt(np.maximum(data[:, e0 + 16 : b0], 0.0))
+        result.bias_estimate = data[:, b0 : b0 + 6].copy()
+        result.bias_true = data[:, b0 + 6 : b0 + 12].copy()
     result.metrics = compute_metrics(result, scenario, plan)
     return result
 

@@ -15,13 +15,18 @@ opens any of them:
     plots/<roll|pitch|yaw>/actual|command      Scalars, deg
     plots/<x|y>/actual[|command]                Scalars, m
     plots/zdot/actual|command                   Scalars, m/s (NED: + is descent)
+    plots/<vx|vy>/actual                        Scalars, m/s (north, east)
     plots/rotor_speeds             Scalars ×4, rad/s
     plots/thrust                   Scalars, N;      plots/moments  Scalars ×3 (M1, M2, M3), N·m
     plots/pid/<roll|pitch|yaw|zvel>  Scalars ×3 (P, I, D), N·m (N for zvel)
     plots/setpoint/thrust          Scalars, normalised 0..1 (replayed setpoints only)
     plots/wind                     Scalars ×3, the true wind N, E, D (m/s; the simulator's sink only)
-    plots/<roll|pitch|yaw|x|y|zdot>/estimate          Scalars, the filter's estimate (with sensors)
-    plots/<roll|pitch|yaw|x|y|zdot>/estimate_1sigma   Scalars ×2, estimate − σ, + σ (σ = √P)
+    plots/<roll|pitch|yaw|x|y|zdot|vx|vy>/estimate          Scalars, the filter's estimate (with sensors)
+    plots/<roll|pitch|yaw|x|y|zdot|vx|vy>/estimate_1sigma   Scalars ×2, estimate − σ, + σ (σ = √P)
+    plots/<gyro_bias|accel_bias>/actual         Scalars ×3, the true sensor biases x, y, z (body;
+                                               deg/s, m/s²; with sensors)
+    plots/<gyro_bias|accel_bias>/estimate       Scalars ×3, the filter's bias estimates
+    plots/<gyro_bias|accel_bias>/estimate_1sigma  Scalars ×6, x − σ, x + σ, y − σ, y + σ, z − σ, z + σ
     map/vehicle                    GeoPoints (replayed GLOBAL_POSITION_INT only)
     plan/...                       the map in metres over home (plan.py): grid, scale, home,
                                    mission, waypoints, fence, track, vehicle (2D, x east, y south)
@@ -114,6 +119,8 @@ SERIES: tuple[tuple[str, list[int], float, list[str], list[tuple[int, int, int]]
     ("plots/y/actual", [1], 1.0, ["Y east (m)"], [_ACTUAL]),
     ("plots/zdot/actual", [5], 1.0, ["ż (m/s, + down)"], [_ACTUAL]),
     ("plots/zdot/command", [15], 1.0, ["ż command (m/s)"], [_COMMAND]),
+    ("plots/vx/actual", [3], 1.0, ["vx north (m/s)"], [_ACTUAL]),
+    ("plots/vy/actual", [4], 1.0, ["vy east (m/s)"], [_ACTUAL]),
     ("plots/rotor_speeds", [20, 21, 22, 23], 1.0,
      [f"Ω{n} {lbl} (rad/s)" for n, lbl in zip(range(1, 5), rotor_labels())], _ROTOR),
     ("plots/thrust", [16], 1.0, ["T (N)"], [_ACTUAL]),
@@ -133,13 +140,32 @@ ESTIMATE_SERIES = (
     ("plots/x/estimate", 0, 1.0, "X north, estimate (m)"),
     ("plots/y/estimate", 1, 1.0, "Y east, estimate (m)"),
     ("plots/zdot/estimate", 5, 1.0, "ż, estimate (m/s)"),
+    ("plots/vx/estimate", 3, 1.0, "vx north, estimate (m/s)"),
+    ("plots/vy/estimate", 4, 1.0, "vy east, estimate (m/s)"),
 )
 
 # The estimate's 1σ band, beside each estimate series (entity + "_1sigma": the estimate − σ and + σ,
 # two lines): the error state whose √P is σ, in ESTIMATE_SERIES order (estimation/ekf.py: δθ 0-2 in
 # body axes, read as roll, pitch, yaw, which they are near level; δv 3-5; δp 6-8).
-SIGMA_STATES = (0, 1, 2, 6, 7, 5)
+SIGMA_STATES = (0, 1, 2, 6, 7, 5, 3, 4)
 _SIGMA = (240, 180, 120)
+
+# A row of the filter as the recordings take it (estimate_rows): the estimate of the twelve states,
+# the error states' σ, the filter's gyro and accelerometer biases, then the sensors' true ones.
+E_SIGMA = 12
+E_BIAS = E_SIGMA + rec.EKF_N
+E_BIAS_TRUE = E_BIAS + 6
+ESTIMATE_WIDTH = E_BIAS_TRUE + 6
+_XYZ_COLORS = [(220, 60, 60), (60, 170, 60), (60, 90, 220)]
+_XYZ_BANDS = [(240, 160, 160), (160, 220, 160), (160, 180, 240)]
+
+# The sensor biases, truth beside the filter's estimate and its 1σ band (with sensors): panel,
+# first column of the estimate and of the truth in an estimate row, the error states whose √P is σ
+# (estimation/ekf.py: δbg 9-11, δba 12-14), scale to display units, unit.
+BIAS_SERIES = (
+    ("plots/gyro_bias", E_BIAS, E_BIAS_TRUE, (9, 10, 11), _DEG, "deg/s"),
+    ("plots/accel_bias", E_BIAS + 3, E_BIAS_TRUE + 3, (12, 13, 14), 1.0, "m/s²"),
+)
 
 
 def sigma_entity(estimate_entity: str) -> str:
@@ -147,10 +173,23 @@ def sigma_entity(estimate_entity: str) -> str:
 
 
 def estimate_rows(fleet, i: int) -> np.ndarray:
-    """Vehicle i's filter now, as the recordings take it: the estimate of the twelve states, then
-    the error states' σ (√ of P's diagonal), 12 + EKF_N values."""
+    """Vehicle i's filter now, as the recordings take it (ESTIMATE_WIDTH values): the estimate of
+    the twelve states, the error states' σ (√ of P's diagonal), the filter's biases (gyro, then
+    accelerometer), the sensors' true biases."""
     a = fleet.aux[i]
-    return np.concatenate([a[rec.EO_X : rec.EO_X + 12], np.sqrt(np.maximum(a[list(rec.EK_P_DIAG)], 0.0))])
+    return np.concatenate([a[rec.EO_X : rec.EO_X + 12], np.sqrt(np.maximum(a[list(rec.EK_P_DIAG)], 0.0)),
+                           a[rec.EK_BGX : rec.EK_BAZ + 1], a[rec.SN_BG_X : rec.SN_BA_Z + 1]])
+
+
+def _bias_styles():
+    """The bias panels' series styles: truth, estimate and band per axis."""
+    for panel, _e, _t, _k, _scale, unit in BIAS_SERIES:
+        kind = panel.rpartition("/")[2].replace("_", " ")
+        yield (f"{panel}/actual", [f"{kind} {a} ({unit})" for a in "xyz"], _XYZ_COLORS)
+        yield (f"{panel}/estimate", [f"{kind} {a}, estimate ({unit})" for a in "xyz"], _XYZ_COLORS)
+        yield (sigma_entity(f"{panel}/estimate"),
+               [f"{kind} {a}, estimate {pm} 1σ" for a in "xyz" for pm in "−+"],
+               [c for c in _XYZ_BANDS for _ in "−+"])
 
 
 # Styles of the series only replayed telemetry, or a run with the filter, has.
@@ -162,6 +201,7 @@ EXTRA_SERIES = (
     *((entity, [name], [_ESTIMATE]) for entity, _col, _scale, name in ESTIMATE_SERIES),
     *((sigma_entity(entity), [name.replace(", estimate", ", estimate − 1σ"), name.replace(", estimate", ", estimate + 1σ")],
        [_SIGMA, _SIGMA]) for entity, _col, _scale, name in ESTIMATE_SERIES),
+    *_bias_styles(),
 )
 
 PROP_RADIUS_AT_MAX = 0.45
@@ -258,7 +298,7 @@ def _ts(origin: str, name: str) -> rrb.TimeSeriesView:
 def blueprint(*, with_map: bool = False, with_setpoints: bool = False,
               track: str = VEHICLE) -> rrb.Blueprint:
     """The default layout: 3D scene, the map in metres (and the GPS map of replays with GPS) and
-    events on the left; Figure 1's six panels (top), and tabs of rotor speeds, thrust, moments and
+    events on the left; Figure 1's six panels and a tab of velocity and biases (top), and tabs of rotor speeds, thrust, moments and
     PID terms (bottom) on the right. track: the entity the 3D eye follows."""
     figure1 = rrb.Grid(
         _ts("plots/roll", "roll φ (deg)"),
@@ -269,6 +309,15 @@ def blueprint(*, with_map: bool = False, with_setpoints: bool = False,
         _ts("plots/zdot", "ż (m/s, + down)"),
         grid_columns=3,
         name="Figure 1",
+    )
+    # The horizontal velocity and the sensor biases (truth, and with sensors the estimate and its band).
+    estimation = rrb.Grid(
+        _ts("plots/vx", "vx north (m/s)"),
+        _ts("plots/vy", "vy east (m/s)"),
+        _ts("plots/gyro_bias", "gyro bias (deg/s)"),
+        _ts("plots/accel_bias", "accel bias (m/s²)"),
+        grid_columns=2,
+        name="velocity, biases",
     )
     tabs = [
         _ts("plots/rotor_speeds", "rotor speeds (rad/s)"),
@@ -298,7 +347,7 @@ def blueprint(*, with_map: bool = False, with_setpoints: bool = False,
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(*left, row_shares=shares),
-            rrb.Vertical(figure1, rrb.Tabs(*tabs), row_shares=[2, 1]),
+            rrb.Vertical(rrb.Tabs(figure1, estimation), rrb.Tabs(*tabs), row_shares=[2, 1]),
             column_shares=[2, 3],
         ),
         rrb.BlueprintPanel(expanded=False),

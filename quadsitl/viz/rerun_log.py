@@ -109,8 +109,8 @@ class _Logger:
             self.grid.cover(self.trail.points[-n:, :2])
 
     def send_estimate(self, t: np.ndarray, est: np.ndarray) -> None:
-        """The filter's estimate beside the truth, with its 1σ band: rows (n, 12 + EKF_N) of
-        layout.estimate_rows at times t (s)."""
+        """The filter's estimate beside the truth, with its 1σ band, and the sensor biases, true
+        and estimated: rows (n, ESTIMATE_WIDTH) of layout.estimate_rows at times t (s)."""
         if len(t) == 0:
             return
         idx = [rr.TimeColumn(L.TIMELINE, duration=np.asarray(t, dtype=float))]
@@ -119,6 +119,14 @@ class _Logger:
             self.stream.send_columns(self.path(entity), idx, rr.Scalars.columns(scalars=value))
             self.stream.send_columns(self.path(L.sigma_entity(entity)), idx,
                                      rr.Scalars.columns(scalars=np.column_stack([value - sigma, value + sigma])))
+        for panel, e0, t0, ks, scale, _unit in L.BIAS_SERIES:
+            value, sigma = est[:, e0 : e0 + 3] * scale, est[:, [12 + k for k in ks]] * scale
+            band = np.stack([value - sigma, value + sigma], axis=2).reshape(len(t), 6)  # x−σ, x+σ, y−σ…
+            self.stream.send_columns(self.path(f"{panel}/actual"), idx,
+                                     rr.Scalars.columns(scalars=est[:, t0 : t0 + 3] * scale))
+            self.stream.send_columns(self.path(f"{panel}/estimate"), idx, rr.Scalars.columns(scalars=value))
+            self.stream.send_columns(self.path(L.sigma_entity(f"{panel}/estimate")), idx,
+                                     rr.Scalars.columns(scalars=band))
 
     def set_plan(self, t: float, plan: plan_mod.Plan) -> None:
         """The mission and fence the vehicle holds, drawn from t on (only when they changed)."""
@@ -182,6 +190,17 @@ def result_rows(result: RunResult) -> np.ndarray:
     ).astype(float)
 
 
+def _or_nan(a: np.ndarray | None, n: int, m: int) -> np.ndarray:
+    return a if a is not None else np.full((n, m), np.nan)  # a result made without it
+
+
+def estimate_rows(result: RunResult) -> np.ndarray:
+    """A RunResult's filter, in layout.estimate_rows order (n, ESTIMATE_WIDTH)."""
+    n = len(result.t)
+    return np.hstack([result.estimate, _or_nan(result.estimate_sigma, n, rec.EKF_N),
+                      _or_nan(result.bias_estimate, n, 6), _or_nan(result.bias_true, n, 6)])
+
+
 def write_recording(
     result: RunResult,
     path: str | os.PathLike,
@@ -229,9 +248,7 @@ def log_result(
         for k in range(0, len(t), step):
             log.send_block(t[k : k + step], rows[k : k + step])
         if result.estimate is not None:  # the filter's estimate beside the truth
-            sigma = (result.estimate_sigma if result.estimate_sigma is not None
-                     else np.full((len(t), rec.EKF_N), np.nan))  # a result made without it
-            log.send_estimate(t, np.hstack([result.estimate, sigma]))
+            log.send_estimate(t, estimate_rows(result))
         for te, text in events or ():
             log.event(te, text)
         if result.status != "ok" and len(t):
@@ -373,7 +390,7 @@ class RerunSink:
         self._pos = np.empty((self.block, len(self.vehicles), 3)) if self.fleet_view else None
         self._wind = np.empty((self.block, len(self.drawn), 3))
         # The filter of each drawn vehicle (layout.estimate_rows), and whether it ran at that tick.
-        self._est = np.empty((self.block, len(self.drawn), 12 + rec.EKF_N))
+        self._est = np.empty((self.block, len(self.drawn), L.ESTIMATE_WIDTH))
         self._sensed = np.zeros((self.block, len(self.drawn)), dtype=bool)
         self._n = 0
         self._pending_events: list[tuple[float, str, str]] = []
