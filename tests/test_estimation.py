@@ -255,6 +255,20 @@ def test_the_recording_shows_the_estimate_beside_the_truth(tmp_path):
     sigma = result.estimate_sigma[:, 6]
     assert np.allclose(band, np.column_stack([result.estimate[:, 0] - sigma, result.estimate[:, 0] + sigma]))
     assert np.all(sigma > 0) and np.all(sigma < 1.0)
+    # The biases: the sensors' true ones and the filter's, within 4σ of each other once it settled
+    # (the vertical accelerometer bias sits near 3.7σ over this 2 s run); 5σ off is caught.
+    settled = result.t >= result.t[-1] / 2
+    for panel, e0, t0, ks, scale, _unit in L.BIAS_SERIES:
+        _t, truth = series(path, f"{panel}/actual")
+        _t, est = series(path, f"{panel}/estimate")
+        _t, band = series(path, f"{panel}/estimate_1sigma")
+        j = e0 - L.E_BIAS
+        assert np.allclose(truth, result.bias_true[:, j : j + 3] * scale), panel
+        assert np.allclose(est, result.bias_estimate[:, j : j + 3] * scale), panel
+        sig = result.estimate_sigma[:, list(ks)] * scale
+        assert np.allclose(band, np.stack([est - sig, est + sig], axis=2).reshape(-1, 6)), panel
+        assert np.all(np.abs(truth - est)[settled] < 4 * sig[settled]), panel
+        assert not np.any(np.abs(truth + 5 * sig - est)[settled] < 4 * sig[settled]), panel
 
 
 def test_the_figure_draws_the_estimate_and_names_its_error(tmp_path, monkeypatch):

@@ -78,6 +78,16 @@ def test_offline_series_equal_the_simulated_values(paper_rrd, paper_result):
     assert ["step commands applied"] in text
 
 
+def test_the_paper_recording_has_the_velocity_truth_and_no_filter(paper_rrd, paper_result):
+    """No sensors on the paper airframe: vx, vy truth only; no estimate, no bias values."""
+    assert np.array_equal(series(paper_rrd, "plots/vx/actual")[1], paper_result.state[:, 3])
+    assert np.array_equal(series(paper_rrd, "plots/vy/actual")[1], paper_result.state[:, 4])
+    assert paper_result.bias_true is None and paper_result.bias_estimate is None
+    for entity in ("plots/vx/estimate", "plots/gyro_bias/actual", "plots/gyro_bias/estimate",
+                   "plots/accel_bias/actual", "plots/accel_bias/estimate_1sigma"):
+        assert series(paper_rrd, entity)[1].size == 0, entity
+
+
 def test_world_is_ned_and_the_airframe_is_quad_plus(paper_rrd):
     _t, vc = component(paper_rrd, "world", "ViewCoordinates:xyz")
     import rerun as rr
@@ -180,8 +190,9 @@ def test_the_default_blueprint_is_saved_with_the_recording(paper_rrd):
         origins.update(v[0] for v in d.get("ViewBlueprint:space_origin", []))
         names.update(v[0] for v in d.get("ContainerBlueprint:display_name", []))
     assert "Figure 1" in names
+    assert {"Figure 1", "velocity, biases"} <= names
     assert {"world", "events", "plots/roll", "plots/pitch", "plots/yaw", "plots/x", "plots/y",
-            "plots/zdot", "plots/rotor_speeds", "plots/thrust", "plots/moments",
+            "plots/zdot", "plots/vx", "plots/vy", "plots/gyro_bias", "plots/accel_bias", "plots/rotor_speeds", "plots/thrust", "plots/moments",
             "plots/pid/roll", "plots/pid/zvel"} <= origins
 
 

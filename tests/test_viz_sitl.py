@@ -68,12 +68,14 @@ def test_the_live_recording_shows_the_estimate_beside_the_truth_with_its_1sigma_
     sim = sim_mod.Simulator(sim_mod.SimOptions(config=realistic(), start_altitude_m=5.0), [])
     sink = RerunSink("save", path, block=10)
     sim.sinks.append(sink)
-    x_est, sig_x = [], []
+    x_est, sig_x, bias_true, bias_est = [], [], [], []
     for _ in range(60):
         sim.step()
         a = sim.fleet.aux[0]
         x_est.append(a[rec.EO_X])
         sig_x.append(np.sqrt(a[rec.EK_P0 + 6 * (rec.EKF_N + 1)]))
+        bias_true.append(a[rec.SN_BG_X : rec.SN_BA_Z + 1].copy())
+        bias_est.append(a[rec.EK_BGX : rec.EK_BAZ + 1].copy())
     sink.close()
     assert sink.error is None
     names = entities(path)
@@ -85,6 +87,19 @@ def test_the_live_recording_shows_the_estimate_beside_the_truth_with_its_1sigma_
     assert np.array_equal(x, x_est) and not np.array_equal(x, truth)
     assert band.shape == (60, 2) and np.allclose(band[:, 1] - band[:, 0], 2 * np.array(sig_x))
     assert np.all(band[:, 0] < x) and np.all(x < band[:, 1])
+    for ch in ("vx", "vy"):
+        assert series(path, f"plots/{ch}/estimate")[1].shape == (60,)
+        assert series(path, f"plots/{ch}/estimate_1sigma")[1].shape == (60, 2)
+    # The biases: the sensors' true ones beside the filter's, gyro in deg/s, accelerometer in m/s².
+    bias_true, bias_est = np.array(bias_true), np.array(bias_est)
+    for j, (panel, scale) in enumerate((("plots/gyro_bias", np.degrees(1.0)), ("plots/accel_bias", 1.0))):
+        _t, truth = series(path, f"{panel}/actual")
+        _t, est = series(path, f"{panel}/estimate")
+        _t, band = series(path, f"{panel}/estimate_1sigma")
+        assert np.allclose(truth, bias_true[:, 3 * j : 3 * j + 3] * scale), panel
+        assert np.allclose(est, bias_est[:, 3 * j : 3 * j + 3] * scale), panel
+        assert band.shape == (60, 6) and np.all(band[:, 0::2] < band[:, 1::2]), panel
+        assert np.all(np.abs(truth[-1] - est[-1]) < 4 * (band[-1, 1::2] - band[-1, 0::2]) / 2), panel
 
     paper = tmp_path / "paper.rrd"
     sim = sim_mod.Simulator(sim_mod.SimOptions(start_altitude_m=5.0), [])
@@ -94,3 +109,7 @@ def test_the_live_recording_shows_the_estimate_beside_the_truth_with_its_1sigma_
         sim.step()
     sink.close()
     assert series(paper, "plots/x/actual")[1].size == 20 and series(paper, "plots/x/estimate")[1].size == 0
+    assert series(paper, "plots/vx/actual")[1].size == 20
+    for panel in ("gyro_bias", "accel_bias"):
+        for kind in ("actual", "estimate", "estimate_1sigma"):
+            assert series(paper, f"plots/{panel}/{kind}")[1].size == 0, (panel, kind)
