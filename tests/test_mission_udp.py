@@ -9,6 +9,9 @@ import pytest
 pytestmark = pytest.mark.network
 
 
+# A mission client that is not in lockstep keeps up with the simulator's clock only with a core of its
+# own: at --speed 10 and max, a busy machine delays its setpoints by ticks (exclusive: tests/conftest.py).
+@pytest.mark.exclusive
 @pytest.mark.parametrize("speed", ["1", "10", "max"])
 def test_paper_mission_over_udp_matches_the_offline_run(tmp_path, speed):
     out = tmp_path / f"paper-{speed}"
