@@ -220,8 +220,8 @@ class Simulator:
         v.mission = MissionExecutor(v, ob.mission_list, tel.to_ned)
         v.geofence = Geofence(v, ob.mission_list, tel.to_ned)
         v.rally = Rally(v, ob.mission_list, tel.to_ned)
-        ob.reported = (v.mode, v.armed)
-        ob.status = rec.STATUS_OK
+        if not ob.reported:  # at start; after a reboot, what changed from the announced is announced
+            ob.reported = (v.mode, v.armed)
 
     def reboot(self, i: int) -> None:
         """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: back to the start condition, with the stored
