@@ -61,7 +61,7 @@ class BatteryFailsafe:
 
     def update(self, t: float) -> None:
         v = self.v
-        if not v.armed or v.row[rec.K_BATT_CAP] <= 0.0:
+        if v.row[rec.K_BATT_CAP] <= 0.0 or not v.armed:  # (the cheaper test first: most have no battery)
             self._below_since = None
             return
         p = pack(v)

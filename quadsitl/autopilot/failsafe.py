@@ -34,12 +34,15 @@ RCL_EXCEPT = {0: (Activity.MISSION,), 1: (Activity.HOLD, Activity.TAKEOFF, Activ
 DLL_EXCEPT = {0: (Activity.MISSION,), 1: (Activity.HOLD,), 2: (Activity.OFFBOARD,)}
 
 
+NEVER = -math.inf  # the time of what was never heard
+
+
 class Failsafe:
     """The two link failsafes of one vehicle."""
 
     def __init__(self, vehicle) -> None:
         self.v = vehicle
-        self.gcs_t = -math.inf  # when the GCS was last heard (-inf: never)
+        self.gcs_t = NEVER  # when the GCS was last heard
         self.manual_lost = False
         self.gcs_lost = False
         self._was_armed = False
@@ -70,10 +73,13 @@ class Failsafe:
         if not self._was_armed:
             self._was_armed = True
             self._lost_at_arming = not manual.fresh(t)
-        if manual.fresh(t):
-            self._lost_at_arming = False
-        self._watch_manual(t)
-        self._watch_gcs(t)
+        # What was never heard cannot be lost: most vehicles fly with no sticks, or no GCS link.
+        if manual.first_source is not None or self.manual_lost:
+            if manual.fresh(t):
+                self._lost_at_arming = False
+            self._watch_manual(t)
+        if self.gcs_t != NEVER or self.gcs_lost:
+            self._watch_gcs(t)
         if self._pending is not None and t >= self._pending[0] - 1e-9:
             _, action, cause = self._pending
             self._pending = None

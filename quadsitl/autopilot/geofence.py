@@ -89,6 +89,7 @@ class Geofence:
         self.last_breach: str | None = None
         self._status_t = -math.inf
         self._parsed: tuple[object, list[Zone], str | None] = (None, [], None)
+        self._enabled: tuple = (None, None, None, False)  # (config, fence list, command, enabled)
 
     @property
     def _px4(self) -> bool:
@@ -104,11 +105,20 @@ class Geofence:
         return self._parsed[1], self._parsed[2]
 
     def enabled(self) -> bool:
-        g = self.v.config.geofence
+        # Asked every tick: worked out again only when what it reads changed (a Config and an
+        # uploaded list are replaced, never changed in place).
+        cfg, items, by_command = self.v.config, self.protocol.lists[FENCE], self.enabled_by_command
+        known = self._enabled
+        if known[0] is cfg and known[1] is items and known[2] is by_command:
+            return known[3]
+        g = cfg.geofence
         if self._px4:
             zones, _ = self.zones()
-            return g.action != 0 and bool(zones or g.max_hor_m > 0 or g.max_ver_m > 0)
-        return self.enabled_by_command if self.enabled_by_command is not None else bool(g.enable)
+            on = g.action != 0 and bool(zones or g.max_hor_m > 0 or g.max_ver_m > 0)
+        else:
+            on = by_command if by_command is not None else bool(g.enable)
+        self._enabled = (cfg, items, by_command, on)
+        return on
 
     def breached(self) -> str | None:
         """Which fence the vehicle is outside now, or None."""

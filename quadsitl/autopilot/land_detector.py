@@ -52,25 +52,25 @@ class LandDetector:
 
     def __init__(self, landed: bool) -> None:
         self.landed = landed
-        self._since: float | None = None  # when the landed conditions last began to hold
+        self.since: float | None = None  # when the landed conditions last began to hold (None: they do not)
 
     def update(self, t: float, quiet: bool, trigger_s: float) -> bool:
         """quiet: all landed conditions hold now. Returns whether `landed` changed."""
         was = self.landed
         if not quiet:
-            self._since = None
+            self.since = None
             self.landed = False
         else:
-            if self._since is None:
-                self._since = t
-            if t - self._since >= trigger_s - 1e-9:
+            if self.since is None:
+                self.since = t
+            if t - self.since >= trigger_s - 1e-9:
                 self.landed = True
         return self.landed != was
 
     def force(self, landed: bool) -> None:
         """Set the state outright (disarmed on the ground; a reset)."""
         self.landed = landed
-        self._since = None
+        self.since = None
 
 
 def quiet(limits: Limits, vz: float, vxy: float, thrust_n: float, low_thrust: float) -> bool:

@@ -30,7 +30,7 @@ from quadsitl.autopilot.geofence import Geofence
 from quadsitl.autopilot.health import Health
 from quadsitl.autopilot.mission_exec import MissionExecutor
 from quadsitl.autopilot.mission_protocol import Item, MissionProtocol
-from quadsitl.autopilot.modes import PERSONALITIES
+from quadsitl.autopilot.modes import PERSONALITIES, Activity
 from quadsitl.autopilot.param_files import ParamStorage
 from quadsitl.autopilot.params_protocol import ParamTable
 from quadsitl.autopilot.rally import Rally
@@ -42,6 +42,7 @@ from quadsitl.autopilot.vehicle import Vehicle
 M = mavlink
 COMPID = M.MAV_COMP_ID_AUTOPILOT1
 VEHICLE_SPACING_M = 2.0  # with --count N, vehicle i starts i·2 m east of the first
+_ORBIT = Activity.ORBIT  # (a module name: reading it from the Enum class costs ≈ 0.1 µs, asked per vehicle and tick)
 # STATUSTEXT is ASCII on the wire: ground stations (MAVProxy among them) garble anything else.
 _ASCII = str.maketrans({"≥": ">=", "≤": "<=", "·": "*", "°": " deg", "²": "^2", "³": "^3", "±": "+/-",
                         "−": "-", "→": "->", "×": "x", "…": "...", "–": "-", "—": "-"})
@@ -490,15 +491,21 @@ class Simulator:
     def _send_mission_news(self) -> None:
         """MISSION_CURRENT and MISSION_ITEM_REACHED from the mission executors, ORBIT_EXECUTION_STATUS
         from an orbit and FENCE_STATUS from the geofence, to every link."""
+        # Asked every tick, for every vehicle: most ticks there is no news, so look before building.
+        fences = self.personality.name == "ardupilot"  # (PX4 has no FENCE_STATUS stream)
         for ob in self.onboard:
             v = ob.vehicle
-            news, v.mission.outbox = v.mission.outbox, []
-            status = v.orbit.status_message(self.t, ob.telemetry)  # ORBIT_EXECUTION_STATUS while orbiting
-            if status is not None:
-                news.append(status)
-            fence = v.geofence.status_message(self.t) if v.geofence is not None else None
-            if fence is not None:  # FENCE_STATUS while a fence is enabled (ardupilot)
-                news.append(fence)
+            news = v.mission.outbox
+            if news:
+                v.mission.outbox = []
+            if v.activity is _ORBIT:  # ORBIT_EXECUTION_STATUS while orbiting
+                status = v.orbit.status_message(self.t, ob.telemetry)
+                if status is not None:
+                    news = [*news, status]
+            if fences and v.geofence is not None:  # FENCE_STATUS while a fence is enabled
+                fence = v.geofence.status_message(self.t)
+                if fence is not None:
+                    news = [*news, fence]
             for msg in news:
                 for link in self.links:
                     self._send_safely(link, lambda m=msg: m, v.sysid)

@@ -41,6 +41,14 @@ REJECT_REPORT_S = 1.0  # at most one STATUSTEXT per second about rejected setpoi
 Emit = Callable[[int, str], None]  # (MAV_SEVERITY, text)
 
 
+# The activities as module names for the tick's dispatch: reading an Enum's member from its class
+# costs ≈ 0.1 µs, and the tick of every vehicle reads several.
+_OFFBOARD, _HOLD, _TAKEOFF, _RTL, _LAND, _MISSION, _ORBIT = (
+    Activity.OFFBOARD, Activity.HOLD, Activity.TAKEOFF, Activity.RTL, Activity.LAND, Activity.MISSION,
+    Activity.ORBIT)
+_NEEDS_POSITION = (_HOLD, _RTL, _MISSION, _TAKEOFF)  # (a tuple: an Enum hashes slowly)
+
+
 class Vehicle:
     """Autopilot logic for vehicle `index` of `fleet`, reporting as `sysid`."""
 
@@ -48,6 +56,7 @@ class Vehicle:
                  emit: Emit) -> None:
         self.fleet = fleet
         self.i = index
+        self._ws = self._row = None  # the record the row view is of, and the view (row)
         self.sysid = sysid
         self.p = personality
         self.emit = emit
@@ -88,7 +97,12 @@ class Vehicle:
     # --- views ---------------------------------------------------------------------------
     @property
     def row(self):
-        return self.fleet.ws[self.i]
+        # A view made once per record (Fleet.ws is replaced only when the fleet grows): the
+        # autopilot reads its row many times a tick.
+        ws = self.fleet.ws
+        if ws is not self._ws:
+            self._ws, self._row = ws, ws[self.i]
+        return self._row
 
     @property
     def nav(self):
@@ -110,7 +124,7 @@ class Vehicle:
 
     @property
     def armed(self) -> bool:
-        return self.fleet.armed(self.i)
+        return bool(self.row[rec.S_ARMED])  # (Fleet.armed, without a call: read several times a tick)
 
     @property
     def landed(self) -> bool:
@@ -399,17 +413,17 @@ class Vehicle:
         self._check_position(t)
         self.ekf_failsafe.update(t)
         act = self.activity
-        if act is Activity.OFFBOARD:
+        if act is _OFFBOARD:
             if self.setpoint is not None and not self._stale and self._expired(t):
                 self._setpoint_lost(t)
             elif isinstance(self.setpoint, sp.PositionSetpoint) and self.setpoint.yaw_rate \
                     and not self._stale:
                 w[rec.C_PSI] = math.remainder(w[rec.C_PSI] + self.setpoint.yaw_rate * dt, 2 * math.pi)
             self._fly_leg(dt)
-        elif act is Activity.HOLD:
+        elif act is _HOLD:
             if not self.manual.fly(t, dt):
                 self._fly_leg(dt)
-        elif act is Activity.TAKEOFF:
+        elif act is _TAKEOFF:
             self._fly_leg(dt, climb=self._takeoff_speed())
             if abs(self.nav[rec.Z] - self._takeoff_z) < TAKEOFF_DONE_M:
                 self.emit(mavlink.MAV_SEVERITY_INFO, "Takeoff complete")
@@ -421,13 +435,13 @@ class Vehicle:
                     self.setpoint = None
                     self._leg = None
                     sp.hold_here(w, z=self._takeoff_z)
-        elif act is Activity.RTL:
+        elif act is _RTL:
             self._rtl_step(t, dt)
-        elif act is Activity.LAND:
+        elif act is _LAND:
             self._land_step(t, dt)
-        elif act is Activity.MISSION:
+        elif act is _MISSION:
             self.mission.step(t, dt)
-        elif act is Activity.ORBIT:
+        elif act is _ORBIT:
             self.orbit.step(t, dt)
 
     def _auto_speeds(self) -> tuple[float, float, float]:
@@ -484,9 +498,8 @@ class Vehicle:
         """PX4 1.15 without a position (no GNSS fused for EKF2_NOAID_TOUT): the auto modes cannot
         run, their fallback RTL cannot either, and the failsafe descends (commander failsafe.cpp
         checkModeFallback; framework.cpp says "Failsafe activated"). Descend reports as AUTO_LAND."""
-        needs_position = (Activity.HOLD, Activity.RTL, Activity.MISSION, Activity.TAKEOFF)
-        if (self.p.name != "px4" or not self.armed or self.landed or self.activity not in needs_position
-                or not rd.gnss_lost(self.fleet, self.i)):
+        if (self.p.name != "px4" or self.activity not in _NEEDS_POSITION or self.landed
+                or not rd.gnss_lost(self.fleet, self.i) or not self.armed):
             return
         self.emit(mavlink.MAV_SEVERITY_CRITICAL, "Failsafe activated")
         self._enter(self.p.mode(self.p.land_mode), t)
@@ -535,8 +548,9 @@ class Vehicle:
         elif not contact:
             self._descent_m_s = float(w[rec.VZ])
         self._in_contact = contact
-        if not self.armed:
-            self.detector.force(contact)
+        detector = self.detector
+        if not w[rec.S_ARMED]:
+            detector.force(contact)
             return
         limits, low = self._ground_limits()
         thrust = float(w[rec.U_T])  # in flight the thrust alone says "not quiet": read the rest only then
@@ -547,8 +561,10 @@ class Vehicle:
             # leaves it out (MulticopterLandDetector: v_xy_valid).
             speed = 0.0 if rd.gnss_lost(self.fleet, self.i) else math.hypot(nav[rec.VX], nav[rec.VY])
             quiet = ld.quiet(limits, nav[rec.VZ], speed, thrust, low)
-        if self.detector.update(t, quiet, limits.trigger_s):
-            if self.detector.landed:
+        # In flight, not quiet and not timing a touchdown: the detector has nothing to change.
+        if (quiet or detector.landed or detector.since is not None) and \
+                detector.update(t, quiet, limits.trigger_s):
+            if detector.landed:
                 self._landed_t = t
                 self.emit(mavlink.MAV_SEVERITY_INFO, "Landing detected")
                 if self.activity is Activity.HOLD:
@@ -556,7 +572,7 @@ class Vehicle:
             else:
                 self._taken_off = True
                 self._landed_t = None
-        if self.detector.landed:
+        if detector.landed:
             self._auto_disarm(t)
         elif self.p.crash_check:
             self._check_crash(w, t, dt)
