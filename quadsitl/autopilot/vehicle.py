@@ -75,6 +75,7 @@ class Vehicle:
         # The ground, as the autopilot infers it (land_detector.py), and as the physics has it.
         self.detector = ld.LandDetector(landed=fleet.landed(index))
         self._limits: tuple[Config, tuple[ld.Limits, float]] | None = None  # _ground_limits' cache
+        self._watching: tuple = (None, (True, True, True))  # _watchers' cache: (config, its answer)
         self._crash = ld.CrashCheck()
         self._in_contact = fleet.landed(index)
         self._descent_m_s = 0.0  # vertical speed on the last tick before touchdown
@@ -405,13 +406,17 @@ class Vehicle:
     def update(self, t: float, dt: float) -> None:
         """Advance the mode logic to time t, before the physics step from t to t + dt."""
         w = self.row
+        battery, position, ekf = self._watchers()
         self._watch_ground(w, t, dt)
         self.failsafe.update(t)
         if self.geofence is not None:
             self.geofence.update(t)
-        self.battery.update(t)
-        self._check_position(t)
-        self.ekf_failsafe.update(t)
+        if battery:
+            self.battery.update(t)
+        if position:
+            self._check_position(t)
+        if ekf:
+            self.ekf_failsafe.update(t)
         act = self.activity
         if act is _OFFBOARD:
             if self.setpoint is not None and not self._stale and self._expired(t):
@@ -443,6 +448,21 @@ class Vehicle:
             self.mission.step(t, dt)
         elif act is _ORBIT:
             self.orbit.step(t, dt)
+
+    def _watchers(self) -> tuple[bool, bool, bool]:
+        """Which of the watchers that only some configurations need can act: the battery's (a
+        battery modelled), the position's (PX4 with sensors: the fix can be lost) and the EKF
+        failsafe's (ArduCopter with sensors). Worked out again when the configuration changes, and
+        on that tick every watcher runs, so that one switched off leaves nothing half-done."""
+        cfg = self.fleet.configs[self.i]
+        found = self._watching
+        if found[0] is cfg:
+            return found[1]
+        w = self.row
+        sensed = w[rec.K_SENSORS] != 0.0
+        self._watching = (cfg, (w[rec.K_BATT_CAP] > 0.0, self.p.name == "px4" and sensed,
+                                self.p.name == "ardupilot" and sensed))
+        return True, True, True
 
     def _auto_speeds(self) -> tuple[float, float, float]:
         """Horizontal, climb and descent speed of auto flight: MPC_XY_CRUISE, MPC_Z_V_AUTO_UP/DN
