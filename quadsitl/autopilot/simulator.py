@@ -15,6 +15,7 @@ import struct
 import unicodedata
 from collections import Counter
 from dataclasses import dataclass, field
+from operator import attrgetter
 from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -42,6 +43,7 @@ from quadsitl.autopilot.vehicle import Vehicle
 M = mavlink
 COMPID = M.MAV_COMP_ID_AUTOPILOT1
 VEHICLE_SPACING_M = 2.0  # with --count N, vehicle i starts i·2 m east of the first
+_MODE = attrgetter("vehicle.mode")  # an Onboard's mode now
 _ORBIT = Activity.ORBIT  # (a module name: reading it from the Enum class costs ≈ 0.1 µs, asked per vehicle and tick)
 # STATUSTEXT is ASCII on the wire: ground stations (MAVProxy among them) garble anything else.
 _ASCII = str.maketrans({"≥": ">=", "≤": "<=", "·": "*", "°": " deg", "²": "^2", "³": "^3", "±": "+/-",
@@ -174,6 +176,7 @@ class Simulator:
             self._handlers["COMMAND_ACK"] = lambda li, rx, v: self.onboard[v.i].calibration.on_command_ack(
                 rx.msg, self.t)
         self._seen = None  # (status column, armed column, modes) when last compared
+        self._flags = (None, None)  # (the fleet's record, its status…armed columns)
         self._consumed, self._not_implemented = services.ignored(opts.personality)
 
     def _stream_group(self) -> StreamGroup:
@@ -331,7 +334,9 @@ class Simulator:
         from heartbeats); the 1 Hz stream carries on unchanged."""
         # Most ticks nothing changed: one look at the status, landed and armed columns and the modes.
         ws = self.fleet.ws
-        seen = (ws[:, rec.S_STATUS : rec.S_ARMED + 1].tobytes(), [ob.vehicle.mode for ob in self.onboard])
+        if self._flags[0] is not ws:  # a view of the columns, made again only for a new record
+            self._flags = (ws, ws[:, rec.S_STATUS : rec.S_ARMED + 1])
+        seen = (self._flags[1].tobytes(), list(map(_MODE, self.onboard)))
         if seen == self._seen:
             return
         self._seen = seen
