@@ -85,6 +85,17 @@ class Failsafe:
             self._pending = None
             self.act(action, cause, t)
 
+    def idle_until(self, t: float) -> float:
+        """Until when (exclusive) update has nothing to do while the vehicle stays armed and no
+        message arrives (a message may be what is heard): the GCS link's deadline, if one was heard;
+        −inf if something is pending or lost, or sticks were ever seen (their watch is not timed)."""
+        if not self._was_armed or self._pending is not None or self.manual_lost or self.gcs_lost \
+                or self.v.manual.first_source is not None:
+            return -math.inf
+        if self.gcs_t == NEVER:
+            return math.inf
+        return self.gcs_t + self.v.config.failsafe.dl_loss_s
+
     def _watch_manual(self, t: float) -> None:
         manual = self.v.manual
         lost = manual.ever_seen and t - manual.last_input_t() > manual.lost_s() + 1e-9

@@ -209,7 +209,11 @@ class Runner:
     # --- ticks -----------------------------------------------------------------------------
     def step(self) -> None:
         """The events due now, one tick, and what it sent handed to the transports."""
-        self._queue.run_due(self.sim.counters.ticks)
+        queue, ticks = self._queue, self.sim.counters.ticks
+        due = queue.next_tick()
+        if due is not None and due <= ticks:
+            queue.run_due(ticks)
+            self.sim.wake()  # an event may change any vehicle
         self.sim.step()
         self.flush()
 

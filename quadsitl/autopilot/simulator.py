@@ -354,6 +354,12 @@ class Simulator:
                 for link in self.links:
                     self._send_safely(link, lambda: ob.telemetry.heartbeat(self.t), v.sysid)
 
+    def wake(self) -> None:
+        """A driver changed something between ticks (an event of its own): every vehicle's next
+        tick runs whole (Vehicle.wake)."""
+        for ob in self.onboard:
+            ob.vehicle.wake()
+
     def announce(self) -> None:
         """A heartbeat from every vehicle at once (start-up: the vehicle speaks first)."""
         for link in self.links:
@@ -380,6 +386,7 @@ class Simulator:
             return
         for ob in self.onboard:  # what keeps the GCS link alive (failsafe.py)
             ob.vehicle.failsafe.heard(msg, self.t)
+            ob.vehicle.wake()  # (whatever the message does, every vehicle's next tick runs whole)
         if kind == "PING":
             self._reply_any(li, rx, services.ping_reply(msg))
             return

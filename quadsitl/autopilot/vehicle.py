@@ -76,6 +76,10 @@ class Vehicle:
         self.detector = ld.LandDetector(landed=fleet.landed(index))
         self._limits: tuple[Config, tuple[ld.Limits, float]] | None = None  # _ground_limits' cache
         self._watching: tuple = (None, (True, True, True))  # _watchers' cache: (config, its answer)
+        # Resting (update): until when the update has nothing to do, and what it must still see
+        # unchanged each tick: (the low-thrust level, the mode, the configuration).
+        self._rest_until = -math.inf
+        self._rest: tuple = (math.inf, None, None)
         self._crash = ld.CrashCheck()
         self._in_contact = fleet.landed(index)
         self._descent_m_s = 0.0  # vertical speed on the last tick before touchdown
@@ -406,6 +410,43 @@ class Vehicle:
     def update(self, t: float, dt: float) -> None:
         """Advance the mode logic to time t, before the physics step from t to t + dt."""
         w = self.row
+        if t < self._rest_until and w[rec.U_T] > self._rest[0] and not w[rec.S_LANDED] and w[rec.S_ARMED] \
+                and self.mode is self._rest[1] and self.activity is _HOLD and self._leg is None \
+                and self.fleet.configs[self.i] is self._rest[2]:
+            self._descent_m_s = float(w[rec.VZ])  # (the ground watch's memo, kept while resting)
+            return
+        self._rest_until = -math.inf
+        self._tick(w, t, dt)
+        self._rest_until = self._rest_horizon(t)
+
+    def wake(self) -> None:
+        """Something from outside may have changed what the next tick does (a message, an event):
+        the next update runs whole."""
+        self._rest_until = -math.inf
+
+    def _rest_horizon(self, t: float) -> float:
+        """Until when (exclusive) this vehicle's update would change nothing, as long as nothing
+        wakes it (wake) and it stays as it is now: armed, in the air, its thrust above the land
+        detector's low level, in the same mode, with the same configuration (update checks these
+        every tick). Only a vehicle holding still in Hold, with nothing to watch but the clock,
+        rests: no leg, no sticks, no fence, battery, position or EKF watcher, no crash check, the
+        land detector idle; the link failsafes say until when they have nothing to do."""
+        if self.activity is not _HOLD or self._leg is not None or self.p.crash_check \
+                or self.manual.first_source is not None or self._in_contact:
+            return -math.inf
+        detector = self.detector
+        if detector.landed or detector.since is not None or any(self._watching[1]):
+            return -math.inf
+        if self.geofence is not None and self.geofence.enabled():
+            return -math.inf
+        cfg = self.fleet.configs[self.i]
+        if self._watching[0] is not cfg:
+            return -math.inf
+        self._rest = (self._ground_limits()[1], self.mode, cfg)
+        return self.failsafe.idle_until(t)
+
+    def _tick(self, w, t: float, dt: float) -> None:
+        """update's work: the watchers, then the activity's tick."""
         battery, position, ekf = self._watchers()
         self._watch_ground(w, t, dt)
         self.failsafe.update(t)

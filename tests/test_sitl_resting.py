@@ -1,0 +1,55 @@
+"""A vehicle holding still in Hold, with nothing to watch but the clock, rests: its autopilot tick
+is skipped until its next deadline (the GCS link's loss), until a message or an event wakes it,
+or until its mode, arming, contact, thrust or configuration changes (Vehicle.update). Resting must
+not change anything a client sees: the same flight with every tick woken (an empty event at every
+tick, through the runner's public queue) sends the very same bytes."""
+
+from __future__ import annotations
+
+from pymavlink.dialects.v20 import ardupilotmega as M
+
+from quadsitl.autopilot.runner import Callback, Runner
+from quadsitl.autopilot.simulator import SimOptions, Simulator
+from quadsitl.core.params import paper
+from quadsitl.mavlink.protocol import Link
+
+PEER = ("127.0.0.1", 14550)
+TICKS = 3000  # 30 s at 100 Hz: the GCS heard at 1 s, lost at 11 s, then the return
+
+
+def _flight(wake_every_tick: bool, gcs_heard_tick: int = 100) -> tuple[bytes, list[str]]:
+    """Every byte both links send, and the mode at each simulated second: a vehicle hovering in
+    Hold at 5 m (PX4, NAV_DLL_ACT 2: Return on data-link loss) hears one GCS heartbeat, then none."""
+    config = paper().replace_param("NAV_DLL_ACT", 2)
+    sim = Simulator(SimOptions(start_altitude_m=5.0, config=config), [Link("gcs"), Link("api")])
+    sent: list[bytes] = []
+    runner = Runner(sim, [Callback(lambda d, a: sent.append(d)), Callback(lambda d, a: sent.append(d))])
+    mav = M.MAVLink(None, 255, 190)
+    for li in range(2):  # each link's peer: not a GCS (MAV_TYPE_ONBOARD_CONTROLLER)
+        runner.receive(li, M.MAVLink_heartbeat_message(18, 8, 0, 0, 0, 3).pack(mav), PEER)
+    if wake_every_tick:
+        for k in range(TICKS):
+            runner.at(k * sim.dt, lambda: None)
+    modes = []
+    for k in range(TICKS):
+        if k == gcs_heard_tick:
+            runner.receive(0, M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(mav), PEER)
+        if k % 100 == 0:
+            modes.append(sim.vehicles[0].mode.name)
+        runner.step()
+    return b"".join(sent), modes
+
+
+def test_a_resting_vehicle_sends_what_a_woken_one_sends_and_its_failsafe_fires_on_time():
+    rested, modes = _flight(wake_every_tick=False)
+    woken, woken_modes = _flight(wake_every_tick=True)
+    assert modes[1:11] == ["AUTO_LOITER"] * 10  # holding still: where a vehicle rests
+    assert "AUTO_RTL" in modes[12:]  # the data-link failsafe fired while it rested
+    assert modes == woken_modes
+    assert rested == woken
+
+
+def test_the_comparison_sees_a_flight_that_differs_by_one_tick():
+    rested, _ = _flight(wake_every_tick=False)
+    later, _ = _flight(wake_every_tick=True, gcs_heard_tick=101)
+    assert rested != later
