@@ -14,14 +14,16 @@ from quadsitl.core.params import paper
 from quadsitl.mavlink.protocol import Link
 
 PEER = ("127.0.0.1", 14550)
-TICKS = 3000  # 30 s at 100 Hz: the GCS heard at 1 s, lost at 11 s, then the return
+TICKS = 3000  # 30 s at 100 Hz: the GCS heard at 1 s, lost at 11 s, the return after COM_FAIL_ACT_T
 
 
-def _flight(wake_every_tick: bool, gcs_heard_tick: int = 100) -> tuple[bytes, list[str]]:
-    """Every byte both links send, and the mode at each simulated second: a vehicle hovering in
-    Hold at 5 m (PX4, NAV_DLL_ACT 2: Return on data-link loss) hears one GCS heartbeat, then none."""
+def _flight(wake_every_tick: bool, gcs_heard_tick: int = 100, count: int = 1,
+            land_second_at: int | None = None) -> tuple[bytes, list[str]]:
+    """Every byte both links send, and the modes at each simulated second: vehicles hovering
+    in Hold at 5 m (PX4, NAV_DLL_ACT 2: Return on data-link loss) hear one GCS heartbeat, then none;
+    with land_second_at, vehicle 2 is told to land at that tick."""
     config = paper().replace_param("NAV_DLL_ACT", 2)
-    sim = Simulator(SimOptions(start_altitude_m=5.0, config=config), [Link("gcs"), Link("api")])
+    sim = Simulator(SimOptions(start_altitude_m=5.0, config=config, count=count), [Link("gcs"), Link("api")])
     sent: list[bytes] = []
     runner = Runner(sim, [Callback(lambda d, a: sent.append(d)), Callback(lambda d, a: sent.append(d))])
     mav = M.MAVLink(None, 255, 190)
@@ -34,8 +36,11 @@ def _flight(wake_every_tick: bool, gcs_heard_tick: int = 100) -> tuple[bytes, li
     for k in range(TICKS):
         if k == gcs_heard_tick:
             runner.receive(0, M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(mav), PEER)
+        if k == land_second_at:
+            land = M.MAVLink_command_long_message(2, 1, M.MAV_CMD_NAV_LAND, 0, 0, 0, 0, 0, 0, 0, 0)
+            runner.receive(1, land.pack(mav), PEER)
         if k % 100 == 0:
-            modes.append(sim.vehicles[0].mode.name)
+            modes.append(sim.vehicles[0].mode.name if count == 1 else tuple(v.mode.name for v in sim.vehicles))
         runner.step()
     return b"".join(sent), modes
 
@@ -53,3 +58,12 @@ def test_the_comparison_sees_a_flight_that_differs_by_one_tick():
     rested, _ = _flight(wake_every_tick=False)
     later, _ = _flight(wake_every_tick=True, gcs_heard_tick=101)
     assert rested != later
+
+
+def test_a_message_to_one_vehicle_leaves_the_other_resting_and_both_send_what_woken_ones_send():
+    rested, modes = _flight(wake_every_tick=False, count=2, land_second_at=300)
+    woken, woken_modes = _flight(wake_every_tick=True, count=2, land_second_at=300)
+    assert modes[1:3] == [("AUTO_LOITER", "AUTO_LOITER")] * 2
+    assert modes[3:11] == [("AUTO_LOITER", "AUTO_LAND")] * 8  # vehicle 1 holds (rests) while 2 lands
+    assert modes == woken_modes
+    assert rested == woken

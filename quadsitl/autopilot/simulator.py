@@ -27,6 +27,7 @@ from quadsitl.mavlink import dialects
 from quadsitl.mavlink.protocol import Link, Received
 from quadsitl.mavlink.signing import now_timestamp
 from quadsitl.autopilot import calibration, commands, params_protocol, radio_pace, services
+from quadsitl.autopilot.failsafe import NEVER
 from quadsitl.autopilot.geofence import Geofence
 from quadsitl.autopilot.health import Health
 from quadsitl.autopilot.mission_exec import MissionExecutor
@@ -385,8 +386,11 @@ class Simulator:
         if kind is None:  # an id outside the dialect: counted by the link (rx_unknown), not acted on
             return
         for ob in self.onboard:  # what keeps the GCS link alive (failsafe.py)
-            ob.vehicle.failsafe.heard(msg, self.t)
-            ob.vehicle.wake()  # (whatever the message does, every vehicle's next tick runs whole)
+            failsafe = ob.vehicle.failsafe
+            never = failsafe.gcs_t == NEVER
+            failsafe.heard(msg, self.t)
+            if never and failsafe.gcs_t != NEVER:
+                ob.vehicle.wake()  # its link failsafe has a deadline now (a later one only delays a rest)
         if kind == "PING":
             self._reply_any(li, rx, services.ping_reply(msg))
             return
@@ -411,6 +415,7 @@ class Simulator:
         if not targets:
             self.counters.wrong_target += 1
         for v in targets:
+            v.wake()  # whatever the message does, the vehicle's next tick runs whole
             try:
                 handler(li, rx, v)
             except Exception as exc:  # a peer's message must never stop the simulator
