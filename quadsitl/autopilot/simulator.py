@@ -45,6 +45,8 @@ M = mavlink
 COMPID = M.MAV_COMP_ID_AUTOPILOT1
 VEHICLE_SPACING_M = 2.0  # with --count N, vehicle i starts i·2 m east of the first
 _MODE = attrgetter("vehicle.mode")  # an Onboard's mode now
+_ACTIVITY = attrgetter("vehicle.activity")
+_OUTBOX = attrgetter("vehicle.mission.outbox")  # its mission executor's news not yet sent
 _ORBIT = Activity.ORBIT  # (a module name: reading it from the Enum class costs ≈ 0.1 µs, asked per vehicle and tick)
 # STATUSTEXT is ASCII on the wire: ground stations (MAVProxy among them) garble anything else.
 _ASCII = str.maketrans({"≥": ">=", "≤": "<=", "·": "*", "°": " deg", "²": "^2", "³": "^3", "±": "+/-",
@@ -498,8 +500,9 @@ class Simulator:
         """The mission protocols' re-requests and timeouts, to each vehicle's mission client, and
         MISSION_CURRENT once a second of simulated time (MavlinkMissionManager's 1 Hz)."""
         for ob in self.onboard:
-            if ob.mission_peer is not None:
-                self._mission_replies(ob.vehicle, *ob.mission_peer, ob.mission_list.tick(t))
+            peer = ob.mission_peer
+            if peer is not None:
+                self._mission_replies(ob.vehicle, *peer, ob.mission_list.tick(t))
         if self.counters.ticks % self._ticks_per_s == 0:
             for ob in self.onboard:
                 ob.vehicle.mission.outbox.append(ob.vehicle.mission.current_message())
@@ -508,9 +511,13 @@ class Simulator:
     def _send_mission_news(self) -> None:
         """MISSION_CURRENT and MISSION_ITEM_REACHED from the mission executors, ORBIT_EXECUTION_STATUS
         from an orbit and FENCE_STATUS from the geofence, to every link."""
-        # Asked every tick, for every vehicle: most ticks there is no news, so look before building.
+        # Asked every tick, for every vehicle: most ticks there is no news, so look first (in C:
+        # attrgetter over the vehicles), and go through them one by one only if there is some.
         fences = self.personality.name == "ardupilot"  # (PX4 has no FENCE_STATUS stream)
-        for ob in self.onboard:
+        onboard = self.onboard
+        if not (fences or any(map(_OUTBOX, onboard)) or _ORBIT in list(map(_ACTIVITY, onboard))):
+            return
+        for ob in onboard:
             v = ob.vehicle
             news = v.mission.outbox
             if news:
