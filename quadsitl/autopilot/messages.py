@@ -285,21 +285,24 @@ class _Generated:
 
     def framer(self) -> None:
         self.emit("@njit(cache=True, error_model='numpy')",
-                  "def frames(ws, rows, consts, t_ms, t_us32, t_us, msg_ids, extras, pre, pre_sizes, sysids,",
-                  "           compid, seqs, out, ends, handover):",
+                  "def frames(ws, consts, t, msgs, vehicles, compid, pre, pre_sizes, out, ends):",
                   '    """See messages.Encoders.frames."""',
+                  "    t_ms = np.int64(np.rint(t * 1e3)) & 0xFFFFFFFF  # as messages.times(t)",
+                  "    t_us = np.int64(np.rint(t * 1e6))",
+                  "    t_us32 = t_us & 0xFFFFFFFF",
                   "    buf = np.zeros(PAYLOAD_MAX, np.uint8)",
                   "    pos = 0",
                   "    nf = 0",
                   "    nh = 0",
-                  "    for v in range(rows.shape[0]):",
-                  "        w = ws[rows[v]]",
-                  "        k = consts[rows[v]]",
-                  "        seq = np.int64(seqs[v])",
+                  "    for v in range(vehicles.shape[1]):",
+                  "        w = ws[vehicles[0, v]]",
+                  "        k = consts[vehicles[0, v]]",
+                  "        sysid = vehicles[1, v]",
+                  "        seq = vehicles[2, v]",
                   "        pos0, nf0 = pos, nf",
-                  "        handover[v] = False",
-                  "        for j in range(msg_ids.shape[0]):",
-                  "            mid = msg_ids[j]")
+                  "        vehicles[3, v] = 0",
+                  "        for j in range(msgs.shape[1]):",
+                  "            mid = msgs[0, j]")
         for n, mid in enumerate(self.compiled):
             self.emit(f"            {'if' if n == 0 else 'elif'} mid == {mid}:",
                       f"                size = payload_{mid}(w, k, t_ms, t_us32, t_us, buf)")
@@ -310,17 +313,17 @@ class _Generated:
                   "                for b in range(size):",
                   "                    buf[b] = pre[v, j, b]",
                   "            if size < 0:",
-                  "                handover[v] = True",
+                  "                vehicles[3, v] = 1",
                   "                break",
-                  "            pos = write_frame(out, pos, buf, size, seq, sysids[v], compid, mid, extras[j])",
+                  "            pos = write_frame(out, pos, buf, size, seq, sysid, compid, mid, msgs[1, j])",
                   "            ends[nf] = pos",
                   "            nf += 1",
                   "            seq = (seq + 1) & 0xFF",
-                  "        if handover[v]:",
+                  "        if vehicles[3, v]:",
                   "            pos, nf = pos0, nf0",
                   "            nh += 1",
                   "        else:",
-                  "            seqs[v] = seq",
+                  "            vehicles[2, v] = seq",
                   "    return pos, nf, nh",
                   "")
 
@@ -422,6 +425,13 @@ class Encoders:
         self.reads_constants = frozenset(m.id for m in table.messages if self._reads_constants(m))
         self.n_constants = max(1, len(table.constants))
         self._fields = {mid: getattr(self.module, f"fields_{mid}") for mid in self.ids}
+        # frames(ws, consts, t, msgs, vehicles, compid, pre, pre_sizes, out, ends) → (bytes, frames,
+        # vehicles handed back): the frames of the messages msgs[0] (crc_extras msgs[1]) for each
+        # vehicle v, whose row is ws[vehicles[0, v]] and constants consts[vehicles[0, v]], from system
+        # id vehicles[1, v] with sequence numbers from vehicles[2, v] on (advanced in place), into out,
+        # each frame's end offset in ends. pre[v, j, :pre_sizes[v, j]]: the payload of a message packed
+        # in Python (size −1: refused, skipped). vehicles[3, v] is set to 1 for a vehicle handed back
+        # (none of its frames written, its sequence number untouched).
         self.frames = self.module.frames
 
     def _reads_constants(self, m: Message) -> bool:
@@ -446,13 +456,11 @@ class Encoders:
     def warm_up(self) -> None:
         """Compile (or load from numba's cache) the framer with the argument types the streamer
         passes."""
-        ws = np.zeros((1, rec.WIDTH))
-        ids = np.array(sorted(self.compiled) or [0], dtype=np.int64)
-        out = np.zeros(len(ids) * (12 + PAYLOAD_MAX), np.uint8)
-        self.frames(ws, np.zeros(1, np.int64), np.zeros((1, self.n_constants)), 0, 0, 0, ids,
-                    np.zeros(len(ids), np.int64), np.zeros((1, len(ids), 1), np.uint8),
-                    np.full((1, len(ids)), -1, np.int64), np.ones(1, np.uint8), 1, np.zeros(1, np.uint8), out,
-                    np.zeros(len(ids), np.int64), np.zeros(1, dtype=np.bool_))
+        ids = sorted(self.compiled) or [0]
+        self.frames(np.zeros((1, rec.WIDTH)), np.zeros((1, self.n_constants)), 0.0,
+                    np.array([ids, [0] * len(ids)], np.int64), np.array([[0], [1], [0], [0]], np.int64), 1,
+                    np.zeros((1, len(ids), 1), np.uint8), np.full((1, len(ids)), -1, np.int64),
+                    np.zeros(len(ids) * (12 + PAYLOAD_MAX), np.uint8), np.zeros(len(ids), np.int64))
 
 
 _encoders: dict[str, Encoders] = {}

@@ -7,7 +7,8 @@ notion of time and one order of things within a tick:
 1. the events due at the current simulated time t, in the order they were scheduled (a datagram
    arriving, a setpoint or parameter change a script scheduled, a delayed delivery);
 2. one Simulator tick (autopilot logic at t, the compiled physics chain, telemetry at t + dt);
-3. everything the tick queued on each link handed to that link's transport.
+3. everything the tick queued on each link handed to that link's transport (or, for a burst of
+   ticks run back to back, `step(hold=True)`, once after the last of them: `flush`).
 
 A datagram received with no delay is dispatched at once and the replies it caused are flushed at
 once (a client's command is acknowledged before the next tick, as from a real autopilot whose
@@ -207,11 +208,13 @@ class Runner:
         return max(self.sim.counters.ticks, math.ceil(round(t / self.sim.dt, 9)))
 
     # --- ticks -----------------------------------------------------------------------------
-    def step(self) -> None:
-        """The events due now, one tick, and what it sent handed to the transports."""
+    def step(self, hold: bool = False) -> None:
+        """The events due now, one tick, and what it sent handed to the transports. hold: keep it
+        queued until the next flush() instead (what goes through an impaired transport excepted:
+        when it leaves decides when it arrives), so that the ticks of a burst share datagrams."""
         self._queue.run_due(self.sim.counters.ticks)
         self.sim.step()
-        self.flush()
+        self.flush(held=hold)
 
     def run(self, seconds: float | None = None, *, ticks: int | None = None,
             until: Callable[[], bool] | None = None) -> int:
@@ -224,9 +227,11 @@ class Runner:
             self.step()
         return n
 
-    def flush(self) -> None:
-        """Hand every link's queued datagrams to its transport."""
+    def flush(self, held: bool = False) -> None:
+        """Hand every link's queued datagrams to its transport (held: only an impaired one's)."""
         for link, tr in zip(self.sim.links, self.transports):
+            if not link.queued or (held and type(tr) is not ImpairedTransport):
+                continue
             if tr is None:
                 self.undelivered += len(link.datagrams_to_send())
                 continue

@@ -20,7 +20,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.mavlink.fastpack import ERRORS, frame, layout, payload_of
-from quadsitl.autopilot.messages import PAYLOAD_MAX, times
+from quadsitl.autopilot.messages import PAYLOAD_MAX
 
 if TYPE_CHECKING:
     from quadsitl.autopilot.simulator import Counters, Onboard
@@ -43,32 +43,32 @@ def payload(tel, msg_id: int, t: float) -> bytes:
 
 
 class _Due:
-    """What the framer needs of one list of due messages: ids, crc_extras, which are packed in Python."""
+    """What the framer needs of one list of due messages: ids and crc_extras (one array: the fewer
+    arrays a compiled call takes, the less it costs), which are packed in Python."""
 
-    __slots__ = ("ids", "extras", "python", "reads_constants")
+    __slots__ = ("msgs", "python", "width", "reads_constants")
 
     def __init__(self, due: tuple[int, ...], enc) -> None:
-        self.ids = np.array(due, dtype=np.int64)
-        self.extras = np.array([mavlink.mavlink_map[m].crc_extra for m in due], dtype=np.int64)
-        self.python = [j for j, m in enumerate(due) if m not in enc.compiled]
+        self.msgs = np.array([due, [mavlink.mavlink_map[m].crc_extra for m in due]], dtype=np.int64)
+        # (index in due, id, payload size) of each message packed in Python; the largest size
+        self.python = [(j, m, mavlink.mavlink_map[m].unpacker.size) for j, m in enumerate(due)
+                       if m not in enc.compiled]
+        self.width = max((size for _, _, size in self.python), default=0)
         self.reads_constants = not enc.reads_constants.isdisjoint(due)
 
 
 class _Set:
-    """Vehicles framed by one call on one link: indices, their encoders there, system ids, and the
-    framer's sequence-number and hand-over arrays."""
+    """Vehicles framed by one call on one link: their indices, their encoders there, and the
+    framer's (4, n) array of indices, system ids, sequence numbers (in and out), hand-overs (out)."""
 
-    __slots__ = ("key", "n", "rows", "encoders", "sysids", "seq_bytes", "seqs", "handover")
+    __slots__ = ("key", "n", "rows", "encoders", "vehicles")
 
     def __init__(self, rows: list[int], encoders: list, sysids: list[int]) -> None:
-        self.rows = np.array(rows, dtype=np.int64)
-        self.key = self.rows.tobytes()
+        self.rows = rows
+        self.key = tuple(rows)
         self.n = len(rows)
         self.encoders = encoders
-        self.sysids = np.array(sysids, dtype=np.uint8)
-        self.seq_bytes = bytearray(self.n)
-        self.seqs = np.frombuffer(self.seq_bytes, dtype=np.uint8)  # the same memory
-        self.handover = np.zeros(self.n, dtype=np.bool_)
+        self.vehicles = np.array([rows, sysids, [0] * self.n, [0] * self.n], dtype=np.int64).reshape(4, self.n)
 
 
 class Streamer:
@@ -110,14 +110,14 @@ class Streamer:
 
     def _send(self, link, vehicles: _Set, due: tuple[int, ...], tick: _Tick) -> None:
         encs = vehicles.encoders
-        seqs = _SEQ[encs[0].seq] if vehicles.n == 1 else bytes([e.seq for e in encs])
+        seqs = encs[0].seq if vehicles.n == 1 else bytes([e.seq for e in encs])
         key = (vehicles.key, due, seqs)
         run = tick.runs.get(key)
         if run is None:  # once per tick for every link whose sequence numbers are these
             run = tick.runs[key] = self._frame(vehicles, due, seqs, tick)
         buf, ends, after, refused = run
         if vehicles.n == 1:
-            encs[0].seq = after[0]
+            encs[0].seq = after
         else:
             for e, s in zip(encs, after):
                 e.seq = s
@@ -127,28 +127,35 @@ class Streamer:
         if ATTITUDE in due:
             self.attitude_sent_t = tick.t
 
-    def _frame(self, vehicles: _Set, due: tuple[int, ...], seqs: bytes, tick: _Tick):
-        """(frames, their end offsets, the sequence numbers after them, messages refused)."""
+    def _frame(self, vehicles: _Set, due: tuple[int, ...], seqs: int | bytes, tick: _Tick):
+        """(frames, their end offsets, the sequence number(s) after them, messages refused)."""
         d = self._due.get(due)
         if d is None:
             d = self._due[due] = _Due(due, self.enc)
-        rows, after, handover = vehicles.rows, vehicles.seqs, vehicles.handover
-        vehicles.seq_bytes[:] = seqs
+        arr = vehicles.vehicles
+        if vehicles.n == 1:
+            arr[2, 0] = seqs
+        else:
+            arr[2] = list(seqs)
         need = vehicles.n * len(due)
         if len(self._ends) < need:
             self._out = np.zeros(need * (12 + PAYLOAD_MAX), dtype=np.uint8)
             self._ends = np.zeros(need, dtype=np.int64)
-        pre, pre_sizes = self._python_payloads(rows, due, d, tick) if d.python else (_NO_PAYLOADS, _NO_SIZES)
+        if d.python:
+            pre, pre_sizes, refusals = self._python_payloads(vehicles.rows, d, tick)
+        else:
+            pre, pre_sizes, refusals = _NO_PAYLOADS, _NO_SIZES, None
         nbytes, nframes, handed = self.enc.frames(
-            tick.reported_ws(), rows, tick.constants(self) if d.reads_constants else self._consts,
-            *tick.times(), d.ids, d.extras, pre, pre_sizes, vehicles.sysids, COMPID, after, self._out,
-            self._ends, handover)
+            tick.reported_ws(), tick.constants(self) if d.reads_constants else self._consts, tick.t, d.msgs,
+            arr, COMPID, pre, pre_sizes, self._out, self._ends)
         buf, ends = self._out[:nbytes].tobytes(), self._ends[:nframes].tolist()
-        refused = int((pre_sizes[~handover][:, d.python] < 0).sum()) if d.python else 0
+        refused = 0
+        if refusals is not None:  # those of the vehicles handed back are counted below
+            refused = sum(r for r, h in zip(refusals, arr[3].tolist()) if not h)
         if handed:  # a value the compiled framer cannot vouch for: the scalar encoders judge
             parts = [buf]
-            for v in np.flatnonzero(handover).tolist():
-                vi, sysid, seq = int(rows[v]), int(vehicles.sysids[v]), int(after[v])
+            for v in np.flatnonzero(arr[3]).tolist():
+                vi, sysid, seq = (int(x) for x in arr[:3, v])
                 for msg_id in due:
                     data = tick.payload(vi, msg_id)
                     if data is None:
@@ -157,27 +164,32 @@ class Streamer:
                     parts.append(frame(msg_id, data, seq, sysid, COMPID))
                     ends.append(ends[-1] + len(parts[-1]) if ends else len(parts[-1]))
                     seq = (seq + 1) & 0xFF
-                after[v] = seq
+                arr[2, v] = seq
             buf = b"".join(parts)
-        return buf, ends, list(vehicles.seq_bytes), refused
+        return buf, ends, int(arr[2, 0]) if vehicles.n == 1 else arr[2].tolist(), refused
 
-    def _python_payloads(self, rows: np.ndarray, due: tuple[int, ...], d: _Due, tick: _Tick):
+    def _python_payloads(self, vis: list[int], d: _Due, tick: _Tick):
         """The payloads of the due messages the framer does not compute, for each vehicle (size −1:
-        refused), as the (vehicles, due, bytes) matrix it reads."""
-        n = len(rows)
-        size = max(mavlink.mavlink_map[due[j]].unpacker.size for j in d.python)
-        pre = np.zeros((n, len(due), size), dtype=np.uint8)
-        sizes = np.zeros((n, len(due)), dtype=np.int64)
-        vis = rows.tolist()
-        for j in d.python:
-            msg_id = due[j]
-            width = mavlink.mavlink_map[msg_id].unpacker.size
+        refused), as the (vehicles, due, bytes) matrix it reads, and each vehicle's refusals."""
+        n = len(vis)
+        pre = np.zeros((n, d.msgs.shape[1], d.width), dtype=np.uint8)
+        sizes = np.zeros((n, d.msgs.shape[1]), dtype=np.int64)
+        refusals = [0] * n
+        for j, msg_id, width in d.python:
             blobs = [tick.payload(vi, msg_id) for vi in vis]
+            if n == 1:  # one vehicle: its payload as it is (most of the time, quadsitl sim)
+                if blobs[0] is not None:
+                    pre[0, j, :width] = np.frombuffer(blobs[0], dtype=np.uint8)
+                sizes[0, j] = width if blobs[0] is not None else -1
+                refusals[0] += blobs[0] is None
+                continue
             zero = bytes(width)
             pre[:, j, :width] = np.frombuffer(b"".join(zero if b is None else b for b in blobs),
                                               dtype=np.uint8).reshape(n, width)
             sizes[:, j] = [width if b is not None else -1 for b in blobs]
-        return pre, sizes
+            for v, b in enumerate(blobs):
+                refusals[v] += b is None
+        return pre, sizes, refusals
 
     def _followers(self, li: int, link, group) -> tuple[int, _Set, list[int]]:
         """(group version, the vehicles on the link's shared timers, the indices of the others),
@@ -198,38 +210,32 @@ class Streamer:
         key = (li, vi)
         found = self._singles.get(key)
         sysid = self.onboard[vi].vehicle.sysid
-        if found is None or int(found.sysids[0]) != sysid:
+        if found is None or int(found.vehicles[1, 0]) != sysid:
             found = self._singles[key] = _Set([vi], link.encoders([sysid], COMPID), [sysid])
         return found
 
 
-_SEQ = [bytes((s,)) for s in range(256)]
 _NO_PAYLOADS = np.zeros((1, 1, 1), dtype=np.uint8)
 _NO_SIZES = np.full((1, 1), -1, dtype=np.int64)
 
 
 class _Tick:
-    """What one tick's telemetry computes once for every link: the times, the vehicle constants,
+    """What one tick's telemetry computes once for every link: the reported rows, the vehicle constants,
     the payloads packed in Python (None where a value cannot be carried), the runs of frames."""
 
-    __slots__ = ("streamer", "t", "payloads", "runs", "_constants", "_times", "_ws")
+    __slots__ = ("streamer", "t", "payloads", "runs", "_constants", "_ws")
 
     def __init__(self, streamer: Streamer, t: float) -> None:
         self.streamer, self.t = streamer, t
         self.payloads: dict[tuple[int, int], bytes | None] = {}
         self.runs: dict[tuple, tuple] = {}
-        self._constants = self._times = self._ws = None
+        self._constants = self._ws = None
 
     def reported_ws(self) -> np.ndarray:
         """The rows as the autopilots report them (Fleet.reported_ws), once per tick."""
         if self._ws is None:
             self._ws = self.streamer.fleet.reported_ws()
         return self._ws
-
-    def times(self) -> tuple[int, int, int]:
-        if self._times is None:
-            self._times = times(self.t)
-        return self._times
 
     def constants(self, streamer: Streamer) -> np.ndarray:
         if self._constants is None:

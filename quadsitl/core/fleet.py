@@ -202,6 +202,8 @@ class Fleet:
         """The rows as the autopilots report them (telemetry): those of vehicles flying on the
         filter's estimate with the twelve states replaced by it, in a copy; the rows themselves
         when no vehicle does."""
+        if not self.aux.shape[1]:  # no vehicle runs the filter (on_estimate's first case), cheaply
+            return self.ws
         on = self.on_estimate()
         if not on.any():
             return self.ws

@@ -177,8 +177,12 @@ def coalesce(queue: list[tuple[bytes, object]], limit: int = MAX_DATAGRAM_BYTES)
     (a longer frame alone), in queue order per address. MAVLink parsers read every frame of a
     datagram, as they do from PX4 and ArduPilot, which pack theirs the same way. An entry may also
     be a `batchpack.Frames` run: it is split as its frames one by one would be."""
-    if len(queue) < 2 and not (queue and type(queue[0][0]) is Frames):
-        return queue
+    if len(queue) < 2:
+        if not queue or type(queue[0][0]) is not Frames:
+            return queue
+        run, addr = queue[0]
+        if len(run.buf) <= limit:  # one run that fits: its bytes are the datagram (most ticks)
+            return [(run.buf, addr)]
     pending: dict[object, list] = {}
     out: list[tuple[bytes, object]] = []
     for buf, addr in queue:

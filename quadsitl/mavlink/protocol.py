@@ -240,6 +240,11 @@ class Link:
             ends.append(end)
         return Frames(b"".join(out), ends)
 
+    @property
+    def queued(self) -> bool:
+        """True while something is queued to send."""
+        return bool(self._out)
+
     def datagrams_to_send(self) -> list[tuple[bytes, Addr]]:
         """Everything queued since the last call, one (frame, address) pair per message."""
         out, self._out = self._out, []

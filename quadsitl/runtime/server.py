@@ -2,7 +2,8 @@
 
 Everything that decides anything lives in the Simulator; this file moves bytes, keeps time and
 reports. One tick per loop pass: wait for the tick's deadline, step, flush every link (at --speed max
-without lockstep, up to 0.2 ms of ticks per pass). Datagrams are handled the moment they arrive, at
+without lockstep, up to 0.2 ms of ticks per pass, flushed together: their frames share datagrams,
+in the order they were sent). Datagrams are handled the moment they arrive, at
 the current simulated time, and answered at once.
 """
 
@@ -140,11 +141,13 @@ class Server:
                 if self.lockstep:
                     await self._wait_for_client(loop, stop)
                 pacer.started()
-                runner.step()
-                if burst:  # --speed max: a few ticks (MAX_BURST_S) between visits to the sockets
+                runner.step(hold=burst)
+                if burst:  # --speed max: a few ticks (MAX_BURST_S) between visits to the sockets,
+                    # whose frames leave together, packed into as few datagrams as they fit
                     until = loop.time() + MAX_BURST_S
                     while sim.counters.ticks < end_ticks and loop.time() < until and not stop.is_set():
-                        runner.step()
+                        runner.step(hold=True)
+                    runner.flush()
                 if self.console is not None:
                     self.console.poll()
                 if pacer.stats.overruns != reported_overruns and loop.time() >= next_report:
