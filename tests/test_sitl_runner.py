@@ -73,3 +73,49 @@ def test_a_signed_run_is_reproducible_and_its_clock_starts_at_the_runs_epoch():
     assert all(verifier.check(frame) is Verdict.OK for frame in first)
     stamp = int.from_bytes(first[0][-12:-6], "little")
     assert abs(stamp - (1.7e9 - 1420070400) * 1e5) < 1000
+
+
+class _Socket:
+    """A transport that packs datagrams as a UDP socket does (coalesce), recording each with the
+    simulated time it was handed over."""
+
+    coalesce = True
+
+    def __init__(self, sim) -> None:
+        self.sim, self.sent = sim, []
+
+    def send(self, datagram: bytes, addr) -> None:
+        self.sent.append((round(self.sim.t, 9), datagram))
+
+
+def _burst_run(hold: bool, impair: str | None = None, ticks: int = 200) -> list[tuple[float, bytes]]:
+    """Two seconds of the default streams on one udpout link, stepped tick by tick or, with hold,
+    as bursts of 10 ticks flushed together (what --speed max does)."""
+    sim = Simulator(SimOptions(start_altitude_m=5.0), [Link("api", remote=CLIENT)])
+    tr = _Socket(sim)
+    runner = Runner(sim, [tr])
+    if impair is not None:
+        runner.impair(0, impair)
+    runner.announce()
+    for k in range(ticks):
+        runner.step(hold=hold)
+        if hold and k % 10 == 9:
+            runner.flush()
+    return tr.sent
+
+
+def test_held_ticks_share_datagrams_with_the_same_frames_in_the_same_order():
+    from quadsitl.mavlink.fastpack import MAX_DATAGRAM_BYTES, frames_in
+
+    each, held = _burst_run(hold=False), _burst_run(hold=True)
+    assert b"".join(d for _, d in held) == b"".join(d for _, d in each)
+    assert len(held) < len(each) / 4
+    assert max(len(d) for _, d in held) <= MAX_DATAGRAM_BYTES
+    attitudes = [sum(m == M.MAVLINK_MSG_ID_ATTITUDE for _, m, _ in frames_in(d)[0]) for _, d in held]
+    assert max(attitudes) >= 4  # ATTITUDE at 50 Hz: several ticks' worth in one datagram
+
+
+def test_an_impaired_link_is_flushed_every_tick_even_when_held():
+    """Its departures decide its arrivals: holding must not delay them."""
+    query = "down.delay=30ms&down.jitter=10ms&down.loss=10%&seed=3"
+    assert _burst_run(hold=True, impair=query) == _burst_run(hold=False, impair=query)

@@ -272,6 +272,47 @@ def test_speed_max_runs_faster_than_real_time_and_reports():
     assert rtf > 10, r.stderr
 
 
+def test_speed_max_packs_a_bursts_ticks_into_shared_datagrams_in_order():
+    """At --speed max the ticks run between visits to the sockets leave together: datagrams carry
+    several ticks' frames (fewer sendto calls), every frame still in the order it was sent."""
+    import threading
+
+    from quadsitl.mavlink.fastpack import MAX_DATAGRAM_BYTES, frames_in
+
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+    rx.bind(("127.0.0.1", 0))
+    rx.settimeout(0.2)
+    datagrams, done = [], threading.Event()
+
+    def read():
+        while not done.is_set():
+            try:
+                datagrams.append(rx.recv(65536))
+            except TimeoutError:
+                pass
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        r = subprocess.run([sys.executable, "-m", "quadsitl", "sim", "--quiet", "--speed", "max", "--duration", "20",
+                            "--start-altitude", "5", "--mavlink", f"udpout:127.0.0.1:{rx.getsockname()[1]}"],
+                           capture_output=True, text=True, timeout=60)
+        time.sleep(0.3)  # bounded: what is still in the socket's buffer
+    finally:
+        done.set()
+        reader.join(timeout=2)
+        rx.close()
+    assert r.returncode == 0, r.stderr
+    assert datagrams and max(len(d) for d in datagrams) <= MAX_DATAGRAM_BYTES
+    frames = [f for d in datagrams for f in frames_in(d)[0]]
+    per_datagram = [sum(m == M.MAVLINK_MSG_ID_ATTITUDE for _, m, _ in frames_in(d)[0]) for d in datagrams]
+    assert np.median(per_datagram) >= 2, per_datagram[:20]
+    times = [M.MAVLink_attitude_message.unpacker.unpack(p.ljust(28, b"\0"))[0]
+             for _, m, p in frames if m == M.MAVLINK_MSG_ID_ATTITUDE]
+    assert len(times) > 500 and all(b > a for a, b in zip(times, times[1:]))  # 50 Hz of 20 s, in order
+
+
 def _free_instance() -> int:
     """An --instance offset whose four default ports are all free right now."""
     import random
