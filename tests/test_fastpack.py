@@ -104,6 +104,41 @@ def test_crc16_equals_pymavlink_x25crc_with_and_without_the_c_implementation(mon
         assert fastpack.crc16(blob) == mavcrc.x25crc_slow(blob).crc
 
 
+def test_compiled_hypot_and_atan2_give_cpythons_bits():
+    """The twins the compiled framer computes with (VFR_HUD's and GPS_RAW_INT's ground speed and
+    course) against math.hypot and math.atan2, bit for bit, from subnormal to near overflow, zeros
+    of both signs, infinities and NaN; a plain sqrt(x² + y²) differs in the last bit somewhere here,
+    so the comparison can fail."""
+    import struct
+
+    from numba import njit
+
+    from quadsitl.autopilot.messages import c_atan2, c_hypot
+
+    @njit
+    def both(a):
+        out = np.empty((a.shape[0], 2))
+        for i in range(a.shape[0]):
+            out[i, 0], out[i, 1] = c_hypot(a[i, 0], a[i, 1]), c_atan2(a[i, 0], a[i, 1])
+        return out
+
+    rng = np.random.default_rng(5)
+    n = 60000
+    values = rng.uniform(-1, 1, (n, 2)) * 10.0 ** rng.uniform(-323, 307, (n, 2))
+    values[: n // 2] = rng.normal(0, 10.0 ** rng.integers(-3, 4, (n // 2, 1)), (n // 2, 2))  # speeds
+    values[rng.random((n, 2)) < 0.01] = 0.0
+    edges = [0.0, -0.0, 5e-324, -2.2e-308, 1.0, -1.7e308, math.inf, -math.inf, math.nan]
+    values = np.vstack([values, [[a, b] for a in edges for b in edges]])
+    got = both(values)
+    bits = lambda x: struct.pack("<d", x)  # noqa: E731
+    naive = 0
+    for (x, y), (h, a) in zip(values.tolist(), got.tolist()):
+        assert bits(h) == bits(math.hypot(x, y)), (x, y)
+        assert bits(a) == bits(math.atan2(x, y)), (x, y)
+        naive += math.isfinite(x * x + y * y) and math.sqrt(x * x + y * y) != math.hypot(x, y)
+    assert naive > 0
+
+
 # --- whole streamed ticks against pymavlink ---------------------------------------------------
 
 def _sim(n: int, links: int = 2, **kw) -> Simulator:

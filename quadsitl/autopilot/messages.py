@@ -87,6 +87,80 @@ def c_degrees(x):
     return math.degrees(x)  # numba multiplies by 180 / π, the constant CPython multiplies by
 
 
+_DBL_MIN = 2.2250738585072014e-308
+# CPython 3.12 on rescales subnormal arguments to hypot by 1 / DBL_MIN and runs its usual algorithm;
+# 3.10 and 3.11 divide them by the largest and take a plain compensated sum. Which one runs here:
+_HYPOT_RESCALES_SUBNORMALS = math.hypot(1.86929442430192e-309, 1.06626791e-315) != 1.869294424302223e-309
+
+
+@njit(cache=True, inline="always")
+def _dl_mul(x, y):
+    """x·y as an exact double-length (hi, lo): Veltkamp splitting and Dekker's product (the same
+    exact pair as CPython's fma-based dl_mul)."""
+    t = x * 134217729.0  # 2 ** 27 + 1
+    xh = t - (t - x)
+    xl = x - xh
+    t = y * 134217729.0
+    yh = t - (t - y)
+    yl = y - yh
+    p = xh * yh
+    q = xh * yl + xl * yh
+    z = p + q
+    return z, p - z + q + xl * yl
+
+
+@njit(cache=True)
+def c_hypot(x, y):
+    """math.hypot(x, y) as CPython (3.10 on) computes it (mathmodule.c
+    vector_norm): lossless scaling by a power of two and squaring, a compensated sum from 1.0, the
+    square root and one differential correction."""
+    if math.isinf(x) or math.isinf(y):
+        return math.inf
+    if math.isnan(x) or math.isnan(y):
+        return math.nan
+    vec = (abs(x), abs(y))
+    top = max(vec[0], vec[1])
+    if top == 0.0:
+        return top
+    unscale = 1.0
+    _, e = math.frexp(top)
+    if e < -1023 and not _HYPOT_RESCALES_SUBNORMALS:
+        csum, frac = 1.0, 0.0
+        for v in vec:
+            v = (v / top) * (v / top)
+            s = csum + v
+            frac += (csum - s) + v
+            csum = s
+        return top * math.sqrt(csum - 1.0 + frac)
+    if e < -1023:  # subnormal: ldexp(1.0, -e) would overflow
+        vec = (vec[0] / _DBL_MIN, vec[1] / _DBL_MIN)
+        _, e = math.frexp(top / _DBL_MIN)
+        unscale = _DBL_MIN
+    scale = math.ldexp(1.0, -e)
+    csum, frac1, frac2 = 1.0, 0.0, 0.0
+    for v in vec:
+        hi, lo = _dl_mul(v * scale, v * scale)
+        s = csum + hi
+        frac2 += (csum - s) + hi
+        csum = s
+        frac1 += lo
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
+    hi, lo = _dl_mul(-h, h)
+    s = csum + hi
+    frac2 += (csum - s) + hi
+    csum = s
+    frac1 += lo
+    h += (csum - 1.0 + (frac1 + frac2)) / (2.0 * h)
+    return unscale * (h / scale)
+
+
+@njit(cache=True, inline="always")
+def c_atan2(y, x):
+    """math.atan2 for finite y and x: both are the C library's atan2 there (CPython's own cases are
+    the zeros, where C99's atan2 gives the same)."""
+    return math.atan2(y, x)
+
+
 # name → (the Python function, its compiled twin giving the same bits for finite arguments, or None)
 FUNCTIONS = {
     "round": (round, c_round),
@@ -95,9 +169,8 @@ FUNCTIONS = {
     "degrees": (math.degrees, c_degrees),
     "remainder": (math.remainder, c_remainder),
     "quat": (quat_from_euler, quat_from_euler_compiled),
-    # CPython's hypot is its own algorithm (not libm's), and its atan2 has special cases of its own
-    "hypot": (math.hypot, None),
-    "atan2": (math.atan2, None),
+    "hypot": (math.hypot, c_hypot),  # CPython's own algorithm, not the C library's
+    "atan2": (math.atan2, c_atan2),
 }
 
 _ALLOWED = (ast.Expression, ast.BinOp, ast.UnaryOp, ast.Call, ast.Name, ast.Constant, ast.Tuple, ast.Load,
@@ -302,11 +375,12 @@ class _Generated:
                   "        pos0, nf0 = pos, nf",
                   "        vehicles[3, v] = 0",
                   "        for j in range(msgs.shape[1]):",
-                  "            mid = msgs[0, j]")
+                  "            mid = msgs[0, j]",
+                  "            size = -2  # packed in Python by the caller")
         for n, mid in enumerate(self.compiled):
-            self.emit(f"            {'if' if n == 0 else 'elif'} mid == {mid}:",
+            self.emit(f"            {'if' if n == 0 else 'elif'} mid == {mid} and msgs[2, j] == 0:",
                       f"                size = payload_{mid}(w, k, t_ms, t_us32, t_us, buf)")
-        self.emit(f"            {'else' if self.compiled else 'if True'}:",
+        self.emit("            if size == -2:",
                   "                size = pre_sizes[v, j]",
                   "                if size < 0:",
                   "                    continue  # refused by the Python packer (the caller counts it)",
@@ -430,8 +504,9 @@ class Encoders:
         # vehicle v, whose row is ws[vehicles[0, v]] and constants consts[vehicles[0, v]], from system
         # id vehicles[1, v] with sequence numbers from vehicles[2, v] on (advanced in place), into out,
         # each frame's end offset in ends. pre[v, j, :pre_sizes[v, j]]: the payload of a message packed
-        # in Python (size −1: refused, skipped). vehicles[3, v] is set to 1 for a vehicle handed back
-        # (none of its frames written, its sequence number untouched).
+        # in Python (size −1: refused, skipped): one not in COMPILED, or one msgs[2, j] marks. vehicles[3,
+        # v] is set to 1 for a vehicle handed back (none of its frames written, its sequence number
+        # untouched).
         self.frames = self.module.frames
 
     def _reads_constants(self, m: Message) -> bool:
@@ -458,7 +533,7 @@ class Encoders:
         passes."""
         ids = sorted(self.compiled) or [0]
         self.frames(np.zeros((1, rec.WIDTH)), np.zeros((1, self.n_constants)), 0.0,
-                    np.array([ids, [0] * len(ids)], np.int64), np.array([[0], [1], [0], [0]], np.int64), 1,
+                    np.array([ids, [0] * len(ids), [0] * len(ids)], np.int64), np.array([[0], [1], [0], [0]], np.int64), 1,
                     np.zeros((1, len(ids), 1), np.uint8), np.full((1, len(ids)), -1, np.int64),
                     np.zeros(len(ids) * (12 + PAYLOAD_MAX), np.uint8), np.zeros(len(ids), np.int64))
 

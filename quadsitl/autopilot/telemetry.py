@@ -11,6 +11,7 @@ builder); they too are packed from those fields on every path.
 
 from __future__ import annotations
 
+import heapq
 import math
 from dataclasses import dataclass
 from functools import partial
@@ -182,6 +183,9 @@ class Telemetry:
         for cls, fields in SENSOR_MESSAGES + (status, wind) + covariance:
             self.fields[cls.id] = partial(fields, self)
             self.builders[cls.id] = partial(self._from_fields, cls, self.fields[cls.id])
+        # What the compiled framer frames: the table's messages not defined anew here (GPS_RAW_INT
+        # reads the receiver when there is one); the others are packed from their fields.
+        self.compiled = self.encoders.compiled - {cls.id for cls, _ in SENSOR_MESSAGES + (status, wind) + covariance}
 
     def build(self, msg_id: int, t: float):
         return self.builders[msg_id](t)
@@ -517,6 +521,7 @@ class Streams:
 
     def _detach(self) -> None:
         group, timers = self._group, self._group.timers
+        timers._sync()
         self.defaults = timers.defaults
         self.interval_us = dict(timers.interval_us)
         self._next_us = dict(timers._next_us)
@@ -529,7 +534,9 @@ class Streams:
         """MAV_CMD_SET_MESSAGE_INTERVAL semantics: 0 = default rate, −1 = off, else µs."""
         if self._group is not None:
             self._detach()
-        self._cohorts = None
+        self._drop_cohorts()
+        if self._paced_by is not None:
+            self._paced_by.changed()
         if interval_us == -1:
             self.interval_us.pop(msg_id, None)
             self._next_us.pop(msg_id, None)
@@ -550,37 +557,36 @@ class Streams:
             return self._group.due(now_us)
         if now_us < self._earliest_us:
             return []
-        # The timers in cohorts of equal interval and next time, which stay together: a tick visits
-        # a few cohorts instead of every timer (the default 14 timers make 5).
-        cohorts = self._cohorts
-        if cohorts is None:
-            cohorts = self._cohorts = self._make_cohorts()
-        out = []
+        # The timers in cohorts of equal interval and next time, which stay together, in a heap by
+        # next time: a tick visits only the cohorts that fire (the default 15 timers make 6).
+        heap = self._cohorts
+        if heap is None:
+            heap = self._cohorts = self._make_cohorts()
+        if not heap:
+            self._earliest_us = now_us + 1
+            return []
+        c = heap[0]
+        out = None
         several = False
-        earliest = None
-        next_us = self._next_us
-        for c in cohorts:
-            nxt = c[0]
-            if now_us >= nxt:
-                several = bool(out)
-                out += c[2]
-                step = c[1]
-                nxt += step
-                if nxt <= now_us:
-                    nxt = now_us + step
-                c[0] = nxt
-                for m in c[2]:
-                    next_us[m] = nxt
-            if earliest is None or nxt < earliest:
-                earliest = nxt
+        while c[0] <= now_us:
+            step = c[2]
+            nxt = c[0] + step
+            c[0] = nxt if nxt > now_us else now_us + step
+            several = out is not None
+            out = c[3] if out is None else out + c[3]
+            heapq.heapreplace(heap, c)  # c is the smallest: it sinks to its place
+            c = heap[0]
+        self._earliest_us = c[0]
+        if out is None:
+            return []
         if several:
-            rank = c[3]
-            out.sort(key=rank.__getitem__)
-        self._earliest_us = now_us + 1 if earliest is None else earliest
-        return out
+            out.sort(key=c[4].__getitem__)
+            return out
+        return list(out)
 
     def _make_cohorts(self) -> list[list]:
-        """[next time, interval, message ids in timer order, every id's rank] per cohort."""
+        """A heap of [next time, order, interval, message ids in timer order, every id's rank], one
+        per cohort (order: a unique number, so that no comparison goes past it)."""
         rank = {m: k for k, m in enumerate(self._next_us)}
         by_key: dict[tuple[int, int], list] = {}
         pace = self._paced_by.pace if self._paced_by is not None else None
@@ -588,10 +594,23 @@ class Streams:
             key = (nxt, self.interval_us[m] if pace is None else pace.interval_us(m, self.interval_us[m]))
             found = by_key.get(key)
             if found is None:
-                by_key[key] = [nxt, key[1], [m], rank]
+                by_key[key] = [nxt, len(by_key), key[1], [m], rank]
             else:
-                found[2].append(m)
-        return list(by_key.values())
+                found[3].append(m)
+        heap = list(by_key.values())
+        heapq.heapify(heap)
+        return heap
+
+    def _sync(self) -> None:
+        """The cohorts' next times written back to the timers' (due keeps them in the cohorts)."""
+        for c in self._cohorts or ():
+            for m in c[3]:
+                self._next_us[m] = c[0]
+
+    def _drop_cohorts(self) -> None:
+        """Cohorts made afresh at the next due (after a change of intervals or pace)."""
+        self._sync()
+        self._cohorts = None
 
 
 class StreamGroup:
@@ -607,6 +626,7 @@ class StreamGroup:
         self.streams = [Streams(self, i) for i in range(n)]
         self.following = np.ones(n, dtype=bool)
         self.version = 0  # changes whenever a vehicle leaves
+        self.on_change = None  # f() when a timer may fire sooner than next_us said (a rate changed)
         self._at = None
         self._due: tuple[int, ...] = ()
 
@@ -615,13 +635,27 @@ class StreamGroup:
             self._at, self._due = now_us, tuple(self.timers.due(now_us))
         return self._due
 
+    def next_us(self, own: list[int]) -> int:
+        """No timer fires before this (µs) until one changes (on_change): the shared timers', and
+        those of the vehicles in `own` (indices of the vehicles with timers of their own)."""
+        earliest = self.timers._earliest_us
+        for i in own:
+            earliest = min(earliest, self.streams[i]._earliest_us)
+        return earliest
+
+    def changed(self) -> None:
+        if self.on_change is not None:
+            self.on_change()
+
     def repaced(self) -> None:
         """The pace changed: every timer takes its stretched interval from its next firing on."""
-        self.timers._cohorts = None
+        self.timers._drop_cohorts()
         for s in self.streams:
             if not s.shared:
-                s._cohorts = None
+                s._drop_cohorts()
+        self.changed()
 
     def leave(self, i: int) -> None:
         self.following[i] = False
         self.version += 1
+        self.changed()

@@ -13,12 +13,14 @@ encoders here, which raise or pack exactly as pymavlink does.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from quadsitl.mavlink.batchpack import Frames
 from quadsitl.mavlink.fastpack import ERRORS, frame, layout, payload_of
 from quadsitl.autopilot.messages import PAYLOAD_MAX
 
@@ -43,18 +45,21 @@ def payload(tel, msg_id: int, t: float) -> bytes:
 
 
 class _Due:
-    """What the framer needs of one list of due messages: ids and crc_extras (one array: the fewer
-    arrays a compiled call takes, the less it costs), which are packed in Python."""
+    """What the framer needs of one list of due messages: ids, crc_extras and which are packed in
+    Python (one array: the fewer arrays a compiled call takes, the less it costs)."""
 
-    __slots__ = ("msgs", "python", "width", "reads_constants")
+    __slots__ = ("n", "msgs", "python", "width", "reads_constants")
 
-    def __init__(self, due: tuple[int, ...], enc) -> None:
-        self.msgs = np.array([due, [mavlink.mavlink_map[m].crc_extra for m in due]], dtype=np.int64)
+    def __init__(self, due: tuple[int, ...], enc, compiled: frozenset[int]) -> None:
+        """compiled: the messages the framer computes (Telemetry.compiled)."""
+        self.n = len(due)
+        self.msgs = np.array([due, [mavlink.mavlink_map[m].crc_extra for m in due],
+                              [m not in compiled for m in due]], dtype=np.int64)
         # (index in due, id, payload size) of each message packed in Python; the largest size
         self.python = [(j, m, mavlink.mavlink_map[m].unpacker.size) for j, m in enumerate(due)
-                       if m not in enc.compiled]
+                       if m not in compiled]
         self.width = max((size for _, _, size in self.python), default=0)
-        self.reads_constants = not enc.reads_constants.isdisjoint(due)
+        self.reads_constants = not enc.reads_constants.isdisjoint(m for m in due if m in compiled)
 
 
 class _Set:
@@ -86,15 +91,24 @@ class Streamer:
         self._due: dict[tuple[int, ...], _Due] = {}
         self._out = np.zeros(0, dtype=np.uint8)
         self._ends = np.zeros(0, dtype=np.int64)
+        self._room = 0  # frames _out and _ends hold
         self._consts = np.zeros((len(onboard), self.enc.n_constants))
+        # Nothing is due on any link before _quiet_us while the links, their peers and their
+        # timers stay as they were (half the ticks at 100 Hz): those ticks cost one comparison.
+        self._quiet_us = -1
+        self._quiet_links: tuple[int, list] = (0, [])  # (links then, those without peers then)
 
     def stream(self, t: float, now_us: int) -> None:
         """Everything due at simulated time t (now_us: the same in whole microseconds)."""
-        tick = None  # most ticks at 100 Hz have nothing due
+        if now_us < self._quiet_us and self._still_quiet():
+            return
+        tick = None
+        quiet, peerless = math.inf, []
         for li, link in enumerate(self.links):
-            if not link.has_peers:
-                continue
             group = self.groups[li]
+            if not link.has_peers:
+                peerless.append(link)
+                continue
             due = group.due(now_us)  # the timers of every vehicle that has not changed its own
             found = self._groups.get(li)
             if found is None or found[0] != group.version:
@@ -107,6 +121,17 @@ class Streamer:
                 if own:
                     tick = tick or _Tick(self, t)
                     self._send(link, self._single(li, link, vi), tuple(own), tick)
+            quiet = min(quiet, group.next_us(found[2]))
+        self._quiet_us, self._quiet_links = quiet, (len(self.links), peerless)
+
+    def _still_quiet(self) -> bool:
+        """No link was added and none of those without peers has one now."""
+        n, peerless = self._quiet_links
+        return n == len(self.links) and not any(link.has_peers for link in peerless)
+
+    def _wake(self) -> None:
+        """A timer changed: the next tick looks at every link."""
+        self._quiet_us = -1
 
     def _send(self, link, vehicles: _Set, due: tuple[int, ...], tick: _Tick) -> None:
         encs = vehicles.encoders
@@ -115,43 +140,42 @@ class Streamer:
         run = tick.runs.get(key)
         if run is None:  # once per tick for every link whose sequence numbers are these
             run = tick.runs[key] = self._frame(vehicles, due, seqs, tick)
-        buf, ends, after, refused = run
+        frames, after, refused = run
         if vehicles.n == 1:
             encs[0].seq = after
         else:
             for e, s in zip(encs, after):
                 e.seq = s
-        link.send_frames(buf, ends, tick.t)
+        link.send_run(frames, tick.t)
         if refused:
             self.counters.telemetry_errors += refused
         if ATTITUDE in due:
             self.attitude_sent_t = tick.t
 
     def _frame(self, vehicles: _Set, due: tuple[int, ...], seqs: int | bytes, tick: _Tick):
-        """(frames, their end offsets, the sequence number(s) after them, messages refused)."""
+        """(the run of frames, the sequence number(s) after them, messages refused)."""
         d = self._due.get(due)
         if d is None:
-            d = self._due[due] = _Due(due, self.enc)
+            d = self._due[due] = _Due(due, self.enc, self.onboard[0].telemetry.compiled)
         arr = vehicles.vehicles
         if vehicles.n == 1:
             arr[2, 0] = seqs
         else:
             arr[2] = list(seqs)
-        need = vehicles.n * len(due)
-        if len(self._ends) < need:
-            self._out = np.zeros(need * (12 + PAYLOAD_MAX), dtype=np.uint8)
-            self._ends = np.zeros(need, dtype=np.int64)
-        if d.python:
-            pre, pre_sizes, refusals = self._python_payloads(vehicles.rows, d, tick)
-        else:
-            pre, pre_sizes, refusals = _NO_PAYLOADS, _NO_SIZES, None
+        if vehicles.n * d.n > self._room:
+            self._room = vehicles.n * d.n
+            self._out = np.zeros(self._room * (12 + PAYLOAD_MAX), dtype=np.uint8)
+            self._ends = np.zeros(self._room, dtype=np.int64)
+        pre, pre_sizes, refusals = self._python_payloads(vehicles.rows, d, tick) if d.python else _NO_PYTHON
         nbytes, nframes, handed = self.enc.frames(
-            tick.reported_ws(), tick.constants(self) if d.reads_constants else self._consts, tick.t, d.msgs,
-            arr, COMPID, pre, pre_sizes, self._out, self._ends)
+            tick.ws, tick.constants(self) if d.reads_constants else self._consts, tick.t, d.msgs, arr, COMPID,
+            pre, pre_sizes, self._out, self._ends)
+        if not (handed or refusals):  # most ticks
+            return (Frames(self._out[:nbytes].tobytes(), self._ends[:nframes].tolist()),
+                    int(arr[2, 0]) if vehicles.n == 1 else arr[2].tolist(), 0)
+        # the refusals of the vehicles handed back are counted below
+        refused = sum(refusals) if not handed else sum(r for r, h in zip(refusals, arr[3].tolist()) if not h)
         buf, ends = self._out[:nbytes].tobytes(), self._ends[:nframes].tolist()
-        refused = 0
-        if refusals is not None:  # those of the vehicles handed back are counted below
-            refused = sum(r for r, h in zip(refusals, arr[3].tolist()) if not h)
         if handed:  # a value the compiled framer cannot vouch for: the scalar encoders judge
             parts = [buf]
             for v in np.flatnonzero(arr[3]).tolist():
@@ -166,34 +190,32 @@ class Streamer:
                     seq = (seq + 1) & 0xFF
                 arr[2, v] = seq
             buf = b"".join(parts)
-        return buf, ends, int(arr[2, 0]) if vehicles.n == 1 else arr[2].tolist(), refused
+        return Frames(buf, ends), int(arr[2, 0]) if vehicles.n == 1 else arr[2].tolist(), refused
 
     def _python_payloads(self, vis: list[int], d: _Due, tick: _Tick):
         """The payloads of the due messages the framer does not compute, for each vehicle (size −1:
         refused), as the (vehicles, due, bytes) matrix it reads, and each vehicle's refusals."""
-        n = len(vis)
-        pre = np.zeros((n, d.msgs.shape[1], d.width), dtype=np.uint8)
-        sizes = np.zeros((n, d.msgs.shape[1]), dtype=np.int64)
-        refusals = [0] * n
-        for j, msg_id, width in d.python:
-            blobs = [tick.payload(vi, msg_id) for vi in vis]
-            if n == 1:  # one vehicle: its payload as it is (most of the time, quadsitl sim)
-                if blobs[0] is not None:
-                    pre[0, j, :width] = np.frombuffer(blobs[0], dtype=np.uint8)
-                sizes[0, j] = width if blobs[0] is not None else -1
-                refusals[0] += blobs[0] is None
-                continue
-            zero = bytes(width)
-            pre[:, j, :width] = np.frombuffer(b"".join(zero if b is None else b for b in blobs),
-                                              dtype=np.uint8).reshape(n, width)
-            sizes[:, j] = [width if b is not None else -1 for b in blobs]
-            for v, b in enumerate(blobs):
-                refusals[v] += b is None
-        return pre, sizes, refusals
+        n, m, width = len(vis), d.n, d.width
+        flat = bytearray(n * m * width)
+        sizes = [0] * (n * m)
+        refusals = [0] * n  # not empty: the caller counts them
+        for v, vi in enumerate(vis):
+            for j, msg_id, size in d.python:
+                data = tick.payload(vi, msg_id)
+                k = v * m + j
+                if data is None:
+                    sizes[k] = -1
+                    refusals[v] += 1
+                else:
+                    flat[k * width : k * width + size] = data
+                    sizes[k] = size
+        return (np.frombuffer(flat, dtype=np.uint8).reshape(n, m, width),
+                np.array(sizes, dtype=np.int64).reshape(n, m), refusals)
 
     def _followers(self, li: int, link, group) -> tuple[int, _Set, list[int]]:
         """(group version, the vehicles on the link's shared timers, the indices of the others),
         kept until a vehicle leaves the group."""
+        group.on_change = self._wake
         members = np.flatnonzero(group.following).tolist()
         sysids = [self.onboard[i].vehicle.sysid for i in members]
         found = self._groups[li] = (group.version, _Set(members, link.encoders(sysids, COMPID), sysids),
@@ -202,6 +224,7 @@ class Streamer:
 
     def forget(self, li: int) -> None:
         """Link li started afresh (Simulator.restart_link): its encoders and groups are new."""
+        self._wake()
         self._groups.pop(li, None)
         for key in [k for k in self._singles if k[0] == li]:
             del self._singles[key]
@@ -215,27 +238,21 @@ class Streamer:
         return found
 
 
-_NO_PAYLOADS = np.zeros((1, 1, 1), dtype=np.uint8)
-_NO_SIZES = np.full((1, 1), -1, dtype=np.int64)
+_NO_PYTHON = (np.zeros((1, 1, 1), dtype=np.uint8), np.full((1, 1), -1, dtype=np.int64), ())
 
 
 class _Tick:
     """What one tick's telemetry computes once for every link: the reported rows, the vehicle constants,
     the payloads packed in Python (None where a value cannot be carried), the runs of frames."""
 
-    __slots__ = ("streamer", "t", "payloads", "runs", "_constants", "_ws")
+    __slots__ = ("streamer", "t", "ws", "payloads", "runs", "_constants")
 
     def __init__(self, streamer: Streamer, t: float) -> None:
         self.streamer, self.t = streamer, t
+        self.ws = streamer.fleet.reported_ws()  # the rows as the autopilots report them
         self.payloads: dict[tuple[int, int], bytes | None] = {}
         self.runs: dict[tuple, tuple] = {}
-        self._constants = self._ws = None
-
-    def reported_ws(self) -> np.ndarray:
-        """The rows as the autopilots report them (Fleet.reported_ws), once per tick."""
-        if self._ws is None:
-            self._ws = self.streamer.fleet.reported_ws()
-        return self._ws
+        self._constants = None
 
     def constants(self, streamer: Streamer) -> np.ndarray:
         if self._constants is None:
@@ -243,7 +260,9 @@ class _Tick:
             onboard = streamer.onboard
             if consts.shape[0] != len(onboard):
                 consts = streamer._consts = np.zeros((len(onboard), streamer.enc.n_constants))
-            consts[:] = [streamer.enc.constants(ob.telemetry) for ob in onboard]
+            constants = streamer.enc.constants
+            for i, ob in enumerate(onboard):  # row by row: cheaper than from one list of tuples
+                consts[i] = constants(ob.telemetry)
             self._constants = consts
         return self._constants
 

@@ -214,19 +214,22 @@ class Link:
         """Queue finished unsigned frames (back to back in buf, each ending at its `ends` offset,
         sequence numbers already taken from encoders()) for every peer, as one run. A link that
         signs sends each frame signed instead: the same frame, signed as pymavlink would sign it."""
-        if not ends or not self._peers:
+        self.send_run(Frames(buf, ends), now)
+
+    def send_run(self, run: Frames, now: float) -> None:
+        """send_frames of frames already made into a run (several links may queue the same one)."""
+        if not run.ends or not self._peers:
             return
-        run = Frames(buf, ends)
         if self.signing is not None:
             run = self._signed(run)
         stats = self.stats
-        stats.tx_messages += len(ends)
+        stats.tx_messages += len(run.ends)
         if self.on_bytes is not None:  # the tap (.tlog) records each frame on its own
             for frame in run.split():
                 self.on_bytes(frame, "tx", now)
         for addr in self._peers:
             self._out.append((run, addr))
-            stats.tx_bytes += len(buf)
+            stats.tx_bytes += len(run.buf)
 
     def _signed(self, run: Frames) -> Frames:
         signing, out, ends, end = self.signing, [], [], 0
