@@ -119,3 +119,49 @@ def test_an_impaired_link_is_flushed_every_tick_even_when_held():
     """Its departures decide its arrivals: holding must not delay them."""
     query = "down.delay=30ms&down.jitter=10ms&down.loss=10%&seed=3"
     assert _burst_run(hold=True, impair=query) == _burst_run(hold=False, impair=query)
+
+
+def test_a_link_that_gains_a_client_between_streamed_ticks_is_sent_telemetry_at_the_next_tick():
+    """Ticks on which no timer fires skip the streams; a client that arrives just after a streamed
+    tick, on a link that had none or on a link opened for it, still hears its first telemetry (every
+    stream fires at once on a new link) one tick later."""
+    from quadsitl.mavlink.fastpack import frame_msg_id
+
+    heartbeat = M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3)
+    sim = Simulator(SimOptions(), [Link("gcs"), Link("api")])
+    net = Loopback(sim)
+    gcs, api = net.peer(0), net.peer(1, port=50001)
+    gcs.send(heartbeat)
+    net.run(0.2)  # tick 20: ATTITUDE at 50 Hz was just sent on the GCS link, nothing fires at tick 21
+    assert gcs.take("ATTITUDE") and api.take() == []
+    api.send(heartbeat)
+    net.run(0.01)
+    assert api.take("HEARTBEAT")
+
+    sim = Simulator(SimOptions(), [Link("gcs"), Link("api")])
+    net = Loopback(sim)
+    for li in (0, 1):
+        net.peer(li, port=50000 + li).send(heartbeat)
+    net.run(0.2)  # both links stream at the same ticks: tick 21 is quiet on both
+    assert net.runner.open_link(1, ("127.0.0.1", 50001)) == 1  # the api client holds link 1
+    opened = net.runner.open_link(1, ("127.0.0.1", 50002))  # a second client: a link of its own
+    sent = []
+    net.runner.transports[opened] = Callback(lambda data, addr: sent.append(data))
+    net.run(0.01)
+    assert M.MAVLINK_MSG_ID_HEARTBEAT in {frame_msg_id(d) for d in sent}
+
+
+def test_a_rate_set_between_streamed_ticks_takes_effect_at_the_next_tick():
+    """MAV_CMD_SET_MESSAGE_INTERVAL right after a streamed tick: the message is due at once, so it
+    goes out with the next tick (a tick with nothing else due is not skipped)."""
+    sim = Simulator(SimOptions(), [Link("api")])
+    net = Loopback(sim)
+    c = net.peer(0)
+    c.send(M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
+    net.run(0.2)  # tick 20: ATTITUDE at 50 Hz was just sent, nothing fires at tick 21
+    c.take()
+    c.send(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                          M.MAVLINK_MSG_ID_HIGHRES_IMU, 100000, 0, 0, 0, 0, 0))
+    assert c.take("COMMAND_ACK")[0].result == M.MAV_RESULT_ACCEPTED
+    net.run(0.01)
+    assert c.take("HIGHRES_IMU")
