@@ -96,11 +96,13 @@ class Streamer:
         # Nothing is due on any link before _quiet_us while the links, their peers and their
         # timers stay as they were (half the ticks at 100 Hz): those ticks cost one comparison.
         self._quiet_us = -1
-        self._quiet_links: tuple[int, list] = (0, [])  # (links then, those without peers then)
+        self._quiet_n = 0  # the links then
+        self._peerless: list[Link] = []  # those that had no peer then
 
     def stream(self, t: float, now_us: int) -> None:
         """Everything due at simulated time t (now_us: the same in whole microseconds)."""
-        if now_us < self._quiet_us and self._still_quiet():
+        if now_us < self._quiet_us and len(self.links) == self._quiet_n and (
+                not self._peerless or not any(link.has_peers for link in self._peerless)):
             return
         tick = None
         quiet, peerless = math.inf, []
@@ -121,13 +123,10 @@ class Streamer:
                 if own:
                     tick = tick or _Tick(self, t)
                     self._send(link, self._single(li, link, vi), tuple(own), tick)
-            quiet = min(quiet, group.next_us(found[2]))
-        self._quiet_us, self._quiet_links = quiet, (len(self.links), peerless)
-
-    def _still_quiet(self) -> bool:
-        """No link was added and none of those without peers has one now."""
-        n, peerless = self._quiet_links
-        return n == len(self.links) and not any(link.has_peers for link in peerless)
+            nxt = group.next_us(found[2])
+            if nxt < quiet:
+                quiet = nxt
+        self._quiet_us, self._quiet_n, self._peerless = quiet, len(self.links), peerless
 
     def _wake(self) -> None:
         """A timer changed: the next tick looks at every link."""
