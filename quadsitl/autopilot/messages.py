@@ -503,10 +503,10 @@ class Encoders:
         # vehicles handed back): the frames of the messages msgs[0] (crc_extras msgs[1]) for each
         # vehicle v, whose row is ws[vehicles[0, v]] and constants consts[vehicles[0, v]], from system
         # id vehicles[1, v] with sequence numbers from vehicles[2, v] on (advanced in place), into out,
-        # each frame's end offset in ends. pre[v, j, :pre_sizes[v, j]]: the payload of a message packed
-        # in Python (size −1: refused, skipped): one not in COMPILED, or one msgs[2, j] marks. vehicles[3,
-        # v] is set to 1 for a vehicle handed back (none of its frames written, its sequence number
-        # untouched).
+        # each frame's end offset in ends. pre[v, j, :pre_sizes[v, j]]: the payload of a message
+        # packed in Python (size −1: refused, skipped): one not in COMPILED, or one msgs[2, j] marks.
+        # vehicles[3, v] is set to 1 for a vehicle handed back (none of its frames written, its
+        # sequence number untouched).
         self.frames = self.module.frames
 
     def _reads_constants(self, m: Message) -> bool:
@@ -532,10 +532,11 @@ class Encoders:
         """Compile (or load from numba's cache) the framer with the argument types the streamer
         passes."""
         ids = sorted(self.compiled) or [0]
-        self.frames(np.zeros((1, rec.WIDTH)), np.zeros((1, self.n_constants)), 0.0,
-                    np.array([ids, [0] * len(ids), [0] * len(ids)], np.int64), np.array([[0], [1], [0], [0]], np.int64), 1,
-                    np.zeros((1, len(ids), 1), np.uint8), np.full((1, len(ids)), -1, np.int64),
-                    np.zeros(len(ids) * (12 + PAYLOAD_MAX), np.uint8), np.zeros(len(ids), np.int64))
+        msgs = np.array([ids, [0] * len(ids), [0] * len(ids)], np.int64)
+        out = np.zeros(len(ids) * (12 + PAYLOAD_MAX), np.uint8)
+        self.frames(np.zeros((1, rec.WIDTH)), np.zeros((1, self.n_constants)), 0.0, msgs,
+                    np.array([[0], [1], [0], [0]], np.int64), 1, np.zeros((1, len(ids), 1), np.uint8),
+                    np.full((1, len(ids)), -1, np.int64), out, np.zeros(len(ids), np.int64))
 
 
 _encoders: dict[str, Encoders] = {}

@@ -180,12 +180,13 @@ class Telemetry:
         # by default: PX4 1.15 has no such stream, ArduCopter never sends it).
         covariance = ((M.MAVLink_local_position_ned_cov_message, Telemetry.local_position_ned_cov_fields),) \
             if vehicle.config.sensors.enabled else ()
-        for cls, fields in SENSOR_MESSAGES + (status, wind) + covariance:
+        anew = SENSOR_MESSAGES + (status, wind) + covariance
+        for cls, fields in anew:
             self.fields[cls.id] = partial(fields, self)
             self.builders[cls.id] = partial(self._from_fields, cls, self.fields[cls.id])
         # What the compiled framer frames: the table's messages not defined anew here (GPS_RAW_INT
         # reads the receiver when there is one); the others are packed from their fields.
-        self.compiled = self.encoders.compiled - {cls.id for cls, _ in SENSOR_MESSAGES + (status, wind) + covariance}
+        self.compiled = self.encoders.compiled - {cls.id for cls, _ in anew}
 
     def build(self, msg_id: int, t: float):
         return self.builders[msg_id](t)

@@ -73,7 +73,8 @@ class _Set:
         self.key = tuple(rows)
         self.n = len(rows)
         self.encoders = encoders
-        self.vehicles = np.array([rows, sysids, [0] * self.n, [0] * self.n], dtype=np.int64).reshape(4, self.n)
+        zeros = [0] * self.n
+        self.vehicles = np.array([rows, sysids, zeros, zeros], dtype=np.int64).reshape(4, self.n)
 
 
 class Streamer:
@@ -173,7 +174,7 @@ class Streamer:
             return (Frames(self._out[:nbytes].tobytes(), self._ends[:nframes].tolist()),
                     int(arr[2, 0]) if vehicles.n == 1 else arr[2].tolist(), 0)
         # the refusals of the vehicles handed back are counted below
-        refused = sum(refusals) if not handed else sum(r for r, h in zip(refusals, arr[3].tolist()) if not h)
+        refused = sum(r for r, h in zip(refusals, arr[3].tolist()) if not h) if handed else sum(refusals)
         buf, ends = self._out[:nbytes].tobytes(), self._ends[:nframes].tolist()
         if handed:  # a value the compiled framer cannot vouch for: the scalar encoders judge
             parts = [buf]
@@ -241,8 +242,9 @@ _NO_PYTHON = (np.zeros((1, 1, 1), dtype=np.uint8), np.full((1, 1), -1, dtype=np.
 
 
 class _Tick:
-    """What one tick's telemetry computes once for every link: the reported rows, the vehicle constants,
-    the payloads packed in Python (None where a value cannot be carried), the runs of frames."""
+    """What one tick's telemetry computes once for every link: the reported rows, the vehicle
+    constants, the payloads packed in Python (None where a value cannot be carried), the runs of
+    frames."""
 
     __slots__ = ("streamer", "t", "ws", "payloads", "runs", "_constants")
 
