@@ -47,6 +47,8 @@ REJECT_REPORT_S = 1.0
 HOLD_MAX_XY_M_S, HOLD_MAX_Z_M_S = 0.8, 0.6
 
 
+NO_CHANNELS = (RC_UNUSED,) * 18  # RC_CHANNELS without sticks in use
+
 class StickRejected(ValueError):
     """A stick message with a value outside its range; the message says which."""
 
@@ -221,12 +223,13 @@ class ManualControl:
     def ever_seen(self) -> bool:
         return self.first_source is not None
 
-    def channels(self, t: float) -> list[int]:
+    def channels(self, t: float) -> tuple[int, ...]:
         """RC_CHANNELS' chan1..chan18 (µs; RC_UNUSED where none): the sticks in use on the RC map's
-        channels, and any other channel overridden and not expired. No sticks in use: none."""
-        out = [RC_UNUSED] * 18
+        channels, and any other channel overridden and not expired. No sticks in use: none
+        (NO_CHANNELS)."""
         if not self.fresh(t):
-            return out
+            return NO_CHANNELS
+        out = [RC_UNUSED] * 18
         expiry = self._override_expiry()
         for k, (v, when) in self._pwm.items():
             if t - when <= expiry:
@@ -237,7 +240,7 @@ class ManualControl:
                                (m.map_yaw, PWM_MID + half * s.yaw),
                                (m.map_throttle, PWM_MIN + (PWM_MAX - PWM_MIN) * s.throttle)):
             out[channel - 1] = round(value)
-        return out
+        return tuple(out)
 
     def last_input_t(self) -> float:
         return max(self.received_t.values(), default=-math.inf)

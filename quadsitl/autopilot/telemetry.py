@@ -267,6 +267,8 @@ class Telemetry:
         """The sticks the vehicle flies (manual_control.ManualControl.channels); chancount: the
         highest channel that carries one."""
         chans = self.v.manual.channels(t)
+        if chans is mc.NO_CHANNELS:  # (most vehicles, most of the time)
+            return (self._ms(t), 0, *chans, RSSI_UNKNOWN)
         count = max((k + 1 for k, c in enumerate(chans) if c != mc.RC_UNUSED), default=0)
         return (self._ms(t), count, *chans, RSSI_UNKNOWN)
 
