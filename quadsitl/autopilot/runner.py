@@ -234,7 +234,7 @@ class Runner:
     def flush(self, held: bool = False) -> None:
         """Hand every link's queued datagrams to its transport (held: only an impaired one's)."""
         for link, tr in zip(self.sim.links, self.transports):
-            if not link.queued or (held and type(tr) is not ImpairedTransport):
+            if (held and type(tr) is not ImpairedTransport) or not link.queued:
                 continue
             if tr is None:
                 self.undelivered += len(link.datagrams_to_send())

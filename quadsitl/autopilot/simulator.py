@@ -306,23 +306,20 @@ class Simulator:
     # --- the tick --------------------------------------------------------------------------
     def step(self) -> None:
         """One tick: mode logic at t, one kernel call for every vehicle, then telemetry at t + dt."""
-        t = self.t
+        counters, dt = self.counters, self.dt
+        t = counters.ticks * dt
         for ob in self.onboard:
-            ob.vehicle.update(t, self.dt)
+            ob.vehicle.update(t, dt)
             ob.calibration.update(t)
         self._mission_tick(t)
         self.fleet.step(1)
-        self.counters.ticks += 1
+        ticks = counters.ticks = counters.ticks + 1
         self._announce_changes()
-        self._stream()
+        self._streamer.stream(ticks * dt, ticks * self._dt_us)  # (self.t and self.now_us)
         self.health.on_tick()
         for s in self.sinks:
             if hasattr(s, "on_tick"):
                 s.on_tick(self.t, self.fleet)
-
-    def _stream(self) -> None:
-        """The telemetry due on every link, each message packed once (telemetry_batch)."""
-        self._streamer.stream(self.t, self.now_us)
 
     def _send_safely(self, link: Link, build, sysid: int, to=None) -> None:
         """Build and queue one message; a value MAVLink cannot carry (a diverged state beyond
