@@ -2,7 +2,7 @@
 
 Everything that decides anything lives in the Simulator; this file moves bytes, keeps time and
 reports. One tick per loop pass: wait for the tick's deadline, step, flush every link (at --speed max
-without lockstep, up to 0.2 ms of ticks per pass, flushed together: their frames share datagrams,
+without lockstep, up to 0.5 ms of ticks per pass, flushed together: their frames share datagrams,
 in the order they were sent). Datagrams are handled the moment they arrive, at
 the current simulated time, and answered at once.
 """
@@ -27,7 +27,7 @@ from quadsitl.autopilot.simulator import Simulator
 
 REPORT_EVERY_S = 5.0  # wall seconds between overrun reports
 LOCKSTEP_WAIT_S = 1.0  # wall seconds a lockstep tick waits for its client
-MAX_BURST_S = 0.0002  # --speed max (without lockstep): wall seconds of ticks run back to back
+MAX_BURST_S = 0.0005  # --speed max (without lockstep): wall seconds of ticks run back to back
 
 
 CONSOLE_LINES = 10  # flight-event lines the console prints per CONSOLE_PERIOD_S, all vehicles together
