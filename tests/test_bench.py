@@ -29,8 +29,14 @@ def test_plain_python_baseline_computes_what_the_kernel_computes():
 
 def test_wrap_pi_equals_the_plain_expression():
     wrap = njit(lambda a: scalar.wrap_pi(a))
-    values = np.concatenate([np.random.default_rng(0).uniform(-20, 20, 5000),
-                             [-math.pi, math.pi, 0.0, -0.0, 2 * math.pi, 1e300, math.inf, math.nan]])
+    # Around each end of its fast path (a + π = 0, ±2π): the floats on either side of each end.
+    ends = np.array([-math.pi, math.pi, -3 * math.pi])
+    edges = np.concatenate([np.nextafter(ends, np.inf), np.nextafter(ends, -np.inf),
+                            np.nextafter(np.nextafter(ends, np.inf), np.inf)])
+    values = np.concatenate([np.random.default_rng(0).uniform(-20, 20, 5000), edges,
+                             np.random.default_rng(1).uniform(-1e-15, 1e-15, 100) - math.pi,
+                             [-math.pi, math.pi, 0.0, -0.0, 2 * math.pi, 1e300, -1e300, math.inf,
+                              -math.inf, math.nan]])
     got = np.array([wrap(v) for v in values])
     ref = np.array([(v + math.pi) % (2 * math.pi) - math.pi for v in values.tolist()])
     assert np.array_equal(got.view(np.int64), ref.view(np.int64))
