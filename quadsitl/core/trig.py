@@ -15,8 +15,8 @@ give the very same double for ≈ 97 % of arguments), measured up to |x| = 10⁶
 multiples of π/2; past |x| ≈ 1.6 × 10⁶ the reduction is no longer exact. NaN and ±inf give NaN,
 as libm.
 
-numba's on-disk cache of kernel.py does not notice edits to this file: clear
-quadsitl/core/__pycache__ after changing it.
+numba's on-disk cache of kernel.py does not notice edits to this file by itself: core/jit_cache.py
+drops it when any compiled source changes.
 """
 
 from __future__ import annotations
@@ -80,11 +80,19 @@ def _reduced(x, k):
 
 
 @njit(cache=True, error_model="numpy")
+def _outside(x, k):
+    """(sin x, cos x) for |x| ≥ π/4: a call, so that an inlined sincos keeps it out of line (the
+    compiler cannot evaluate a call speculatively, so it keeps the branch instead of computing both
+    sides and selecting)."""
+    return _reduced(x, k)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def sincos(x):
     """(sin x, cos x), within 1 ulp of libm. For |x| < π/4 (k = 0) it skips the reduction and the
-    quadrant, which are exact there. A call, not inlined: inlined, the compiler would evaluate both
-    sides of the branch and select, and the twelve of an RK4 step would slow compilation."""
+    quadrant, which are exact there. Inlined, the polynomials of the three angles of a tick
+    overlap; the reduction is a call."""
     k = np.floor(x * _INV_PIO2 + 0.5)
     if k == 0.0:
         return _polynomials(x, 0.0)
-    return _reduced(x, k)
+    return _outside(x, k)
