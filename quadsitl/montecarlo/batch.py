@@ -13,6 +13,7 @@ metrics per vehicle, and an auxiliary record only when a vehicle needs one (Flee
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import numpy as np
@@ -41,6 +42,34 @@ DT = _PAPER.dt
 N_STEPS = _PAPER.n_steps
 INITIAL_STATE = _PAPER.initial_state
 COMMANDS = {name: w.command for name, w in timeline.plan(_PAPER.timeline, DT, N_STEPS).windows.items()}
+
+
+def _madvise_switch():
+    """numpy's switch of MADV_HUGEPAGE for new arrays (numpy ≥ 2: numpy._core; 1.26: numpy.core),
+    or None where this numpy has none."""
+    for name in ("numpy._core.multiarray", "numpy.core.multiarray"):
+        with contextlib.suppress(ImportError):
+            module = __import__(name, fromlist=["_set_madvise_hugepage"])
+            return getattr(module, "_set_madvise_hugepage", None)
+    return None
+
+
+@contextlib.contextmanager
+def small_pages():
+    """The Monte-Carlo's arrays (a chunk's rows, its metrics, the joined results: hundreds of MB,
+    each written once or twice) in ordinary pages: numpy asks Linux for transparent huge pages for
+    every large array, and where a huge page must first be backed by the host (a virtual machine
+    whose balloon takes free memory back in 2-MB blocks, as on this project's machine) its first
+    touch costs ≈ 15 ms per MB against ≈ 0.6 ms in 4-KB pages. Restores numpy's setting after."""
+    switch = _madvise_switch()
+    if switch is None:
+        yield
+        return
+    before = switch(False)
+    try:
+        yield
+    finally:
+        switch(before)
 
 
 def _start(scenario) -> np.ndarray:
@@ -115,14 +144,30 @@ def _apply(action: Action, ws: np.ndarray, auxs: np.ndarray, scenario, first: in
 
 
 @njit(cache=True, inline="always")
-def _fold(out, i, c, k, y, cmd, k_first):
-    # out[i, c]: peak, k_peak, last k outside the band (−1: none), final — updated with sample k.
-    if k == k_first or (y > out[i, c, 0] if cmd >= 0.0 else y < out[i, c, 0]):
-        out[i, c, 0] = y
-        out[i, c, 1] = k
-    if abs(y - cmd) > SETTLING_BAND * abs(cmd):
-        out[i, c, 2] = k
-    out[i, c, 3] = y
+def _fold(acc, i, c, trace, col, degrees, k_start, lo, hi, cmd, k_first):
+    """Fold samples lo..hi of channel c (state column col, in degrees if asked) of the stretch
+    traced from k_start into acc[i, c]: peak, k of the peak, last k outside the ±5 % band (−1:
+    none), final value; the four in locals over the window, stored once."""
+    peak, k_peak, last_out, final = acc[i, c, 0], acc[i, c, 1], acc[i, c, 2], acc[i, c, 3]
+    band = SETTLING_BAND * abs(cmd)
+    rising = cmd >= 0.0
+    for k in range(lo, hi + 1):
+        y = trace[12 * (k - k_start) + col]
+        if degrees:
+            y = math.degrees(y)
+        if k == k_first or (y > peak if rising else y < peak):
+            peak = y
+            k_peak = k
+        if abs(y - cmd) > band:
+            last_out = k
+        final = y
+    acc[i, c, 0] = peak
+    acc[i, c, 1] = k_peak
+    acc[i, c, 2] = last_out
+    acc[i, c, 3] = final
+
+
+_ROWS_PER_TRACE = 256  # rows flown one after another on one trace buffer (one allocation each)
 
 
 # Cached: core/jit_cache.py drops the cache when the kernel or any stage it inlines changes.
@@ -132,29 +177,26 @@ def fly(ws, auxs, dt, integrator, k_start, k_stop, cmd, k0, k1, acc):
     k0[c]..k1[c] into acc (N, 4, 4): roll, pitch, yaw (deg) and ż, against the commands cmd. The
     sample at k_start is folded only when k_start = 0 (otherwise the stretch before ended on it).
     Each vehicle flies the stretch in one kernel call that traces its states (advance_traced), then
-    folds them."""
-    # The windows and commands in locals: the loop reads them at every sample.
-    a0, a1, a2, a3 = k0[0], k0[1], k0[2], k0[3]
-    b0, b1, b2, b3 = k1[0], k1[1], k1[2], k1[3]
-    c0, c1, c2, c3 = cmd[0], cmd[1], cmd[2], cmd[3]
+    each channel folds its part of the trace."""
     n = k_stop - k_start
     first = k_start + 1 if k_start > 0 else 0
-    for i in prange(ws.shape[0]):
-        w = ws[i]
+    # Each channel's window, its samples within this stretch (none where lo > hi) and command.
+    a0, a1, a2, a3 = k0[0], k0[1], k0[2], k0[3]
+    lo0, lo1, lo2, lo3 = max(a0, first), max(a1, first), max(a2, first), max(a3, first)
+    hi0, hi1, hi2, hi3 = min(k1[0], k_stop), min(k1[1], k_stop), min(k1[2], k_stop), min(k1[3], k_stop)
+    c0, c1, c2, c3 = cmd[0], cmd[1], cmd[2], cmd[3]
+    n_rows = ws.shape[0]
+    for b in prange((n_rows + _ROWS_PER_TRACE - 1) // _ROWS_PER_TRACE):
         trace = np.empty(12 * (n + 1))  # the states at k_start, then after each tick
-        for c in range(12):
-            trace[c] = w[c]
-        kernel.advance_traced(w, auxs[i], dt, integrator, n, trace[12:])
-        for k in range(first, k_stop + 1):
-            j = 12 * (k - k_start)
-            if k >= a0 and k <= b0:
-                _fold(acc, i, 0, k, math.degrees(trace[j + rec.PHI]), c0, a0)
-            if k >= a1 and k <= b1:
-                _fold(acc, i, 1, k, math.degrees(trace[j + rec.THETA]), c1, a1)
-            if k >= a2 and k <= b2:
-                _fold(acc, i, 2, k, math.degrees(trace[j + rec.PSI]), c2, a2)
-            if k >= a3 and k <= b3:
-                _fold(acc, i, 3, k, trace[j + rec.VZ], c3, a3)
+        for i in range(b * _ROWS_PER_TRACE, min(n_rows, (b + 1) * _ROWS_PER_TRACE)):
+            w = ws[i]
+            for c in range(12):
+                trace[c] = w[c]
+            kernel.advance_traced(w, auxs[i], dt, integrator, n, trace[12:])
+            _fold(acc, i, 0, trace, rec.PHI, True, k_start, lo0, hi0, c0, a0)
+            _fold(acc, i, 1, trace, rec.THETA, True, k_start, lo1, hi1, c1, a1)
+            _fold(acc, i, 2, trace, rec.PSI, True, k_start, lo2, hi2, c2, a2)
+            _fold(acc, i, 3, trace, rec.VZ, False, k_start, lo3, hi3, c3, a3)
 
 
 def _windows(plan: timeline.Plan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -189,6 +231,11 @@ def _metrics(acc: np.ndarray, cmd: np.ndarray, k0: np.ndarray, k1: np.ndarray,
 def fly_chunk(study: Study, start: int, stop: int) -> dict[str, np.ndarray]:
     """Samples start..stop−1 of the study: their parameters (N, sampled), status (N,) and metrics
     (N, the study's channels, METRICS)."""
+    with small_pages():
+        return _fly_chunk(study, start, stop)
+
+
+def _fly_chunk(study: Study, start: int, stop: int) -> dict[str, np.ndarray]:
     scenario = study.scenario
     params = sampling.draw_sampled(study.seed, study.sampled, start, stop)
     ws = build_rows(params, _start(scenario), study.names, scenario.dt)

@@ -26,7 +26,7 @@ import numpy as np
 
 from quadsitl.core.params import ConfigError
 from quadsitl.montecarlo import study as studies
-from quadsitl.montecarlo.batch import METRICS, UNITS, fly_chunk
+from quadsitl.montecarlo.batch import METRICS, UNITS, fly_chunk, small_pages
 from quadsitl.montecarlo.sampling import DISTRIBUTIONS
 from quadsitl.montecarlo.study import Study
 from quadsitl.montecarlo.summary import histogram, summarise
@@ -112,9 +112,10 @@ def _join(study: Study, parts: list[dict]) -> tuple[np.ndarray, np.ndarray, np.n
     if not parts:
         return (np.empty((0, len(study.sampled))), np.empty(0, np.int8),
                 np.empty((0, len(study.channels()), len(METRICS))))
-    return (np.concatenate([p["params"] for p in parts]),
-            np.concatenate([p["status"] for p in parts]),
-            np.concatenate([p["metrics"] for p in parts]))
+    with small_pages():  # (the joined metrics alone are 160 B a sample)
+        return (np.concatenate([p["params"] for p in parts]),
+                np.concatenate([p["status"] for p in parts]),
+                np.concatenate([p["metrics"] for p in parts]))
 
 
 def run_study(study: Study, chunk: int | None = None, client=None, bar=None):
