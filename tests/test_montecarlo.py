@@ -178,3 +178,17 @@ def test_cli_with_a_scheduler_address(tmp_path):
     local = simulate(2, 800)
     over = local[2][:, 2, batch.METRICS.index("overshoot_pct")]
     assert summary["channels"]["yaw"]["overshoot_pct"]["p100"] == float(over.max())
+
+
+def test_small_pages_turns_numpys_huge_pages_off_and_restores_them():
+    # The huge-page switch is process-wide: a chunk turns it off while it runs and back after.
+    switch = batch._madvise_switch()
+    if switch is None:
+        pytest.skip("this numpy has no MADV_HUGEPAGE switch")
+    prior = switch(True)
+    try:
+        with batch.small_pages():
+            assert switch(False) is False
+        assert switch(True) is True
+    finally:
+        switch(prior)
