@@ -14,8 +14,8 @@ import math
 import struct
 import unicodedata
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from operator import attrgetter
 from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -44,10 +44,7 @@ from quadsitl.autopilot.vehicle import Vehicle
 M = mavlink
 COMPID = M.MAV_COMP_ID_AUTOPILOT1
 VEHICLE_SPACING_M = 2.0  # with --count N, vehicle i starts i·2 m east of the first
-_MODE = attrgetter("vehicle.mode")  # an Onboard's mode now
-_ACTIVITY = attrgetter("vehicle.activity")
-_OUTBOX = attrgetter("vehicle.mission.outbox")  # its mission executor's news not yet sent
-_ORBIT = Activity.ORBIT  # (a module name: reading it from the Enum class costs ≈ 0.1 µs, asked per vehicle and tick)
+_ORBIT, _MISSION = Activity.ORBIT, Activity.MISSION  # (module names: an Enum class's member costs ≈ 0.1 µs)
 # STATUSTEXT is ASCII on the wire: ground stations (MAVProxy among them) garble anything else.
 _ASCII = str.maketrans({"≥": ">=", "≤": "<=", "·": "*", "°": " deg", "²": "^2", "³": "^3", "±": "+/-",
                         "−": "-", "→": "->", "×": "x", "…": "...", "–": "-", "—": "-"})
@@ -124,6 +121,12 @@ class Simulator:
                              "(--instance N gives system id 1 + N; --count adds one per vehicle)")
         self.opts = opts
         self.personality = PERSONALITIES[opts.personality]
+        # Vehicle.on_change counts here: a look at one number instead of every vehicle's mode.
+        self._vehicle_changes = 0
+        self._changes_seen = (-1, -1)  # (by _announce_changes, by _news_from)
+        self._newsworthy: list[Onboard] = []  # vehicles in a mission or orbiting (_news_from)
+        self._news_everyone = True  # the next look for news goes through every vehicle
+        self._mission_clients: list[Onboard] = []  # those that ever had a mission client
         self.links = links
         for link in links:  # each personality speaks its autopilot's dialect (mavlink/dialects.py)
             link.use_dialect(dialects.of(opts.personality))
@@ -178,7 +181,7 @@ class Simulator:
         if self.personality.name == "ardupilot":  # ArduCopter's accel calibration reads a GCS's ACKs
             self._handlers["COMMAND_ACK"] = lambda li, rx, v: self.onboard[v.i].calibration.on_command_ack(
                 rx.msg, self.t)
-        self._seen = None  # (status column, armed column, modes) when last compared
+        self._seen = None  # the status…armed columns when last compared
         self._flags = (None, None)  # (the fleet's record, its status…armed columns)
         self._consumed, self._not_implemented = services.ignored(opts.personality)
 
@@ -216,6 +219,8 @@ class Simulator:
         self.fleet.set_config(i, ob.storage.apply(self.defaults))
         self.fleet.reset(i, [0, 0, -opts.start_altitude_m] + [0] * 9, armed=opts.start_altitude_m > 0)
         v = ob.vehicle = Vehicle(self.fleet, i, opts.sysid + i, self.personality, self._emitter(i))
+        v.on_change = self._vehicle_changed
+        self._vehicle_changed()
         v.tell_air()  # a wind its parameters set that cannot move it: say so
         tel = ob.telemetry = Telemetry(v, opts.home.offset(0.0, VEHICLE_SPACING_M * i), opts.epoch_s,
                                        opts.messages)
@@ -336,10 +341,10 @@ class Simulator:
         ws = self.fleet.ws
         if self._flags[0] is not ws:  # a view of the columns, made again only for a new record
             self._flags = (ws, ws[:, rec.S_STATUS : rec.S_ARMED + 1])
-        seen = (self._flags[1].tobytes(), list(map(_MODE, self.onboard)))
-        if seen == self._seen:
+        seen = self._flags[1].tobytes()
+        if seen == self._seen and self._changes_seen[0] == self._vehicle_changes:
             return
-        self._seen = seen
+        self._seen, self._changes_seen = seen, (self._vehicle_changes, self._changes_seen[1])
         for i, ob in enumerate(self.onboard):
             v = ob.vehicle
             status = self.fleet.status(i)
@@ -354,9 +359,13 @@ class Simulator:
                 for link in self.links:
                     self._send_safely(link, lambda: ob.telemetry.heartbeat(self.t), v.sysid)
 
+    def _vehicle_changed(self) -> None:
+        self._vehicle_changes += 1
+
     def wake(self) -> None:
         """A driver changed something between ticks (an event of its own): every vehicle's next
-        tick runs whole (Vehicle.wake)."""
+        tick runs whole (Vehicle.wake), and every vehicle is looked at for news."""
+        self._news_everyone = True
         for ob in self.onboard:
             ob.vehicle.wake()
 
@@ -476,6 +485,8 @@ class Simulator:
         """The mission protocol (mission_protocol.py); its STATUSTEXTs go out as events."""
         ob = self.onboard[v.i]
         ob.mission_peer = (li, rx.addr)
+        if ob not in self._mission_clients:
+            self._mission_clients.append(ob)
         protocol = ob.mission_list
         before = protocol.rejected
         self._mission_replies(v, li, rx.addr, protocol.handle(rx.msg, self.t))
@@ -496,25 +507,37 @@ class Simulator:
     def _mission_tick(self, t: float) -> None:
         """The mission protocols' re-requests and timeouts, to each vehicle's mission client, and
         MISSION_CURRENT once a second of simulated time (MavlinkMissionManager's 1 Hz)."""
-        for ob in self.onboard:
+        for ob in self._mission_clients:
             peer = ob.mission_peer
             if peer is not None:
                 self._mission_replies(ob.vehicle, *peer, ob.mission_list.tick(t))
+                self._news_everyone = True  # (a transfer that ends may change what the executor says)
         if self.counters.ticks % self._ticks_per_s == 0:
             for ob in self.onboard:
                 ob.vehicle.mission.outbox.append(ob.vehicle.mission.current_message())
-        self._send_mission_news()
+            self._news_everyone = True
+        self._send_mission_news(self._news_from())
 
-    def _send_mission_news(self) -> None:
+    def _news_from(self) -> list[Onboard]:
+        """The vehicles that can have news this tick. A mission executor posts while its vehicle
+        flies the mission (or when a message or an event acts on it: those look at every vehicle,
+        as does the 1 Hz MISSION_CURRENT), an orbit reports while orbiting, ArduPilot's fence
+        whenever it is enabled; a mission transfer may store a list: its vehicle is looked at."""
+        changed = self._changes_seen[1] != self._vehicle_changes  # a mode or an activity changed
+        if not (self._news_everyone or changed or self.personality.name == "ardupilot"):
+            return self._newsworthy
+        self._news_everyone = False  # (ardupilot: FENCE_STATUS may come from any vehicle)
+        if changed:  # who flies what; a vehicle that just left a mission may have said so: all of them
+            self._changes_seen = (self._changes_seen[0], self._vehicle_changes)
+            self._newsworthy = [ob for ob in self.onboard if ob.vehicle.activity in (_MISSION, _ORBIT)]
+        return self.onboard
+
+    def _send_mission_news(self, onboard: Sequence[Onboard] | None = None) -> None:
         """MISSION_CURRENT and MISSION_ITEM_REACHED from the mission executors, ORBIT_EXECUTION_STATUS
-        from an orbit and FENCE_STATUS from the geofence, to every link."""
-        # Asked every tick, for every vehicle: most ticks there is no news, so look first (in C:
-        # attrgetter over the vehicles), and go through them one by one only if there is some.
+        from an orbit and FENCE_STATUS from the geofence, to every link, from the vehicles given
+        (all by default)."""
         fences = self.personality.name == "ardupilot"  # (PX4 has no FENCE_STATUS stream)
-        onboard = self.onboard
-        if not (fences or any(map(_OUTBOX, onboard)) or _ORBIT in list(map(_ACTIVITY, onboard))):
-            return
-        for ob in onboard:
+        for ob in self.onboard if onboard is None else onboard:
             v = ob.vehicle
             news = v.mission.outbox
             if news:

@@ -49,6 +49,10 @@ _OFFBOARD, _HOLD, _TAKEOFF, _RTL, _LAND, _MISSION, _ORBIT = (
 _NEEDS_POSITION = (_HOLD, _RTL, _MISSION, _TAKEOFF)  # (a tuple: an Enum hashes slowly)
 
 
+def _nothing() -> None:
+    pass
+
+
 class Vehicle:
     """Autopilot logic for vehicle `index` of `fleet`, reporting as `sysid`."""
 
@@ -62,6 +66,9 @@ class Vehicle:
         self.emit = emit
         self.mode: Mode = personality.mode(personality.start_mode)
         self.activity = self.mode.activity
+        # Called whenever mode or activity changes: what a simulator watching many vehicles looks at
+        # instead of every vehicle's mode every tick.
+        self.on_change: Callable[[], None] = _nothing
         self.setpoint: sp.AttitudeSetpoint | sp.PositionSetpoint | None = None
         self.setpoint_t = -math.inf
         self.setpoints_accepted = 0
@@ -243,6 +250,7 @@ class Vehicle:
             self.mission.leave()
         self.mode = mode
         self.activity = activity or mode.activity
+        self.on_change()
         self._leg = None
         self.manual.reset()
         w = self.row
@@ -478,6 +486,7 @@ class Vehicle:
                     sp.hold_here(w, z=self._takeoff_z)  # loiter at the target, not where it was
                 else:
                     self.activity = Activity.OFFBOARD
+                    self.on_change()
                     self.setpoint = None
                     self._leg = None
                     sp.hold_here(w, z=self._takeoff_z)
@@ -707,5 +716,6 @@ class Vehicle:
                 < self.config.nav.acceptance_radius_m:
             self._rtl_phase = "land"
             self.activity = Activity.LAND
+            self.on_change()
             self._descend()
             self.emit(mavlink.MAV_SEVERITY_INFO, f"RTL: landing at {self._rtl_label}")
