@@ -9,7 +9,7 @@ from __future__ import annotations
 from pymavlink.dialects.v20 import ardupilotmega as M
 
 from quadsitl.autopilot.runner import Callback, Runner
-from quadsitl.autopilot.simulator import SimOptions, Simulator
+from quadsitl.autopilot.simulator import MANY_VEHICLES, SimOptions, Simulator
 from quadsitl.core.params import paper
 from quadsitl.mavlink.protocol import Link
 
@@ -65,5 +65,15 @@ def test_a_message_to_one_vehicle_leaves_the_other_resting_and_both_send_what_wo
     woken, woken_modes = _flight(wake_every_tick=True, count=2, land_second_at=300)
     assert modes[1:3] == [("AUTO_LOITER", "AUTO_LOITER")] * 2
     assert modes[3:11] == [("AUTO_LOITER", "AUTO_LAND")] * 8  # vehicle 1 holds (rests) while 2 lands
+    assert modes == woken_modes
+    assert rested == woken
+
+
+def test_many_vehicles_rest_at_a_glance_and_send_what_woken_ones_send():
+    """From MANY_VEHICLES on, the tick looks at the rests of all vehicles at once (Simulator.step)."""
+    rested, modes = _flight(wake_every_tick=False, count=MANY_VEHICLES, land_second_at=300)
+    woken, woken_modes = _flight(wake_every_tick=True, count=MANY_VEHICLES, land_second_at=300)
+    assert [m[:2] for m in modes[3:11]] == [("AUTO_LOITER", "AUTO_LAND")] * 8
+    assert "AUTO_RTL" in [m[0] for m in modes[12:]]  # the link failsafe fired on time, at rest
     assert modes == woken_modes
     assert rested == woken

@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core import record as rec
@@ -44,6 +45,7 @@ from quadsitl.autopilot.vehicle import Vehicle
 M = mavlink
 COMPID = M.MAV_COMP_ID_AUTOPILOT1
 VEHICLE_SPACING_M = 2.0  # with --count N, vehicle i starts i·2 m east of the first
+MANY_VEHICLES = 16  # from this many on, a tick looks at the resting vehicles all at once (_update_many)
 _ORBIT, _MISSION = Activity.ORBIT, Activity.MISSION  # (module names: an Enum class's member costs ≈ 0.1 µs)
 # STATUSTEXT is ASCII on the wire: ground stations (MAVProxy among them) garble anything else.
 _ASCII = str.maketrans({"≥": ">=", "≤": "<=", "·": "*", "°": " deg", "²": "^2", "³": "^3", "±": "+/-",
@@ -127,6 +129,13 @@ class Simulator:
         self._newsworthy: list[Onboard] = []  # vehicles in a mission or orbiting (_news_from)
         self._news_everyone = True  # the next look for news goes through every vehicle
         self._mission_clients: list[Onboard] = []  # those that ever had a mission client
+        # The vehicles' rests (Vehicle.update): (until, low thrust) per vehicle, so that a tick of
+        # many vehicles skips the resting ones at a glance (step); their vertical speed at the last
+        # tick, and which of them rested then.
+        self._rest_board = np.tile([-math.inf, math.inf], (opts.count, 1))
+        self._rested = np.zeros(opts.count, dtype=bool)
+        self._rested_vz = np.zeros(opts.count)
+        self._configs_seen = -1
         self.links = links
         for link in links:  # each personality speaks its autopilot's dialect (mavlink/dialects.py)
             link.use_dialect(dialects.of(opts.personality))
@@ -220,6 +229,7 @@ class Simulator:
         self.fleet.reset(i, [0, 0, -opts.start_altitude_m] + [0] * 9, armed=opts.start_altitude_m > 0)
         v = ob.vehicle = Vehicle(self.fleet, i, opts.sysid + i, self.personality, self._emitter(i))
         v.on_change = self._vehicle_changed
+        v.attach_rest_board(self._rest_board, i)
         self._vehicle_changed()
         v.tell_air()  # a wind its parameters set that cannot move it: say so
         tel = ob.telemetry = Telemetry(v, opts.home.offset(0.0, VEHICLE_SPACING_M * i), opts.epoch_s,
@@ -313,9 +323,13 @@ class Simulator:
         """One tick: mode logic at t, one kernel call for every vehicle, then telemetry at t + dt."""
         counters, dt = self.counters, self.dt
         t = counters.ticks * dt
-        for ob in self.onboard:
-            ob.vehicle.update(t, dt)
-            ob.calibration.update(t)
+        onboard = self.onboard
+        if len(onboard) < MANY_VEHICLES:
+            for ob in onboard:
+                ob.vehicle.update(t, dt)
+                ob.calibration.update(t)
+        else:
+            self._update_many(t, dt)
         self._mission_tick(t)
         self.fleet.step(1)
         ticks = counters.ticks = counters.ticks + 1
@@ -358,6 +372,29 @@ class Simulator:
                 ob.reported = now
                 for link in self.links:
                     self._send_safely(link, lambda: ob.telemetry.heartbeat(self.t), v.sysid)
+
+    def _update_many(self, t: float, dt: float) -> None:
+        """Every vehicle's mode logic, the resting ones skipped at a glance: what Vehicle.update
+        checks to rest, its rest's deadline and the physics (armed, in the air, thrust above the
+        low level), looked at for all vehicles at once; the rest of what it checks (mode, activity,
+        leg, configuration) wakes a vehicle when it changes (Vehicle.wake, Fleet.config_changes)."""
+        fleet, board, onboard = self.fleet, self._rest_board, self.onboard
+        if fleet.config_changes != self._configs_seen:
+            self._configs_seen = fleet.config_changes
+            board[:, 0] = -math.inf
+        ws = fleet.ws
+        resting = (board[:, 0] > t) & (ws[:, rec.U_T] > board[:, 1]) & (ws[:, rec.S_LANDED] == 0.0) \
+            & (ws[:, rec.S_ARMED] != 0.0)
+        rested, vz = self._rested, self._rested_vz
+        for i in np.flatnonzero(~resting).tolist():
+            v = onboard[i].vehicle
+            if rested[i]:
+                v.rested(vz[i])
+            v.update(t, dt)
+        self._rested = resting
+        np.copyto(vz, ws[:, rec.VZ])
+        for ob in onboard:
+            ob.calibration.update(t)
 
     def _vehicle_changed(self) -> None:
         self._vehicle_changes += 1

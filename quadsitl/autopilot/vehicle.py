@@ -8,6 +8,8 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+import numpy as np
+
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from quadsitl.core import record as rec
@@ -87,6 +89,10 @@ class Vehicle:
         # unchanged each tick: (the low-thrust level, the mode, the configuration).
         self._rest_until = -math.inf
         self._rest: tuple = (math.inf, None, None)
+        # Where the rest is also written for a simulator that skips resting vehicles without
+        # looking at each (Simulator.step): row i of an (N, 2) array of (until, low thrust).
+        self.rest_board = np.array([[-math.inf, math.inf]])
+        self._board_row = 0
         self._crash = ld.CrashCheck()
         self._in_contact = fleet.landed(index)
         self._descent_m_s = 0.0  # vertical speed on the last tick before touchdown
@@ -251,6 +257,7 @@ class Vehicle:
         self.mode = mode
         self.activity = activity or mode.activity
         self.on_change()
+        self.wake()
         self._leg = None
         self.manual.reset()
         w = self.row
@@ -386,6 +393,7 @@ class Vehicle:
             self._apply_setpoint()
 
     def _apply_setpoint(self) -> None:
+        self.wake()  # (a new leg: the next tick runs whole)
         target = self.setpoint
         goal = None
         if isinstance(target, sp.PositionSetpoint) and self.p.guided_positions_at_auto_speeds \
@@ -425,12 +433,25 @@ class Vehicle:
             return
         self._rest_until = -math.inf
         self._tick(w, t, dt)
-        self._rest_until = self._rest_horizon(t)
+        self._rest_until = until = self._rest_horizon(t)
+        board = self.rest_board[self._board_row]
+        board[0], board[1] = until, self._rest[0]
 
     def wake(self) -> None:
         """Something from outside may have changed what the next tick does (a message, an event):
         the next update runs whole."""
         self._rest_until = -math.inf
+        self.rest_board[self._board_row, 0] = -math.inf
+
+    def attach_rest_board(self, board: np.ndarray, row: int) -> None:
+        """Write the rest to row `row` of board ((N, 2): until, low thrust) too."""
+        self.rest_board, self._board_row = board, row
+        board[row] = (self._rest_until, self._rest[0])
+
+    def rested(self, vz_m_s: float) -> None:
+        """The simulator skipped this vehicle's last tick, as update would have rested through it:
+        what the ground watch would have kept of it (the vertical speed then)."""
+        self._descent_m_s = float(vz_m_s)
 
     def _rest_horizon(self, t: float) -> float:
         """Until when (exclusive) this vehicle's update would change nothing, as long as nothing
@@ -690,6 +711,7 @@ class Vehicle:
     def _start_rtl(self) -> None:
         """RTL: climb to RTL_RETURN_ALT / RTL_ALT above home if lower, fly home (or to the rally
         point rally.py picks) at the auto speed, land there (navigator rtl_direct.cpp, ArduCopter mode_rtl.cpp; without their cones)."""
+        self.wake()  # (a new leg: the next tick runs whole)
         w, nav = self.row, self.nav
         self._rtl_target, self._rtl_label = self.rally.rtl_destination() if self.rally is not None \
             else ((self.home_ned[0], self.home_ned[1]), "home")

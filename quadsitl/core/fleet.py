@@ -158,6 +158,7 @@ class Fleet:
         for i, c in enumerate(configs):
             write_params(self.ws[i], c, self.dt)
             self.configs.append(c)
+        self.config_changes = 0  # set_config calls so far: one number to watch for any change
         # The auxiliary records (record.AUX), only if some vehicle needs one.
         self.aux = (aux_records(self.ws, self.configs, self.dt) if needs_aux(self.ws)
                     else np.zeros((n, 0)))
@@ -224,6 +225,7 @@ class Fleet:
         write_params(self.ws[i], config, self.dt)
         write_aux_params(self.aux[i], config, self.dt)
         self.configs[i] = config
+        self.config_changes += 1
         if self.aux.shape[1] == 0 and needs_aux(self.ws[i : i + 1]):
             # The first to need one: every vehicle gets one.
             self.aux = aux_records(self.ws, self.configs, self.dt)
