@@ -87,12 +87,11 @@ class Vehicle:
         self._watching: tuple = (None, (True, True, True))  # _watchers' cache: (config, its answer)
         # Resting (update): until when the update has nothing to do, and what it must still see
         # unchanged each tick: (the low-thrust level, the mode, the configuration).
-        self._rest_until = -math.inf
-        self._rest: tuple = (math.inf, None, None)
-        # Where the rest is also written for a simulator that skips resting vehicles without
-        # looking at each (Simulator.step): row i of an (N, 2) array of (until, low thrust).
-        self.rest_board = np.array([[-math.inf, math.inf]])
-        self._board_row = 0
+        # The rest: (until, low thrust), a row of an (N, 2) board that a simulator of many vehicles
+        # reads for all of them at once (Simulator.step; a board of its own until attached), and
+        # the mode and configuration it holds for.
+        self._rest = np.array([-math.inf, math.inf])
+        self._rest_for: tuple = (None, None)
         self._crash = ld.CrashCheck()
         self._in_contact = fleet.landed(index)
         self._descent_m_s = 0.0  # vertical speed on the last tick before touchdown
@@ -426,27 +425,25 @@ class Vehicle:
     def update(self, t: float, dt: float) -> None:
         """Advance the mode logic to time t, before the physics step from t to t + dt."""
         w = self.row
-        if t < self._rest_until and w[rec.U_T] > self._rest[0] and not w[rec.S_LANDED] and w[rec.S_ARMED] \
-                and self.mode is self._rest[1] and self.activity is _HOLD and self._leg is None \
-                and self.fleet.configs[self.i] is self._rest[2]:
+        rest = self._rest
+        if t < rest[0] and w[rec.U_T] > rest[1] and not w[rec.S_LANDED] and w[rec.S_ARMED] \
+                and self.mode is self._rest_for[0] and self.activity is _HOLD and self._leg is None \
+                and self.fleet.configs[self.i] is self._rest_for[1]:
             self._descent_m_s = float(w[rec.VZ])  # (the ground watch's memo, kept while resting)
             return
-        self._rest_until = -math.inf
+        rest[0] = -math.inf
         self._tick(w, t, dt)
-        self._rest_until = until = self._rest_horizon(t)
-        board = self.rest_board[self._board_row]
-        board[0], board[1] = until, self._rest[0]
+        rest[0] = self._rest_horizon(t)
 
     def wake(self) -> None:
         """Something from outside may have changed what the next tick does (a message, an event):
         the next update runs whole."""
-        self._rest_until = -math.inf
-        self.rest_board[self._board_row, 0] = -math.inf
+        self._rest[0] = -math.inf
 
     def attach_rest_board(self, board: np.ndarray, row: int) -> None:
-        """Write the rest to row `row` of board ((N, 2): until, low thrust) too."""
-        self.rest_board, self._board_row = board, row
-        board[row] = (self._rest_until, self._rest[0])
+        """Keep the rest in row `row` of board ((N, 2): until, low thrust) from now on."""
+        board[row] = self._rest
+        self._rest = board[row]  # (a view: the vehicle writes its rest there)
 
     def rested(self, vz_m_s: float) -> None:
         """The simulator skipped this vehicle's last tick, as update would have rested through it:
@@ -471,7 +468,8 @@ class Vehicle:
         cfg = self.fleet.configs[self.i]
         if self._watching[0] is not cfg:
             return -math.inf
-        self._rest = (self._ground_limits()[1], self.mode, cfg)
+        self._rest[1] = self._ground_limits()[1]
+        self._rest_for = (self.mode, cfg)
         return self.failsafe.idle_until(t)
 
     def _tick(self, w, t: float, dt: float) -> None:
